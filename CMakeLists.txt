@@ -1,0 +1,111 @@
+cmake_minimum_required(VERSION 3.25)
+project(galopp LANGUAGES CXX VERSION 0.1.0)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(GALOPP_CUDA AUTO CACHE STRING "Build the CUDA backend: AUTO (when nvcc is found), ON, OFF")
+set_property(CACHE GALOPP_CUDA PROPERTY STRINGS AUTO ON OFF)
+set(GALOPP_SANITIZE "" CACHE STRING "Sanitizers for a checking build, e.g. address,undefined")
+option(GALOPP_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(GALOPP_BUILD_PYTHON "Build the pybind11 extension" ON)
+
+if(GALOPP_SANITIZE)
+  add_compile_options(-fsanitize=${GALOPP_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${GALOPP_SANITIZE})
+endif()
+
+# ---- CUDA -------------------------------------------------------------------------------
+set(GALOPP_WITH_CUDA OFF)
+if(NOT GALOPP_CUDA STREQUAL "OFF")
+  include(CheckLanguage)
+  check_language(CUDA)
+  if(CMAKE_CUDA_COMPILER)
+    if(NOT DEFINED CMAKE_CUDA_ARCHITECTURES)
+      set(CMAKE_CUDA_ARCHITECTURES 90)
+    endif()
+    enable_language(CUDA)
+    set(CMAKE_CUDA_STANDARD 17)
+    set(GALOPP_WITH_CUDA ON)
+  elseif(GALOPP_CUDA STREQUAL "ON")
+    message(FATAL_ERROR "GALOPP_CUDA=ON but no CUDA compiler (nvcc) was found")
+  endif()
+endif()
+message(STATUS "galopp: CUDA backend ${GALOPP_WITH_CUDA}")
+
+# ---- dependencies -------------------------------------------------------------------------
+if(NOT DEFINED ENV{TORCH_CUDA_ARCH_LIST})
+  set(ENV{TORCH_CUDA_ARCH_LIST} "9.0")
+endif()
+if(NOT Torch_DIR)
+  execute_process(COMMAND python3 -c "import torch;print(torch.utils.cmake_prefix_path)"
+                  OUTPUT_VARIABLE GALOPP_TORCH_PREFIX OUTPUT_STRIP_TRAILING_WHITESPACE)
+  list(APPEND CMAKE_PREFIX_PATH "${GALOPP_TORCH_PREFIX}")
+endif()
+find_package(Torch REQUIRED)
+find_package(yaml-cpp REQUIRED)
+if(TARGET yaml-cpp::yaml-cpp)
+  set(GALOPP_YAML yaml-cpp::yaml-cpp)
+else()
+  set(GALOPP_YAML yaml-cpp)  # Debian 12's yaml-cpp 0.7 exports the plain name
+endif()
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 CONFIG QUIET)
+find_package(OpenCV QUIET COMPONENTS core imgproc imgcodecs videoio)
+if(OpenCV_FOUND)
+  message(STATUS "galopp: OpenCV ${OpenCV_VERSION} (PNG maps, INTER_AREA oracle, renders)")
+else()
+  message(STATUS "galopp: OpenCV not found (PNG maps, oracle tests and video renders off)")
+endif()
+
+# ---- libraries ----------------------------------------------------------------------------
+# kernels: the SPEC's rules as header-only host-device functions.
+add_library(galopp_kernels INTERFACE)
+target_include_directories(galopp_kernels INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+
+# core: config, maps, CPU backend. No torch here (fast to build, fuzzable).
+add_library(galopp_core STATIC vecenv/config.cpp vecenv/maps.cpp vecenv/thread_pool.cpp vecenv/progress.cpp
+                               vecenv/cpu_backend.cpp)
+target_link_libraries(galopp_core PUBLIC galopp_kernels ${GALOPP_YAML} Threads::Threads)
+target_compile_definitions(galopp_core PRIVATE GALOPP_SOURCE_MAPS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/maps")
+find_package(Threads REQUIRED)
+if(OpenCV_FOUND)
+  target_compile_definitions(galopp_core PUBLIC GALOPP_HAVE_OPENCV)
+  target_link_libraries(galopp_core PUBLIC ${OpenCV_LIBS})
+  target_include_directories(galopp_core PUBLIC ${OpenCV_INCLUDE_DIRS})
+endif()
+
+# vecenv: the batched environment over torch tensors, evaluation.
+add_library(galopp_vecenv STATIC vecenv/vec_env.cpp vecenv/evaluate.cpp)
+target_link_libraries(galopp_vecenv PUBLIC galopp_core ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
+# LibTorch ships its own {fmt} headers (v12) ahead of the system's on the include path; use
+# them header-only so that no other {fmt} library is linked beside torch.
+target_compile_definitions(galopp_vecenv PUBLIC FMT_HEADER_ONLY)
+
+if(GALOPP_WITH_CUDA)
+  add_library(galopp_cuda STATIC kernels/cuda/backend.cu)
+  target_link_libraries(galopp_cuda PUBLIC galopp_kernels)
+  target_compile_options(galopp_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -lineinfo>)
+  set_target_properties(galopp_cuda PROPERTIES CUDA_SEPARABLE_COMPILATION OFF)
+  target_sources(galopp_vecenv PRIVATE vecenv/cuda_stream.cpp)
+  target_compile_definitions(galopp_vecenv PUBLIC GALOPP_WITH_CUDA)
+  target_link_libraries(galopp_vecenv PUBLIC galopp_cuda)
+endif()
+
+# ---- apps ---------------------------------------------------------------------------------
+add_executable(galopp apps/galopp.cpp)
+target_link_libraries(galopp PRIVATE galopp_vecenv)
+if(CLI11_FOUND)
+  target_link_libraries(galopp PRIVATE CLI11::CLI11)
+endif()
+target_compile_definitions(galopp PRIVATE GALOPP_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+
+# ---- tests --------------------------------------------------------------------------------
+if(GALOPP_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

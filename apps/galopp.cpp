@@ -1,0 +1,214 @@
+// galopp: one command line for evaluation, benchmarks and (with the trainer) training.
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+
+#include "vecenv/errors.h"
+#include "vecenv/evaluate.h"
+
+#ifdef GALOPP_WITH_CUDA
+#include <cuda_runtime.h>
+#endif
+
+namespace galopp {
+namespace {
+
+std::string run_capture(const std::string& cmd) {
+  std::string out;
+  if (FILE* f = popen(cmd.c_str(), "r")) {
+    char buf[256];
+    while (fgets(buf, sizeof buf, f)) out += buf;
+    pclose(f);
+  }
+  while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
+  return out;
+}
+
+std::string git_commit() {
+  const std::string c = run_capture(std::string("git -C ") + GALOPP_SOURCE_DIR + " rev-parse --short HEAD 2>/dev/null");
+  const std::string dirty = run_capture(std::string("git -C ") + GALOPP_SOURCE_DIR + " status --porcelain -uno 2>/dev/null | head -1");
+  return c.empty() ? "unknown" : c + (dirty.empty() ? "" : "-dirty");
+}
+
+std::string today() {
+  const std::time_t now = std::time(nullptr);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%d", std::gmtime(&now));
+  return buf;
+}
+
+std::string card_name(const torch::Device& device) {
+#ifdef GALOPP_WITH_CUDA
+  if (device.is_cuda()) {
+    cudaDeviceProp prop{};
+    if (cudaGetDeviceProperties(&prop, device.index() < 0 ? 0 : device.index()) == cudaSuccess) return prop.name;
+  }
+#endif
+  std::ifstream in("/proc/cpuinfo");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
+  }
+  return "unknown cpu";
+}
+
+torch::Device parse_device(const std::string& s) {
+  try {
+    return torch::Device(s);
+  } catch (const std::exception&) {
+    throw ValueError("--device '" + s + "': expected cpu or cuda[:index]");
+  }
+}
+
+// Config from --config and --set key=value overrides.
+struct ConfigArgs {
+  std::string path;
+  std::vector<std::string> overrides;
+  void add(CLI::App* app) {
+    app->add_option("--config", path, "YAML config file (env keys at the top level or under env:)");
+    app->add_option("--set", overrides, "Config override key=value (repeatable)");
+  }
+  EnvConfig load() const {
+    EnvConfig cfg = path.empty() ? EnvConfig{} : EnvConfig::from_yaml_file(path);
+    cfg.apply_overrides(overrides, "--set");
+    return cfg;
+  }
+};
+
+void write_json(const std::string& path, const nlohmann::json& j) {
+  if (path.empty()) return;
+  std::filesystem::path p(path);
+  if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path());
+  std::ofstream(path) << j.dump(2) << "\n";
+  std::cerr << "wrote " << path << "\n";
+}
+
+int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policies, const EvalOptions& opt,
+             const std::string& json_path) {
+  const EnvConfig cfg = cfg_args.load();
+  std::vector<EvalMetrics> rows;
+  nlohmann::json out = {{"config", cfg.to_yaml()}, {"seed", opt.seed}, {"episodes", opt.episodes},
+                        {"device", opt.device.str()}, {"date", today()}, {"commit", git_commit()}};
+  for (const auto& name : policies) {
+    rows.push_back(evaluate(cfg, name, baseline_policy(parse_baseline(name)), opt));
+    out["results"].push_back(to_json(rows.back()));
+  }
+  std::cout << fmt::format("map {} | N = {}, K = {} | l = {}, rho = {} | T = {} | {} episodes, seed {}\n",
+                           cfg.map, cfg.num_agents, cfg.num_anchors, cfg.sensing_range, cfg.comm_range,
+                           cfg.episode_length, opt.episodes, opt.seed);
+  std::cout << metrics_table(rows);
+  write_json(json_path, out);
+  return 0;
+}
+
+// Throughput of VecEnv::step with fixed random valid actions.
+int cmd_bench(const ConfigArgs& cfg_args, const std::vector<int>& env_counts, const std::vector<int>& thread_counts,
+              const torch::Device& device, double seconds, const std::string& out_dir) {
+  const EnvConfig cfg = cfg_args.load();
+  nlohmann::json out = {{"card", card_name(device)}, {"date", today()}, {"commit", git_commit()},
+                        {"device", device.str()}, {"config", cfg.to_yaml()}};
+  std::string table = fmt::format("| {:>7} | {:>7} | {:>14} | {:>16} | {:>10} |\n", "E", "threads",
+                                  "env-steps/s", "agent-steps/s", "us/step");
+  table += "|---------|---------|----------------|------------------|------------|\n";
+  const std::vector<int> threads = device.is_cuda() ? std::vector<int>{1} : thread_counts;
+  for (int E : env_counts) {
+    for (int th : threads) {
+      VecEnv env(cfg, E, /*seed=*/1, device, th);
+      const auto actions = torch::randint(0, kNumActions, {E, cfg.num_agents},
+                                          torch::dtype(torch::kInt32).device(device));
+      auto sync = [&] {
+#ifdef GALOPP_WITH_CUDA
+        if (device.is_cuda()) cudaDeviceSynchronize();
+#endif
+      };
+      for (int i = 0; i < 5; ++i) env.step(actions);  // warm-up
+      sync();
+      int64_t steps = 0;
+      const auto start = std::chrono::steady_clock::now();
+      double elapsed = 0.0;
+      int batch = 1;
+      while (elapsed < seconds) {
+        for (int i = 0; i < batch; ++i) env.step(actions);
+        sync();
+        steps += batch;
+        elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        batch = std::min(batch * 2, 1024);
+      }
+      env.check_errors();
+      const double sps = steps * static_cast<double>(E) / elapsed;
+      table += fmt::format("| {:>7} | {:>7} | {:>14.0f} | {:>16.0f} | {:>10.1f} |\n", E, th, sps,
+                           sps * cfg.num_agents, 1e6 * elapsed / steps);
+      out["results"].push_back({{"num_envs", E}, {"threads", th}, {"env_steps_per_s", sps},
+                                {"agent_steps_per_s", sps * cfg.num_agents}, {"steps", steps},
+                                {"seconds", elapsed}, {"memory_bytes_per_env", env.memory_bytes() / E}});
+    }
+  }
+  std::cout << "card: " << out["card"].get<std::string>() << " | commit " << out["commit"].get<std::string>()
+            << " | " << out["date"].get<std::string>() << "\n"
+            << table;
+  std::string card = out["card"].get<std::string>();
+  for (auto& ch : card) {
+    if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+  }
+  write_json(out_dir + "/env_step_" + (device.is_cuda() ? "cuda" : "cpu") + "_" + today() + "_" + card.substr(0, 40) + ".json", out);
+  return 0;
+}
+
+}  // namespace
+}  // namespace galopp
+
+int main(int argc, char** argv) {
+  using namespace galopp;
+  CLI::App app{"galopp: multi-agent persistent monitoring with localization constraints (GALOPP)"};
+  app.require_subcommand(1);
+
+  // eval
+  auto* eval = app.add_subcommand("eval", "Evaluate policies with the paper's protocol");
+  ConfigArgs eval_cfg;
+  eval_cfg.add(eval);
+  std::vector<std::string> policies = {"rs", "rsec", "gs"};
+  EvalOptions eval_opt;
+  std::string eval_device = "cpu", eval_json;
+  eval->add_option("--policy", policies, "Policies: rs, rsec, gs (repeatable)")->capture_default_str();
+  eval->add_option("--episodes", eval_opt.episodes, "Evaluation episodes n")->capture_default_str();
+  eval->add_option("--seed", eval_opt.seed, "Env seed (same for every policy)")->capture_default_str();
+  eval->add_option("--threads", eval_opt.num_threads, "CPU threads (0: all cores)")->capture_default_str();
+  eval->add_option("--max-envs", eval_opt.max_envs, "Envs stepped together")->capture_default_str();
+  eval->add_option("--device", eval_device, "cpu or cuda")->capture_default_str();
+  eval->add_option("--json", eval_json, "Write results as JSON here");
+  bool quiet = false;
+  eval->add_flag("--quiet", quiet, "No progress line");
+
+  // bench
+  auto* bench = app.add_subcommand("bench", "Env-step throughput for a list of E and thread counts");
+  ConfigArgs bench_cfg;
+  bench_cfg.add(bench);
+  std::vector<int> bench_envs = {1, 64, 1024}, bench_threads = {1, 2};
+  std::string bench_device = "cpu", bench_out = std::string(GALOPP_SOURCE_DIR) + "/bench/results";
+  double bench_seconds = 2.0;
+  bench->add_option("--envs", bench_envs, "Env counts E")->delimiter(',')->capture_default_str();
+  bench->add_option("--threads", bench_threads, "CPU thread counts")->delimiter(',')->capture_default_str();
+  bench->add_option("--device", bench_device, "cpu or cuda")->capture_default_str();
+  bench->add_option("--seconds", bench_seconds, "Timed seconds per point")->capture_default_str();
+  bench->add_option("--out", bench_out, "Results directory")->capture_default_str();
+
+  CLI11_PARSE(app, argc, argv);
+  try {
+    if (*eval) {
+      eval_opt.device = parse_device(eval_device);
+      eval_opt.progress = !quiet;
+      return cmd_eval(eval_cfg, policies, eval_opt, eval_json);
+    }
+    if (*bench) return cmd_bench(bench_cfg, bench_envs, bench_threads, parse_device(bench_device), bench_seconds, bench_out);
+  } catch (const std::exception& ex) {
+    std::cerr << "galopp: error: " << ex.what() << "\n";
+    return 2;
+  }
+  return 0;
+}

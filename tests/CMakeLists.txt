@@ -1,0 +1,15 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Rules and core: no torch, quick to build.
+add_executable(test_core test_rules.cpp test_config_maps.cpp)
+target_link_libraries(test_core PRIVATE galopp_core GTest::gtest_main)
+gtest_discover_tests(test_core DISCOVERY_TIMEOUT 60)
+
+# The batched environment, baselines and evaluation over torch tensors.
+add_executable(test_vecenv test_vecenv.cpp test_baselines.cpp test_cuda.cpp)
+target_link_libraries(test_vecenv PRIVATE galopp_vecenv GTest::gtest_main)
+if(OpenCV_FOUND)
+  target_sources(test_vecenv PRIVATE test_inter_area.cpp)
+endif()
+gtest_discover_tests(test_vecenv DISCOVERY_TIMEOUT 120)

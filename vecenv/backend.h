@@ -1,0 +1,32 @@
+// The backend interface: one per device kind, chosen at run time by VecEnv. Backends see
+// raw pointers only (EnvDims, EnvPtrs); validation happens before a call reaches them.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+
+#include "kernels/baselines.h"
+
+namespace galopp {
+
+class Backend {
+ public:
+  virtual ~Backend() = default;
+  // Explicit reset of every environment (episode counters already advanced by the caller).
+  virtual void reset(const EnvDims& d, const EnvPtrs& p, void* stream) = 0;
+  // One step of every environment with p.actions. The CPU backend requires valid actions
+  // (checked by VecEnv); the CUDA backend skips environments with an invalid action and
+  // records the first in its error word.
+  virtual void step(const EnvDims& d, const EnvPtrs& p, void* stream) = 0;
+  // Baseline actions into out [E, N].
+  virtual void baseline(Baseline kind, const EnvDims& d, const EnvPtrs& p, int32_t* out,
+                        void* stream) = 0;
+  virtual int num_threads() const { return 1; }
+};
+
+std::unique_ptr<Backend> make_cpu_backend(int num_threads);
+// Defined in kernels/cuda/ when the CUDA backend is built; error_word is device memory
+// [4] int32: flag, env, agent, value.
+std::unique_ptr<Backend> make_cuda_backend(int32_t* error_word);
+
+}  // namespace galopp

@@ -1,0 +1,47 @@
+// CPU backend: a loop over environments, split across a thread pool; each environment runs
+// the shared rules of kernels/env_core.h serially.
+#include "vecenv/backend.h"
+#include "vecenv/thread_pool.h"
+
+namespace galopp {
+namespace {
+
+class CpuBackend final : public Backend {
+ public:
+  explicit CpuBackend(int num_threads) : pool_(num_threads) {}
+
+  void reset(const EnvDims& d, const EnvPtrs& p, void*) override {
+    pool_.parallel_for(d.num_envs, [&](int begin, int end) {
+      EnvScratch s;
+      for (int e = begin; e < end; ++e) reset_env(SerialPar{}, EnvView{d, p, e}, s, true);
+    });
+  }
+
+  void step(const EnvDims& d, const EnvPtrs& p, void*) override {
+    pool_.parallel_for(d.num_envs, [&](int begin, int end) {
+      EnvScratch s;
+      for (int e = begin; e < end; ++e) step_env(SerialPar{}, EnvView{d, p, e}, s);
+    });
+  }
+
+  void baseline(Baseline kind, const EnvDims& d, const EnvPtrs& p, int32_t* out, void*) override {
+    pool_.parallel_for(d.num_envs, [&](int begin, int end) {
+      for (int e = begin; e < end; ++e) {
+        baseline_actions(kind, EnvView{d, p, e}, out + static_cast<int64_t>(e) * d.num_agents);
+      }
+    });
+  }
+
+  int num_threads() const override { return pool_.size(); }
+
+ private:
+  ThreadPool pool_;
+};
+
+}  // namespace
+
+std::unique_ptr<Backend> make_cpu_backend(int num_threads) {
+  return std::make_unique<CpuBackend>(num_threads);
+}
+
+}  // namespace galopp

@@ -1,0 +1,263 @@
+#include "vecenv/vec_env.h"
+
+#include <thread>
+
+#include "vecenv/errors.h"
+
+namespace galopp {
+
+#ifdef GALOPP_WITH_CUDA
+void* current_cuda_stream(int device_index);  // vecenv/cuda_stream.cpp
+#endif
+
+namespace {
+
+struct BufferSpec {
+  Buffer id;
+  const char* name;
+  torch::ScalarType dtype;
+};
+
+constexpr BufferSpec kSpecs[] = {
+    {Buffer::kObs, "obs", torch::kFloat32},
+    {Buffer::kState, "state", torch::kFloat32},
+    {Buffer::kAdjacency, "adjacency", torch::kUInt8},
+    {Buffer::kLocalized, "localized", torch::kUInt8},
+    {Buffer::kIsAnchor, "is_anchor", torch::kUInt8},
+    {Buffer::kPosition, "position", torch::kInt32},
+    {Buffer::kReward, "reward", torch::kFloat32},
+    {Buffer::kDone, "done", torch::kUInt8},
+    {Buffer::kT, "t", torch::kInt32},
+    {Buffer::kFinalObs, "final_obs", torch::kFloat32},
+    {Buffer::kFinalState, "final_state", torch::kFloat32},
+    {Buffer::kFinalAdjacency, "final_adjacency", torch::kUInt8},
+    {Buffer::kFinalLocalized, "final_localized", torch::kUInt8},
+    {Buffer::kEpisodeStats, "episode_stats", torch::kFloat64},
+    {Buffer::kEpisodesDone, "episodes_done", torch::kInt32},
+    {Buffer::kActions, "actions", torch::kInt32},
+    {Buffer::kPenalty, "penalty", torch::kFloat32},
+    {Buffer::kAgentMaps, "agent_maps", torch::kFloat32},
+    {Buffer::kMapId, "map_id", torch::kInt32},
+    {Buffer::kEpisode, "episode", torch::kInt32},
+    {Buffer::kRunningStats, "running_stats", torch::kFloat64},
+};
+static_assert(sizeof(kSpecs) / sizeof(kSpecs[0]) == static_cast<size_t>(Buffer::kCount),
+              "every buffer has a spec");
+
+std::vector<int64_t> buffer_shape(Buffer b, const EnvDims& d) {
+  const int64_t E = d.num_envs, N = d.num_agents, g = d.window;
+  switch (b) {
+    case Buffer::kObs:
+    case Buffer::kFinalObs: return {E, N, 2, g, g};
+    case Buffer::kState:
+    case Buffer::kFinalState: return {E, N, kStateDim};
+    case Buffer::kAdjacency:
+    case Buffer::kFinalAdjacency: return {E, N, N};
+    case Buffer::kLocalized:
+    case Buffer::kFinalLocalized:
+    case Buffer::kIsAnchor:
+    case Buffer::kActions: return {E, N};
+    case Buffer::kPosition: return {E, N, 2};
+    case Buffer::kEpisodeStats:
+    case Buffer::kRunningStats: return {E, kNumStats};
+    case Buffer::kPenalty: return {E, d.height, d.width};
+    case Buffer::kAgentMaps: return {E, N, d.height, d.width};
+    default: return {E};
+  }
+}
+
+template <class T>
+torch::Tensor upload(const std::vector<T>& host, torch::ScalarType dtype, torch::Device device) {
+  auto cpu = torch::empty({static_cast<int64_t>(host.size())}, torch::dtype(dtype));
+  std::memcpy(cpu.data_ptr(), host.data(), host.size() * sizeof(T));
+  return cpu.to(device);
+}
+
+}  // namespace
+
+const char* buffer_name(Buffer b) { return kSpecs[static_cast<int>(b)].name; }
+
+VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Device device,
+               int num_threads)
+    : config_(config), device_(device) {
+  config_.validate("VecEnv");
+  if (num_envs < 1 || num_envs > (1 << 24)) {
+    throw ValueError("num_envs = " + std::to_string(num_envs) + ": expected 1..16777216");
+  }
+  pool_ = build_map_pool(config_, seed);
+  dims_.num_envs = num_envs;
+  dims_.num_agents = config_.num_agents;
+  dims_.num_anchors = config_.num_anchors;
+  dims_.height = pool_.height;
+  dims_.width = pool_.width;
+  dims_.sensing_range = config_.sensing_range;
+  dims_.window = config_.window();
+  dims_.rho2 = config_.comm_range_sq();
+  dims_.episode_length = config_.episode_length;
+  dims_.pool_size = pool_.size;
+  dims_.map_sharing = config_.map_sharing == "centralized" ? kCentralized : kDecentralized;
+  dims_.spawn = config_.spawn == "uniform" ? kSpawnUniform : kSpawnConnected;
+  dims_.line_of_sight = config_.line_of_sight;
+  dims_.rmax = static_cast<float>(config_.rmax);
+  dims_.seed = seed;
+  dims_.max_taps_r = area_max_taps(dims_.height, dims_.window);
+  dims_.max_taps_c = area_max_taps(dims_.width, dims_.window);
+
+  std::vector<AreaTap> tr(dims_.window * dims_.max_taps_r), tc(dims_.window * dims_.max_taps_c);
+  area_taps(dims_.height, dims_.window, dims_.max_taps_r, tr.data());
+  area_taps(dims_.width, dims_.window, dims_.max_taps_c, tc.data());
+  static_assert(sizeof(AreaTap) == 8, "AreaTap is two 32-bit words");
+  std::vector<int64_t> tr64(tr.size()), tc64(tc.size());
+  std::memcpy(tr64.data(), tr.data(), tr.size() * sizeof(AreaTap));
+  std::memcpy(tc64.data(), tc.data(), tc.size() * sizeof(AreaTap));
+  taps_r_ = upload(tr64, torch::kInt64, device_);
+  taps_c_ = upload(tc64, torch::kInt64, device_);
+  pool_obstacles_ = upload(pool_.obstacles, torch::kUInt8, device_);
+  pool_decay_ = upload(pool_.decay, torch::kFloat32, device_);
+  pool_free_cells_ = upload(pool_.free_cells, torch::kInt32, device_);
+  pool_free_count_ = upload(pool_.free_count, torch::kInt32, device_);
+
+  for (const auto& spec : kSpecs) {
+    buffers_[static_cast<int>(spec.id)] =
+        torch::zeros(buffer_shape(spec.id, dims_), torch::dtype(spec.dtype).device(device_));
+  }
+  if (device_.is_cuda()) {
+#ifdef GALOPP_WITH_CUDA
+    if (!torch::cuda::is_available()) {
+      throw ValueError("device = cuda: no CUDA device is available to torch on this machine");
+    }
+    error_word_ = torch::zeros({4}, torch::dtype(torch::kInt32).device(device_));
+    backend_ = make_cuda_backend(error_word_.data_ptr<int32_t>());
+#else
+    throw ValueError("device = cuda: this build of galopp has no CUDA backend (GALOPP_CUDA=OFF)");
+#endif
+  } else if (device_.is_cpu()) {
+    const int threads = num_threads > 0 ? num_threads
+                                        : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    backend_ = make_cpu_backend(threads);
+  } else {
+    throw ValueError("device = " + device_.str() + ": expected cpu or cuda");
+  }
+  reset();
+}
+
+VecEnv::~VecEnv() = default;
+
+void* VecEnv::stream() const {
+#ifdef GALOPP_WITH_CUDA
+  if (device_.is_cuda()) return current_cuda_stream(device_.index());
+#endif
+  return nullptr;
+}
+
+EnvPtrs VecEnv::pointers(const int32_t* actions) const {
+  EnvPtrs p;
+  p.pool_obstacles = pool_obstacles_.data_ptr<uint8_t>();
+  p.pool_decay = pool_decay_.data_ptr<float>();
+  p.pool_free_cells = pool_free_cells_.data_ptr<int32_t>();
+  p.pool_free_count = pool_free_count_.data_ptr<int32_t>();
+  p.taps_r = reinterpret_cast<const AreaTap*>(taps_r_.data_ptr<int64_t>());
+  p.taps_c = reinterpret_cast<const AreaTap*>(taps_c_.data_ptr<int64_t>());
+  p.actions = actions;
+  auto f32 = [&](Buffer b) { return buffer(b).data_ptr<float>(); };
+  auto u8 = [&](Buffer b) { return buffer(b).data_ptr<uint8_t>(); };
+  auto i32 = [&](Buffer b) { return buffer(b).data_ptr<int32_t>(); };
+  auto f64 = [&](Buffer b) { return buffer(b).data_ptr<double>(); };
+  p.penalty = f32(Buffer::kPenalty);
+  p.agent_maps = f32(Buffer::kAgentMaps);
+  p.map_id = i32(Buffer::kMapId);
+  p.episode = i32(Buffer::kEpisode);
+  p.running = f64(Buffer::kRunningStats);
+  p.obs = f32(Buffer::kObs);
+  p.state = f32(Buffer::kState);
+  p.adjacency = u8(Buffer::kAdjacency);
+  p.localized = u8(Buffer::kLocalized);
+  p.is_anchor = u8(Buffer::kIsAnchor);
+  p.position = i32(Buffer::kPosition);
+  p.reward = f32(Buffer::kReward);
+  p.done = u8(Buffer::kDone);
+  p.t = i32(Buffer::kT);
+  p.final_obs = f32(Buffer::kFinalObs);
+  p.final_state = f32(Buffer::kFinalState);
+  p.final_adjacency = u8(Buffer::kFinalAdjacency);
+  p.final_localized = u8(Buffer::kFinalLocalized);
+  p.episode_stats = f64(Buffer::kEpisodeStats);
+  p.episodes_done = i32(Buffer::kEpisodesDone);
+  return p;
+}
+
+void VecEnv::reset() {
+  if (started_) buffer(Buffer::kEpisode).add_(1);
+  started_ = true;
+  backend_->reset(dims_, pointers(actions().data_ptr<int32_t>()), stream());
+}
+
+void VecEnv::check_actions(const torch::Tensor& actions) const {
+  if (!actions.defined()) throw TypeError("step: actions is an undefined tensor");
+  if (actions.scalar_type() != torch::kInt32) {
+    throw TypeError(std::string("step: actions dtype is ") + c10::toString(actions.scalar_type()) +
+                    ", expected int32");
+  }
+  if (actions.device() != device_) {
+    throw ValueError("step: actions are on " + actions.device().str() + ", the env is on " +
+                     device_.str());
+  }
+  if (actions.dim() != 2 || actions.size(0) != dims_.num_envs || actions.size(1) != dims_.num_agents) {
+    std::string shape;
+    for (auto s : actions.sizes()) shape += (shape.empty() ? "" : ", ") + std::to_string(s);
+    throw ValueError("step: actions shape is [" + shape + "], expected [" +
+                     std::to_string(dims_.num_envs) + ", " + std::to_string(dims_.num_agents) + "]");
+  }
+  if (!actions.is_contiguous()) throw ValueError("step: actions must be contiguous");
+  if (device_.is_cpu()) {
+    const int32_t* a = actions.data_ptr<int32_t>();
+    for (int64_t k = 0; k < actions.numel(); ++k) {
+      if (!is_valid_action(a[k])) {
+        throw ValueError("step: action " + std::to_string(a[k]) + " of env " +
+                         std::to_string(k / dims_.num_agents) + ", agent " +
+                         std::to_string(k % dims_.num_agents) +
+                         " is out of range; expected 0..4 (stay, up, down, left, right)");
+      }
+    }
+  }
+}
+
+void VecEnv::step(const torch::Tensor& actions) {
+  check_actions(actions);
+  backend_->step(dims_, pointers(actions.data_ptr<int32_t>()), stream());
+}
+
+void VecEnv::step() { step(actions()); }
+
+void VecEnv::baseline_actions(Baseline kind, torch::Tensor out) {
+  if (!out.defined()) out = actions();
+  if (out.scalar_type() != torch::kInt32 || out.device() != device_ || !out.is_contiguous() ||
+      out.numel() != static_cast<int64_t>(dims_.num_envs) * dims_.num_agents) {
+    throw ValueError("baseline_actions: out must be a contiguous int32 [E, N] tensor on " + device_.str());
+  }
+  backend_->baseline(kind, dims_, pointers(actions().data_ptr<int32_t>()), out.data_ptr<int32_t>(), stream());
+}
+
+void VecEnv::check_errors() {
+  if (!device_.is_cuda()) return;
+  const auto word = error_word_.cpu();
+  const int32_t* w = word.data_ptr<int32_t>();
+  if (w[0] != 0) {
+    error_word_.zero_();
+    throw ValueError("step: action " + std::to_string(w[3]) + " of env " + std::to_string(w[1]) +
+                     ", agent " + std::to_string(w[2]) +
+                     " is out of range; expected 0..4 (found on the device; envs with invalid "
+                     "actions were not stepped)");
+  }
+}
+
+int64_t VecEnv::memory_bytes() const {
+  int64_t bytes = 0;
+  for (const auto& b : buffers_) bytes += b.numel() * b.element_size();
+  for (const auto* t : {&pool_obstacles_, &pool_decay_, &pool_free_cells_, &pool_free_count_, &taps_r_, &taps_c_}) {
+    bytes += t->numel() * t->element_size();
+  }
+  return bytes;
+}
+
+}  // namespace galopp
