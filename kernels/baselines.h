@@ -16,15 +16,14 @@ GALOPP_HD int32_t rs_action(const EnvView& v, int i) {
 
 // GS score of a move: staleness cleared from the agent's own map, sum of -M_i over the FOV
 // of the cell the move reaches (blocked moves reach the current cell).
-GALOPP_HD double gs_score(const EnvView& v, const uint8_t* obst, const float* m, int pr, int pc) {
+GALOPP_HD double gs_score(const EnvView& v, const float* m, int pr, int pc) {
   const EnvDims& d = v.d;
   const int l = d.sensing_range;
+  const uint32_t* fov = v.fov(pr, pc);
   double score = 0.0;
-  for (int qr = pr - l; qr <= pr + l; ++qr) {
-    for (int qc = pc - l; qc <= pc + l; ++qc) {
-      if (in_fov(obst, d.height, d.width, l, d.line_of_sight, pr, pc, qr, qc)) {
-        score -= m[qr * d.width + qc];
-      }
+  for (int dr = -l; dr <= l; ++dr) {
+    for (int dc = -l; dc <= l; ++dc) {
+      if (fov_test(fov, l, dr, dc)) score -= m[(pr + dr) * d.width + pc + dc];
     }
   }
   return score;
@@ -41,7 +40,7 @@ GALOPP_HD int32_t gs_action(const EnvView& v, int i) {
   for (int a = 0; a < kNumActions; ++a) {
     int nr, nc;
     moved_cell(obst, d.height, d.width, a, pos[2 * i], pos[2 * i + 1], &nr, &nc);
-    scores[a] = gs_score(v, obst, m, nr, nc);
+    scores[a] = gs_score(v, m, nr, nc);
     best = scores[a] > best ? scores[a] : best;
   }
   int tied = 0;

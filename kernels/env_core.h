@@ -60,6 +60,7 @@ struct EnvPtrs {
   const float* pool_decay = nullptr;        // [P, H, W] Delta > 0 on free cells
   const int32_t* pool_free_cells = nullptr; // [P, C] row-major indices of free cells, padded
   const int32_t* pool_free_count = nullptr; // [P]
+  const uint32_t* pool_fov = nullptr;       // [P, C, fov_words(g)] FOV table (rules.h)
   const AreaTap* taps_r = nullptr;          // [g, max_taps_r] mini-map rows
   const AreaTap* taps_c = nullptr;          // [g, max_taps_c] mini-map columns
   // Input.
@@ -95,6 +96,7 @@ struct EnvScratch {
   uint32_t comp[kMaxAgents];  // bitmask of each agent's connected component
   uint32_t localized;         // bitmask
   uint32_t leaders;           // agents that are the lowest index of their component
+  const uint32_t* fov[kMaxAgents];  // each agent's row of the FOV table
   int32_t bad_action;         // -1, or the first agent with an invalid action
   int32_t done;
   double reward;
@@ -107,6 +109,13 @@ struct SerialPar {
   template <class F>
   GALOPP_HD void loop(int n, F&& f) const {
     for (int i = 0; i < n; ++i) f(i);
+  }
+  // Items (o, i) for o < n_outer, i < n_inner: nested loops, no index division.
+  template <class F>
+  GALOPP_HD void loop2(int n_outer, int n_inner, F&& f) const {
+    for (int o = 0; o < n_outer; ++o) {
+      for (int i = 0; i < n_inner; ++i) f(o, i);
+    }
   }
   GALOPP_HD void sync() const {}
   GALOPP_HD bool leader() const { return true; }
@@ -125,6 +134,11 @@ struct EnvView {
 
   GALOPP_HD const uint8_t* obstacles() const {
     return p.pool_obstacles + static_cast<int64_t>(p.map_id[e]) * d.cells();
+  }
+  // Row of the FOV table for an agent standing on (r, c).
+  GALOPP_HD const uint32_t* fov(int r, int c) const {
+    const int words = fov_words(d.window);
+    return p.pool_fov + (static_cast<int64_t>(p.map_id[e]) * d.cells() + r * d.width + c) * words;
   }
   GALOPP_HD const float* decay() const {
     return p.pool_decay + static_cast<int64_t>(p.map_id[e]) * d.cells();
@@ -156,12 +170,12 @@ GALOPP_HD float map_image_value(const EnvView& v, const uint8_t* obst, const flo
   return obst[r * v.d.width + c] ? kBlockedValue : staleness(m[r * v.d.width + c], v.d.rmax);
 }
 
-// One pixel of one agent's observation: item in [0, N * 2 * g * g).
-GALOPP_HD void observation_item(const EnvView& v, const uint8_t* obst, float* obs, int item) {
+// One pixel of one agent's observation: row = (agent * 2 + channel) * g + y, column x.
+GALOPP_HD void observation_item(const EnvView& v, const uint8_t* obst, float* obs, int row, int x) {
   const EnvDims& d = v.d;
-  const int g = d.window, gg = g * g;
-  const int agent = item / (2 * gg), rest = item % (2 * gg);
-  const int channel = rest / gg, y = (rest % gg) / g, x = rest % g;
+  const int g = d.window;
+  const int agent = row / (2 * g), channel = (row / g) % 2, y = row % g;
+  const int item = row * g + x;
   const float* m = v.agent_map(agent);
   float value;
   if (channel == 0) {
@@ -189,8 +203,8 @@ GALOPP_HD void observation_item(const EnvView& v, const uint8_t* obst, float* ob
 template <class Par>
 GALOPP_HD void write_observations(const Par& par, const EnvView& v, float* obs_env) {
   const uint8_t* obst = v.obstacles();
-  par.loop(v.d.num_agents * v.d.obs_size(),
-           [&](int item) { observation_item(v, obst, obs_env, item); });
+  par.loop2(v.d.num_agents * 2 * v.d.window, v.d.window,
+            [&](int row, int x) { observation_item(v, obst, obs_env, row, x); });
 }
 
 // ---------------------------------------------------------------------------------------
@@ -262,6 +276,7 @@ GALOPP_HD void compute_graph(const EnvView& v, EnvScratch& s) {
   s.localized = 0;
   s.leaders = 0;
   for (int i = 0; i < N; ++i) {
+    s.fov[i] = v.fov(v.pos()[2 * i], v.pos()[2 * i + 1]);
     s.comp[i] = component_of(adj, N, i);
     if ((s.comp[i] & ((1u << i) - 1u)) == 0) s.leaders |= 1u << i;
     if (s.comp[i] & d.anchor_mask()) s.localized |= 1u << i;
@@ -315,20 +330,18 @@ GALOPP_HD void reset_env(const Par& par, const EnvView& v, EnvScratch& s, bool e
 
 // Phases 4-6 for one cell: decay, FOV reset, merge within components, reward partials.
 GALOPP_HD void update_cell(const EnvView& v, const EnvScratch& s, const uint8_t* obst,
-                           const float* decay, int cell, double* reward, double* fresh,
+                           const float* decay, int r, int c, double* reward, double* fresh,
                            float* min_penalty) {
   const EnvDims& d = v.d;
+  const int cell = r * d.width + c;
   if (obst[cell]) return;  // obstacles carry no penalty, stay 0 in every map
   const int N = d.num_agents;
-  const int r = cell / d.width, c = cell % d.width;
   const int32_t* pos = v.pos();
   uint32_t seen = 0;
   for (int i = 0; i < N; ++i) {
-    if ((s.localized >> i) & 1u) {
-      if (in_fov(obst, d.height, d.width, d.sensing_range, d.line_of_sight, pos[2 * i],
-                 pos[2 * i + 1], r, c)) {
-        seen |= 1u << i;
-      }
+    if (((s.localized >> i) & 1u) &&
+        fov_test(s.fov[i], d.sensing_range, r - pos[2 * i], c - pos[2 * i + 1])) {
+      seen |= 1u << i;
     }
   }
   const float delta = decay[cell];
@@ -418,8 +431,8 @@ GALOPP_HD bool step_env(const Par& par, const EnvView& v, EnvScratch& s) {
     const float* decay = v.decay();
     double reward = 0.0, fresh = 0.0;
     float min_penalty = 0.0f;
-    par.loop(d.cells(), [&](int cell) {
-      update_cell(v, s, obst, decay, cell, &reward, &fresh, &min_penalty);
+    par.loop2(d.height, d.width, [&](int r, int c) {
+      update_cell(v, s, obst, decay, r, c, &reward, &fresh, &min_penalty);
     });
     if constexpr (Par::kSerialReduce) {
       s.reward = reward;

@@ -235,6 +235,32 @@ GALOPP_HD bool in_fov(const uint8_t* obstacles, int H, int W, int l, bool line_o
   return !line_of_sight || visible(obstacles, W, pr, pc, qr, qc);
 }
 
+// FOV table: for every cell p of a map, a bitmask over the g x g window centred on p, bit
+// k = (dr + l) * g + (dc + l) set iff in_fov(p, p + (dr, dc)). Built once per map on the
+// host from in_fov (so the rule stays in one place); steps and GS read bits from it.
+GALOPP_HD int fov_words(int window) { return (window * window + 31) / 32; }
+
+GALOPP_HD void fov_mask(const uint8_t* obstacles, int H, int W, int l, bool line_of_sight, int pr,
+                        int pc, uint32_t* mask) {
+  const int g = 2 * l + 1;
+  for (int w = 0; w < fov_words(g); ++w) mask[w] = 0;
+  for (int dr = -l; dr <= l; ++dr) {
+    for (int dc = -l; dc <= l; ++dc) {
+      if (in_fov(obstacles, H, W, l, line_of_sight, pr, pc, pr + dr, pc + dc)) {
+        const int k = (dr + l) * g + (dc + l);
+        mask[k >> 5] |= 1u << (k & 31);
+      }
+    }
+  }
+}
+
+// Whether q = p + (dr, dc) is in FOV(p), from p's row of the FOV table.
+GALOPP_HD bool fov_test(const uint32_t* mask, int l, int dr, int dc) {
+  if (dr < -l || dr > l || dc < -l || dc > l) return false;
+  const int k = (dr + l) * (2 * l + 1) + (dc + l);
+  return (mask[k >> 5] >> (k & 31)) & 1u;
+}
+
 // ---------------------------------------------------------------------------------------
 // Penalty maps (SPEC 6, 7.4, 7.5) and staleness (SPEC 8)
 // ---------------------------------------------------------------------------------------

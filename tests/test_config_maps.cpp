@@ -1,0 +1,215 @@
+// EnvConfig loading and validation; map files, the shipped maps, random maps, the pool.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+#include <string>
+
+#include "vecenv/config.h"
+#include "vecenv/errors.h"
+#include "vecenv/maps.h"
+
+namespace galopp {
+namespace {
+
+std::string temp_file(const std::string& name, const std::string& content) {
+  const std::string path = std::string(::testing::TempDir()) + "/" + name;
+  std::ofstream(path, std::ios::binary) << content;
+  return path;
+}
+
+// The error message of f(), or "" when it does not throw ValueError.
+template <class F>
+std::string error_of(F&& f) {
+  try {
+    f();
+  } catch (const ValueError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Config, PaperDefaults) {
+  const EnvConfig c;
+  EXPECT_EQ(c.map, "open_room");
+  EXPECT_EQ(c.num_agents, 4);
+  EXPECT_EQ(c.num_anchors, 2);
+  EXPECT_EQ(c.sensing_range, 7);
+  EXPECT_EQ(c.window(), 15);
+  EXPECT_EQ(c.comm_range, 20.0);
+  EXPECT_EQ(c.comm_range_sq(), 400);
+  EXPECT_EQ(c.decay, 1.0);
+  EXPECT_EQ(c.rmax, 400.0);
+  EXPECT_EQ(c.episode_length, 1000);
+  EXPECT_EQ(c.map_sharing, "decentralized");
+  EXPECT_TRUE(c.line_of_sight);
+  EXPECT_EQ(c.spawn, "connected");
+  EXPECT_NO_THROW(c.validate("defaults"));
+}
+
+TEST(Config, LoadsYamlTopLevelAndEnvSection) {
+  const auto a = EnvConfig::from_yaml_string("num_agents: 5\nnum_anchors: 1\nmap: two_room\n", "a.yaml");
+  EXPECT_EQ(a.num_agents, 5);
+  EXPECT_EQ(a.num_anchors, 1);
+  EXPECT_EQ(a.map, "two_room");
+  const auto b = EnvConfig::from_yaml_string("env:\n  line_of_sight: false\n  comm_range: 7.5\ntrain: {}\n", "b.yaml");
+  EXPECT_FALSE(b.line_of_sight);
+  EXPECT_EQ(b.comm_range_sq(), 56);
+  const auto c = EnvConfig::from_yaml_file(temp_file("c.yaml", "spawn: uniform\nmap_sharing: centralized\n"));
+  EXPECT_EQ(c.spawn, "uniform");
+  EXPECT_EQ(c.map_sharing, "centralized");
+  // Round trip through to_yaml.
+  const auto d = EnvConfig::from_yaml_string(a.to_yaml(), "round trip");
+  EXPECT_EQ(d.to_yaml(), a.to_yaml());
+}
+
+TEST(Config, UnknownKeyNamesKeyAndSource) {
+  const std::string msg = error_of([] { EnvConfig::from_yaml_string("num_agentz: 3\n", "my.yaml"); });
+  EXPECT_NE(msg.find("num_agentz"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("my.yaml"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("num_agents"), std::string::npos) << msg;  // lists the known keys
+  EnvConfig c;
+  const std::string m2 = error_of([&] { c.apply_overrides({"sensing_rang=3"}, "--set"); });
+  EXPECT_NE(m2.find("sensing_rang"), std::string::npos) << m2;
+  EXPECT_NE(m2.find("--set"), std::string::npos) << m2;
+}
+
+TEST(Config, OutOfRangeValuesNameValueAndRange) {
+  struct Case {
+    std::string yaml, key, value;
+  };
+  for (const auto& k : std::vector<Case>{{"comm_range: -1", "comm_range", "-1"},
+                                         {"num_agents: 3\nnum_anchors: 4", "num_anchors", "4"},
+                                         {"num_agents: 1", "num_agents", "1"},
+                                         {"num_agents: 33", "num_agents", "33"},
+                                         {"sensing_range: 0", "sensing_range", "0"},
+                                         {"decay: 0", "decay", "0"},
+                                         {"rmax: -5", "rmax", "-5"},
+                                         {"episode_length: 0", "episode_length", "0"},
+                                         {"obstacle_density: 0.9", "obstacle_density", "0.9"},
+                                         {"map_sharing: shared", "map_sharing", "shared"},
+                                         {"spawn: anywhere", "spawn", "anywhere"},
+                                         {"line_of_sight: maybe", "line_of_sight", "maybe"},
+                                         {"num_agents: four", "num_agents", "four"},
+                                         {"num_agents: 4.5", "num_agents", "4.5"}}) {
+    const std::string msg = error_of([&] { EnvConfig::from_yaml_string(k.yaml, "cfg.yaml"); });
+    EXPECT_NE(msg.find(k.key), std::string::npos) << k.yaml << " -> " << msg;
+    EXPECT_NE(msg.find(k.value), std::string::npos) << k.yaml << " -> " << msg;
+    EXPECT_NE(msg.find("cfg.yaml"), std::string::npos) << k.yaml << " -> " << msg;
+  }
+}
+
+TEST(Config, MalformedYamlIsAnError) {
+  EXPECT_NE(error_of([] { EnvConfig::from_yaml_string("num_agents: [1, 2", "bad.yaml"); }).find("bad.yaml"), std::string::npos);
+  EXPECT_NE(error_of([] { EnvConfig::from_yaml_string("- 1\n- 2\n", "list.yaml"); }).find("mapping"), std::string::npos);
+  EXPECT_NE(error_of([] { EnvConfig::from_yaml_string("num_agents: {a: 1}\n", "nest.yaml"); }).find("scalar"), std::string::npos);
+  EXPECT_NE(error_of([] { EnvConfig::from_yaml_file("/nonexistent/galopp.yaml"); }).find("cannot be read"), std::string::npos);
+  EnvConfig c;
+  EXPECT_NE(error_of([&] { c.apply_overrides({"novalue"}, "--set"); }).find("key=value"), std::string::npos);
+}
+
+TEST(Maps, ShippedReferenceMaps) {
+  for (const char* name : {"open_room", "two_room", "four_room"}) {
+    const GridMap m = resolve_map(name);
+    EXPECT_EQ(m.height, 30) << name;
+    EXPECT_EQ(m.width, 30) << name;
+    EXPECT_TRUE(m.free_space_connected()) << name;
+  }
+  // Free cells counted by hand from the files ('.' characters).
+  EXPECT_EQ(resolve_map("open_room").free_cells(), 761);
+  EXPECT_EQ(resolve_map("two_room").free_cells(), 688);
+  EXPECT_EQ(resolve_map("four_room").free_cells(), 812);
+  EXPECT_NE(error_of([] { resolve_map("five_room"); }).find("five_room"), std::string::npos);
+}
+
+TEST(Maps, AsciiParsingAndErrors) {
+  const GridMap m = parse_ascii_map("..#\r\n#..\n\n", "t");
+  EXPECT_EQ(m.height, 2);
+  EXPECT_EQ(m.width, 3);
+  EXPECT_EQ(m.obstacles, (std::vector<uint8_t>{0, 0, 1, 1, 0, 0}));
+  EXPECT_NE(error_of([] { parse_ascii_map("...\n..\n", "ragged"); }).find("line 2"), std::string::npos);
+  EXPECT_NE(error_of([] { parse_ascii_map("..x\n", "badchar"); }).find("'x'"), std::string::npos);
+  EXPECT_NE(error_of([] { parse_ascii_map("", "empty"); }).find("empty"), std::string::npos);
+  EXPECT_NE(error_of([] { load_map_file("/nonexistent/map.txt"); }).find("cannot be read"), std::string::npos);
+  EXPECT_NE(error_of([] { load_map_file("/tmp/map.bmp"); }).find("unknown format"), std::string::npos);
+}
+
+TEST(Maps, PgmParsingAndErrors) {
+  std::string p5 = "P5\n# comment\n3 2\n255\n";
+  p5 += std::string("\x00\xff\x7f\x80\xff\x00", 6);
+  const GridMap m = parse_pgm_map(p5, "p5");
+  EXPECT_EQ(m.height, 2);
+  EXPECT_EQ(m.width, 3);
+  EXPECT_EQ(m.obstacles, (std::vector<uint8_t>{1, 0, 1, 0, 0, 1}));  // < 128 is an obstacle
+  const GridMap a = parse_pgm_map("P2 2 2 15 0 15 8 7", "p2");
+  EXPECT_EQ(a.obstacles, (std::vector<uint8_t>{1, 0, 0, 1}));  // 8/15 >= 128/255, 7/15 < it
+  EXPECT_NE(error_of([] { parse_pgm_map("P6\n1 1\n255\n\x01", "p6"); }).find("not a PGM"), std::string::npos);
+  EXPECT_NE(error_of([] { parse_pgm_map("P5\n3 2\n255\n\x01\x02", "short"); }).find("expected 6"), std::string::npos);
+  EXPECT_NE(error_of([] { parse_pgm_map("P5\n3", "trunc"); }).find("truncated"), std::string::npos);
+  EXPECT_NE(error_of([] { parse_pgm_map("P5\n0 2\n255\n", "zero"); }).find("width"), std::string::npos);
+  const std::string path = temp_file("m.pgm", p5);
+  EXPECT_EQ(load_map_file(path).obstacles, m.obstacles);
+}
+
+TEST(Maps, RejectsDisconnectedCrowdedAndTooSmallMaps) {
+  EnvConfig cfg;
+  const GridMap split = parse_ascii_map("..#..\n..#..\n", "split");
+  std::string msg = error_of([&] { check_map(split, cfg); });
+  EXPECT_NE(msg.find("split"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("4-connected"), std::string::npos) << msg;
+  // Diagonal contact does not connect.
+  EXPECT_FALSE(parse_ascii_map(".#\n#.\n", "diag").free_space_connected());
+  cfg.sensing_range = 1;
+  cfg.num_agents = 5;
+  cfg.num_anchors = 1;
+  const GridMap tiny = parse_ascii_map("..#\n.##\n.##\n", "tiny");  // 4 free cells
+  msg = error_of([&] { check_map(tiny, cfg); });
+  EXPECT_NE(msg.find("tiny"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("5"), std::string::npos) << msg;
+  cfg = EnvConfig{};
+  cfg.sensing_range = 15;  // g = 31 > 30
+  msg = error_of([&] { check_map(resolve_map("open_room"), cfg); });
+  EXPECT_NE(msg.find("g = 31"), std::string::npos) << msg;
+}
+
+TEST(Maps, RandomMapsReachDensityAreConnectedAndReproducible) {
+  for (double density : {0.05, 0.2, 0.4}) {
+    for (int i = 0; i < 5; ++i) {
+      const GridMap m = random_map(30, 30, density, 42, i);
+      const double frac = 1.0 - m.free_cells() / 900.0;
+      EXPECT_GE(frac, density) << density;
+      EXPECT_LT(frac, density + 81.0 / 900.0 + 1e-9) << density;  // overshoot by < one rectangle
+      EXPECT_TRUE(m.free_space_connected());
+    }
+  }
+  EXPECT_EQ(random_map(30, 30, 0.2, 42, 3).obstacles, random_map(30, 30, 0.2, 42, 3).obstacles);
+  EXPECT_NE(random_map(30, 30, 0.2, 42, 3).obstacles, random_map(30, 30, 0.2, 43, 3).obstacles);
+  EXPECT_NE(random_map(30, 30, 0.2, 42, 3).obstacles, random_map(30, 30, 0.2, 42, 4).obstacles);
+}
+
+TEST(Maps, PoolFromConfigAndSeed) {
+  EnvConfig cfg;
+  MapPool fixed = build_map_pool(cfg, 1);
+  EXPECT_EQ(fixed.size, 1);
+  EXPECT_EQ(fixed.free_count[0], 761);
+  cfg.map = "random";
+  cfg.pool_size = 16;
+  MapPool a = build_map_pool(cfg, 5), b = build_map_pool(cfg, 5), c = build_map_pool(cfg, 6);
+  EXPECT_EQ(a.size, 16);
+  EXPECT_EQ(a.obstacles, b.obstacles);
+  EXPECT_NE(a.obstacles, c.obstacles);
+  EXPECT_EQ(static_cast<int>(a.fov.size()), 16 * 900 * 8);
+  cfg.pool_size = 0;
+  EXPECT_EQ(cfg.effective_pool_size(), 1024);
+  // Free-cell lists are sorted row-major indices of the free cells.
+  for (int p = 0; p < a.size; ++p) {
+    for (int k = 0; k < a.free_count[p]; ++k) {
+      const int cell = a.free_cells[p * 900 + k];
+      ASSERT_EQ(a.obstacles[p * 900 + cell], 0);
+      if (k > 0) ASSERT_GT(cell, a.free_cells[p * 900 + k - 1]);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace galopp

@@ -285,6 +285,13 @@ MapPool build_map_pool(const EnvConfig& cfg, uint64_t seed) {
     }
     pool.free_cells.insert(pool.free_cells.end(), C - n, -1);
     pool.free_count.push_back(n);
+    const int words = fov_words(cfg.window());
+    const size_t base = pool.fov.size();
+    pool.fov.resize(base + static_cast<size_t>(C) * words);
+    for (int i = 0; i < C; ++i) {
+      fov_mask(m.obstacles.data(), pool.height, pool.width, cfg.sensing_range, cfg.line_of_sight,
+               i / pool.width, i % pool.width, pool.fov.data() + base + static_cast<size_t>(i) * words);
+    }
   }
   return pool;
 }

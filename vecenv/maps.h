@@ -43,6 +43,7 @@ struct MapPool {
   std::vector<float> decay;           // [P, H, W]
   std::vector<int32_t> free_cells;    // [P, H*W], padded with -1
   std::vector<int32_t> free_count;    // [P]
+  std::vector<uint32_t> fov;          // [P, H*W, fov_words(g)] FOV table (kernels/rules.h)
 };
 
 MapPool build_map_pool(const EnvConfig& cfg, uint64_t seed);

@@ -116,6 +116,7 @@ VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Devi
   pool_decay_ = upload(pool_.decay, torch::kFloat32, device_);
   pool_free_cells_ = upload(pool_.free_cells, torch::kInt32, device_);
   pool_free_count_ = upload(pool_.free_count, torch::kInt32, device_);
+  pool_fov_ = upload(pool_.fov, torch::kInt32, device_);
 
   for (const auto& spec : kSpecs) {
     buffers_[static_cast<int>(spec.id)] =
@@ -156,6 +157,7 @@ EnvPtrs VecEnv::pointers(const int32_t* actions) const {
   p.pool_decay = pool_decay_.data_ptr<float>();
   p.pool_free_cells = pool_free_cells_.data_ptr<int32_t>();
   p.pool_free_count = pool_free_count_.data_ptr<int32_t>();
+  p.pool_fov = reinterpret_cast<const uint32_t*>(pool_fov_.data_ptr<int32_t>());
   p.taps_r = reinterpret_cast<const AreaTap*>(taps_r_.data_ptr<int64_t>());
   p.taps_c = reinterpret_cast<const AreaTap*>(taps_c_.data_ptr<int64_t>());
   p.actions = actions;
@@ -254,7 +256,7 @@ void VecEnv::check_errors() {
 int64_t VecEnv::memory_bytes() const {
   int64_t bytes = 0;
   for (const auto& b : buffers_) bytes += b.numel() * b.element_size();
-  for (const auto* t : {&pool_obstacles_, &pool_decay_, &pool_free_cells_, &pool_free_count_, &taps_r_, &taps_c_}) {
+  for (const auto* t : {&pool_obstacles_, &pool_decay_, &pool_free_cells_, &pool_free_count_, &pool_fov_, &taps_r_, &taps_c_}) {
     bytes += t->numel() * t->element_size();
   }
   return bytes;

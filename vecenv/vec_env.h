@@ -94,7 +94,7 @@ class VecEnv {
   torch::Device device_;
   std::array<torch::Tensor, static_cast<int>(Buffer::kCount)> buffers_;
   // Pool and tap tables on the device.
-  torch::Tensor pool_obstacles_, pool_decay_, pool_free_cells_, pool_free_count_, taps_r_, taps_c_;
+  torch::Tensor pool_obstacles_, pool_decay_, pool_free_cells_, pool_free_count_, pool_fov_, taps_r_, taps_c_;
   torch::Tensor error_word_;  // CUDA: [4] int32 flag, env, agent, value
   std::unique_ptr<Backend> backend_;
   bool started_ = false;

@@ -27,6 +27,12 @@ struct BlockPar {
     for (int i = threadIdx.x; i < n; i += blockDim.x) f(i);
 #endif
   }
+  template <class F>
+  GALOPP_HD void loop2(int n_outer, int n_inner, F&& f) const {
+#ifdef __CUDA_ARCH__
+    for (int k = threadIdx.x; k < n_outer * n_inner; k += blockDim.x) f(k / n_inner, k % n_inner);
+#endif
+  }
   GALOPP_HD void sync() const {
 #ifdef __CUDA_ARCH__
     __syncthreads();
