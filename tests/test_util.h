@@ -1,0 +1,71 @@
+// Helpers shared by the VecEnv tests: small maps on disk, placing agents, buffer snapshots.
+#pragma once
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "vecenv/errors.h"
+#include "vecenv/vec_env.h"
+
+namespace galopp::testing {
+
+inline std::string write_map(const std::string& name, const std::vector<std::string>& rows) {
+  const std::string path = std::string(::testing::TempDir()) + "/" + name + ".txt";
+  std::ofstream out(path);
+  for (const auto& r : rows) out << r << "\n";
+  return path;
+}
+
+inline std::vector<std::string> open_rows(int h, int w) { return std::vector<std::string>(h, std::string(w, '.')); }
+
+inline EnvConfig small_config(const std::string& map_path, int n, int k, int l, double rho) {
+  EnvConfig c;
+  c.map = map_path;
+  c.num_agents = n;
+  c.num_anchors = k;
+  c.sensing_range = l;
+  c.comm_range = rho;
+  return c;
+}
+
+// Puts env e's agents on the given cells with a fresh filter (as a reset would) and
+// recomputes nothing else: the next step moves from there.
+inline void place(VecEnv& env, int e, const std::vector<std::pair<int, int>>& cells) {
+  auto pos = env.buffer(Buffer::kPosition);
+  auto st = env.buffer(Buffer::kState);
+  for (size_t i = 0; i < cells.size(); ++i) {
+    pos[e][i][0] = cells[i].first;
+    pos[e][i][1] = cells[i].second;
+    st[e][i] = torch::tensor({float(cells[i].first), float(cells[i].second), 0.f, 0.f, 0.f, 0.f});
+  }
+}
+
+inline torch::Tensor actions_of(const VecEnv& env, const std::vector<int>& per_agent) {
+  auto a = torch::tensor(std::vector<int32_t>(per_agent.begin(), per_agent.end()), torch::kInt32);
+  return a.unsqueeze(0).repeat({env.num_envs(), 1}).contiguous();
+}
+
+inline std::vector<torch::Tensor> snapshot(const VecEnv& env) {
+  std::vector<torch::Tensor> out;
+  for (int b = 0; b < static_cast<int>(Buffer::kCount); ++b) out.push_back(env.buffer(static_cast<Buffer>(b)).clone());
+  return out;
+}
+
+// Name of the first buffer that differs, or "".
+inline std::string first_difference(const std::vector<torch::Tensor>& a, const std::vector<torch::Tensor>& b) {
+  for (size_t k = 0; k < a.size(); ++k) {
+    if (!torch::equal(a[k], b[k])) return buffer_name(static_cast<Buffer>(k));
+  }
+  return "";
+}
+
+// Max over agents of the agent maps equals the ground truth (SPEC 7 invariant).
+inline bool invariant_holds(const VecEnv& env) {
+  return torch::equal(std::get<0>(env.buffer(Buffer::kAgentMaps).max(1)), env.buffer(Buffer::kPenalty));
+}
+
+}  // namespace galopp::testing
