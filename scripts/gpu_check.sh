@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Runs on the GPU machine (see docs/GPU.md): builds against the machine's LibTorch, runs the
+# GPU tests (CPU-vs-CUDA differential, graph capture, device errors), compute-sanitizer
+# memcheck and racecheck on a short run, and the env-step benchmark; prints a short table
+# last. Logs and results go to $OUT (the device tool's output folder) when set.
+#   scripts/gpu_check.sh [quick]     quick: 500 steps per differential variant
+set -uo pipefail
+cd "$(dirname "$0")/.."
+OUT=${OUT:-/tmp/galopp_gpu_check}
+mkdir -p "$OUT"
+export TORCH_CUDA_ARCH_LIST=9.0
+BUILD=${BUILD:-build-gpu}
+steps=10000
+[ "${1:-}" = quick ] && steps=500
+status() { printf '%-34s %s\n' "$1" "$2" >> "$OUT/summary.txt"; }
+: > "$OUT/summary.txt"
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
+
+t0=$(date +%s)
+if cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DGALOPP_CUDA=ON > "$OUT/cmake.log" 2>&1 &&
+   cmake --build "$BUILD" -j 16 > "$OUT/build.log" 2>&1; then
+  status build "ok ($(( $(date +%s) - t0 )) s)"
+else
+  status build FAILED; tail -40 "$OUT/cmake.log" "$OUT/build.log"; cat "$OUT/summary.txt"; exit 1
+fi
+
+# CPU tests on this machine too (same suite as CI, without the OpenCV oracle).
+(cd "$BUILD" && ctest -E 'Differential|Cuda\.' -j 8 --output-on-failure > "$OUT/ctest_cpu.log" 2>&1)
+status "ctest (CPU tests)" "$(grep -E 'tests passed|tests failed' "$OUT/ctest_cpu.log" | tail -1)"
+
+t0=$(date +%s)
+GALOPP_DIFF_STEPS=$steps "$BUILD/tests/test_vecenv" --gtest_filter='Cuda.*:*Differential*' > "$OUT/gpu_tests.log" 2>&1
+rc=$?
+status "GPU tests ($steps steps/variant)" "$( [ $rc = 0 ] && echo ok || echo FAILED) $(grep -cE '^\[       OK' "$OUT/gpu_tests.log") ok, $(grep -cE '^\[  FAILED  \].*\(' "$OUT/gpu_tests.log") failed ($(( $(date +%s) - t0 )) s)"
+grep -E 'FAILED|Failure|first difference' "$OUT/gpu_tests.log" | head -20
+
+for tool in memcheck racecheck; do
+  GALOPP_DIFF_STEPS=40 compute-sanitizer --tool $tool --error-exitcode 9 \
+    "$BUILD/tests/test_vecenv" --gtest_filter='Cuda.Invalid*:*Differential*paper_gs:*Differential*N5_K2*:*Differential*random_maps_rsec*' \
+    > "$OUT/sanitizer_$tool.log" 2>&1
+  status "compute-sanitizer $tool" "rc=$? $(grep -E 'ERROR SUMMARY|RACECHECK SUMMARY' "$OUT/sanitizer_$tool.log" | tail -1)"
+done
+
+"$BUILD/galopp" bench --device cuda --envs 256,1024,4096,16384,65536 --seconds 2 --out "$OUT" > "$OUT/bench_cuda.txt" 2>&1
+status "bench --device cuda" "rc=$?"
+"$BUILD/galopp" bench --device cpu --envs 1024 --threads 1,16 --seconds 1 --out "$OUT" > "$OUT/bench_cpu.txt" 2>&1
+
+echo; echo "== bench (CPU of the GPU machine) =="; tail -4 "$OUT/bench_cpu.txt"
+echo; echo "== bench (CUDA) =="; grep -v '^wrote' "$OUT/bench_cuda.txt" | tail -9
+echo; echo "== summary =="; cat "$OUT/summary.txt"
