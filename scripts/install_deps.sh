@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Installs what galopp needs and is missing: Debian packages (compiler libraries) and the
+# PyPI wheel torch==2.11.0 (LibTorch for C++) plus the Python test tools. Idempotent.
+set -euo pipefail
+debs=(cmake ninja-build g++ libopencv-dev libeigen3-dev libgtest-dev libgmock-dev libyaml-cpp-dev
+      libcli11-dev nlohmann-json3-dev pybind11-dev)
+missing=()
+for p in "${debs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "install_deps: apt-get install ${missing[*]}"
+  SUDO=""; [ "$(id -u)" != 0 ] && SUDO=sudo
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}"
+fi
+py_missing=()
+python3 -c 'import torch, sys; sys.exit(0 if torch.__version__.startswith("2.11.0") else 1)' 2>/dev/null || py_missing+=("torch==2.11.0")
+for m in numpy pytest yaml matplotlib; do
+  python3 -c "import $m" 2>/dev/null || py_missing+=("$( [ $m = yaml ] && echo pyyaml || echo $m )")
+done
+if [ ${#py_missing[@]} -gt 0 ]; then
+  echo "install_deps: pip install ${py_missing[*]}"
+  python3 -m pip install -q "${py_missing[@]}"
+fi
