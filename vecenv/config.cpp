@@ -5,133 +5,49 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
-#include <functional>
 #include <sstream>
 
+#include "vecenv/config_keys.h"
 #include "vecenv/errors.h"
 
 namespace galopp {
 namespace {
 
-std::string where(const std::string& source) { return source.empty() ? "" : " (from " + source + ")"; }
+using config::bad_value;
+using config::check_range;
+using config::where;
 
-[[noreturn]] void bad_value(const std::string& key, const std::string& value,
-                            const std::string& expected, const std::string& source) {
-  throw ValueError("config key '" + key + "' = '" + value + "'" + where(source) + ": expected " +
-                   expected);
-}
-
-int parse_int(const std::string& key, const std::string& v, const std::string& source) {
-  char* end = nullptr;
-  const long x = std::strtol(v.c_str(), &end, 10);
-  if (v.empty() || *end != '\0' || x < INT32_MIN || x > INT32_MAX) bad_value(key, v, "an integer", source);
-  return static_cast<int>(x);
-}
-
-double parse_double(const std::string& key, const std::string& v, const std::string& source) {
-  char* end = nullptr;
-  const double x = std::strtod(v.c_str(), &end);
-  if (v.empty() || *end != '\0' || !std::isfinite(x)) bad_value(key, v, "a finite number", source);
-  return x;
-}
-
-bool parse_bool(const std::string& key, const std::string& v, const std::string& source) {
-  if (v == "true" || v == "1" || v == "on" || v == "yes") return true;
-  if (v == "false" || v == "0" || v == "off" || v == "no") return false;
-  bad_value(key, v, "true or false", source);
-}
-
-std::string parse_choice(const std::string& key, const std::string& v,
-                         const std::vector<std::string>& choices, const std::string& source) {
-  for (const auto& c : choices) {
-    if (v == c) return v;
-  }
-  std::string list;
-  for (const auto& c : choices) list += (list.empty() ? "" : " or ") + c;
-  bad_value(key, v, list, source);
-}
-
-template <class T>
-std::string text(const T& x) {
-  std::ostringstream os;
-  os << x;
-  return os.str();
-}
-
-// One row per key: how to set it from text and how to print it.
-struct KeySpec {
-  const char* key;
-  std::function<void(EnvConfig&, const std::string&, const std::string&)> set;
-  std::function<std::string(const EnvConfig&)> get;
-};
-
-#define GALOPP_INT_KEY(name) \
-  {#name, [](EnvConfig& c, const std::string& v, const std::string& s) { c.name = parse_int(#name, v, s); }, \
-   [](const EnvConfig& c) { return text(c.name); }}
-#define GALOPP_DOUBLE_KEY(name) \
-  {#name, [](EnvConfig& c, const std::string& v, const std::string& s) { c.name = parse_double(#name, v, s); }, \
-   [](const EnvConfig& c) { return text(c.name); }}
-
-const std::vector<KeySpec>& key_specs() {
-  static const std::vector<KeySpec> specs = {
-      {"map", [](EnvConfig& c, const std::string& v, const std::string&) { c.map = v; },
-       [](const EnvConfig& c) { return c.map; }},
-      GALOPP_INT_KEY(random_height),
-      GALOPP_INT_KEY(random_width),
-      GALOPP_DOUBLE_KEY(obstacle_density),
-      GALOPP_INT_KEY(pool_size),
-      GALOPP_INT_KEY(num_agents),
-      GALOPP_INT_KEY(num_anchors),
-      GALOPP_INT_KEY(sensing_range),
-      GALOPP_DOUBLE_KEY(comm_range),
-      {"line_of_sight",
-       [](EnvConfig& c, const std::string& v, const std::string& s) { c.line_of_sight = parse_bool("line_of_sight", v, s); },
-       [](const EnvConfig& c) { return std::string(c.line_of_sight ? "true" : "false"); }},
-      GALOPP_DOUBLE_KEY(decay),
-      GALOPP_DOUBLE_KEY(rmax),
-      {"map_sharing",
-       [](EnvConfig& c, const std::string& v, const std::string& s) {
-         c.map_sharing = parse_choice("map_sharing", v, {"decentralized", "centralized"}, s);
-       },
-       [](const EnvConfig& c) { return c.map_sharing; }},
-      GALOPP_INT_KEY(episode_length),
-      {"spawn",
-       [](EnvConfig& c, const std::string& v, const std::string& s) {
-         c.spawn = parse_choice("spawn", v, {"connected", "uniform"}, s);
-       },
-       [](const EnvConfig& c) { return c.spawn; }},
+const std::vector<config::Key<EnvConfig>>& key_specs() {
+  static const std::vector<config::Key<EnvConfig>> specs = {
+      GALOPP_KEY_STRING(EnvConfig, map),
+      GALOPP_KEY_INT(EnvConfig, random_height),
+      GALOPP_KEY_INT(EnvConfig, random_width),
+      GALOPP_KEY_DOUBLE(EnvConfig, obstacle_density),
+      GALOPP_KEY_INT(EnvConfig, pool_size),
+      GALOPP_KEY_INT(EnvConfig, num_agents),
+      GALOPP_KEY_INT(EnvConfig, num_anchors),
+      GALOPP_KEY_INT(EnvConfig, sensing_range),
+      GALOPP_KEY_DOUBLE(EnvConfig, comm_range),
+      GALOPP_KEY_BOOL(EnvConfig, line_of_sight),
+      GALOPP_KEY_DOUBLE(EnvConfig, decay),
+      GALOPP_KEY_DOUBLE(EnvConfig, rmax),
+      GALOPP_KEY_CHOICE(EnvConfig, map_sharing, "decentralized", "centralized"),
+      GALOPP_KEY_INT(EnvConfig, episode_length),
+      GALOPP_KEY_CHOICE(EnvConfig, spawn, "connected", "uniform"),
   };
   return specs;
-}
-
-#undef GALOPP_INT_KEY
-#undef GALOPP_DOUBLE_KEY
-
-void check_range(const std::string& key, double value, double lo, double hi,
-                 const std::string& source) {
-  if (!(value >= lo && value <= hi)) {
-    bad_value(key, text(value), "a value in [" + text(lo) + ", " + text(hi) + "]", source);
-  }
 }
 
 }  // namespace
 
 std::vector<std::string> EnvConfig::keys() {
   std::vector<std::string> out;
-  for (const auto& k : key_specs()) out.push_back(k.key);
+  for (const auto& k : key_specs()) out.push_back(k.name);
   return out;
 }
 
 void EnvConfig::set(const std::string& key, const std::string& value, const std::string& source) {
-  for (const auto& k : key_specs()) {
-    if (key == k.key) {
-      k.set(*this, value, source);
-      return;
-    }
-  }
-  std::string known;
-  for (const auto& k : key_specs()) known += (known.empty() ? "" : ", ") + std::string(k.key);
-  throw ValueError("unknown config key '" + key + "'" + where(source) + "; known keys: " + known);
+  config::set_key(key_specs(), *this, key, value, source, "env");
 }
 
 void EnvConfig::apply_overrides(const std::vector<std::string>& overrides, const std::string& source) {
@@ -204,10 +120,6 @@ EnvConfig EnvConfig::from_yaml_file(const std::string& path) {
   return from_yaml_string(ss.str(), path);
 }
 
-std::string EnvConfig::to_yaml() const {
-  std::string out;
-  for (const auto& k : key_specs()) out += std::string(k.key) + ": " + k.get(*this) + "\n";
-  return out;
-}
+std::string EnvConfig::to_yaml() const { return config::to_yaml(key_specs(), *this); }
 
 }  // namespace galopp

@@ -1,0 +1,71 @@
+#include "vecenv/config_keys.h"
+
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <sstream>
+
+#include "vecenv/errors.h"
+
+namespace galopp::config {
+
+std::string where(const std::string& source) { return source.empty() ? "" : " (from " + source + ")"; }
+
+std::string text(double x) {
+  std::ostringstream os;
+  os << x;
+  return os.str();
+}
+
+void bad_value(const std::string& key, const std::string& value, const std::string& expected,
+               const std::string& source) {
+  throw ValueError("config key '" + key + "' = '" + value + "'" + where(source) + ": expected " + expected);
+}
+
+void throw_unknown_key(const std::string& key, const std::string& source, const std::string& section,
+                       const std::string& known) {
+  throw ValueError("unknown " + section + " config key '" + key + "'" + where(source) + "; known keys: " + known);
+}
+
+int64_t parse_int64(const std::string& key, const std::string& v, const std::string& source) {
+  char* end = nullptr;
+  errno = 0;
+  const long long x = std::strtoll(v.c_str(), &end, 10);
+  if (v.empty() || *end != '\0' || errno == ERANGE) bad_value(key, v, "an integer", source);
+  return x;
+}
+
+int parse_int(const std::string& key, const std::string& v, const std::string& source) {
+  const int64_t x = parse_int64(key, v, source);
+  if (x < INT32_MIN || x > INT32_MAX) bad_value(key, v, "a 32-bit integer", source);
+  return static_cast<int>(x);
+}
+
+double parse_double(const std::string& key, const std::string& v, const std::string& source) {
+  char* end = nullptr;
+  const double x = std::strtod(v.c_str(), &end);
+  if (v.empty() || *end != '\0' || !std::isfinite(x)) bad_value(key, v, "a finite number", source);
+  return x;
+}
+
+bool parse_bool(const std::string& key, const std::string& v, const std::string& source) {
+  if (v == "true" || v == "1" || v == "on" || v == "yes") return true;
+  if (v == "false" || v == "0" || v == "off" || v == "no") return false;
+  bad_value(key, v, "true or false", source);
+}
+
+std::string parse_choice(const std::string& key, const std::string& v, const std::vector<std::string>& choices,
+                         const std::string& source) {
+  for (const auto& c : choices) {
+    if (v == c) return v;
+  }
+  std::string list;
+  for (const auto& c : choices) list += (list.empty() ? "" : " or ") + c;
+  bad_value(key, v, list, source);
+}
+
+void check_range(const std::string& key, double value, double lo, double hi, const std::string& source) {
+  if (!(value >= lo && value <= hi)) bad_value(key, text(value), "a value in [" + text(lo) + ", " + text(hi) + "]", source);
+}
+
+}  // namespace galopp::config

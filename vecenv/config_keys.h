@@ -1,0 +1,90 @@
+// Typed key tables for configs loaded from YAML and `key=value` overrides: one row per key
+// says how to parse it from text and how to print it. Shared by EnvConfig and TrainConfig
+// so that every config reports errors the same way (key, value, expected, source).
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace galopp::config {
+
+[[noreturn]] void bad_value(const std::string& key, const std::string& value, const std::string& expected,
+                            const std::string& source);
+int parse_int(const std::string& key, const std::string& v, const std::string& source);
+int64_t parse_int64(const std::string& key, const std::string& v, const std::string& source);
+double parse_double(const std::string& key, const std::string& v, const std::string& source);
+bool parse_bool(const std::string& key, const std::string& v, const std::string& source);
+std::string parse_choice(const std::string& key, const std::string& v, const std::vector<std::string>& choices,
+                         const std::string& source);
+void check_range(const std::string& key, double value, double lo, double hi, const std::string& source);
+std::string text(double x);
+std::string where(const std::string& source);
+
+template <class Config>
+struct Key {
+  const char* name;
+  std::function<void(Config&, const std::string& value, const std::string& source)> set;
+  std::function<std::string(const Config&)> get;
+};
+
+[[noreturn]] void throw_unknown_key(const std::string& key, const std::string& source, const std::string& section,
+                                    const std::string& known);
+
+template <class Config>
+void set_key(const std::vector<Key<Config>>& keys, Config& cfg, const std::string& key, const std::string& value,
+             const std::string& source, const std::string& section) {
+  for (const auto& k : keys) {
+    if (key == k.name) {
+      k.set(cfg, value, source);
+      return;
+    }
+  }
+  std::string known;
+  for (const auto& k : keys) known += (known.empty() ? "" : ", ") + std::string(k.name);
+  throw_unknown_key(key, source, section, known);
+}
+
+template <class Config>
+std::string to_yaml(const std::vector<Key<Config>>& keys, const Config& cfg, const std::string& indent = "") {
+  std::string out;
+  for (const auto& k : keys) out += indent + std::string(k.name) + ": " + k.get(cfg) + "\n";
+  return out;
+}
+
+// Rows for plain fields.
+#define GALOPP_KEY_INT(Cfg, name)                                                                              \
+  galopp::config::Key<Cfg> {                                                                                   \
+    #name, [](Cfg& c, const std::string& v, const std::string& s) { c.name = galopp::config::parse_int(#name, v, s); }, \
+        [](const Cfg& c) { return std::to_string(c.name); }                                                   \
+  }
+#define GALOPP_KEY_INT64(Cfg, name)                                                                            \
+  galopp::config::Key<Cfg> {                                                                                   \
+    #name, [](Cfg& c, const std::string& v, const std::string& s) { c.name = galopp::config::parse_int64(#name, v, s); }, \
+        [](const Cfg& c) { return std::to_string(c.name); }                                                   \
+  }
+#define GALOPP_KEY_DOUBLE(Cfg, name)                                                                           \
+  galopp::config::Key<Cfg> {                                                                                   \
+    #name, [](Cfg& c, const std::string& v, const std::string& s) { c.name = galopp::config::parse_double(#name, v, s); }, \
+        [](const Cfg& c) { return galopp::config::text(c.name); }                                             \
+  }
+#define GALOPP_KEY_BOOL(Cfg, name)                                                                             \
+  galopp::config::Key<Cfg> {                                                                                   \
+    #name, [](Cfg& c, const std::string& v, const std::string& s) { c.name = galopp::config::parse_bool(#name, v, s); }, \
+        [](const Cfg& c) { return std::string(c.name ? "true" : "false"); }                                   \
+  }
+#define GALOPP_KEY_STRING(Cfg, name)                                                                           \
+  galopp::config::Key<Cfg> {                                                                                   \
+    #name, [](Cfg& c, const std::string& v, const std::string&) { c.name = v; },                              \
+        [](const Cfg& c) { return c.name; }                                                                   \
+  }
+#define GALOPP_KEY_CHOICE(Cfg, name, ...)                                                                      \
+  galopp::config::Key<Cfg> {                                                                                   \
+    #name,                                                                                                     \
+        [](Cfg& c, const std::string& v, const std::string& s) {                                              \
+          c.name = galopp::config::parse_choice(#name, v, {__VA_ARGS__}, s);                                   \
+        },                                                                                                     \
+        [](const Cfg& c) { return c.name; }                                                                   \
+  }
+
+}  // namespace galopp::config
