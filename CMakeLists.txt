@@ -96,9 +96,13 @@ if(GALOPP_WITH_CUDA)
   target_link_libraries(galopp_vecenv PUBLIC galopp_cuda)
 endif()
 
+# train: networks, MAPPO, checkpoints.
+add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp)
+target_link_libraries(galopp_train PUBLIC galopp_vecenv)
+
 # ---- apps ---------------------------------------------------------------------------------
 add_executable(galopp apps/galopp.cpp)
-target_link_libraries(galopp PRIVATE galopp_vecenv)
+target_link_libraries(galopp PRIVATE galopp_train)
 if(CLI11_FOUND)
   target_link_libraries(galopp PRIVATE CLI11::CLI11)
 endif()

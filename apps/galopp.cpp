@@ -2,6 +2,7 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <ctime>
@@ -9,6 +10,7 @@
 #include <fstream>
 #include <iostream>
 
+#include "train/mappo.h"
 #include "vecenv/errors.h"
 #include "vecenv/evaluate.h"
 
@@ -72,14 +74,38 @@ struct ConfigArgs {
   std::vector<std::string> overrides;
   void add(CLI::App* app) {
     app->add_option("--config", path, "YAML config file (env keys at the top level or under env:)");
-    app->add_option("--set", overrides, "Config override key=value (repeatable)");
+    app->add_option("--set", overrides, "Config override key=value (env or train key; repeatable)");
+  }
+  // Overrides go to the env config when the key is an env key, else to the train config.
+  std::pair<std::vector<std::string>, std::vector<std::string>> split() const {
+    std::vector<std::string> env, train;
+    const auto env_keys = EnvConfig::keys();
+    for (const auto& kv : overrides) {
+      const std::string key = kv.substr(0, kv.find('='));
+      (std::find(env_keys.begin(), env_keys.end(), key) != env_keys.end() ? env : train).push_back(kv);
+    }
+    return {env, train};
   }
   EnvConfig load() const {
     EnvConfig cfg = path.empty() ? EnvConfig{} : EnvConfig::from_yaml_file(path);
-    cfg.apply_overrides(overrides, "--set");
+    cfg.apply_overrides(split().first, "--set");
+    return cfg;
+  }
+  TrainConfig load_train() const {
+    TrainConfig cfg = path.empty() ? TrainConfig{} : TrainConfig::from_yaml_file(path);
+    cfg.apply_overrides(split().second, "--set");
     return cfg;
   }
 };
+
+// Baseline names and the learned policy: galopp (most probable action) and galopp-sampled.
+PolicyFn make_policy(const std::string& name, const std::string& checkpoint, const torch::Device& device, uint64_t seed) {
+  if (name == "galopp" || name == "galopp-sampled") {
+    if (checkpoint.empty()) throw ValueError("policy '" + name + "' needs --checkpoint (a policy.pt or checkpoint.pt)");
+    return learned_policy(load_policy(checkpoint, device), name == "galopp-sampled", seed);
+  }
+  return baseline_policy(parse_baseline(name));
+}
 
 void write_json(const std::string& path, const nlohmann::json& j) {
   if (path.empty()) return;
@@ -90,13 +116,13 @@ void write_json(const std::string& path, const nlohmann::json& j) {
 }
 
 int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policies, const EvalOptions& opt,
-             const std::string& json_path) {
+             const std::string& json_path, const std::string& checkpoint) {
   const EnvConfig cfg = cfg_args.load();
   std::vector<EvalMetrics> rows;
   nlohmann::json out = {{"config", cfg.to_yaml()}, {"seed", opt.seed}, {"episodes", opt.episodes},
                         {"device", opt.device.str()}, {"date", today()}, {"commit", git_commit()}};
   for (const auto& name : policies) {
-    rows.push_back(evaluate(cfg, name, baseline_policy(parse_baseline(name)), opt));
+    rows.push_back(evaluate(cfg, name, make_policy(name, checkpoint, opt.device, opt.seed + 7), opt));
     out["results"].push_back(to_json(rows.back()));
   }
   std::cout << fmt::format("map {} | N = {}, K = {} | l = {}, rho = {} | T = {} | {} episodes, seed {}\n",
@@ -104,6 +130,35 @@ int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policie
                            cfg.episode_length, opt.episodes, opt.seed);
   std::cout << metrics_table(rows);
   write_json(json_path, out);
+  return 0;
+}
+
+int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_after) {
+  const EnvConfig env_cfg = cfg_args.load();
+  const TrainConfig cfg = cfg_args.load_train();
+  Trainer trainer(env_cfg, cfg);
+  std::cerr << fmt::format("train: {} envs x {} steps per update on {}, {} env-steps, run dir {}\n", cfg.num_envs,
+                           cfg.rollout_steps, trainer.device().str(), cfg.total_env_steps, cfg.run_dir);
+  const auto start = std::chrono::steady_clock::now();
+  trainer.train(resume, !quiet);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::cerr << fmt::format("train: done in {:.1f} s; policy {}/policy.pt\n", seconds, cfg.run_dir);
+  if (!eval_after || cfg.eval_episodes == 0) return 0;
+  EvalOptions opt;
+  opt.episodes = cfg.eval_episodes;
+  opt.device = trainer.device();
+  opt.num_threads = cfg.num_threads;
+  opt.progress = !quiet;
+  const std::string policy_path = cfg.run_dir + "/policy.pt";
+  std::vector<EvalMetrics> rows;
+  nlohmann::json out = {{"env_config", env_cfg.to_yaml()}, {"train_config", cfg.to_yaml()}, {"date", today()},
+                        {"commit", git_commit()}, {"train_seconds", seconds}, {"env_steps", trainer.env_steps()}};
+  for (const std::string name : {"galopp", "galopp-sampled", "rs", "rsec", "gs"}) {
+    rows.push_back(evaluate(env_cfg, name, make_policy(name, policy_path, opt.device, opt.seed + 7), opt));
+    out["results"].push_back(to_json(rows.back()));
+  }
+  std::cout << metrics_table(rows);
+  write_json(cfg.run_dir + "/eval.json", out);
   return 0;
 }
 
@@ -216,8 +271,8 @@ int main(int argc, char** argv) {
   eval_cfg.add(eval);
   std::vector<std::string> policies = {"rs", "rsec", "gs"};
   EvalOptions eval_opt;
-  std::string eval_device = "cpu", eval_json;
-  eval->add_option("--policy", policies, "Policies: rs, rsec, gs (repeatable)")->capture_default_str();
+  std::string eval_device = "cpu", eval_json, eval_checkpoint;
+  eval->add_option("--policy", policies, "Policies: rs, rsec, gs, galopp, galopp-sampled (repeatable)")->capture_default_str();
   eval->add_option("--episodes", eval_opt.episodes, "Evaluation episodes n")->capture_default_str();
   eval->add_option("--seed", eval_opt.seed, "Env seed (same for every policy)")->capture_default_str();
   eval->add_option("--threads", eval_opt.num_threads, "CPU threads (0: all cores)")->capture_default_str();
@@ -226,6 +281,17 @@ int main(int argc, char** argv) {
   eval->add_option("--json", eval_json, "Write results as JSON here");
   bool quiet = false;
   eval->add_flag("--quiet", quiet, "No progress line");
+
+  eval->add_option("--checkpoint", eval_checkpoint, "Policy for 'galopp' / 'galopp-sampled' (policy.pt or checkpoint.pt)");
+
+  // train
+  auto* train = app.add_subcommand("train", "Train GALOPP with MAPPO");
+  ConfigArgs train_cfg;
+  train_cfg.add(train);
+  bool resume = false, train_quiet = false, no_eval = false;
+  train->add_flag("--resume", resume, "Continue from run_dir/checkpoint.pt");
+  train->add_flag("--quiet", train_quiet, "No progress line");
+  train->add_flag("--no-eval", no_eval, "Skip the evaluation against the baselines after training");
 
   // bench
   auto* bench = app.add_subcommand("bench", "Env-step throughput for a list of E and thread counts");
@@ -245,8 +311,9 @@ int main(int argc, char** argv) {
     if (*eval) {
       eval_opt.device = parse_device(eval_device);
       eval_opt.progress = !quiet;
-      return cmd_eval(eval_cfg, policies, eval_opt, eval_json);
+      return cmd_eval(eval_cfg, policies, eval_opt, eval_json, eval_checkpoint);
     }
+    if (*train) return cmd_train(train_cfg, resume, train_quiet, !no_eval);
     if (*bench) return cmd_bench(bench_cfg, bench_envs, bench_threads, parse_device(bench_device), bench_seconds, bench_out);
   } catch (const std::exception& ex) {
     std::cerr << "galopp: error: " << ex.what() << "\n";

@@ -1,7 +1,5 @@
 #include "vecenv/config.h"
 
-#include <yaml-cpp/yaml.h>
-
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
@@ -81,43 +79,17 @@ void EnvConfig::validate(const std::string& source) const {
   check_range("episode_length", episode_length, 1, 1 << 30, source);
 }
 
-namespace {
-
-EnvConfig from_node(const YAML::Node& root, const std::string& source) {
+EnvConfig EnvConfig::from_yaml_string(const std::string& text_in, const std::string& source) {
   EnvConfig cfg;
-  if (!root || root.IsNull()) return cfg;
-  YAML::Node node = root;
-  if (root.IsMap() && root["env"]) node = root["env"];
-  if (!node.IsMap()) throw ValueError("config " + source + ": expected a mapping of key: value");
-  for (const auto& kv : node) {
-    const std::string key = kv.first.as<std::string>();
-    if (!kv.second.IsScalar()) {
-      throw ValueError("config key '" + key + "'" + where(source) + ": expected a scalar value");
-    }
-    cfg.set(key, kv.second.as<std::string>(), source);
+  for (const auto& [key, value] : config::yaml_section(text_in, source, "env", /*top_level_fallback=*/true)) {
+    cfg.set(key, value, source);
   }
   cfg.validate(source);
   return cfg;
 }
 
-}  // namespace
-
-EnvConfig EnvConfig::from_yaml_string(const std::string& text_in, const std::string& source) {
-  YAML::Node root;
-  try {
-    root = YAML::Load(text_in);
-  } catch (const YAML::Exception& ex) {
-    throw ValueError("config " + source + " is not valid YAML: " + ex.what());
-  }
-  return from_node(root, source);
-}
-
 EnvConfig EnvConfig::from_yaml_file(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw ValueError("config file '" + path + "' cannot be read");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return from_yaml_string(ss.str(), path);
+  return from_yaml_string(config::read_text_file(path, "config file"), path);
 }
 
 std::string EnvConfig::to_yaml() const { return config::to_yaml(key_specs(), *this); }

@@ -5,6 +5,10 @@
 #include <cstdlib>
 #include <sstream>
 
+#include <yaml-cpp/yaml.h>
+
+#include <fstream>
+
 #include "vecenv/errors.h"
 
 namespace galopp::config {
@@ -66,6 +70,45 @@ std::string parse_choice(const std::string& key, const std::string& v, const std
 
 void check_range(const std::string& key, double value, double lo, double hi, const std::string& source) {
   if (!(value >= lo && value <= hi)) bad_value(key, text(value), "a value in [" + text(lo) + ", " + text(hi) + "]", source);
+}
+
+std::vector<std::pair<std::string, std::string>> yaml_section(const std::string& text_in, const std::string& source,
+                                                              const std::string& section, bool top_level_fallback) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(text_in);
+  } catch (const YAML::Exception& ex) {
+    throw ValueError("config " + source + " is not valid YAML: " + ex.what());
+  }
+  std::vector<std::pair<std::string, std::string>> out;
+  if (!root || root.IsNull()) return out;
+  if (!root.IsMap()) throw ValueError("config " + source + ": expected a mapping of key: value");
+  YAML::Node node;
+  if (root[section]) {
+    node = root[section];
+  } else if (top_level_fallback && !root["env"] && !root["train"]) {
+    node = root;
+  } else {
+    return out;
+  }
+  if (node.IsNull()) return out;
+  if (!node.IsMap()) throw ValueError("config " + source + ": section '" + section + "' must be a mapping of key: value");
+  for (const auto& kv : node) {
+    const std::string key = kv.first.as<std::string>();
+    if (!kv.second.IsScalar()) {
+      throw ValueError("config key '" + key + "'" + where(source) + ": expected a scalar value");
+    }
+    out.emplace_back(key, kv.second.as<std::string>());
+  }
+  return out;
+}
+
+std::string read_text_file(const std::string& path, const std::string& what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw ValueError(what + " '" + path + "' cannot be read");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
 }
 
 }  // namespace galopp::config

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <functional>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,13 @@ std::string parse_choice(const std::string& key, const std::string& v, const std
 void check_range(const std::string& key, double value, double lo, double hi, const std::string& source);
 std::string text(double x);
 std::string where(const std::string& source);
+
+// The scalar key: value pairs of a YAML document's `section:` mapping; with
+// top_level_fallback, a document without that section is read as the section itself.
+// Malformed YAML, non-mappings and non-scalar values are errors naming the source.
+std::vector<std::pair<std::string, std::string>> yaml_section(const std::string& text, const std::string& source,
+                                                              const std::string& section, bool top_level_fallback);
+std::string read_text_file(const std::string& path, const std::string& what);
 
 template <class Config>
 struct Key {

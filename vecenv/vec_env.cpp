@@ -190,6 +190,10 @@ EnvPtrs VecEnv::pointers(const int32_t* actions) const {
 
 void VecEnv::reset() {
   if (started_) buffer(Buffer::kEpisode).add_(1);
+  restart_episodes();
+}
+
+void VecEnv::restart_episodes() {
   started_ = true;
   backend_->reset(dims_, pointers(actions().data_ptr<int32_t>()), stream());
 }

@@ -54,6 +54,9 @@ class VecEnv {
 
   // Resets every environment to a new episode (episode counters advance after the first).
   void reset();
+  // Restarts every environment at the start of its current episode counter (Buffer::kEpisode)
+  // without advancing it: resuming from a checkpoint taken at an episode boundary.
+  void restart_episodes();
   // Steps with actions (int32 [E, N] on the env's device), read in place: no copy.
   void step(const torch::Tensor& actions);
   // Steps with the env's own action buffer (Buffer::kActions).

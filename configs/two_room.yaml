@@ -1,0 +1,21 @@
+# The paper's two_room setting: 2 anchors + 2 auxiliaries, l = 7 (15 x 15), rho = 20, Delta = 1,
+# Rmax = 400, T = 1000, decentralized maps, connected spawn; budget 30,000 episodes x 1000 steps.
+env:
+  map: two_room
+  num_agents: 4
+  num_anchors: 2
+  sensing_range: 7
+  comm_range: 20
+  episode_length: 1000
+train:
+  total_env_steps: 30000000
+  num_envs: 1024
+  rollout_steps: 100
+  epochs: 4
+  minibatches: 8
+  lr: 0.0003
+  gamma: 0.99
+  gae_lambda: 0.95
+  entropy_coef: 0.01
+  run_dir: runs/two_room
+  eval_episodes: 100

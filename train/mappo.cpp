@@ -1,0 +1,464 @@
+#include "train/mappo.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "vecenv/errors.h"
+#include "vecenv/progress.h"
+
+namespace galopp {
+
+namespace fs = std::filesystem;
+
+// ---------------------------------------------------------------------------------------
+// Returns and advantages
+// ---------------------------------------------------------------------------------------
+torch::Tensor compute_gae(const torch::Tensor& rewards, const torch::Tensor& values, const torch::Tensor& dones,
+                          const torch::Tensor& final_values, const torch::Tensor& last_value, double gamma,
+                          double lambda) {
+  const int64_t K = rewards.size(0);
+  auto adv = torch::empty_like(rewards);
+  auto running = torch::zeros_like(last_value);
+  for (int64_t k = K - 1; k >= 0; --k) {
+    const auto next_value = k == K - 1 ? last_value : values[k + 1];
+    const auto alive = 1.0 - dones[k];
+    // Truncation: bootstrap from the finished episode's last observation, cut the trace.
+    const auto bootstrap = alive * next_value + dones[k] * final_values[k];
+    const auto delta = rewards[k] + gamma * bootstrap - values[k];
+    running = delta + gamma * lambda * alive * running;
+    adv[k] = running;
+  }
+  return adv;
+}
+
+// ---------------------------------------------------------------------------------------
+// The PPO objective
+// ---------------------------------------------------------------------------------------
+PpoLoss ppo_loss(const torch::Tensor& logp, const torch::Tensor& old_logp, const torch::Tensor& advantages,
+                 const torch::Tensor& values, const torch::Tensor& old_values, const torch::Tensor& targets,
+                 const torch::Tensor& entropy, const TrainConfig& cfg) {
+  PpoLoss out;
+  const auto log_ratio = logp - old_logp;
+  const auto ratio = log_ratio.exp();
+  const auto adv = advantages.unsqueeze(1);  // the team advantage, for every agent
+  const auto surr1 = ratio * adv;
+  const auto surr2 = ratio.clamp(1.0 - cfg.clip, 1.0 + cfg.clip) * adv;
+  out.policy = -torch::min(surr1, surr2).mean();  // mean over agents and samples
+  auto vloss = (values - targets).pow(2);
+  if (cfg.value_clip > 0) {
+    const auto clipped = old_values + (values - old_values).clamp(-cfg.value_clip, cfg.value_clip);
+    vloss = torch::max(vloss, (clipped - targets).pow(2));
+  }
+  out.value = 0.5 * vloss.mean();
+  out.entropy = entropy.mean();
+  out.total = out.policy + cfg.value_coef * out.value - cfg.entropy_coef * out.entropy;
+  {
+    torch::NoGradGuard no_grad;
+    out.approx_kl = ((ratio - 1.0) - log_ratio).mean();
+    out.clipfrac = ((ratio - 1.0).abs() > cfg.clip).to(torch::kFloat32).mean();
+  }
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------
+// Value normalization
+// ---------------------------------------------------------------------------------------
+void ValueNorm::init(const torch::Device& device) {
+  const auto opt = torch::dtype(torch::kFloat64).device(device);
+  mean = torch::zeros({}, opt);
+  var = torch::ones({}, opt);
+  count = torch::full({}, 1e-4, opt);
+}
+
+void ValueNorm::update(const torch::Tensor& x) {
+  const auto xd = x.to(torch::kFloat64);
+  const auto n = static_cast<double>(xd.numel());
+  const auto batch_mean = xd.mean();
+  const auto batch_var = xd.var(/*unbiased=*/false);
+  const auto total = count + n;
+  const auto delta = batch_mean - mean;
+  mean = mean + delta * n / total;
+  var = (var * count + batch_var * n + delta.pow(2) * count * n / total) / total;
+  count = total;
+}
+
+torch::Tensor ValueNorm::normalize(const torch::Tensor& x) const {
+  return ((x.to(torch::kFloat64) - mean) / (var + 1e-8).sqrt()).to(x.scalar_type());
+}
+
+torch::Tensor ValueNorm::denormalize(const torch::Tensor& x) const {
+  return (x.to(torch::kFloat64) * (var + 1e-8).sqrt() + mean).to(x.scalar_type());
+}
+
+// ---------------------------------------------------------------------------------------
+// Trainer
+// ---------------------------------------------------------------------------------------
+namespace {
+
+torch::Device resolve_device(const std::string& name) {
+  if (name == "cpu") return torch::kCPU;
+  const bool cuda = torch::cuda::is_available();
+  if (name == "cuda" && !cuda) throw ValueError("train device = cuda, but torch sees no CUDA device");
+  return cuda ? torch::Device(torch::kCUDA, 0) : torch::Device(torch::kCPU);
+}
+
+void check_finite(const torch::Tensor& t, const std::string& what) {
+  if (!torch::isfinite(t).all().item<bool>()) {
+    throw std::runtime_error("non-finite " + what + ": update stopped; the last good checkpoint is kept");
+  }
+}
+
+}  // namespace
+
+Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg)
+    : env_cfg_(env_cfg), cfg_(cfg), device_(resolve_device(cfg.device)) {
+  cfg_.validate("Trainer");
+  if (env_cfg_.episode_length % cfg_.rollout_steps != 0) {
+    throw ValueError("rollout_steps = " + std::to_string(cfg_.rollout_steps) + " must divide episode_length = " +
+                     std::to_string(env_cfg_.episode_length) + " (updates align with episode boundaries)");
+  }
+  torch::manual_seed(cfg_.seed);
+  env_ = std::make_unique<VecEnv>(env_cfg_, cfg_.num_envs, cfg_.seed, device_, cfg_.num_threads);
+  const EnvDims& d = env_->dims();
+  NetShape shape{d.num_agents, d.window, d.height, d.width, d.episode_length, cfg_.shared_actor};
+  net_ = GalopNet(shape);
+  net_->to(device_);
+  optimizer_ = std::make_unique<torch::optim::Adam>(net_->parameters(), torch::optim::AdamOptions(cfg_.lr).eps(1e-5));
+  gen_ = at::globalContext().defaultGenerator(device_);
+  value_norm_.init(device_);
+  const int free_cells = env_->pool().free_count[0];
+  reward_scale_ = cfg_.reward_scale > 0 ? cfg_.reward_scale : 1.0 / free_cells;
+  const int64_t per_update = static_cast<int64_t>(cfg_.num_envs) * cfg_.rollout_steps;
+  total_updates_ = std::max<int64_t>(1, (cfg_.total_env_steps + per_update - 1) / per_update);
+
+  const int64_t K = cfg_.rollout_steps, E = cfg_.num_envs, N = d.num_agents, g = d.window;
+  auto f32 = torch::dtype(torch::kFloat32).device(device_);
+  obs_ = torch::zeros({K, E, N, 2, g, g}, f32);
+  state_ = torch::zeros({K, E, N, kStateDim}, f32);
+  adj_ = torch::zeros({K, E, N, N}, torch::dtype(torch::kUInt8).device(device_));
+  actions_ = torch::zeros({K, E, N}, torch::dtype(torch::kInt64).device(device_));
+  logp_ = torch::zeros({K, E, N}, f32);
+  values_ = torch::zeros({K, E}, f32);
+  raw_values_ = torch::zeros({K, E}, f32);
+  rewards_ = torch::zeros({K, E}, f32);
+  dones_ = torch::zeros({K, E}, f32);
+  final_values_ = torch::zeros({K, E}, f32);
+}
+
+double Trainer::current_lr() const {
+  if (cfg_.lr_schedule == "constant") return cfg_.lr;
+  return cfg_.lr * std::max(0.0, 1.0 - static_cast<double>(updates_) / total_updates_);
+}
+
+torch::Tensor Trainer::sample_actions(const torch::Tensor& logits) {
+  // Gumbel-max: argmax(logits + Gumbel noise) is a sample of softmax(logits).
+  auto u = torch::rand(logits.sizes(), gen_, logits.options()).clamp(1e-10, 1.0 - 1e-7);
+  return (logits - torch::log(-torch::log(u))).argmax(-1);
+}
+
+void Trainer::collect_rollout(UpdateLog& log) {
+  torch::NoGradGuard no_grad;
+  net_->eval();
+  const int T = env_cfg_.episode_length;
+  auto value_of = [&](const torch::Tensor& obs, const torch::Tensor& state) {
+    auto v = net_->critic_value(net_->embed(obs, state));
+    return cfg_.value_norm ? value_norm_.denormalize(v) : v;
+  };
+  double returns = 0, disconnection = 0;
+  for (int k = 0; k < cfg_.rollout_steps; ++k) {
+    obs_[k].copy_(env_->obs());
+    state_[k].copy_(env_->state());
+    adj_[k].copy_(env_->adjacency());
+    const auto emb = net_->embed(obs_[k], state_[k]);
+    const auto logits = net_->actor_logits(emb, adj_[k]);
+    const auto v = net_->critic_value(emb);
+    const auto a = sample_actions(logits);
+    actions_[k].copy_(a);
+    logp_[k].copy_(torch::log_softmax(logits, -1).gather(-1, a.unsqueeze(-1)).squeeze(-1));
+    raw_values_[k].copy_(v);
+    values_[k].copy_(cfg_.value_norm ? value_norm_.denormalize(v) : v);
+    env_->actions().copy_(a);
+    env_->step();
+    rewards_[k].copy_(env_->reward() * reward_scale_);
+    if (++episode_step_ == T) {  // every env finishes now: episodes run in lock step
+      episode_step_ = 0;
+      dones_[k].fill_(1.0f);
+      final_values_[k].copy_(value_of(env_->buffer(Buffer::kFinalObs), env_->buffer(Buffer::kFinalState)));
+      const auto stats = env_->buffer(Buffer::kEpisodeStats).mean(0).cpu();
+      returns += stats[kStatReturn].item<double>();
+      disconnection += stats[kStatDisconnected].item<double>();
+      ++log.episodes;
+    } else {
+      dones_[k].zero_();
+      final_values_[k].zero_();
+    }
+  }
+  const auto last_value = value_of(env_->obs(), env_->state());
+  advantages_ = compute_gae(rewards_, values_, dones_, final_values_, last_value, cfg_.gamma, cfg_.gae_lambda);
+  returns_ = advantages_ + values_;
+  if (log.episodes > 0) {
+    log.episode_return = returns / log.episodes;
+    log.disconnection_pct = disconnection / log.episodes;
+  }
+}
+
+void Trainer::learn(UpdateLog& log) {
+  net_->train();
+  const double lr = current_lr();
+  for (auto& group : optimizer_->param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+  log.lr = lr;
+  if (cfg_.value_norm) value_norm_.update(returns_);
+  const auto targets_all = cfg_.value_norm ? value_norm_.normalize(returns_) : returns_;
+  {
+    const auto var_ret = returns_.var();
+    log.explained_variance = var_ret.item<double>() > 0 ? 1.0 - ((returns_ - values_).var() / var_ret).item<double>() : 0.0;
+  }
+  const EnvDims& d = env_->dims();
+  const int64_t n = static_cast<int64_t>(cfg_.rollout_steps) * cfg_.num_envs, N = d.num_agents, g = d.window;
+  const auto obs = obs_.view({n, N, 2, g, g}), state = state_.view({n, N, kStateDim}), adj = adj_.view({n, N, N});
+  const auto act = actions_.view({n, N}), old_logp = logp_.view({n, N});
+  const auto old_values = raw_values_.view({n}), targets = targets_all.view({n}), adv_all = advantages_.view({n});
+  const int64_t mb = n / cfg_.minibatches;
+  double pl = 0, vl = 0, ent = 0, kl = 0, cf = 0, gn = 0;
+  int count = 0;
+  for (int epoch = 0; epoch < cfg_.epochs; ++epoch) {
+    const auto perm = torch::randperm(n, gen_, torch::dtype(torch::kInt64).device(device_));
+    for (int m = 0; m < cfg_.minibatches; ++m) {
+      const auto idx = perm.narrow(0, m * mb, mb);
+      const auto out = net_->forward(obs.index_select(0, idx), state.index_select(0, idx), adj.index_select(0, idx));
+      const auto logp_all = torch::log_softmax(out.logits, -1);
+      const auto logp = logp_all.gather(-1, act.index_select(0, idx).unsqueeze(-1)).squeeze(-1);
+      const auto entropy = -(logp_all.exp() * logp_all).sum(-1);
+      auto adv = adv_all.index_select(0, idx);
+      if (cfg_.advantage_norm) adv = (adv - adv.mean()) / (adv.std() + 1e-8);
+      const auto loss = ppo_loss(logp, old_logp.index_select(0, idx), adv, out.value, old_values.index_select(0, idx),
+                                 targets.index_select(0, idx), entropy, cfg_);
+      check_finite(loss.total, "loss (policy " + std::to_string(loss.policy.item<double>()) + ", value " +
+                                   std::to_string(loss.value.item<double>()) + ")");
+      optimizer_->zero_grad();
+      loss.total.backward();
+      const double norm = torch::nn::utils::clip_grad_norm_(net_->parameters(), cfg_.max_grad_norm);
+      if (!std::isfinite(norm)) {
+        for (const auto& p : net_->named_parameters()) {
+          if (p.value().grad().defined()) check_finite(p.value().grad(), "gradient of " + p.key());
+        }
+        throw std::runtime_error("non-finite gradient norm: update stopped; the last good checkpoint is kept");
+      }
+      optimizer_->step();
+      pl += loss.policy.item<double>();
+      vl += loss.value.item<double>();
+      ent += loss.entropy.item<double>();
+      kl += loss.approx_kl.item<double>();
+      cf += loss.clipfrac.item<double>();
+      gn += norm;
+      ++count;
+    }
+  }
+  log.policy_loss = pl / count;
+  log.value_loss = vl / count;
+  log.entropy = ent / count;
+  log.approx_kl = kl / count;
+  log.clipfrac = cf / count;
+  log.grad_norm = gn / count;
+}
+
+UpdateLog Trainer::update() {
+  const auto start = std::chrono::steady_clock::now();
+  UpdateLog log;
+  collect_rollout(log);
+  learn(log);
+  env_->check_errors();
+  ++updates_;
+  env_steps_ += static_cast<int64_t>(cfg_.num_envs) * cfg_.rollout_steps;
+  log.update = updates_;
+  log.env_steps = env_steps_;
+  if (device_.is_cuda()) torch::cuda::synchronize();
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  log.sps = static_cast<double>(cfg_.num_envs) * cfg_.rollout_steps / s;
+  return log;
+}
+
+// ---------------------------------------------------------------------------------------
+// Checkpoints: model, optimizer, value normalizer, RNG state, counters and the envs'
+// episode counters; written to a temp file and renamed (atomic on POSIX). Taken at episode
+// boundaries, where an env's state is a function of (seed, env, episode) alone.
+// ---------------------------------------------------------------------------------------
+void Trainer::save_checkpoint(const std::string& path) {
+  if (episode_step_ != 0) throw std::logic_error("checkpoints are taken at episode boundaries");
+  torch::serialize::OutputArchive archive, model, optim;
+  net_->save(model);
+  optimizer_->save(optim);
+  archive.write("model", model);
+  archive.write("optimizer", optim);
+  archive.write("value_mean", value_norm_.mean);
+  archive.write("value_var", value_norm_.var);
+  archive.write("value_count", value_norm_.count);
+  archive.write("counters", torch::tensor({env_steps_, updates_}, torch::kInt64));
+  archive.write("rng_state", gen_.get_state());
+  archive.write("env_episode", env_->buffer(Buffer::kEpisode).cpu());
+  archive.write("env_episodes_done", env_->buffer(Buffer::kEpisodesDone).cpu());
+  archive.write("env_config", c10::IValue(env_cfg_.to_yaml()));
+  archive.write("train_config", c10::IValue(cfg_.to_yaml()));
+  const auto& s = net_->shape();
+  archive.write("shape", torch::tensor({s.num_agents, s.window, s.height, s.width, s.episode_length, int(s.shared_actor)},
+                                       torch::kInt64));
+  const std::string tmp = path + ".tmp";
+  archive.save_to(tmp);
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw std::runtime_error("cannot rename " + tmp + " to " + path);
+}
+
+void Trainer::load_checkpoint(const std::string& path) {
+  torch::serialize::InputArchive archive, model, optim;
+  archive.load_from(path, device_);
+  archive.read("model", model);
+  net_->load(model);
+  archive.read("optimizer", optim);
+  optimizer_->load(optim);
+  archive.read("value_mean", value_norm_.mean);
+  archive.read("value_var", value_norm_.var);
+  archive.read("value_count", value_norm_.count);
+  torch::Tensor counters, rng, episode, episodes_done;
+  archive.read("counters", counters);
+  archive.read("rng_state", rng);
+  archive.read("env_episode", episode);
+  archive.read("env_episodes_done", episodes_done);
+  counters = counters.cpu();
+  env_steps_ = counters[0].item<int64_t>();
+  updates_ = counters[1].item<int64_t>();
+  gen_.set_state(rng.cpu());
+  if (episode.size(0) != env_->num_envs()) {
+    throw ValueError("checkpoint " + path + " holds " + std::to_string(episode.size(0)) + " envs, this run has " +
+                     std::to_string(env_->num_envs()));
+  }
+  env_->buffer(Buffer::kEpisode).copy_(episode);
+  env_->buffer(Buffer::kEpisodesDone).copy_(episodes_done);
+  env_->restart_episodes();
+  episode_step_ = 0;
+}
+
+void Trainer::export_policy(const std::string& path) {
+  torch::serialize::OutputArchive archive, model;
+  net_->save(model);
+  archive.write("model", model);
+  const auto& s = net_->shape();
+  archive.write("shape", torch::tensor({s.num_agents, s.window, s.height, s.width, s.episode_length, int(s.shared_actor)},
+                                       torch::kInt64));
+  archive.write("env_config", c10::IValue(env_cfg_.to_yaml()));
+  const std::string tmp = path + ".tmp";
+  archive.save_to(tmp);
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw std::runtime_error("cannot rename " + tmp + " to " + path);
+}
+
+GalopNet load_policy(const std::string& path, const torch::Device& device) {
+  if (!fs::exists(path)) throw ValueError("policy file '" + path + "' does not exist");
+  torch::serialize::InputArchive archive, model;
+  archive.load_from(path, device);
+  torch::Tensor shape;
+  archive.read("shape", shape);
+  shape = shape.cpu();
+  NetShape s;
+  s.num_agents = static_cast<int>(shape[0].item<int64_t>());
+  s.window = static_cast<int>(shape[1].item<int64_t>());
+  s.height = static_cast<int>(shape[2].item<int64_t>());
+  s.width = static_cast<int>(shape[3].item<int64_t>());
+  s.episode_length = static_cast<int>(shape[4].item<int64_t>());
+  s.shared_actor = shape[5].item<int64_t>() != 0;
+  GalopNet net(s);
+  archive.read("model", model);
+  net->load(model);
+  net->to(device);
+  net->eval();
+  return net;
+}
+
+PolicyFn learned_policy(GalopNet net, bool sampled, uint64_t seed) {
+  auto counter = std::make_shared<int64_t>(0);
+  return [net, sampled, seed, counter](VecEnv& env) mutable {
+    torch::NoGradGuard no_grad;
+    if (net->shape().num_agents != env.num_agents() || net->shape().window != env.dims().window) {
+      throw ValueError("policy was trained for N = " + std::to_string(net->shape().num_agents) + ", g = " +
+                       std::to_string(net->shape().window) + "; the env has N = " + std::to_string(env.num_agents()) +
+                       ", g = " + std::to_string(env.dims().window));
+    }
+    const auto logits = net->actor_logits(net->embed(env.obs(), env.state()), env.adjacency());
+    if (!sampled) {
+      env.actions().copy_(logits.argmax(-1));
+      return;
+    }
+    if (*counter == 0) torch::manual_seed(seed);
+    ++*counter;
+    auto u = torch::rand(logits.sizes(), logits.options()).clamp(1e-10, 1.0 - 1e-7);
+    env.actions().copy_((logits - torch::log(-torch::log(u))).argmax(-1));
+  };
+}
+
+// ---------------------------------------------------------------------------------------
+// The training loop: progress, logs, checkpoints
+// ---------------------------------------------------------------------------------------
+void Trainer::train(bool resume, bool progress) {
+  fs::create_directories(cfg_.run_dir);
+  const std::string ckpt = cfg_.run_dir + "/checkpoint.pt";
+  if (resume && fs::exists(ckpt)) {
+    load_checkpoint(ckpt);
+    std::fprintf(stderr, "resumed from %s at %lld env-steps (update %lld)\n", ckpt.c_str(),
+                 static_cast<long long>(env_steps_), static_cast<long long>(updates_));
+  }
+  std::ofstream(cfg_.run_dir + "/config.yaml") << "env:\n" << [&] {
+    std::string s, line;
+    std::istringstream in(env_cfg_.to_yaml());
+    while (std::getline(in, line)) s += "  " + line + "\n";
+    return s;
+  }() << "train:\n" << [&] {
+    std::string s, line;
+    std::istringstream in(cfg_.to_yaml());
+    while (std::getline(in, line)) s += "  " + line + "\n";
+    return s;
+  }();
+  const bool fresh_log = !(resume && fs::exists(cfg_.run_dir + "/progress.csv"));
+  std::ofstream csv(cfg_.run_dir + "/progress.csv", fresh_log ? std::ios::trunc : std::ios::app);
+  std::ofstream jsonl(cfg_.run_dir + "/metrics.jsonl", fresh_log ? std::ios::trunc : std::ios::app);
+  if (fresh_log) {
+    csv << "update,env_steps,sps,episodes,episode_return,disconnection_pct,policy_loss,value_loss,entropy,approx_kl,"
+           "clipfrac,explained_variance,grad_norm,lr\n";
+  }
+  Progress bar("train", cfg_.total_env_steps, "env-steps", progress);
+  const int64_t steps_per_episode = static_cast<int64_t>(cfg_.num_envs) * env_cfg_.episode_length;
+  double last_return = std::nan("");
+  while (env_steps_ < cfg_.total_env_steps) {
+    const UpdateLog l = update();
+    if (l.episodes > 0) last_return = l.episode_return;
+    csv << l.update << "," << l.env_steps << "," << l.sps << "," << l.episodes << ","
+        << (l.episodes ? std::to_string(l.episode_return) : "") << "," << (l.episodes ? std::to_string(l.disconnection_pct) : "")
+        << "," << l.policy_loss << "," << l.value_loss << "," << l.entropy << "," << l.approx_kl << "," << l.clipfrac
+        << "," << l.explained_variance << "," << l.grad_norm << "," << l.lr << "\n";
+    csv.flush();
+    nlohmann::json j = {{"update", l.update}, {"env_steps", l.env_steps}, {"sps", l.sps},
+                        {"policy_loss", l.policy_loss}, {"value_loss", l.value_loss}, {"entropy", l.entropy},
+                        {"approx_kl", l.approx_kl}, {"clipfrac", l.clipfrac},
+                        {"explained_variance", l.explained_variance}, {"grad_norm", l.grad_norm}, {"lr", l.lr}};
+    if (l.episodes) {
+      j["episode_return"] = l.episode_return;
+      j["disconnection_pct"] = l.disconnection_pct;
+    }
+    jsonl << j.dump() << "\n";
+    jsonl.flush();
+    char extra[160];
+    std::snprintf(extra, sizeof extra, "| upd %lld | sps %.0f | return %.4g | ent %.3f | kl %.4f", static_cast<long long>(l.update),
+                  l.sps, last_return, l.entropy, l.approx_kl);
+    bar.update(env_steps_, extra);
+    const bool boundary = episode_step_ == 0;
+    const int64_t episodes = env_steps_ / steps_per_episode;
+    if (boundary && cfg_.checkpoint_every_episodes > 0 && episodes % cfg_.checkpoint_every_episodes == 0) {
+      save_checkpoint(ckpt);
+    }
+  }
+  bar.finish();
+  if (episode_step_ == 0) save_checkpoint(ckpt);
+  export_policy(cfg_.run_dir + "/policy.pt");
+}
+
+}  // namespace galopp

@@ -1,0 +1,107 @@
+// MAPPO for GALOPP, read top to bottom: rollout from VecEnv's tensors (same device, no
+// host round trip per step), GAE with truncation bootstrapping from final_* observations,
+// clipped surrogate averaged over agents and minibatches, value clipping and normalization,
+// entropy bonus, gradient clipping, Adam with a learning-rate schedule.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "train/networks.h"
+#include "train/train_config.h"
+#include "vecenv/evaluate.h"
+#include "vecenv/vec_env.h"
+
+namespace galopp {
+
+// GAE(gamma, lambda) over a rollout. rewards, values, dones, final_values: [K, E];
+// last_value: [E] value of the observation after the last step. Where dones[k] = 1 the
+// episode was truncated by the time limit: the step bootstraps from final_values[k] (the
+// value of the finished episode's last observation) and the trace stops there.
+torch::Tensor compute_gae(const torch::Tensor& rewards, const torch::Tensor& values, const torch::Tensor& dones,
+                          const torch::Tensor& final_values, const torch::Tensor& last_value, double gamma,
+                          double lambda);
+
+struct PpoLoss {
+  torch::Tensor total, policy, value, entropy;  // scalars
+  torch::Tensor approx_kl, clipfrac;            // diagnostics (no grad)
+};
+
+// The PPO objective of one minibatch. logp, old_logp: [B, N] (log-prob of the taken action
+// per agent); advantages: [B] team advantages broadcast over agents; values, old_values,
+// targets: [B] in the critic's (normalized) units; entropy: [B, N].
+PpoLoss ppo_loss(const torch::Tensor& logp, const torch::Tensor& old_logp, const torch::Tensor& advantages,
+                 const torch::Tensor& values, const torch::Tensor& old_values, const torch::Tensor& targets,
+                 const torch::Tensor& entropy, const TrainConfig& cfg);
+
+// Running mean and variance of returns (parallel Welford); the critic learns normalized
+// returns and the trainer denormalizes its predictions for GAE.
+struct ValueNorm {
+  torch::Tensor mean, var, count;  // float64 scalars on the device
+  void init(const torch::Device& device);
+  void update(const torch::Tensor& x);
+  torch::Tensor normalize(const torch::Tensor& x) const;
+  torch::Tensor denormalize(const torch::Tensor& x) const;
+};
+
+struct UpdateLog {
+  int64_t update = 0, env_steps = 0;
+  double sps = 0, episode_return = 0, disconnection_pct = 0;
+  double policy_loss = 0, value_loss = 0, entropy = 0, approx_kl = 0, clipfrac = 0, explained_variance = 0;
+  double grad_norm = 0, lr = 0;
+  int episodes = 0;  // episodes that finished during this update
+};
+
+class Trainer {
+ public:
+  Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg);
+
+  // Trains to cfg.total_env_steps with progress, logs in run_dir, checkpoints; resumes
+  // from run_dir/checkpoint.pt when `resume`.
+  void train(bool resume, bool progress = true);
+  // One rollout and one learning phase.
+  UpdateLog update();
+
+  void save_checkpoint(const std::string& path);
+  void load_checkpoint(const std::string& path);
+  // The policy alone (network shape and weights), for evaluation, the executor and Python.
+  void export_policy(const std::string& path);
+
+  GalopNet& net() { return net_; }
+  VecEnv& env() { return *env_; }
+  int64_t env_steps() const { return env_steps_; }
+  int64_t updates() const { return updates_; }
+  const TrainConfig& config() const { return cfg_; }
+  torch::Device device() const { return device_; }
+
+ private:
+  void collect_rollout(UpdateLog& log);
+  void learn(UpdateLog& log);
+  torch::Tensor sample_actions(const torch::Tensor& logits);
+  double current_lr() const;
+
+  EnvConfig env_cfg_;
+  TrainConfig cfg_;
+  torch::Device device_;
+  std::unique_ptr<VecEnv> env_;
+  GalopNet net_{nullptr};
+  std::unique_ptr<torch::optim::Adam> optimizer_;
+  at::Generator gen_;
+  ValueNorm value_norm_;
+  double reward_scale_ = 1.0;
+  int64_t env_steps_ = 0, updates_ = 0, total_updates_ = 0;
+  int64_t episode_step_ = 0;  // steps into the current (lock-step) episode of every env
+  // Rollout storage [K, E, ...] on the device.
+  torch::Tensor obs_, state_, adj_, actions_, logp_, values_, raw_values_, rewards_, dones_, final_values_;
+  torch::Tensor advantages_, returns_;
+};
+
+// Loads an exported policy (or a checkpoint) and returns it with its shape.
+GalopNet load_policy(const std::string& path, const torch::Device& device);
+// Evaluation policy: the most probable action (argmax, the paper's) or sampled.
+PolicyFn learned_policy(GalopNet net, bool sampled, uint64_t seed);
+
+}  // namespace galopp

@@ -1,0 +1,68 @@
+// The GALOPP network of the paper's Table "Parameters for the neural networks":
+//   ConvNet  2->16 (k8, s4, p1), 16->32 (k4, s2, p1), 32->32 (k3, s1, p1), ReLU each, flatten
+//   embedding = [ConvNet features, normalized 6-value state]          (32 + 6 = 38 at l = 7)
+//   GraphNet one GCN layer 38->38 with A_hat = D^-1/2 (A + I) D^-1/2 (no activation, as in the table)
+//   Actor    38-500-256-5, ReLU, softmax; per agent ("individual actor networks") or shared
+//   Critic   38-500-256-1 on the mean over agents of the ConvNet embeddings (centralized)
+// The flatten size is derived from the window g, so l = 5, 6, 7 all work.
+#pragma once
+
+#include <torch/torch.h>
+
+namespace galopp {
+
+struct NetShape {
+  int num_agents = 4;
+  int window = 15;
+  int height = 30, width = 30;
+  int episode_length = 1000;
+  bool shared_actor = false;
+};
+
+// N independent linear layers applied in one batched matmul: x [B, N, in] -> [B, N, out].
+class AgentLinearImpl : public torch::nn::Module {
+ public:
+  AgentLinearImpl(int num_agents, int in, int out);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::Tensor weight, bias;  // [N, in, out], [N, out]
+};
+TORCH_MODULE(AgentLinear);
+
+struct PolicyOutput {
+  torch::Tensor logits;  // [B, N, 5]
+  torch::Tensor value;   // [B] (normalized units when the trainer normalizes values)
+};
+
+class GalopNetImpl : public torch::nn::Module {
+ public:
+  explicit GalopNetImpl(const NetShape& shape);
+
+  // [B, N, 2, g, g] float, [B, N, 6] raw state -> [B, N, feat + 6]
+  torch::Tensor embed(const torch::Tensor& obs, const torch::Tensor& state);
+  // Actor logits from embeddings and the uint8 adjacency [B, N, N].
+  torch::Tensor actor_logits(const torch::Tensor& emb, const torch::Tensor& adjacency);
+  // Centralized critic on embeddings: [B].
+  torch::Tensor critic_value(const torch::Tensor& emb);
+  PolicyOutput forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adjacency);
+
+  // D^-1/2 (A + I) D^-1/2 from uint8 [B, N, N] (float [B, N, N]).
+  static torch::Tensor normalized_adjacency(const torch::Tensor& adjacency);
+  // The learner's state normalization (docs/TRAINING.md): mu / (size - 1), and
+  // sign(s) log1p(|s|) / log1p(T / 2) for covariance entries (0.5 per step at most).
+  torch::Tensor normalize_state(const torch::Tensor& state) const;
+
+  const NetShape& shape() const { return shape_; }
+  int embedding_size() const { return embedding_size_; }
+
+ private:
+  NetShape shape_;
+  int embedding_size_ = 0;
+  torch::nn::Conv2d conv1{nullptr}, conv2{nullptr}, conv3{nullptr};
+  torch::nn::Linear gcn{nullptr};
+  torch::nn::Linear actor1{nullptr}, actor2{nullptr}, actor3{nullptr};  // shared actor
+  AgentLinear agent1{nullptr}, agent2{nullptr}, agent3{nullptr};        // per-agent actors
+  torch::nn::Linear critic1{nullptr}, critic2{nullptr}, critic3{nullptr};
+};
+TORCH_MODULE(GalopNet);
+
+}  // namespace galopp

@@ -1,0 +1,92 @@
+#include "train/train_config.h"
+
+#include "vecenv/config_keys.h"
+#include "vecenv/errors.h"
+
+namespace galopp {
+namespace {
+
+const std::vector<config::Key<TrainConfig>>& key_specs() {
+  using C = TrainConfig;
+  static const std::vector<config::Key<C>> specs = {
+      GALOPP_KEY_INT64(C, total_env_steps),
+      GALOPP_KEY_INT(C, num_envs),
+      GALOPP_KEY_INT(C, rollout_steps),
+      GALOPP_KEY_DOUBLE(C, gamma),
+      GALOPP_KEY_DOUBLE(C, gae_lambda),
+      GALOPP_KEY_DOUBLE(C, reward_scale),
+      GALOPP_KEY_BOOL(C, value_norm),
+      GALOPP_KEY_BOOL(C, advantage_norm),
+      GALOPP_KEY_DOUBLE(C, lr),
+      GALOPP_KEY_CHOICE(C, lr_schedule, "linear", "constant"),
+      GALOPP_KEY_DOUBLE(C, clip),
+      GALOPP_KEY_DOUBLE(C, value_clip),
+      GALOPP_KEY_DOUBLE(C, entropy_coef),
+      GALOPP_KEY_DOUBLE(C, value_coef),
+      GALOPP_KEY_DOUBLE(C, max_grad_norm),
+      GALOPP_KEY_INT(C, epochs),
+      GALOPP_KEY_INT(C, minibatches),
+      GALOPP_KEY_BOOL(C, shared_actor),
+      {"seed", [](C& c, const std::string& v, const std::string& s) { c.seed = static_cast<uint64_t>(config::parse_int64("seed", v, s)); },
+       [](const C& c) { return std::to_string(c.seed); }},
+      GALOPP_KEY_CHOICE(C, device, "auto", "cpu", "cuda"),
+      GALOPP_KEY_INT(C, num_threads),
+      GALOPP_KEY_STRING(C, run_dir),
+      GALOPP_KEY_INT(C, checkpoint_every_episodes),
+      GALOPP_KEY_INT(C, eval_episodes),
+  };
+  return specs;
+}
+
+}  // namespace
+
+void TrainConfig::set(const std::string& key, const std::string& value, const std::string& source) {
+  config::set_key(key_specs(), *this, key, value, source, "train");
+}
+
+void TrainConfig::apply_overrides(const std::vector<std::string>& overrides, const std::string& source) {
+  for (const auto& kv : overrides) {
+    const auto eq = kv.find('=');
+    if (eq == std::string::npos || eq == 0) throw ValueError("override '" + kv + "' (from " + source + "): expected key=value");
+    set(kv.substr(0, eq), kv.substr(eq + 1), source);
+  }
+  validate(source);
+}
+
+void TrainConfig::validate(const std::string& source) const {
+  using config::check_range;
+  check_range("total_env_steps", static_cast<double>(total_env_steps), 1, 1e13, source);
+  check_range("num_envs", num_envs, 1, 1 << 22, source);
+  check_range("rollout_steps", rollout_steps, 1, 100000, source);
+  check_range("gamma", gamma, 0.0, 1.0, source);
+  check_range("gae_lambda", gae_lambda, 0.0, 1.0, source);
+  check_range("reward_scale", reward_scale, 0.0, 1e6, source);
+  check_range("lr", lr, 0.0, 1.0, source);
+  check_range("clip", clip, 1e-6, 10.0, source);
+  check_range("value_clip", value_clip, 0.0, 1e6, source);
+  check_range("entropy_coef", entropy_coef, 0.0, 100.0, source);
+  check_range("value_coef", value_coef, 0.0, 100.0, source);
+  check_range("max_grad_norm", max_grad_norm, 0.0, 1e6, source);
+  check_range("epochs", epochs, 1, 1000, source);
+  check_range("minibatches", minibatches, 1, num_envs * rollout_steps, source);
+  check_range("num_threads", num_threads, 0, 4096, source);
+  check_range("checkpoint_every_episodes", checkpoint_every_episodes, 0, 1 << 30, source);
+  check_range("eval_episodes", eval_episodes, 0, 1 << 20, source);
+}
+
+TrainConfig TrainConfig::from_yaml_string(const std::string& text, const std::string& source) {
+  TrainConfig cfg;
+  for (const auto& [key, value] : config::yaml_section(text, source, "train", /*top_level_fallback=*/false)) {
+    cfg.set(key, value, source);
+  }
+  cfg.validate(source);
+  return cfg;
+}
+
+TrainConfig TrainConfig::from_yaml_file(const std::string& path) {
+  return from_yaml_string(config::read_text_file(path, "config file"), path);
+}
+
+std::string TrainConfig::to_yaml() const { return config::to_yaml(key_specs(), *this); }
+
+}  // namespace galopp

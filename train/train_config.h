@@ -1,0 +1,51 @@
+// TrainConfig: every MAPPO hyper-parameter with its documented default (docs/TRAINING.md).
+// Loaded from the `train:` section of a YAML file and from `key=value` overrides.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace galopp {
+
+struct TrainConfig {
+  // Budget and batch.
+  int64_t total_env_steps = 30000000;  // paper: 30,000 episodes x 1000 steps
+  int num_envs = 1024;                 // E environments stepped together
+  int rollout_steps = 100;             // K steps per env per update; must divide T
+  // Returns and advantages.
+  double gamma = 0.99;
+  double gae_lambda = 0.95;            // 1.0 gives the paper's G - V
+  double reward_scale = 0.0;           // reward multiplier; 0: 1 / (free cells), i.e. reward = -mean staleness
+  bool value_norm = true;              // critic learns normalized returns (running mean/std)
+  bool advantage_norm = true;          // per-minibatch advantage normalization
+  // PPO.
+  double lr = 3e-4;
+  std::string lr_schedule = "linear";  // linear decay to 0, or constant
+  double clip = 0.2;                   // surrogate clip epsilon
+  double value_clip = 0.2;             // value clip (normalized units); 0 disables
+  double entropy_coef = 0.01;
+  double value_coef = 0.5;
+  double max_grad_norm = 0.5;
+  int epochs = 4;
+  int minibatches = 4;
+  // Network.
+  bool shared_actor = false;           // one actor for all agents instead of per-agent actors
+  // Run.
+  uint64_t seed = 1;
+  std::string device = "auto";         // auto (cuda when available), cpu, cuda
+  int num_threads = 0;                 // CPU env threads (0: all cores)
+  std::string run_dir = "runs/default";
+  int checkpoint_every_episodes = 10;  // checkpoints at episode boundaries (every T steps)
+  int eval_episodes = 100;             // episodes of the final evaluation
+
+  void set(const std::string& key, const std::string& value, const std::string& source);
+  void apply_overrides(const std::vector<std::string>& overrides, const std::string& source);
+  void validate(const std::string& source) const;
+  // Reads the `train:` section of a YAML document (absent section: defaults).
+  static TrainConfig from_yaml_string(const std::string& text, const std::string& source);
+  static TrainConfig from_yaml_file(const std::string& path);
+  std::string to_yaml() const;
+};
+
+}  // namespace galopp
