@@ -13,3 +13,8 @@ if(OpenCV_FOUND)
   target_sources(test_vecenv PRIVATE test_inter_area.cpp)
 endif()
 gtest_discover_tests(test_vecenv DISCOVERY_TIMEOUT 120)
+
+# Trainer.
+add_executable(test_train test_train.cpp)
+target_link_libraries(test_train PRIVATE galopp_train GTest::gtest_main)
+gtest_discover_tests(test_train DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)

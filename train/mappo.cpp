@@ -399,7 +399,7 @@ PolicyFn learned_policy(GalopNet net, bool sampled, uint64_t seed) {
 // ---------------------------------------------------------------------------------------
 // The training loop: progress, logs, checkpoints
 // ---------------------------------------------------------------------------------------
-void Trainer::train(bool resume, bool progress) {
+void Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps) {
   fs::create_directories(cfg_.run_dir);
   const std::string ckpt = cfg_.run_dir + "/checkpoint.pt";
   if (resume && fs::exists(ckpt)) {
@@ -428,7 +428,8 @@ void Trainer::train(bool resume, bool progress) {
   Progress bar("train", cfg_.total_env_steps, "env-steps", progress);
   const int64_t steps_per_episode = static_cast<int64_t>(cfg_.num_envs) * env_cfg_.episode_length;
   double last_return = std::nan("");
-  while (env_steps_ < cfg_.total_env_steps) {
+  const int64_t stop = stop_at_env_steps > 0 ? std::min(stop_at_env_steps, cfg_.total_env_steps) : cfg_.total_env_steps;
+  while (env_steps_ < stop) {
     const UpdateLog l = update();
     if (l.episodes > 0) last_return = l.episode_return;
     csv << l.update << "," << l.env_steps << "," << l.sps << "," << l.episodes << ","
@@ -458,7 +459,7 @@ void Trainer::train(bool resume, bool progress) {
   }
   bar.finish();
   if (episode_step_ == 0) save_checkpoint(ckpt);
-  export_policy(cfg_.run_dir + "/policy.pt");
+  if (env_steps_ >= cfg_.total_env_steps) export_policy(cfg_.run_dir + "/policy.pt");
 }
 
 }  // namespace galopp

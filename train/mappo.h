@@ -60,8 +60,9 @@ class Trainer {
   Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg);
 
   // Trains to cfg.total_env_steps with progress, logs in run_dir, checkpoints; resumes
-  // from run_dir/checkpoint.pt when `resume`.
-  void train(bool resume, bool progress = true);
+  // from run_dir/checkpoint.pt when `resume`. stop_at_env_steps > 0 ends the run early (at
+  // the first update that reaches it) as an interruption would, the schedule unchanged.
+  void train(bool resume, bool progress = true, int64_t stop_at_env_steps = 0);
   // One rollout and one learning phase.
   UpdateLog update();
 

@@ -1,0 +1,252 @@
+// Trainer: GAE, the PPO loss, graph normalization, network shapes and gradients,
+// checkpoints, determinism and exact resume, and a short run that must beat RS.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "train/mappo.h"
+#include "vecenv/errors.h"
+
+namespace galopp {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string temp_dir(const std::string& name) {
+  const std::string d = std::string(::testing::TempDir()) + "/galopp_" + name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+TEST(GAE, MatchesANaiveLoopIncludingTruncation) {
+  torch::manual_seed(0);
+  const int K = 23, E = 5;
+  auto r = torch::randn({K, E}, torch::kFloat64), v = torch::randn({K, E}, torch::kFloat64);
+  auto done = (torch::rand({K, E}) < 0.15).to(torch::kFloat64);
+  auto fin = torch::randn({K, E}, torch::kFloat64), last = torch::randn({E}, torch::kFloat64);
+  done[K - 1][0] = 1.0;  // truncated on the very last step
+  for (double lambda : {0.95, 1.0}) {
+    const double gamma = 0.97;
+    auto adv = compute_gae(r, v, done, fin, last, gamma, lambda);
+    for (int e = 0; e < E; ++e) {
+      // Naive: for each k, sum the discounted TD errors until the episode ends.
+      for (int k = 0; k < K; ++k) {
+        double a = 0, w = 1;
+        for (int j = k; j < K; ++j) {
+          const bool d = done[j][e].item<double>() > 0.5;
+          const double next = d ? fin[j][e].item<double>() : (j == K - 1 ? last[e].item<double>() : v[j + 1][e].item<double>());
+          a += w * (r[j][e].item<double>() + gamma * next - v[j][e].item<double>());
+          if (d) break;
+          w *= gamma * lambda;
+        }
+        ASSERT_NEAR(adv[k][e].item<double>(), a, 1e-9) << "k=" << k << " e=" << e << " lambda=" << lambda;
+      }
+    }
+  }
+  // lambda = 1 without truncation gives the Monte-Carlo return minus V (the paper's G - V).
+  auto no_done = torch::zeros({K, E}, torch::kFloat64);
+  auto adv = compute_gae(r, v, no_done, fin, last, 0.9, 1.0);
+  double g = last[2].item<double>();
+  for (int k = K - 1; k >= 0; --k) {
+    g = r[k][2].item<double>() + 0.9 * g;
+    ASSERT_NEAR(adv[k][2].item<double>(), g - v[k][2].item<double>(), 1e-9);
+  }
+}
+
+TEST(PPO, LossMatchesAHandComputation) {
+  TrainConfig cfg;
+  cfg.clip = 0.2;
+  cfg.value_clip = 0.5;
+  cfg.value_coef = 0.5;
+  cfg.entropy_coef = 0.01;
+  // Two samples, two agents. ratios: [[1.5, 0.5], [1.1, 0.9]]; advantages [2, -1].
+  auto old_logp = torch::zeros({2, 2}, torch::kFloat64);
+  auto logp = torch::log(torch::tensor({{1.5, 0.5}, {1.1, 0.9}}, torch::kFloat64));
+  auto adv = torch::tensor({2.0, -1.0}, torch::kFloat64);
+  auto values = torch::tensor({1.0, 0.0}, torch::kFloat64);
+  auto old_values = torch::tensor({0.0, 0.2}, torch::kFloat64);
+  auto targets = torch::tensor({2.0, 0.5}, torch::kFloat64);
+  auto entropy = torch::tensor({{1.0, 2.0}, {3.0, 4.0}}, torch::kFloat64);
+  const auto l = ppo_loss(logp, old_logp, adv, values, old_values, targets, entropy, cfg);
+  // min(r A, clip(r) A): (1.5*2 vs 1.2*2) -> 2.4; (0.5*2 vs 0.8*2) -> 1.0;
+  // (1.1*-1 vs 1.1*-1) -> -1.1; (0.9*-1 vs 0.9*-1) -> -0.9. Policy loss = -mean = -0.35.
+  EXPECT_NEAR(l.policy.item<double>(), -(2.4 + 1.0 - 1.1 - 0.9) / 4, 1e-12);
+  // Value: sample 0 unclipped (1-2)^2 = 1, clipped 0+0.5 -> (0.5-2)^2 = 2.25 -> 2.25;
+  // sample 1: (0-0.5)^2 = 0.25, clipped 0.2-0.2=0 -> 0.25. 0.5 * mean = 0.625.
+  EXPECT_NEAR(l.value.item<double>(), 0.625, 1e-12);
+  EXPECT_NEAR(l.entropy.item<double>(), 2.5, 1e-12);
+  EXPECT_NEAR(l.total.item<double>(), -0.35 + 0.5 * 0.625 - 0.01 * 2.5, 1e-12);
+  EXPECT_NEAR(l.clipfrac.item<double>(), 0.5, 1e-7);  // 1.5 and 0.5 are outside [0.8, 1.2]
+}
+
+TEST(Graph, NormalizedAdjacencyOnSmallGraphs) {
+  // Isolated agents: A_hat = I.
+  auto iso = torch::zeros({1, 3, 3}, torch::kUInt8);
+  EXPECT_TRUE(torch::allclose(GalopNetImpl::normalized_adjacency(iso)[0], torch::eye(3)));
+  // Chain 0-1-2: degrees with self loops 2, 3, 2.
+  auto chain = torch::tensor({0, 1, 0, 1, 0, 1, 0, 1, 0}, torch::kUInt8).view({1, 3, 3});
+  auto c = GalopNetImpl::normalized_adjacency(chain)[0];
+  EXPECT_NEAR(c[0][0].item<float>(), 0.5, 1e-6);
+  EXPECT_NEAR(c[1][1].item<float>(), 1.0 / 3, 1e-6);
+  EXPECT_NEAR(c[0][1].item<float>(), 1.0 / std::sqrt(6.0), 1e-6);
+  EXPECT_NEAR(c[0][2].item<float>(), 0.0, 1e-7);
+  // Full graph of 4: every entry 1/4.
+  auto full = (torch::ones({1, 4, 4}) - torch::eye(4)).to(torch::kUInt8);
+  EXPECT_TRUE(torch::allclose(GalopNetImpl::normalized_adjacency(full)[0], torch::full({4, 4}, 0.25)));
+}
+
+TEST(Network, ShapesForEveryWindowAndTeamSize) {
+  for (int l : {5, 6, 7}) {
+    for (int n = 2; n <= 5; ++n) {
+      for (bool shared : {false, true}) {
+        NetShape s{n, 2 * l + 1, 30, 30, 1000, shared};
+        GalopNet net(s);
+        EXPECT_EQ(net->embedding_size(), 38) << "l=" << l;
+        auto obs = torch::rand({3, n, 2, 2 * l + 1, 2 * l + 1});
+        auto out = net->forward(obs, torch::rand({3, n, 6}) * 10, torch::zeros({3, n, n}, torch::kUInt8));
+        EXPECT_EQ(out.logits.sizes(), (std::vector<int64_t>{3, n, 5}));
+        EXPECT_EQ(out.value.sizes(), (std::vector<int64_t>{3}));
+      }
+    }
+  }
+  EXPECT_THROW(GalopNet(NetShape{2, 7, 30, 30, 1000, false}), ValueError);
+}
+
+TEST(Network, EveryParameterReceivesGradientAndActorsAreIndividual) {
+  for (bool shared : {false, true}) {
+    GalopNet net(NetShape{3, 15, 30, 30, 1000, shared});
+    auto adj = torch::tensor({0, 1, 0, 1, 0, 0, 0, 0, 0}, torch::kUInt8).view({1, 3, 3}).repeat({4, 1, 1});
+    auto out = net->forward(torch::rand({4, 3, 2, 15, 15}), torch::rand({4, 3, 6}), adj);
+    (out.logits.pow(2).sum() + out.value.pow(2).sum()).backward();
+    for (const auto& p : net->named_parameters()) {
+      ASSERT_TRUE(p.value().grad().defined()) << p.key();
+      EXPECT_GT(p.value().grad().abs().sum().item<double>(), 0.0) << p.key();
+    }
+  }
+  // Per-agent actors: the same input row gives different logits for different agents.
+  GalopNet net(NetShape{2, 15, 30, 30, 1000, false});
+  auto obs = torch::rand({1, 1, 2, 15, 15}).repeat({1, 2, 1, 1, 1});
+  auto st = torch::rand({1, 1, 6}).repeat({1, 2, 1});
+  auto out = net->forward(obs, st, torch::zeros({1, 2, 2}, torch::kUInt8));
+  EXPECT_FALSE(torch::allclose(out.logits[0][0], out.logits[0][1]));
+}
+
+EnvConfig tiny_env() {
+  EnvConfig e;
+  e.map = "small_room";
+  e.num_agents = 2;
+  e.num_anchors = 1;
+  e.sensing_range = 5;
+  e.comm_range = 8;
+  e.episode_length = 20;
+  return e;
+}
+
+TrainConfig tiny_train(const std::string& dir) {
+  TrainConfig t;
+  t.num_envs = 4;
+  t.rollout_steps = 10;
+  t.epochs = 2;
+  t.minibatches = 2;
+  t.total_env_steps = 4 * 10 * 8;
+  t.device = "cpu";
+  t.num_threads = 1;
+  t.run_dir = dir;
+  t.checkpoint_every_episodes = 1;
+  return t;
+}
+
+std::vector<torch::Tensor> parameters_of(Trainer& t) {
+  std::vector<torch::Tensor> out;
+  for (const auto& p : t.net()->parameters()) out.push_back(p.detach().clone());
+  return out;
+}
+
+TEST(Trainer, SameSeedSameLossesOtherSeedOther) {
+  torch::set_num_threads(1);
+  auto run = [](uint64_t seed) {
+    TrainConfig cfg = tiny_train(temp_dir("det" + std::to_string(seed)));
+    cfg.seed = seed;
+    Trainer t(tiny_env(), cfg);
+    std::vector<double> losses;
+    for (int k = 0; k < 3; ++k) {
+      const auto l = t.update();
+      losses.push_back(l.policy_loss);
+      losses.push_back(l.value_loss);
+    }
+    return losses;
+  };
+  EXPECT_EQ(run(5), run(5));
+  EXPECT_NE(run(5), run(6));
+}
+
+TEST(Trainer, CheckpointRoundTripAndExactResume) {
+  torch::set_num_threads(1);
+  const std::string dir_a = temp_dir("resume_a"), dir_b = temp_dir("resume_b");
+  // Uninterrupted: 8 updates (4 episodes of 20 steps with rollouts of 10).
+  Trainer full(tiny_env(), tiny_train(dir_a));
+  full.train(false, false);
+  // Interrupted: 4 updates, checkpoint, a fresh trainer resumes and finishes.
+  {
+    Trainer first(tiny_env(), tiny_train(dir_b));
+    first.train(false, false, /*stop_at_env_steps=*/4 * 10 * 4);
+    EXPECT_FALSE(fs::exists(dir_b + "/policy.pt"));  // not finished
+  }
+  Trainer resumed(tiny_env(), tiny_train(dir_b));
+  resumed.train(true, false);
+  EXPECT_EQ(resumed.env_steps(), full.env_steps());
+  const auto a = parameters_of(full), b = parameters_of(resumed);
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t k = 0; k < a.size(); ++k) EXPECT_TRUE(torch::equal(a[k], b[k])) << "parameter " << k;
+  // Round trip: a loaded checkpoint holds the same weights and counters.
+  Trainer loaded(tiny_env(), tiny_train(temp_dir("resume_c")));
+  loaded.load_checkpoint(dir_a + "/checkpoint.pt");
+  EXPECT_EQ(loaded.env_steps(), full.env_steps());
+  EXPECT_EQ(loaded.updates(), full.updates());
+  const auto c = parameters_of(loaded);
+  for (size_t k = 0; k < a.size(); ++k) EXPECT_TRUE(torch::equal(a[k], c[k])) << "parameter " << k;
+  // The exported policy loads with its shape.
+  GalopNet p = load_policy(dir_a + "/policy.pt", torch::kCPU);
+  EXPECT_EQ(p->shape().num_agents, 2);
+  EXPECT_EQ(p->shape().window, 11);
+  EXPECT_FALSE(fs::exists(dir_a + "/checkpoint.pt.tmp"));
+}
+
+TEST(Trainer, RolloutMustAlignWithEpisodes) {
+  TrainConfig cfg = tiny_train(temp_dir("align"));
+  cfg.rollout_steps = 7;
+  EXPECT_THROW(Trainer(tiny_env(), cfg), ValueError);
+}
+
+// A short CPU run of the quick preset's setting must clearly beat RS.
+TEST(Trainer, ShortRunBeatsRandomSearch) {
+  EnvConfig env = tiny_env();
+  env.episode_length = 100;
+  TrainConfig cfg = tiny_train(temp_dir("beat_rs"));
+  cfg.num_envs = 32;
+  cfg.rollout_steps = 50;
+  cfg.epochs = 4;
+  cfg.minibatches = 4;
+  cfg.lr = 5e-4;
+  cfg.gamma = 0.95;
+  cfg.total_env_steps = 120000;
+  cfg.num_threads = 0;
+  cfg.checkpoint_every_episodes = 0;
+  torch::set_num_threads(2);
+  Trainer t(env, cfg);
+  t.train(false, false);
+  EvalOptions opt;
+  opt.episodes = 50;
+  opt.progress = false;
+  const auto learned = evaluate(env, "galopp-sampled", learned_policy(t.net(), true, 3), opt);
+  const auto rs = evaluate(env, "rs", baseline_policy(kBaselineRS), opt);
+  RecordProperty("galopp_return", std::to_string(learned.episode_return.mean));
+  RecordProperty("rs_return", std::to_string(rs.episode_return.mean));
+  // Returns are negative: beating RS by a margin means at most 70% of RS's penalty.
+  EXPECT_GT(learned.episode_return.mean, 0.7 * rs.episode_return.mean)
+      << "galopp " << learned.episode_return.mean << " vs rs " << rs.episode_return.mean;
+}
+
+}  // namespace
+}  // namespace galopp
