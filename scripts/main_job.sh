@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# The README's main command: installs what is missing, builds, and runs the main job on the
-# default config, sized to the machine: with a CUDA GPU the paper's protocol on the device,
-# without one the same protocol on the CPU (the baselines are cheap enough); then writes the
-# report. Until the trainer lands, the job evaluates the baselines RS, RSEC and GS.
-#   scripts/main_job.sh [--quick]    --quick: 10 episodes per map
+# The README's main command: installs what is missing, builds, trains GALOPP on the default
+# config sized to the machine (with a CUDA GPU: the paper's open_room setting and budget,
+# configs/open_room.yaml; without one: the quick preset, configs/quick.yaml), evaluates it
+# against RS, RSEC and GS on the same seeds, evaluates the baselines on the three reference
+# maps with the paper's protocol, and writes the report under docs/results/.
+#   scripts/main_job.sh [--baselines-only]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install_deps.sh
@@ -13,24 +14,44 @@ device=cpu
 if command -v nvidia-smi >/dev/null 2>&1 && python3 -c 'import torch,sys; sys.exit(0 if torch.cuda.is_available() else 1)' 2>/dev/null; then
   device=cuda
 fi
-episodes=100
-[ "${1:-}" = --quick ] && episodes=10
+config=configs/quick.yaml
+[ $device = cuda ] && config=configs/open_room.yaml
 out=${REPORT_DIR:-docs/results}
 mkdir -p "$out"
 report="$out/report_${device}.md"
+run_dir=runs/main_${device}
 {
   echo "# galopp report ($(date -u +%Y-%m-%d), commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown), device $device)"
   echo
-  echo "Paper protocol: $episodes episodes x 1000 steps, 2 anchors + 2 auxiliaries, l = 7, rho = 20,"
+} > "$report"
+if [ "${1:-}" != --baselines-only ]; then
+  echo "main_job: training with $config on $device (run dir $run_dir)"
+  "$BUILD/galopp" train --config "$config" --set device=$device --set run_dir=$run_dir > "$out/.train_table.txt"
+  {
+    echo "## GALOPP trained with $config"
+    echo
+    echo "Training log: $run_dir/progress.csv; policy: $run_dir/policy.pt. 'galopp' takes the most"
+    echo "probable action (the paper's evaluation), 'galopp-sampled' samples from the policy."
+    echo
+    cat "$out/.train_table.txt"
+    echo
+  } >> "$report"
+  cp "$run_dir/eval.json" "$out/galopp_eval_${device}.json"
+  rm -f "$out/.train_table.txt"
+fi
+{
+  echo "## Baselines on the reference maps"
+  echo
+  echo "Paper protocol: 100 episodes x 1000 steps, 2 anchors + 2 auxiliaries, l = 7, rho = 20,"
   echo "decentralized maps, connected spawn, seed 0 (the same episodes for every policy)."
   echo "R_avg is the mean episode return (closer to 0 is better); std is the population std."
   echo
-} > "$report"
+} >> "$report"
 for map in open_room two_room four_room; do
   echo "main_job: evaluating baselines on $map ($device)"
-  "$BUILD/galopp" eval --device "$device" --episodes "$episodes" --set map=$map \
+  "$BUILD/galopp" eval --device "$device" --episodes 100 --set map=$map \
       --json "$out/baselines_${map}_${device}.json" > "$out/.table_$map.txt"
-  { echo "## $map"; echo; cat "$out/.table_$map.txt"; echo; } >> "$report"
+  { echo "### $map"; echo; cat "$out/.table_$map.txt"; echo; } >> "$report"
   rm -f "$out/.table_$map.txt"
 done
 cat "$report"

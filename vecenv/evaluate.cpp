@@ -89,13 +89,13 @@ nlohmann::json to_json(const EvalMetrics& m) {
 }
 
 std::string metrics_table(const std::vector<EvalMetrics>& rows) {
-  std::string out = fmt::format("| {:<10} | {:>5} | {:>22} | {:>15} | {:>15} | {:>13} | {:>13} |\n", "policy",
+  std::string out = fmt::format("| {:<14} | {:>5} | {:>22} | {:>15} | {:>15} | {:>13} | {:>13} |\n", "policy",
                                 "n", "R_avg +- std", "disconn. %", "mean stale.", "fresh frac.", "worst stale.");
-  out += "|" + std::string(12, '-') + "|" + std::string(7, '-') + "|" + std::string(24, '-') + "|" +
+  out += "|" + std::string(16, '-') + "|" + std::string(7, '-') + "|" + std::string(24, '-') + "|" +
          std::string(17, '-') + "|" + std::string(17, '-') + "|" + std::string(15, '-') + "|" +
          std::string(15, '-') + "|\n";
   for (const auto& m : rows) {
-    out += fmt::format("| {:<10} | {:>5} | {:>12.0f} +- {:>6.0f} | {:>6.2f} +- {:>5.2f} | {:>6.2f} +- {:>5.2f} | {:>5.3f} +- {:.3f} | {:>13.1f} |\n",
+    out += fmt::format("| {:<14} | {:>5} | {:>12.0f} +- {:>6.0f} | {:>6.2f} +- {:>5.2f} | {:>6.2f} +- {:>5.2f} | {:>5.3f} +- {:.3f} | {:>13.1f} |\n",
                        m.policy, m.episodes, m.episode_return.mean, m.episode_return.std,
                        m.disconnection_pct.mean, m.disconnection_pct.std, m.mean_staleness.mean,
                        m.mean_staleness.std, m.fresh_fraction.mean, m.fresh_fraction.std,
