@@ -80,7 +80,7 @@ if(OpenCV_FOUND)
 endif()
 
 # vecenv: the batched environment over torch tensors, evaluation.
-add_library(galopp_vecenv STATIC vecenv/vec_env.cpp vecenv/evaluate.cpp)
+add_library(galopp_vecenv STATIC vecenv/vec_env.cpp vecenv/evaluate.cpp vecenv/render.cpp)
 target_link_libraries(galopp_vecenv PUBLIC galopp_core ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
 # LibTorch ships its own {fmt} headers (v12) ahead of the system's on the include path; use
 # them header-only so that no other {fmt} library is linked beside torch.
@@ -107,6 +107,34 @@ if(CLI11_FOUND)
   target_link_libraries(galopp PRIVATE CLI11::CLI11)
 endif()
 target_compile_definitions(galopp PRIVATE GALOPP_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+
+# ---- Python ------------------------------------------------------------------------------
+# galopp._galopp against the same LibTorch, with torch's own pybind11 and libtorch_python.
+# The package (python/galopp/*.py + the extension) is assembled in ${build}/python/galopp.
+if(GALOPP_BUILD_PYTHON)
+  find_package(Python3 COMPONENTS Interpreter Development.Module)
+  find_library(GALOPP_TORCH_PYTHON torch_python PATHS "${TORCH_INSTALL_PREFIX}/lib" NO_DEFAULT_PATH)
+  if(Python3_FOUND AND GALOPP_TORCH_PYTHON)
+    Python3_add_library(_galopp MODULE WITH_SOABI bindings/galopp_py.cpp)
+    target_link_libraries(_galopp PRIVATE galopp_train ${GALOPP_TORCH_PYTHON})
+    set(GALOPP_PY_DIR ${CMAKE_CURRENT_BINARY_DIR}/python/galopp)
+    set_target_properties(_galopp PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${GALOPP_PY_DIR})
+    file(GLOB GALOPP_PY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/galopp/*.py)
+    add_custom_target(galopp_py_package ALL
+      COMMAND ${CMAKE_COMMAND} -E make_directory ${GALOPP_PY_DIR}
+      COMMAND ${CMAKE_COMMAND} -E copy_if_different ${GALOPP_PY_SOURCES} ${GALOPP_PY_DIR}
+      DEPENDS ${GALOPP_PY_SOURCES})
+    add_dependencies(_galopp galopp_py_package)
+    if(SKBUILD)
+      install(TARGETS _galopp LIBRARY DESTINATION galopp)
+      install(FILES ${GALOPP_PY_SOURCES} DESTINATION galopp)
+      install(DIRECTORY maps/ DESTINATION galopp/maps)
+    endif()
+    message(STATUS "galopp: Python module for ${Python3_EXECUTABLE}")
+  else()
+    message(STATUS "galopp: Python module off (Python3 development files or libtorch_python not found)")
+  endif()
+endif()
 
 # ---- tests --------------------------------------------------------------------------------
 if(GALOPP_BUILD_TESTS)

@@ -1,0 +1,263 @@
+// Python access (module galopp._galopp): configs, VecEnv with zero-copy torch tensors,
+// baselines, evaluation, the trainer, policies and renders. Built against the same LibTorch
+// and torch's own pybind11, so tensors cross as the same TensorImpl (no copy).
+#include <torch/extension.h>
+
+#include <sstream>
+
+#include "train/mappo.h"
+#include "vecenv/errors.h"
+#include "vecenv/evaluate.h"
+#include "vecenv/render.h"
+
+namespace py = pybind11;
+using namespace galopp;
+
+namespace {
+
+// Python value -> the text form the config tables parse.
+std::string to_text(const py::handle& v) {
+  if (py::isinstance<py::bool_>(v)) return v.cast<bool>() ? "true" : "false";
+  if (py::isinstance<py::str>(v)) return v.cast<std::string>();
+  if (py::isinstance<py::int_>(v) || py::isinstance<py::float_>(v)) return py::str(v).cast<std::string>();
+  throw TypeError("config value " + py::repr(v).cast<std::string>() + ": expected bool, int, float or str");
+}
+
+template <class Config>
+void set_all(Config& cfg, const py::dict& values, const std::string& source) {
+  for (const auto& kv : values) cfg.set(kv.first.cast<std::string>(), to_text(kv.second), source);
+  cfg.validate(source);
+}
+
+// "key: value" lines -> dict of strings.
+py::dict yaml_lines_to_dict(const std::string& yaml) {
+  py::dict out;
+  std::istringstream in(yaml);
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto colon = line.find(": ");
+    if (colon != std::string::npos) out[py::str(line.substr(0, colon))] = line.substr(colon + 2);
+  }
+  return out;
+}
+
+torch::Device parse_device(const std::string& s) {
+  try {
+    return torch::Device(s);
+  } catch (const std::exception&) {
+    throw ValueError("device '" + s + "': expected 'cpu' or 'cuda[:index]'");
+  }
+}
+
+py::dict buffers_of(const VecEnv& env) {
+  py::dict out;
+  for (int b = 0; b < static_cast<int>(Buffer::kCount); ++b) {
+    out[buffer_name(static_cast<Buffer>(b))] = env.buffer(static_cast<Buffer>(b));
+  }
+  return out;
+}
+
+py::dict metrics_dict(const EvalMetrics& m) {
+  auto ms = [](const MeanStd& x) { return py::make_tuple(x.mean, x.std); };
+  py::dict d;
+  d["policy"] = m.policy;
+  d["episodes"] = m.episodes;
+  d["episode_return"] = ms(m.episode_return);
+  d["disconnection_pct"] = ms(m.disconnection_pct);
+  d["mean_staleness"] = ms(m.mean_staleness);
+  d["fresh_fraction"] = ms(m.fresh_fraction);
+  d["worst_staleness"] = ms(m.worst_staleness);
+  d["worst_staleness_max"] = m.worst_staleness_max;
+  d["seconds"] = m.seconds;
+  return d;
+}
+
+py::dict log_dict(const UpdateLog& l) {
+  py::dict d;
+  d["update"] = l.update;
+  d["env_steps"] = l.env_steps;
+  d["sps"] = l.sps;
+  d["episodes"] = l.episodes;
+  d["episode_return"] = l.episodes ? py::cast(l.episode_return) : py::none();
+  d["disconnection_pct"] = l.episodes ? py::cast(l.disconnection_pct) : py::none();
+  d["policy_loss"] = l.policy_loss;
+  d["value_loss"] = l.value_loss;
+  d["entropy"] = l.entropy;
+  d["approx_kl"] = l.approx_kl;
+  d["clipfrac"] = l.clipfrac;
+  d["explained_variance"] = l.explained_variance;
+  d["lr"] = l.lr;
+  return d;
+}
+
+struct Policy {
+  GalopNet net{nullptr};
+  torch::Device device = torch::kCPU;
+};
+
+}  // namespace
+
+PYBIND11_MODULE(_galopp, m) {
+  m.doc() = "galopp: multi-agent persistent monitoring with localization constraints (GALOPP)";
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const TypeError& e) {
+      PyErr_SetString(PyExc_TypeError, e.what());
+    } catch (const ValueError& e) {
+      PyErr_SetString(PyExc_ValueError, e.what());
+    }
+  });
+
+  py::class_<EnvConfig>(m, "EnvConfig", "Environment configuration (SPEC.md); keyword arguments set keys")
+      .def(py::init([](py::kwargs kw) {
+             EnvConfig c;
+             set_all(c, kw, "EnvConfig(...)");
+             return c;
+           }))
+      .def_static("from_dict", [](const py::dict& d) {
+        EnvConfig c;
+        set_all(c, d, "EnvConfig.from_dict");
+        return c;
+      })
+      .def_static("from_yaml", &EnvConfig::from_yaml_file, py::arg("path"))
+      .def("set", [](EnvConfig& c, const std::string& k, const py::object& v) {
+        c.set(k, to_text(v), "EnvConfig.set");
+        c.validate("EnvConfig.set");
+      })
+      .def("to_dict", [](const EnvConfig& c) { return yaml_lines_to_dict(c.to_yaml()); })
+      .def("to_yaml", &EnvConfig::to_yaml)
+      .def_static("keys", &EnvConfig::keys)
+      .def("__repr__", [](const EnvConfig& c) { return "EnvConfig(" + py::repr(yaml_lines_to_dict(c.to_yaml())).cast<std::string>() + ")"; });
+
+  py::class_<VecEnv>(m, "VecEnv", "E environments stepped in one call; buffers are torch tensors shared with C++")
+      .def(py::init([](const EnvConfig& cfg, int num_envs, const std::string& device, uint64_t seed, int num_threads) {
+             return std::make_unique<VecEnv>(cfg, num_envs, seed, parse_device(device), num_threads);
+           }),
+           py::arg("config"), py::arg("num_envs"), py::arg("device") = "cpu", py::arg("seed") = 0,
+           py::arg("num_threads") = 0)
+      .def("reset", [](VecEnv& env) {
+        {
+          py::gil_scoped_release release;
+          env.reset();
+        }
+        return buffers_of(env);
+      }, "Reset every env; returns the dict of exported buffers")
+      .def("step", [](VecEnv& env, const torch::Tensor& actions) {
+        {
+          py::gil_scoped_release release;
+          env.step(actions);
+        }
+        return buffers_of(env);
+      }, py::arg("actions"), "Step with int32 actions [E, N] on the env's device (read in place)")
+      .def("step_inplace", [](VecEnv& env) {
+        py::gil_scoped_release release;
+        env.step();
+      }, "Step with the env's own action buffer, returning nothing (lowest overhead)")
+      .def("baseline_actions", [](VecEnv& env, const std::string& name) {
+        {
+          py::gil_scoped_release release;
+          env.baseline_actions(parse_baseline(name));
+        }
+        return env.actions();
+      }, py::arg("policy"), "Fill the action buffer with rs, rsec or gs actions; returns it")
+      .def("check_errors", &VecEnv::check_errors)
+      .def("restart_episodes", &VecEnv::restart_episodes)
+      .def("buffers", &buffers_of)
+      .def("buffer", [](const VecEnv& env, const std::string& name) {
+        for (int b = 0; b < static_cast<int>(Buffer::kCount); ++b) {
+          if (name == buffer_name(static_cast<Buffer>(b))) return env.buffer(static_cast<Buffer>(b));
+        }
+        throw ValueError("no buffer named '" + name + "'");
+      }, py::arg("name"))
+      .def("render", [](const VecEnv& env, int e, int scale) { return render_env(env, e, scale); },
+           py::arg("env_index") = 0, py::arg("scale") = 16, "RGB uint8 image [H*scale, W*scale, 3] as a CPU tensor")
+      .def_property_readonly("obs", &VecEnv::obs)
+      .def_property_readonly("state", &VecEnv::state)
+      .def_property_readonly("adjacency", &VecEnv::adjacency)
+      .def_property_readonly("reward", &VecEnv::reward)
+      .def_property_readonly("done", &VecEnv::done)
+      .def_property_readonly("actions", &VecEnv::actions)
+      .def_property_readonly("num_envs", &VecEnv::num_envs)
+      .def_property_readonly("num_agents", &VecEnv::num_agents)
+      .def_property_readonly("num_anchors", [](const VecEnv& e) { return e.dims().num_anchors; })
+      .def_property_readonly("window", [](const VecEnv& e) { return e.dims().window; })
+      .def_property_readonly("height", [](const VecEnv& e) { return e.dims().height; })
+      .def_property_readonly("width", [](const VecEnv& e) { return e.dims().width; })
+      .def_property_readonly("episode_length", [](const VecEnv& e) { return e.dims().episode_length; })
+      .def_property_readonly("device", [](const VecEnv& e) { return e.device().str(); })
+      .def_property_readonly("config", &VecEnv::config);
+
+  py::class_<Policy>(m, "Policy", "A trained GALOPP policy")
+      .def("act", [](Policy& p, VecEnv& env, bool sampled, uint64_t seed) {
+        learned_policy(p.net, sampled, seed)(env);
+        return env.actions();
+      }, py::arg("env"), py::arg("sampled") = false, py::arg("seed") = 0,
+         "Fill env's action buffer (most probable action, or sampled); returns it")
+      .def_property_readonly("num_agents", [](const Policy& p) { return p.net->shape().num_agents; })
+      .def_property_readonly("window", [](const Policy& p) { return p.net->shape().window; });
+
+  m.def("load_policy", [](const std::string& path, const std::string& device) {
+    Policy p;
+    p.device = parse_device(device);
+    p.net = load_policy(path, p.device);
+    return p;
+  }, py::arg("path"), py::arg("device") = "cpu");
+
+  m.def("evaluate", [](const EnvConfig& cfg, const py::object& policy, int episodes, uint64_t seed,
+                       const std::string& device, int num_threads, bool sampled) {
+    EvalOptions opt;
+    opt.episodes = episodes;
+    opt.seed = seed;
+    opt.device = parse_device(device);
+    opt.num_threads = num_threads;
+    opt.progress = false;
+    PolicyFn fn;
+    std::string name;
+    if (py::isinstance<py::str>(policy)) {
+      name = policy.cast<std::string>();
+      fn = baseline_policy(parse_baseline(name));
+    } else {
+      name = sampled ? "galopp-sampled" : "galopp";
+      fn = learned_policy(policy.cast<Policy&>().net, sampled, seed + 7);
+    }
+    py::gil_scoped_release release;
+    const auto metrics = evaluate(cfg, name, fn, opt);
+    py::gil_scoped_acquire acquire;
+    return metrics_dict(metrics);
+  }, py::arg("config"), py::arg("policy"), py::arg("episodes") = 100, py::arg("seed") = 0, py::arg("device") = "cpu",
+     py::arg("num_threads") = 0, py::arg("sampled") = false,
+     "The paper's protocol for a baseline name (rs, rsec, gs) or a Policy");
+
+  py::class_<Trainer>(m, "Trainer", "MAPPO trainer (docs/TRAINING.md); train keys as a dict")
+      .def(py::init([](const EnvConfig& env_cfg, const py::dict& train) {
+             TrainConfig t;
+             set_all(t, train, "Trainer(train=...)");
+             return std::make_unique<Trainer>(env_cfg, t);
+           }),
+           py::arg("env_config"), py::arg("train") = py::dict())
+      .def("update", [](Trainer& t) {
+        UpdateLog l;
+        {
+          py::gil_scoped_release release;
+          l = t.update();
+        }
+        return log_dict(l);
+      }, "One rollout and learning phase; returns the logged diagnostics")
+      .def("train", [](Trainer& t, bool resume, bool progress) {
+        py::gil_scoped_release release;
+        t.train(resume, progress);
+      }, py::arg("resume") = false, py::arg("progress") = false)
+      .def("save", &Trainer::save_checkpoint, py::arg("path"))
+      .def("load", &Trainer::load_checkpoint, py::arg("path"))
+      .def("export_policy", &Trainer::export_policy, py::arg("path"))
+      .def("policy", [](Trainer& t) {
+        Policy p;
+        p.net = t.net();
+        p.device = t.device();
+        return p;
+      })
+      .def_property_readonly("env", [](Trainer& t) -> VecEnv& { return t.env(); }, py::return_value_policy::reference_internal)
+      .def_property_readonly("env_steps", &Trainer::env_steps)
+      .def_property_readonly("updates", &Trainer::updates);
+}
