@@ -14,7 +14,7 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 py_missing=()
 python3 -c 'import torch, sys; sys.exit(0 if torch.__version__.startswith("2.11.0") else 1)' 2>/dev/null || py_missing+=("torch==2.11.0")
-for m in numpy pytest yaml matplotlib; do
+for m in numpy pytest yaml matplotlib gymnasium pettingzoo; do
   python3 -c "import $m" 2>/dev/null || py_missing+=("$( [ $m = yaml ] && echo pyyaml || echo $m )")
 done
 if [ ${#py_missing[@]} -gt 0 ]; then
