@@ -68,7 +68,7 @@ add_library(galopp_kernels INTERFACE)
 target_include_directories(galopp_kernels INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 
 # core: config, maps, CPU backend. No torch here (fast to build, fuzzable).
-add_library(galopp_core STATIC vecenv/config.cpp vecenv/config_keys.cpp vecenv/maps.cpp vecenv/thread_pool.cpp vecenv/progress.cpp
+add_library(galopp_core STATIC vecenv/config.cpp vecenv/config_keys.cpp vecenv/maps.cpp vecenv/thread_pool.cpp vecenv/progress.cpp vecenv/files.cpp
                                vecenv/cpu_backend.cpp)
 target_link_libraries(galopp_core PUBLIC galopp_kernels ${GALOPP_YAML} Threads::Threads)
 target_compile_definitions(galopp_core PRIVATE GALOPP_SOURCE_MAPS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/maps")

@@ -6,12 +6,13 @@
 #include <chrono>
 #include <cstdio>
 #include <ctime>
-#include <filesystem>
 #include <fstream>
 #include <iostream>
 
 #include "train/mappo.h"
+#include "vecenv/progress.h"
 #include "vecenv/errors.h"
+#include "vecenv/files.h"
 #include "vecenv/evaluate.h"
 
 #ifdef GALOPP_WITH_CUDA
@@ -109,8 +110,7 @@ PolicyFn make_policy(const std::string& name, const std::string& checkpoint, con
 
 void write_json(const std::string& path, const nlohmann::json& j) {
   if (path.empty()) return;
-  std::filesystem::path p(path);
-  if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path());
+  if (!parent_directory(path).empty()) make_directories(parent_directory(path));
   std::ofstream(path) << j.dump(2) << "\n";
   std::cerr << "wrote " << path << "\n";
 }
@@ -160,6 +160,64 @@ int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_aft
   std::cout << metrics_table(rows);
   write_json(cfg.run_dir + "/eval.json", out);
   return 0;
+}
+
+// Long run checking the SPEC invariant (R == max_i M_i) on sampled envs and that device
+// memory stays flat.
+int cmd_soak(const ConfigArgs& cfg_args, const torch::Device& device, int E, int64_t total_env_steps, int check_every,
+             const std::string& json_path) {
+  const EnvConfig cfg = cfg_args.load();
+  VecEnv env(cfg, E, /*seed=*/7, device, 0);
+  auto free_bytes = [&]() -> int64_t {
+#ifdef GALOPP_WITH_CUDA
+    if (device.is_cuda()) {
+      size_t f = 0, t = 0;
+      cudaMemGetInfo(&f, &t);
+      return static_cast<int64_t>(f);
+    }
+#endif
+    return 0;
+  };
+  const int64_t steps = (total_env_steps + E - 1) / E;
+  const auto opts = torch::dtype(torch::kInt32).device(device);
+  std::vector<torch::Tensor> action_sets;
+  for (int k = 0; k < 8; ++k) action_sets.push_back(torch::randint(0, kNumActions, {E, cfg.num_agents}, opts));
+  const int sample = std::min(E, 256);
+  const auto sample_idx = torch::randperm(E, torch::dtype(torch::kInt64).device(device)).narrow(0, 0, sample);
+  Progress bar("soak", steps * E, "env-steps");
+  const int64_t free0 = free_bytes();
+  int64_t checks = 0, violations = 0, min_free = free0, max_free = free0;
+  const auto start = std::chrono::steady_clock::now();
+  for (int64_t t = 1; t <= steps; ++t) {
+    if (t % 50 == 0) {
+      env.baseline_actions(t % 100 == 0 ? kBaselineGS : kBaselineRSEC);
+      env.step();
+    } else {
+      env.step(action_sets[t % action_sets.size()]);
+    }
+    if (t % check_every == 0 || t == steps) {
+      env.check_errors();
+      const auto maps = env.buffer(Buffer::kAgentMaps).index_select(0, sample_idx);
+      const auto R = env.buffer(Buffer::kPenalty).index_select(0, sample_idx);
+      ++checks;
+      if (!torch::equal(std::get<0>(maps.max(1)), R)) ++violations;
+      const int64_t f = free_bytes();
+      min_free = std::min(min_free, f);
+      max_free = std::max(max_free, f);
+      bar.update(t * E, fmt::format("| checks {} | violations {}", checks, violations));
+    }
+  }
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  bar.finish();
+  nlohmann::json out = {{"card", card_name(device)}, {"date", today()}, {"commit", git_commit()},
+                        {"num_envs", E}, {"env_steps", steps * E}, {"seconds", seconds},
+                        {"env_steps_per_s", steps * E / seconds}, {"invariant_checks", checks},
+                        {"sampled_envs_per_check", sample}, {"invariant_violations", violations},
+                        {"device_free_bytes_start", free0}, {"device_free_bytes_min", min_free},
+                        {"device_free_bytes_max", max_free}};
+  std::cout << out.dump(2) << "\n";
+  write_json(json_path, out);
+  return violations == 0 && min_free == max_free ? 0 : 1;
 }
 
 // The fewest bytes one env-step must move through device memory: read and write R and
@@ -306,6 +364,19 @@ int main(int argc, char** argv) {
   bench->add_option("--seconds", bench_seconds, "Timed seconds per point")->capture_default_str();
   bench->add_option("--out", bench_out, "Results directory")->capture_default_str();
 
+  // soak
+  auto* soak = app.add_subcommand("soak", "Long run checking the invariant R == max M_i and flat device memory");
+  ConfigArgs soak_cfg;
+  soak_cfg.add(soak);
+  std::string soak_device = "cpu", soak_json;
+  int soak_envs = 1024, soak_check = 500;
+  int64_t soak_steps = 10000000;
+  soak->add_option("--device", soak_device, "cpu or cuda")->capture_default_str();
+  soak->add_option("--envs", soak_envs, "Env count E")->capture_default_str();
+  soak->add_option("--env-steps", soak_steps, "Total env-steps")->capture_default_str();
+  soak->add_option("--check-every", soak_check, "Steps between checks")->capture_default_str();
+  soak->add_option("--json", soak_json, "Write the result here");
+
   CLI11_PARSE(app, argc, argv);
   try {
     if (*eval) {
@@ -314,6 +385,7 @@ int main(int argc, char** argv) {
       return cmd_eval(eval_cfg, policies, eval_opt, eval_json, eval_checkpoint);
     }
     if (*train) return cmd_train(train_cfg, resume, train_quiet, !no_eval);
+    if (*soak) return cmd_soak(soak_cfg, parse_device(soak_device), soak_envs, soak_steps, soak_check, soak_json);
     if (*bench) return cmd_bench(bench_cfg, bench_envs, bench_threads, parse_device(bench_device), bench_seconds, bench_out);
   } catch (const std::exception& ex) {
     std::cerr << "galopp: error: " << ex.what() << "\n";

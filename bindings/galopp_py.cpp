@@ -194,6 +194,11 @@ PYBIND11_MODULE(_galopp, m) {
         return env.actions();
       }, py::arg("env"), py::arg("sampled") = false, py::arg("seed") = 0,
          "Fill env's action buffer (most probable action, or sampled); returns it")
+      .def("state_dict", [](const Policy& p) {
+        py::dict d;
+        for (const auto& kv : p.net->named_parameters()) d[py::str(kv.key())] = kv.value().detach();
+        return d;
+      }, "Parameters by name (tensors shared with the network)")
       .def_property_readonly("num_agents", [](const Policy& p) { return p.net->shape().num_agents; })
       .def_property_readonly("window", [](const Policy& p) { return p.net->shape().window; });
 

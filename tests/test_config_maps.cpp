@@ -108,6 +108,15 @@ TEST(Config, MalformedYamlIsAnError) {
   EXPECT_NE(error_of([&] { c.apply_overrides({"novalue"}, "--set"); }).find("key=value"), std::string::npos);
 }
 
+// Regression tests for inputs found by tests/fuzz (fuzz_config): a non-scalar key used to
+// escape as a yaml-cpp exception instead of a ValueError.
+TEST(Config, FuzzFoundInputsAreValueErrors) {
+  for (const std::string input : {std::string("[_]:"), std::string("{a: 1}: 2"), std::string("env:\n  [x]: 1")}) {
+    const std::string msg = error_of([&] { EnvConfig::from_yaml_string(input, "fuzz.yaml"); });
+    EXPECT_NE(msg.find("fuzz.yaml"), std::string::npos) << input << " -> '" << msg << "'";
+  }
+}
+
 TEST(Maps, ShippedReferenceMaps) {
   for (const char* name : {"open_room", "two_room", "four_room"}) {
     const GridMap m = resolve_map(name);

@@ -2,20 +2,18 @@
 // checkpoints, determinism and exact resume, and a short run that must beat RS.
 #include <gtest/gtest.h>
 
-#include <filesystem>
 
 #include "train/mappo.h"
 #include "vecenv/errors.h"
+#include "vecenv/files.h"
 
 namespace galopp {
 namespace {
 
-namespace fs = std::filesystem;
-
 std::string temp_dir(const std::string& name) {
   const std::string d = std::string(::testing::TempDir()) + "/galopp_" + name;
-  fs::remove_all(d);
-  fs::create_directories(d);
+  remove_tree(d);
+  make_directories(d);
   return d;
 }
 
@@ -191,7 +189,7 @@ TEST(Trainer, CheckpointRoundTripAndExactResume) {
   {
     Trainer first(tiny_env(), tiny_train(dir_b));
     first.train(false, false, /*stop_at_env_steps=*/4 * 10 * 4);
-    EXPECT_FALSE(fs::exists(dir_b + "/policy.pt"));  // not finished
+    EXPECT_FALSE(file_exists(dir_b + "/policy.pt"));  // not finished
   }
   Trainer resumed(tiny_env(), tiny_train(dir_b));
   resumed.train(true, false);
@@ -210,7 +208,46 @@ TEST(Trainer, CheckpointRoundTripAndExactResume) {
   GalopNet p = load_policy(dir_a + "/policy.pt", torch::kCPU);
   EXPECT_EQ(p->shape().num_agents, 2);
   EXPECT_EQ(p->shape().window, 11);
-  EXPECT_FALSE(fs::exists(dir_a + "/checkpoint.pt.tmp"));
+  EXPECT_FALSE(file_exists(dir_a + "/checkpoint.pt.tmp"));
+}
+
+TEST(Trainer, NonFiniteLossStopsTheUpdateAndKeepsTheLastGoodCheckpoint) {
+  torch::set_num_threads(1);
+  const std::string dir = temp_dir("nan");
+  Trainer t(tiny_env(), tiny_train(dir));
+  t.update();
+  t.update();  // episode boundary (20 steps)
+  t.save_checkpoint(dir + "/checkpoint.pt");
+  const auto before = parameters_of(t);
+  {
+    torch::NoGradGuard no_grad;
+    t.net()->named_parameters()["critic3.bias"].fill_(std::nanf(""));
+  }
+  try {
+    t.update();
+    FAIL() << "no error for a NaN critic";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("non-finite value predictions"), std::string::npos) << e.what();
+  }
+  // A NaN in an actor weight surfaces in the rollout's log-probabilities.
+  {
+    torch::NoGradGuard no_grad;
+    t.net()->named_parameters()["critic3.bias"].zero_();
+    t.net()->named_parameters()["agent3.bias"].fill_(std::nanf(""));
+  }
+  try {
+    t.update();
+    FAIL() << "no error for a NaN actor";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("non-finite action log-probabilities"), std::string::npos) << e.what();
+  }
+  Trainer good(tiny_env(), tiny_train(temp_dir("nan_load")));
+  good.load_checkpoint(dir + "/checkpoint.pt");
+  const auto loaded = parameters_of(good);
+  for (size_t k = 0; k < loaded.size(); ++k) {
+    EXPECT_TRUE(torch::isfinite(loaded[k]).all().item<bool>());
+    EXPECT_TRUE(torch::equal(loaded[k], before[k])) << "parameter " << k;
+  }
 }
 
 TEST(Trainer, RolloutMustAlignWithEpisodes) {

@@ -3,16 +3,14 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <fstream>
 #include <sstream>
 
 #include "vecenv/errors.h"
+#include "vecenv/files.h"
 #include "vecenv/progress.h"
 
 namespace galopp {
-
-namespace fs = std::filesystem;
 
 // ---------------------------------------------------------------------------------------
 // Returns and advantages
@@ -211,6 +209,10 @@ void Trainer::learn(UpdateLog& log) {
   const double lr = current_lr();
   for (auto& group : optimizer_->param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
   log.lr = lr;
+  // Non-finite inputs stop the update before anything is changed, naming the tensor.
+  check_finite(rewards_, "rewards of the rollout");
+  check_finite(values_, "value predictions of the rollout");
+  check_finite(logp_, "action log-probabilities of the rollout");
   if (cfg_.value_norm) value_norm_.update(returns_);
   const auto targets_all = cfg_.value_norm ? value_norm_.normalize(returns_) : returns_;
   {
@@ -354,7 +356,7 @@ void Trainer::export_policy(const std::string& path) {
 }
 
 GalopNet load_policy(const std::string& path, const torch::Device& device) {
-  if (!fs::exists(path)) throw ValueError("policy file '" + path + "' does not exist");
+  if (!file_exists(path)) throw ValueError("policy file '" + path + "' does not exist");
   torch::serialize::InputArchive archive, model;
   archive.load_from(path, device);
   torch::Tensor shape;
@@ -400,9 +402,9 @@ PolicyFn learned_policy(GalopNet net, bool sampled, uint64_t seed) {
 // The training loop: progress, logs, checkpoints
 // ---------------------------------------------------------------------------------------
 void Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps) {
-  fs::create_directories(cfg_.run_dir);
+  make_directories(cfg_.run_dir);
   const std::string ckpt = cfg_.run_dir + "/checkpoint.pt";
-  if (resume && fs::exists(ckpt)) {
+  if (resume && file_exists(ckpt)) {
     load_checkpoint(ckpt);
     std::fprintf(stderr, "resumed from %s at %lld env-steps (update %lld)\n", ckpt.c_str(),
                  static_cast<long long>(env_steps_), static_cast<long long>(updates_));
@@ -418,7 +420,32 @@ void Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps) {
     while (std::getline(in, line)) s += "  " + line + "\n";
     return s;
   }();
-  const bool fresh_log = !(resume && fs::exists(cfg_.run_dir + "/progress.csv"));
+  const bool fresh_log = !(resume && file_exists(cfg_.run_dir + "/progress.csv"));
+  if (!fresh_log) {
+    // Drop log rows of updates after the checkpoint (written before an interruption).
+    auto keep = [&](const std::string& path, bool csv_file) {
+      std::ifstream in(path);
+      std::string line, kept;
+      bool header = csv_file;
+      while (std::getline(in, line)) {
+        if (header) {
+          kept += line + "\n";
+          header = false;
+          continue;
+        }
+        int64_t u = -1;
+        try {
+          u = csv_file ? std::stoll(line.substr(0, line.find(','))) : nlohmann::json::parse(line).at("update").get<int64_t>();
+        } catch (const std::exception&) {
+          continue;  // a torn last line
+        }
+        if (u <= updates_) kept += line + "\n";
+      }
+      std::ofstream(path, std::ios::trunc) << kept;
+    };
+    keep(cfg_.run_dir + "/progress.csv", true);
+    keep(cfg_.run_dir + "/metrics.jsonl", false);
+  }
   std::ofstream csv(cfg_.run_dir + "/progress.csv", fresh_log ? std::ios::trunc : std::ios::app);
   std::ofstream jsonl(cfg_.run_dir + "/metrics.jsonl", fresh_log ? std::ios::trunc : std::ios::app);
   if (fresh_log) {

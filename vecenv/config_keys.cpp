@@ -93,12 +93,19 @@ std::vector<std::pair<std::string, std::string>> yaml_section(const std::string&
   }
   if (node.IsNull()) return out;
   if (!node.IsMap()) throw ValueError("config " + source + ": section '" + section + "' must be a mapping of key: value");
-  for (const auto& kv : node) {
-    const std::string key = kv.first.as<std::string>();
-    if (!kv.second.IsScalar()) {
-      throw ValueError("config key '" + key + "'" + where(source) + ": expected a scalar value");
+  try {
+    for (const auto& kv : node) {
+      if (!kv.first.IsScalar()) {
+        throw ValueError("config " + source + ": section '" + section + "' has a key that is not a plain name");
+      }
+      const std::string key = kv.first.as<std::string>();
+      if (!kv.second.IsScalar()) {
+        throw ValueError("config key '" + key + "'" + where(source) + ": expected a scalar value");
+      }
+      out.emplace_back(key, kv.second.as<std::string>());
     }
-    out.emplace_back(key, kv.second.as<std::string>());
+  } catch (const YAML::Exception& ex) {
+    throw ValueError("config " + source + ": " + ex.what());
   }
   return out;
 }
