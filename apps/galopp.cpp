@@ -100,10 +100,10 @@ struct ConfigArgs {
 };
 
 // Baseline names and the learned policy: galopp (most probable action) and galopp-sampled.
-PolicyFn make_policy(const std::string& name, const std::string& checkpoint, const torch::Device& device, uint64_t seed) {
+PolicyFn make_policy(const std::string& name, const std::string& checkpoint, const torch::Device& device) {
   if (name == "galopp" || name == "galopp-sampled") {
     if (checkpoint.empty()) throw ValueError("policy '" + name + "' needs --checkpoint (a policy.pt or checkpoint.pt)");
-    return learned_policy(load_policy(checkpoint, device), name == "galopp-sampled", seed);
+    return learned_policy(load_policy(checkpoint, device), name == "galopp-sampled");
   }
   return baseline_policy(parse_baseline(name));
 }
@@ -122,7 +122,7 @@ int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policie
   nlohmann::json out = {{"config", cfg.to_yaml()}, {"seed", opt.seed}, {"episodes", opt.episodes},
                         {"device", opt.device.str()}, {"date", today()}, {"commit", git_commit()}};
   for (const auto& name : policies) {
-    rows.push_back(evaluate(cfg, name, make_policy(name, checkpoint, opt.device, opt.seed + 7), opt));
+    rows.push_back(evaluate(cfg, name, make_policy(name, checkpoint, opt.device), opt));
     out["results"].push_back(to_json(rows.back()));
   }
   std::cout << fmt::format("map {} | N = {}, K = {} | l = {}, rho = {} | T = {} | {} episodes, seed {}\n",
@@ -154,7 +154,7 @@ int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_aft
   nlohmann::json out = {{"env_config", env_cfg.to_yaml()}, {"train_config", cfg.to_yaml()}, {"date", today()},
                         {"commit", git_commit()}, {"train_seconds", seconds}, {"env_steps", trainer.env_steps()}};
   for (const std::string name : {"galopp", "galopp-sampled", "rs", "rsec", "gs"}) {
-    rows.push_back(evaluate(env_cfg, name, make_policy(name, policy_path, opt.device, opt.seed + 7), opt));
+    rows.push_back(evaluate(env_cfg, name, make_policy(name, policy_path, opt.device), opt));
     out["results"].push_back(to_json(rows.back()));
   }
   std::cout << metrics_table(rows);

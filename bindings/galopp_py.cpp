@@ -189,10 +189,10 @@ PYBIND11_MODULE(_galopp, m) {
       .def_property_readonly("config", &VecEnv::config);
 
   py::class_<Policy>(m, "Policy", "A trained GALOPP policy")
-      .def("act", [](Policy& p, VecEnv& env, bool sampled, uint64_t seed) {
-        learned_policy(p.net, sampled, seed)(env);
+      .def("act", [](Policy& p, VecEnv& env, bool sampled) {
+        learned_policy(p.net, sampled)(env);
         return env.actions();
-      }, py::arg("env"), py::arg("sampled") = false, py::arg("seed") = 0,
+      }, py::arg("env"), py::arg("sampled") = false,
          "Fill env's action buffer (most probable action, or sampled); returns it")
       .def("state_dict", [](const Policy& p) {
         py::dict d;
@@ -224,7 +224,7 @@ PYBIND11_MODULE(_galopp, m) {
       fn = baseline_policy(parse_baseline(name));
     } else {
       name = sampled ? "galopp-sampled" : "galopp";
-      fn = learned_policy(policy.cast<Policy&>().net, sampled, seed + 7);
+      fn = learned_policy(policy.cast<Policy&>().net, sampled);
     }
     py::gil_scoped_release release;
     const auto metrics = evaluate(cfg, name, fn, opt);

@@ -10,7 +10,7 @@ enum Baseline : int32_t { kBaselineRS = 0, kBaselineRSEC = 1, kBaselineGS = 2 };
 
 // RS: a uniform action per agent.
 GALOPP_HD int32_t rs_action(const EnvView& v, int i) {
-  const U4 bits = random_bits(v.d.seed, v.e, v.p.episode[v.e], v.elapsed(), i, kPurposeRS);
+  const U4 bits = v.bits(v.elapsed(), i, kPurposeRS);
   return static_cast<int32_t>(uniform_index(bits.x, kNumActions));
 }
 
@@ -45,7 +45,7 @@ GALOPP_HD int32_t gs_action(const EnvView& v, int i) {
   }
   int tied = 0;
   for (int a = 0; a < kNumActions; ++a) tied += scores[a] == best;
-  const U4 bits = random_bits(d.seed, v.e, v.p.episode[v.e], v.elapsed(), i, kPurposeGS);
+  const U4 bits = v.bits(v.elapsed(), i, kPurposeGS);
   int pick = static_cast<int>(uniform_index(bits.x, tied));
   for (int a = 0; a < kNumActions; ++a) {
     if (scores[a] == best && pick-- == 0) return a;
@@ -66,7 +66,7 @@ GALOPP_HD void rsec_actions(const EnvView& v, int32_t* actions) {
   for (int i = 0; i < N; ++i) loc_now |= static_cast<uint32_t>(v.localized()[i] != 0) << i;
   const uint32_t must_stay = loc_now & ~d.anchor_mask();
   for (int i = 0; i < N; ++i) {
-    const U4 bits = random_bits(d.seed, v.e, v.p.episode[v.e], v.elapsed(), i, kPurposeRSEC);
+    const U4 bits = v.bits(v.elapsed(), i, kPurposeRSEC);
     const uint32_t draws[4] = {bits.x, bits.y, bits.z, bits.w};
     int order[kNumActions] = {0, 1, 2, 3, 4};
     for (int k = kNumActions - 1; k >= 1; --k) {  // Fisher-Yates

@@ -39,6 +39,8 @@ struct EnvDims {
   int32_t map_sharing = kDecentralized;
   int32_t spawn = kSpawnConnected;
   int32_t line_of_sight = 1;
+  int32_t env_offset = 0;     // global index of env 0 (data-parallel shards): random streams
+                              // are addressed by the global index
   float rmax = 400.0f;
   uint64_t seed = 0;
 
@@ -160,6 +162,11 @@ struct EnvView {
   // Steps taken in the running episode. After an auto-reset t and done still describe the
   // finished step (SPEC 7.8), while the new episode has taken none.
   GALOPP_HD int elapsed() const { return p.done[e] ? 0 : p.t[e]; }
+  // This env's random stream at (its episode, step, agent, purpose) (SPEC 11).
+  GALOPP_HD U4 bits(uint32_t step, uint32_t agent, uint32_t purpose) const {
+    return random_bits(d.seed, static_cast<uint32_t>(e + d.env_offset), static_cast<uint32_t>(p.episode[e]), step,
+                       agent, purpose);
+  }
 };
 
 // ---------------------------------------------------------------------------------------
@@ -207,6 +214,16 @@ GALOPP_HD void write_observations(const Par& par, const EnvView& v, float* obs_e
             [&](int row, int x) { observation_item(v, obst, obs_env, row, x); });
 }
 
+// Gumbel noise for sampling a learned policy, from the env's own random stream: value
+// item = agent * 5 + action of [N, 5]. Counter-based, so a sampled rollout is the same
+// whatever the number of processes or threads that step the envs.
+GALOPP_HD float policy_noise(const EnvView& v, int item) {
+  const int agent = item / kNumActions, action = item % kNumActions;
+  const U4 b = v.bits(v.elapsed(), 2 * agent + (action >> 2), kPurposePolicy);
+  const uint32_t words[4] = {b.x, b.y, b.z, b.w};
+  return -logf(-logf(uniform_open01(words[action & 3])));
+}
+
 // ---------------------------------------------------------------------------------------
 // Reset and spawning (SPEC 10). The leader places agents; all clear maps and filters.
 // ---------------------------------------------------------------------------------------
@@ -222,11 +239,10 @@ GALOPP_HD int pick_untaken(int j, const int32_t* taken, int num_taken) {
 GALOPP_HD void spawn_agents(const EnvView& v) {
   const EnvDims& d = v.d;
   const int e = v.e;
-  const uint32_t episode = static_cast<uint32_t>(v.p.episode[e]);
   int map = 0;
   if (d.pool_size > 1) {
     map = static_cast<int>(uniform_index(
-        random_bits(d.seed, e, episode, 0, 0, kPurposeMapPick).x, d.pool_size));
+        v.bits(0, 0, kPurposeMapPick).x, d.pool_size));
   }
   v.p.map_id[e] = map;
   const int32_t* free_cells = v.p.pool_free_cells + static_cast<int64_t>(map) * d.cells();
@@ -239,7 +255,7 @@ GALOPP_HD void spawn_agents(const EnvView& v) {
     const int attempts = constrained ? 64 : 1;
     int chosen = -1;
     for (int a = 0; a < attempts && chosen < 0; ++a) {
-      const uint32_t bits = random_bits(d.seed, e, episode, a, i, kPurposeSpawn).x;
+      const uint32_t bits = v.bits(a, i, kPurposeSpawn).x;
       const int j = pick_untaken(static_cast<int>(uniform_index(bits, num_free - num_taken)),
                                  taken, num_taken);
       const int cell = free_cells[j];
@@ -416,7 +432,7 @@ GALOPP_HD bool step_env(const Par& par, const EnvView& v, EnvScratch& s) {
       st[2] = st[3] = st[4] = st[5] = 0.0f;
       return;
     }
-    const U4 bits = random_bits(d.seed, v.e, v.p.episode[v.e], t, i, kPurposeKalman);
+    const U4 bits = v.bits(t, i, kPurposeKalman);
     float e0, e1, z0, z1;
     box_muller(bits.x, bits.y, &e0, &e1);
     box_muller(bits.z, bits.w, &z0, &z1);

@@ -276,7 +276,7 @@ TEST(Trainer, ShortRunBeatsRandomSearch) {
   EvalOptions opt;
   opt.episodes = 50;
   opt.progress = false;
-  const auto learned = evaluate(env, "galopp-sampled", learned_policy(t.net(), true, 3), opt);
+  const auto learned = evaluate(env, "galopp-sampled", learned_policy(t.net(), true), opt);
   const auto rs = evaluate(env, "rs", baseline_policy(kBaselineRS), opt);
   RecordProperty("galopp_return", std::to_string(learned.episode_return.mean));
   RecordProperty("rs_return", std::to_string(rs.episode_return.mean));

@@ -153,9 +153,10 @@ double Trainer::current_lr() const {
 }
 
 torch::Tensor Trainer::sample_actions(const torch::Tensor& logits) {
-  // Gumbel-max: argmax(logits + Gumbel noise) is a sample of softmax(logits).
-  auto u = torch::rand(logits.sizes(), gen_, logits.options()).clamp(1e-10, 1.0 - 1e-7);
-  return (logits - torch::log(-torch::log(u))).argmax(-1);
+  // Gumbel-max: argmax(logits + Gumbel noise) is a sample of softmax(logits). The noise
+  // comes from each env's counter-based stream, so samples do not depend on how the envs
+  // are split across processes.
+  return (logits + env_->policy_noise()).argmax(-1);
 }
 
 void Trainer::collect_rollout(UpdateLog& log) {
@@ -377,9 +378,8 @@ GalopNet load_policy(const std::string& path, const torch::Device& device) {
   return net;
 }
 
-PolicyFn learned_policy(GalopNet net, bool sampled, uint64_t seed) {
-  auto counter = std::make_shared<int64_t>(0);
-  return [net, sampled, seed, counter](VecEnv& env) mutable {
+PolicyFn learned_policy(GalopNet net, bool sampled) {
+  return [net, sampled](VecEnv& env) mutable {
     torch::NoGradGuard no_grad;
     if (net->shape().num_agents != env.num_agents() || net->shape().window != env.dims().window) {
       throw ValueError("policy was trained for N = " + std::to_string(net->shape().num_agents) + ", g = " +
@@ -391,10 +391,7 @@ PolicyFn learned_policy(GalopNet net, bool sampled, uint64_t seed) {
       env.actions().copy_(logits.argmax(-1));
       return;
     }
-    if (*counter == 0) torch::manual_seed(seed);
-    ++*counter;
-    auto u = torch::rand(logits.sizes(), logits.options()).clamp(1e-10, 1.0 - 1e-7);
-    env.actions().copy_((logits - torch::log(-torch::log(u))).argmax(-1));
+    env.actions().copy_((logits + env.policy_noise()).argmax(-1));
   };
 }
 

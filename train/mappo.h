@@ -102,7 +102,8 @@ class Trainer {
 
 // Loads an exported policy (or a checkpoint) and returns it with its shape.
 GalopNet load_policy(const std::string& path, const torch::Device& device);
-// Evaluation policy: the most probable action (argmax, the paper's) or sampled.
-PolicyFn learned_policy(GalopNet net, bool sampled, uint64_t seed);
+// Evaluation policy: the most probable action (argmax, the paper's) or sampled with the
+// env's policy noise (so the same seed gives the same sampled episodes).
+PolicyFn learned_policy(GalopNet net, bool sampled);
 
 }  // namespace galopp

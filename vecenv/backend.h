@@ -21,6 +21,8 @@ class Backend {
   // Baseline actions into out [E, N].
   virtual void baseline(Baseline kind, const EnvDims& d, const EnvPtrs& p, int32_t* out,
                         void* stream) = 0;
+  // Gumbel noise for sampling a learned policy into out [E, N, 5] (kernels: policy_noise).
+  virtual void policy_noise(const EnvDims& d, const EnvPtrs& p, float* out, void* stream) = 0;
   virtual int num_threads() const { return 1; }
 };
 

@@ -32,6 +32,16 @@ class CpuBackend final : public Backend {
     });
   }
 
+  void policy_noise(const EnvDims& d, const EnvPtrs& p, float* out, void*) override {
+    const int per_env = d.num_agents * kNumActions;
+    pool_.parallel_for(d.num_envs, [&](int begin, int end) {
+      for (int e = begin; e < end; ++e) {
+        const EnvView v{d, p, e};
+        for (int k = 0; k < per_env; ++k) out[static_cast<int64_t>(e) * per_env + k] = galopp::policy_noise(v, k);
+      }
+    });
+  }
+
   int num_threads() const override { return pool_.size(); }
 
  private:

@@ -78,8 +78,9 @@ torch::Tensor upload(const std::vector<T>& host, torch::ScalarType dtype, torch:
 const char* buffer_name(Buffer b) { return kSpecs[static_cast<int>(b)].name; }
 
 VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Device device,
-               int num_threads)
+               int num_threads, int env_offset)
     : config_(config), device_(device) {
+  if (env_offset < 0) throw ValueError("env_offset = " + std::to_string(env_offset) + ": expected >= 0");
   config_.validate("VecEnv");
   if (num_envs < 1 || num_envs > (1 << 24)) {
     throw ValueError("num_envs = " + std::to_string(num_envs) + ": expected 1..16777216");
@@ -100,6 +101,7 @@ VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Devi
   dims_.line_of_sight = config_.line_of_sight;
   dims_.rmax = static_cast<float>(config_.rmax);
   dims_.seed = seed;
+  dims_.env_offset = env_offset;
   dims_.max_taps_r = area_max_taps(dims_.height, dims_.window);
   dims_.max_taps_c = area_max_taps(dims_.width, dims_.window);
 
@@ -122,6 +124,7 @@ VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Devi
     buffers_[static_cast<int>(spec.id)] =
         torch::zeros(buffer_shape(spec.id, dims_), torch::dtype(spec.dtype).device(device_));
   }
+  noise_ = torch::zeros({num_envs, dims_.num_agents, kNumActions}, torch::dtype(torch::kFloat32).device(device_));
   if (device_.is_cuda()) {
 #ifdef GALOPP_WITH_CUDA
     if (!torch::cuda::is_available()) {
@@ -242,6 +245,11 @@ void VecEnv::baseline_actions(Baseline kind, torch::Tensor out) {
     throw ValueError("baseline_actions: out must be a contiguous int32 [E, N] tensor on " + device_.str());
   }
   backend_->baseline(kind, dims_, pointers(actions().data_ptr<int32_t>()), out.data_ptr<int32_t>(), stream());
+}
+
+const torch::Tensor& VecEnv::policy_noise() {
+  backend_->policy_noise(dims_, pointers(actions().data_ptr<int32_t>()), noise_.data_ptr<float>(), stream());
+  return noise_;
 }
 
 void VecEnv::check_errors() {

@@ -48,8 +48,10 @@ const char* buffer_name(Buffer b);
 class VecEnv {
  public:
   // num_threads: CPU worker threads (0: all cores); ignored on CUDA.
+  // env_offset: global index of env 0 when the batch is one shard of a larger one (the
+  // random streams are addressed by global index, so shards reproduce the whole).
   VecEnv(const EnvConfig& config, int num_envs, uint64_t seed,
-         torch::Device device = torch::kCPU, int num_threads = 0);
+         torch::Device device = torch::kCPU, int num_threads = 0, int env_offset = 0);
   ~VecEnv();
 
   // Resets every environment to a new episode (episode counters advance after the first).
@@ -64,6 +66,10 @@ class VecEnv {
   // Writes the baseline's actions into `out` (int32 [E, N] on the device; default: the
   // env's action buffer).
   void baseline_actions(Baseline kind, torch::Tensor out = {});
+  // Gumbel noise [E, N, 5] for sampling a learned policy at the current state, from each
+  // env's random stream (argmax(logits + noise) samples softmax(logits)). Written in place
+  // into a buffer the env owns.
+  const torch::Tensor& policy_noise();
   // CUDA: raises (and clears) an invalid-action error recorded on the device since the last
   // check. Synchronizes. CPU: nothing to check (errors are raised by step itself).
   void check_errors();
@@ -99,6 +105,7 @@ class VecEnv {
   // Pool and tap tables on the device.
   torch::Tensor pool_obstacles_, pool_decay_, pool_free_cells_, pool_free_count_, pool_fov_, taps_r_, taps_c_;
   torch::Tensor error_word_;  // CUDA: [4] int32 flag, env, agent, value
+  torch::Tensor noise_;       // [E, N, 5] float32 policy noise
   std::unique_ptr<Backend> backend_;
   bool started_ = false;
 };

@@ -1,6 +1,7 @@
 // CUDA backend: the shared rules of kernels/env_core.h run by one thread block per
 // environment. Everything runs on the caller's stream: no allocation, no host-device copy,
 // no synchronisation, so a step (and a loop of baseline + step) can be captured in a graph.
+#include <cub/block/block_reduce.cuh>
 #include <cuda_runtime.h>
 
 #include <stdexcept>
@@ -13,13 +14,23 @@ namespace galopp {
 namespace {
 
 constexpr int kThreads = 128;  // per environment block
-constexpr int kWarps = kThreads / 32;
+
+// Per-thread partial sums of the cell phase: reward, fresh cells, lowest penalty.
+struct Partials {
+  double reward, fresh;
+  float min_penalty;
+};
+struct CombinePartials {
+  __device__ Partials operator()(const Partials& a, const Partials& b) const {
+    return {a.reward + b.reward, a.fresh + b.fresh, fminf(a.min_penalty, b.min_penalty)};
+  }
+};
+using BlockReducer = cub::BlockReduce<Partials, kThreads>;
 
 // Threads of the block owning one environment. Phases stride their items over the block's
-// threads; sync() is __syncthreads(); reduce() is a warp-shuffle block reduction.
+// threads; sync() is __syncthreads(); reduce() is CUB's block reduction.
 struct BlockPar {
-  double* red_sum;  // shared [2 * kWarps]
-  float* red_min;   // shared [kWarps]
+  typename BlockReducer::TempStorage* reduce_storage;  // shared
 
   template <class F>
   GALOPP_HD void loop(int n, F&& f) const {
@@ -47,29 +58,11 @@ struct BlockPar {
   }
   GALOPP_HD void reduce(EnvScratch& s, double a, double b, float c) const {
 #ifdef __CUDA_ARCH__
-    for (int off = 16; off > 0; off >>= 1) {
-      a += __shfl_down_sync(0xFFFFFFFFu, a, off);
-      b += __shfl_down_sync(0xFFFFFFFFu, b, off);
-      c = fminf(c, __shfl_down_sync(0xFFFFFFFFu, c, off));
-    }
-    const int warp = threadIdx.x / 32, lane = threadIdx.x % 32;
-    if (lane == 0) {
-      red_sum[warp] = a;
-      red_sum[kWarps + warp] = b;
-      red_min[warp] = c;
-    }
-    __syncthreads();
-    if (threadIdx.x == 0) {
-      double ta = 0.0, tb = 0.0;
-      float tc = 0.0f;
-      for (int w = 0; w < kWarps; ++w) {
-        ta += red_sum[w];
-        tb += red_sum[kWarps + w];
-        tc = fminf(tc, red_min[w]);
-      }
-      s.reward = ta;
-      s.fresh_cells = tb;
-      s.min_penalty = tc;
+    const Partials total = BlockReducer(*reduce_storage).Reduce(Partials{a, b, c}, CombinePartials{});
+    if (threadIdx.x == 0) {  // the block aggregate is valid in thread 0
+      s.reward = total.reward;
+      s.fresh_cells = total.fresh;
+      s.min_penalty = total.min_penalty;
     }
 #endif
   }
@@ -80,19 +73,17 @@ struct BlockPar {
 // and observation pixels; the env's scratch in shared memory.
 __global__ void __launch_bounds__(kThreads) reset_kernel(EnvDims d, EnvPtrs p) {
   __shared__ EnvScratch s;
-  __shared__ double red_sum[2 * kWarps];
-  __shared__ float red_min[kWarps];
-  reset_env(BlockPar{red_sum, red_min}, EnvView{d, p, static_cast<int>(blockIdx.x)}, s, true);
+  __shared__ typename BlockReducer::TempStorage reduce_storage;
+  reset_env(BlockPar{&reduce_storage}, EnvView{d, p, static_cast<int>(blockIdx.x)}, s, true);
 }
 
 // Mapping: as reset_kernel. An env with an invalid action is not stepped; the first one
 // found is recorded in error_word [flag, env, agent, value].
 __global__ void __launch_bounds__(kThreads) step_kernel(EnvDims d, EnvPtrs p, int32_t* error_word) {
   __shared__ EnvScratch s;
-  __shared__ double red_sum[2 * kWarps];
-  __shared__ float red_min[kWarps];
+  __shared__ typename BlockReducer::TempStorage reduce_storage;
   const int e = static_cast<int>(blockIdx.x);
-  const bool ok = step_env(BlockPar{red_sum, red_min}, EnvView{d, p, e}, s);
+  const bool ok = step_env(BlockPar{&reduce_storage}, EnvView{d, p, e}, s);
   if (!ok && threadIdx.x == 0 && atomicCAS(error_word, 0, 1) == 0) {
     error_word[1] = e;
     error_word[2] = s.bad_action;
@@ -114,6 +105,14 @@ __global__ void env_baseline_kernel(Baseline kind, EnvDims d, EnvPtrs p, int32_t
   const int e = static_cast<int>(blockIdx.x * blockDim.x + threadIdx.x);
   if (e >= d.num_envs) return;
   baseline_actions(kind, EnvView{d, p, e}, out + static_cast<int64_t>(e) * d.num_agents);
+}
+
+// Mapping: thread per (env, agent, action) noise value.
+__global__ void policy_noise_kernel(EnvDims d, EnvPtrs p, float* out) {
+  const int per_env = d.num_agents * kNumActions;
+  const int64_t k = static_cast<int64_t>(blockIdx.x) * blockDim.x + threadIdx.x;
+  if (k >= static_cast<int64_t>(d.num_envs) * per_env) return;
+  out[k] = policy_noise(EnvView{d, p, static_cast<int>(k / per_env)}, static_cast<int>(k % per_env));
 }
 
 void check_launch(const char* what) {
@@ -144,6 +143,12 @@ class CudaBackend final : public Backend {
       agent_baseline_kernel<<<static_cast<unsigned>((n + 127) / 128), 128, 0, s>>>(kind, d, p, out);
     }
     check_launch("baseline kernel");
+  }
+
+  void policy_noise(const EnvDims& d, const EnvPtrs& p, float* out, void* stream) override {
+    const int64_t n = static_cast<int64_t>(d.num_envs) * d.num_agents * kNumActions;
+    policy_noise_kernel<<<static_cast<unsigned>((n + 255) / 256), 256, 0, static_cast<cudaStream_t>(stream)>>>(d, p, out);
+    check_launch("policy_noise_kernel");
   }
 
  private:
