@@ -133,15 +133,19 @@ int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policie
   return 0;
 }
 
-int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_after) {
+int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_after, int64_t stop_after) {
   const EnvConfig env_cfg = cfg_args.load();
   const TrainConfig cfg = cfg_args.load_train();
-  Trainer trainer(env_cfg, cfg);
-  std::cerr << fmt::format("train: {} envs x {} steps per update on {}, {} env-steps, run dir {}\n", cfg.num_envs,
+  auto dist = collective_from_environment();
+  Trainer trainer(env_cfg, cfg, dist);
+  if (!trainer.is_main_process()) quiet = true;
+  if (!quiet) std::cerr << fmt::format("train: {} envs x {} steps per update on {}, {} env-steps, run dir {}\n", cfg.num_envs,
                            cfg.rollout_steps, trainer.device().str(), cfg.total_env_steps, cfg.run_dir);
   const auto start = std::chrono::steady_clock::now();
-  trainer.train(resume, !quiet);
+  trainer.train(resume, !quiet, stop_after);
+  if (trainer.env_steps() < cfg.total_env_steps) return 0;  // stopped early (--stop-after)
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!trainer.is_main_process()) return 0;
   std::cerr << fmt::format("train: done in {:.1f} s; policy {}/policy.pt\n", seconds, cfg.run_dir);
   if (!eval_after || cfg.eval_episodes == 0) return 0;
   EvalOptions opt;
@@ -347,6 +351,13 @@ int main(int argc, char** argv) {
   ConfigArgs train_cfg;
   train_cfg.add(train);
   bool resume = false, train_quiet = false, no_eval = false;
+  int nproc = 0;
+  int64_t stop_after = 0;
+  train->add_option("--stop-after", stop_after,
+                    "Stop (with a checkpoint at the next episode boundary) once this many env-steps are done; "
+                    "the schedule still spans total_env_steps");
+  train->add_option("--nproc-per-node", nproc,
+                    "Start this many data-parallel ranks on this host (sets RANK, WORLD_SIZE, MASTER_ADDR/PORT)");
   train->add_flag("--resume", resume, "Continue from run_dir/checkpoint.pt");
   train->add_flag("--quiet", train_quiet, "No progress line");
   train->add_flag("--no-eval", no_eval, "Skip the evaluation against the baselines after training");
@@ -384,7 +395,8 @@ int main(int argc, char** argv) {
       eval_opt.progress = !quiet;
       return cmd_eval(eval_cfg, policies, eval_opt, eval_json, eval_checkpoint);
     }
-    if (*train) return cmd_train(train_cfg, resume, train_quiet, !no_eval);
+    if (*train && nproc > 0) return launch_local(nproc, argc, argv);
+    if (*train) return cmd_train(train_cfg, resume, train_quiet, !no_eval, stop_after);
     if (*soak) return cmd_soak(soak_cfg, parse_device(soak_device), soak_envs, soak_steps, soak_check, soak_json);
     if (*bench) return cmd_bench(bench_cfg, bench_envs, bench_threads, parse_device(bench_device), bench_seconds, bench_out);
   } catch (const std::exception& ex) {

@@ -72,11 +72,17 @@ void ValueNorm::init(const torch::Device& device) {
   count = torch::full({}, 1e-4, opt);
 }
 
-void ValueNorm::update(const torch::Tensor& x) {
+void ValueNorm::update(const torch::Tensor& x, Collective* dist) {
   const auto xd = x.to(torch::kFloat64);
-  const auto n = static_cast<double>(xd.numel());
-  const auto batch_mean = xd.mean();
-  const auto batch_var = xd.var(/*unbiased=*/false);
+  double n = static_cast<double>(xd.numel());
+  torch::Tensor batch_mean = xd.mean(), batch_var = xd.var(/*unbiased=*/false);
+  if (dist && dist->world_size() > 1) {
+    std::vector<torch::Tensor> m = {xd.sum(), xd.pow(2).sum(), torch::tensor(n, xd.options())};
+    dist->all_reduce_sum(m);
+    n = m[2].item<double>();
+    batch_mean = m[0] / n;
+    batch_var = m[1] / n - batch_mean.pow(2);
+  }
   const auto total = count + n;
   const auto delta = batch_mean - mean;
   mean = mean + delta * n / total;
@@ -112,19 +118,29 @@ void check_finite(const torch::Tensor& t, const std::string& what) {
 
 }  // namespace
 
-Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg)
-    : env_cfg_(env_cfg), cfg_(cfg), device_(resolve_device(cfg.device)) {
+Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_ptr<Collective> dist)
+    : env_cfg_(env_cfg), cfg_(cfg), dist_(std::move(dist)), device_(resolve_device(cfg.device)) {
   cfg_.validate("Trainer");
+  const int world = dist_ ? dist_->world_size() : 1, rank = dist_ ? dist_->rank() : 0;
+  if (cfg_.num_envs % world != 0) {
+    throw ValueError("num_envs = " + std::to_string(cfg_.num_envs) + " must be a multiple of WORLD_SIZE = " +
+                     std::to_string(world));
+  }
+  local_envs_ = cfg_.num_envs / world;
   if (env_cfg_.episode_length % cfg_.rollout_steps != 0) {
     throw ValueError("rollout_steps = " + std::to_string(cfg_.rollout_steps) + " must divide episode_length = " +
                      std::to_string(env_cfg_.episode_length) + " (updates align with episode boundaries)");
   }
   torch::manual_seed(cfg_.seed);
-  env_ = std::make_unique<VecEnv>(env_cfg_, cfg_.num_envs, cfg_.seed, device_, cfg_.num_threads);
+  env_ = std::make_unique<VecEnv>(env_cfg_, local_envs_, cfg_.seed, device_, cfg_.num_threads, rank * local_envs_);
   const EnvDims& d = env_->dims();
   NetShape shape{d.num_agents, d.window, d.height, d.width, d.episode_length, cfg_.shared_actor};
   net_ = GalopNet(shape);
   net_->to(device_);
+  if (dist_) {  // same seed gives the same initialization; make it certain
+    auto params = net_->parameters();
+    dist_->broadcast(params, 0);
+  }
   optimizer_ = std::make_unique<torch::optim::Adam>(net_->parameters(), torch::optim::AdamOptions(cfg_.lr).eps(1e-5));
   gen_ = at::globalContext().defaultGenerator(device_);
   value_norm_.init(device_);
@@ -133,7 +149,7 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg)
   const int64_t per_update = static_cast<int64_t>(cfg_.num_envs) * cfg_.rollout_steps;
   total_updates_ = std::max<int64_t>(1, (cfg_.total_env_steps + per_update - 1) / per_update);
 
-  const int64_t K = cfg_.rollout_steps, E = cfg_.num_envs, N = d.num_agents, g = d.window;
+  const int64_t K = cfg_.rollout_steps, E = local_envs_, N = d.num_agents, g = d.window;
   auto f32 = torch::dtype(torch::kFloat32).device(device_);
   obs_ = torch::zeros({K, E, N, 2, g, g}, f32);
   state_ = torch::zeros({K, E, N, kStateDim}, f32);
@@ -187,7 +203,12 @@ void Trainer::collect_rollout(UpdateLog& log) {
       episode_step_ = 0;
       dones_[k].fill_(1.0f);
       final_values_[k].copy_(value_of(env_->buffer(Buffer::kFinalObs), env_->buffer(Buffer::kFinalState)));
-      const auto stats = env_->buffer(Buffer::kEpisodeStats).mean(0).cpu();
+      auto stats = env_->buffer(Buffer::kEpisodeStats).mean(0).cpu();
+      if (dist_) {  // mean over every rank's envs (equal shards)
+        std::vector<torch::Tensor> s = {stats};
+        dist_->all_reduce_sum(s);
+        stats = s[0] / dist_->world_size();
+      }
       returns += stats[kStatReturn].item<double>();
       disconnection += stats[kStatDisconnected].item<double>();
       ++log.episodes;
@@ -214,14 +235,14 @@ void Trainer::learn(UpdateLog& log) {
   check_finite(rewards_, "rewards of the rollout");
   check_finite(values_, "value predictions of the rollout");
   check_finite(logp_, "action log-probabilities of the rollout");
-  if (cfg_.value_norm) value_norm_.update(returns_);
+  if (cfg_.value_norm) value_norm_.update(returns_, dist_.get());
   const auto targets_all = cfg_.value_norm ? value_norm_.normalize(returns_) : returns_;
   {
     const auto var_ret = returns_.var();
     log.explained_variance = var_ret.item<double>() > 0 ? 1.0 - ((returns_ - values_).var() / var_ret).item<double>() : 0.0;
   }
   const EnvDims& d = env_->dims();
-  const int64_t n = static_cast<int64_t>(cfg_.rollout_steps) * cfg_.num_envs, N = d.num_agents, g = d.window;
+  const int64_t n = static_cast<int64_t>(cfg_.rollout_steps) * local_envs_, N = d.num_agents, g = d.window;
   const auto obs = obs_.view({n, N, 2, g, g}), state = state_.view({n, N, kStateDim}), adj = adj_.view({n, N, N});
   const auto act = actions_.view({n, N}), old_logp = logp_.view({n, N});
   const auto old_values = raw_values_.view({n}), targets = targets_all.view({n}), adv_all = advantages_.view({n});
@@ -237,13 +258,32 @@ void Trainer::learn(UpdateLog& log) {
       const auto logp = logp_all.gather(-1, act.index_select(0, idx).unsqueeze(-1)).squeeze(-1);
       const auto entropy = -(logp_all.exp() * logp_all).sum(-1);
       auto adv = adv_all.index_select(0, idx);
-      if (cfg_.advantage_norm) adv = (adv - adv.mean()) / (adv.std() + 1e-8);
+      if (cfg_.advantage_norm) {
+        if (dist_) {  // moments of the minibatch over all ranks
+          std::vector<torch::Tensor> m = {adv.sum(), adv.pow(2).sum(), torch::tensor(static_cast<double>(adv.numel()))};
+          dist_->all_reduce_sum(m);
+          const double cnt = m[2].item<double>(), mean = m[0].item<double>() / cnt;
+          const double var = (m[1].item<double>() - cnt * mean * mean) / std::max(1.0, cnt - 1);
+          adv = (adv - mean) / (std::sqrt(std::max(var, 0.0)) + 1e-8);
+        } else {
+          adv = (adv - adv.mean()) / (adv.std() + 1e-8);
+        }
+      }
       const auto loss = ppo_loss(logp, old_logp.index_select(0, idx), adv, out.value, old_values.index_select(0, idx),
                                  targets.index_select(0, idx), entropy, cfg_);
       check_finite(loss.total, "loss (policy " + std::to_string(loss.policy.item<double>()) + ", value " +
                                    std::to_string(loss.value.item<double>()) + ")");
       optimizer_->zero_grad();
       loss.total.backward();
+      if (dist_) {  // the mean over ranks of each rank's mean gradient (equal shards)
+        std::vector<torch::Tensor> grads;
+        for (auto& p : net_->parameters()) {
+          if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
+          grads.push_back(p.grad());
+        }
+        dist_->all_reduce_sum(grads);
+        for (auto& g : grads) g.div_(dist_->world_size());
+      }
       const double norm = torch::nn::utils::clip_grad_norm_(net_->parameters(), cfg_.max_grad_norm);
       if (!std::isfinite(norm)) {
         for (const auto& p : net_->named_parameters()) {
@@ -261,12 +301,19 @@ void Trainer::learn(UpdateLog& log) {
       ++count;
     }
   }
-  log.policy_loss = pl / count;
-  log.value_loss = vl / count;
-  log.entropy = ent / count;
-  log.approx_kl = kl / count;
-  log.clipfrac = cf / count;
-  log.grad_norm = gn / count;
+  std::vector<torch::Tensor> sums = {torch::tensor({pl, vl, ent, kl, cf, log.explained_variance}, torch::kFloat64)};
+  if (dist_) {  // logged diagnostics: the mean over ranks
+    dist_->all_reduce_sum(sums);
+    sums[0] /= dist_->world_size();
+  }
+  const auto m = sums[0];
+  log.policy_loss = m[0].item<double>() / count;
+  log.value_loss = m[1].item<double>() / count;
+  log.entropy = m[2].item<double>() / count;
+  log.approx_kl = m[3].item<double>() / count;
+  log.clipfrac = m[4].item<double>() / count;
+  log.explained_variance = m[5].item<double>();
+  log.grad_norm = gn / count;  // after the all-reduce: the same on every rank
 }
 
 UpdateLog Trainer::update() {
@@ -276,7 +323,7 @@ UpdateLog Trainer::update() {
   learn(log);
   env_->check_errors();
   ++updates_;
-  env_steps_ += static_cast<int64_t>(cfg_.num_envs) * cfg_.rollout_steps;
+  env_steps_ += static_cast<int64_t>(cfg_.num_envs) * cfg_.rollout_steps;  // over all ranks
   log.update = updates_;
   log.env_steps = env_steps_;
   if (device_.is_cuda()) torch::cuda::synchronize();
@@ -302,8 +349,10 @@ void Trainer::save_checkpoint(const std::string& path) {
   archive.write("value_count", value_norm_.count);
   archive.write("counters", torch::tensor({env_steps_, updates_}, torch::kInt64));
   archive.write("rng_state", gen_.get_state());
-  archive.write("env_episode", env_->buffer(Buffer::kEpisode).cpu());
-  archive.write("env_episodes_done", env_->buffer(Buffer::kEpisodesDone).cpu());
+  // Envs run in lock step, so one episode counter describes every env of every rank; a
+  // resume may use another number of ranks.
+  archive.write("env_episode", env_->buffer(Buffer::kEpisode).max().cpu());
+  archive.write("env_episodes_done", env_->buffer(Buffer::kEpisodesDone).max().cpu());
   archive.write("env_config", c10::IValue(env_cfg_.to_yaml()));
   archive.write("train_config", c10::IValue(cfg_.to_yaml()));
   const auto& s = net_->shape();
@@ -333,12 +382,8 @@ void Trainer::load_checkpoint(const std::string& path) {
   env_steps_ = counters[0].item<int64_t>();
   updates_ = counters[1].item<int64_t>();
   gen_.set_state(rng.cpu());
-  if (episode.size(0) != env_->num_envs()) {
-    throw ValueError("checkpoint " + path + " holds " + std::to_string(episode.size(0)) + " envs, this run has " +
-                     std::to_string(env_->num_envs()));
-  }
-  env_->buffer(Buffer::kEpisode).copy_(episode);
-  env_->buffer(Buffer::kEpisodesDone).copy_(episodes_done);
+  env_->buffer(Buffer::kEpisode).fill_(episode.item<int64_t>());
+  env_->buffer(Buffer::kEpisodesDone).fill_(episodes_done.item<int64_t>());
   env_->restart_episodes();
   episode_step_ = 0;
 }
@@ -406,7 +451,8 @@ void Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps) {
     std::fprintf(stderr, "resumed from %s at %lld env-steps (update %lld)\n", ckpt.c_str(),
                  static_cast<long long>(env_steps_), static_cast<long long>(updates_));
   }
-  std::ofstream(cfg_.run_dir + "/config.yaml") << "env:\n" << [&] {
+  const bool main = is_main_process();  // rank 0 writes logs, checkpoints and the policy
+  if (main) std::ofstream(cfg_.run_dir + "/config.yaml") << "env:\n" << [&] {
     std::string s, line;
     std::istringstream in(env_cfg_.to_yaml());
     while (std::getline(in, line)) s += "  " + line + "\n";
@@ -418,7 +464,7 @@ void Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps) {
     return s;
   }();
   const bool fresh_log = !(resume && file_exists(cfg_.run_dir + "/progress.csv"));
-  if (!fresh_log) {
+  if (!fresh_log && main) {
     // Drop log rows of updates after the checkpoint (written before an interruption).
     auto keep = [&](const std::string& path, bool csv_file) {
       std::ifstream in(path);
@@ -443,13 +489,13 @@ void Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps) {
     keep(cfg_.run_dir + "/progress.csv", true);
     keep(cfg_.run_dir + "/metrics.jsonl", false);
   }
-  std::ofstream csv(cfg_.run_dir + "/progress.csv", fresh_log ? std::ios::trunc : std::ios::app);
-  std::ofstream jsonl(cfg_.run_dir + "/metrics.jsonl", fresh_log ? std::ios::trunc : std::ios::app);
+  std::ofstream csv(main ? cfg_.run_dir + "/progress.csv" : "/dev/null", fresh_log ? std::ios::trunc : std::ios::app);
+  std::ofstream jsonl(main ? cfg_.run_dir + "/metrics.jsonl" : "/dev/null", fresh_log ? std::ios::trunc : std::ios::app);
   if (fresh_log) {
     csv << "update,env_steps,sps,episodes,episode_return,disconnection_pct,policy_loss,value_loss,entropy,approx_kl,"
            "clipfrac,explained_variance,grad_norm,lr\n";
   }
-  Progress bar("train", cfg_.total_env_steps, "env-steps", progress);
+  Progress bar("train", cfg_.total_env_steps, "env-steps", progress && main);
   const int64_t steps_per_episode = static_cast<int64_t>(cfg_.num_envs) * env_cfg_.episode_length;
   double last_return = std::nan("");
   const int64_t stop = stop_at_env_steps > 0 ? std::min(stop_at_env_steps, cfg_.total_env_steps) : cfg_.total_env_steps;
@@ -477,13 +523,13 @@ void Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps) {
     bar.update(env_steps_, extra);
     const bool boundary = episode_step_ == 0;
     const int64_t episodes = env_steps_ / steps_per_episode;
-    if (boundary && cfg_.checkpoint_every_episodes > 0 && episodes % cfg_.checkpoint_every_episodes == 0) {
+    if (main && boundary && cfg_.checkpoint_every_episodes > 0 && episodes % cfg_.checkpoint_every_episodes == 0) {
       save_checkpoint(ckpt);
     }
   }
   bar.finish();
-  if (episode_step_ == 0) save_checkpoint(ckpt);
-  if (env_steps_ >= cfg_.total_env_steps) export_policy(cfg_.run_dir + "/policy.pt");
+  if (main && episode_step_ == 0) save_checkpoint(ckpt);
+  if (main && env_steps_ >= cfg_.total_env_steps) export_policy(cfg_.run_dir + "/policy.pt");
 }
 
 }  // namespace galopp

@@ -10,6 +10,7 @@
 #include <memory>
 #include <string>
 
+#include "train/distributed.h"
 #include "train/networks.h"
 #include "train/train_config.h"
 #include "vecenv/evaluate.h"
@@ -42,7 +43,8 @@ PpoLoss ppo_loss(const torch::Tensor& logp, const torch::Tensor& old_logp, const
 struct ValueNorm {
   torch::Tensor mean, var, count;  // float64 scalars on the device
   void init(const torch::Device& device);
-  void update(const torch::Tensor& x);
+  // With a collective, the batch moments are those of all ranks' x together.
+  void update(const torch::Tensor& x, Collective* dist = nullptr);
   torch::Tensor normalize(const torch::Tensor& x) const;
   torch::Tensor denormalize(const torch::Tensor& x) const;
 };
@@ -57,7 +59,9 @@ struct UpdateLog {
 
 class Trainer {
  public:
-  Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg);
+  // dist: the data-parallel collective (nullptr: one process). cfg.num_envs is the total
+  // over ranks; each rank steps its shard with its own slice of the env streams.
+  Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_ptr<Collective> dist = nullptr);
 
   // Trains to cfg.total_env_steps with progress, logs in run_dir, checkpoints; resumes
   // from run_dir/checkpoint.pt when `resume`. stop_at_env_steps > 0 ends the run early (at
@@ -77,6 +81,7 @@ class Trainer {
   int64_t updates() const { return updates_; }
   const TrainConfig& config() const { return cfg_; }
   torch::Device device() const { return device_; }
+  bool is_main_process() const { return !dist_ || dist_->rank() == 0; }
 
  private:
   void collect_rollout(UpdateLog& log);
@@ -86,6 +91,8 @@ class Trainer {
 
   EnvConfig env_cfg_;
   TrainConfig cfg_;
+  std::shared_ptr<Collective> dist_;
+  int local_envs_ = 0;
   torch::Device device_;
   std::unique_ptr<VecEnv> env_;
   GalopNet net_{nullptr};
