@@ -175,9 +175,27 @@ torch::Tensor Trainer::sample_actions(const torch::Tensor& logits) {
   return (logits + env_->policy_noise()).argmax(-1);
 }
 
+namespace {
+
+// Wall time of phases; with `exact`, the device is synchronized at each boundary.
+struct PhaseClock {
+  bool exact, cuda;
+  std::chrono::steady_clock::time_point last = std::chrono::steady_clock::now();
+  double lap() {
+    if (exact && cuda) torch::cuda::synchronize();
+    const auto now = std::chrono::steady_clock::now();
+    const double s = std::chrono::duration<double>(now - last).count();
+    last = now;
+    return s;
+  }
+};
+
+}  // namespace
+
 void Trainer::collect_rollout(UpdateLog& log) {
   torch::NoGradGuard no_grad;
   net_->eval();
+  PhaseClock clock{cfg_.profile, device_.is_cuda()};
   const int T = env_cfg_.episode_length;
   auto value_of = [&](const torch::Tensor& obs, const torch::Tensor& state) {
     auto v = net_->critic_value(net_->embed(obs, state));
@@ -192,12 +210,14 @@ void Trainer::collect_rollout(UpdateLog& log) {
     const auto logits = net_->actor_logits(emb, adj_[k]);
     const auto v = net_->critic_value(emb);
     const auto a = sample_actions(logits);
+    log.inference_s += clock.lap();
     actions_[k].copy_(a);
     logp_[k].copy_(torch::log_softmax(logits, -1).gather(-1, a.unsqueeze(-1)).squeeze(-1));
     raw_values_[k].copy_(v);
     values_[k].copy_(cfg_.value_norm ? value_norm_.denormalize(v) : v);
     env_->actions().copy_(a);
     env_->step();
+    log.env_s += clock.lap();
     rewards_[k].copy_(env_->reward() * reward_scale_);
     if (++episode_step_ == T) {  // every env finishes now: episodes run in lock step
       episode_step_ = 0;
@@ -320,7 +340,10 @@ UpdateLog Trainer::update() {
   const auto start = std::chrono::steady_clock::now();
   UpdateLog log;
   collect_rollout(log);
+  const auto learn_start = std::chrono::steady_clock::now();
   learn(log);
+  if (device_.is_cuda()) torch::cuda::synchronize();
+  log.learn_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - learn_start).count();
   env_->check_errors();
   ++updates_;
   env_steps_ += static_cast<int64_t>(cfg_.num_envs) * cfg_.rollout_steps;  // over all ranks
@@ -493,7 +516,7 @@ void Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps) {
   std::ofstream jsonl(main ? cfg_.run_dir + "/metrics.jsonl" : "/dev/null", fresh_log ? std::ios::trunc : std::ios::app);
   if (fresh_log) {
     csv << "update,env_steps,sps,episodes,episode_return,disconnection_pct,policy_loss,value_loss,entropy,approx_kl,"
-           "clipfrac,explained_variance,grad_norm,lr\n";
+           "clipfrac,explained_variance,grad_norm,lr,env_s,inference_s,learn_s\n";
   }
   Progress bar("train", cfg_.total_env_steps, "env-steps", progress && main);
   const int64_t steps_per_episode = static_cast<int64_t>(cfg_.num_envs) * env_cfg_.episode_length;
@@ -505,12 +528,14 @@ void Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps) {
     csv << l.update << "," << l.env_steps << "," << l.sps << "," << l.episodes << ","
         << (l.episodes ? std::to_string(l.episode_return) : "") << "," << (l.episodes ? std::to_string(l.disconnection_pct) : "")
         << "," << l.policy_loss << "," << l.value_loss << "," << l.entropy << "," << l.approx_kl << "," << l.clipfrac
-        << "," << l.explained_variance << "," << l.grad_norm << "," << l.lr << "\n";
+        << "," << l.explained_variance << "," << l.grad_norm << "," << l.lr << "," << l.env_s << "," << l.inference_s
+        << "," << l.learn_s << "\n";
     csv.flush();
     nlohmann::json j = {{"update", l.update}, {"env_steps", l.env_steps}, {"sps", l.sps},
                         {"policy_loss", l.policy_loss}, {"value_loss", l.value_loss}, {"entropy", l.entropy},
                         {"approx_kl", l.approx_kl}, {"clipfrac", l.clipfrac},
-                        {"explained_variance", l.explained_variance}, {"grad_norm", l.grad_norm}, {"lr", l.lr}};
+                        {"explained_variance", l.explained_variance}, {"grad_norm", l.grad_norm}, {"lr", l.lr},
+                        {"env_s", l.env_s}, {"inference_s", l.inference_s}, {"learn_s", l.learn_s}};
     if (l.episodes) {
       j["episode_return"] = l.episode_return;
       j["disconnection_pct"] = l.disconnection_pct;

@@ -34,6 +34,7 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_STRING(C, run_dir),
       GALOPP_KEY_INT(C, checkpoint_every_episodes),
       GALOPP_KEY_INT(C, eval_episodes),
+      GALOPP_KEY_BOOL(C, profile),
   };
   return specs;
 }

@@ -38,6 +38,7 @@ struct TrainConfig {
   std::string run_dir = "runs/default";
   int checkpoint_every_episodes = 10;  // checkpoints at episode boundaries (every T steps)
   int eval_episodes = 100;             // episodes of the final evaluation
+  bool profile = false;                // synchronize around phases to log env / inference / learn time
 
   void set(const std::string& key, const std::string& value, const std::string& source);
   void apply_overrides(const std::vector<std::string>& overrides, const std::string& source);
