@@ -373,9 +373,9 @@ TEST(BadInput, ConstructionErrorsNameTheValue) {
   c.map = write_map("malformed", {"...", ".x."});
   EXPECT_NE(message([&] { VecEnv(c, 1, 0); }).find("'x'"), std::string::npos);
   EXPECT_NE(message([&] { VecEnv(EnvConfig{}, 0, 0); }).find("num_envs"), std::string::npos);
-#ifndef GALOPP_WITH_CUDA
-  EXPECT_NE(message([&] { VecEnv(EnvConfig{}, 1, 0, torch::kCUDA); }).find("cuda"), std::string::npos);
-#endif
+  if (!torch::cuda::is_available()) {  // without a usable GPU: a ValueError, not a torch error
+    EXPECT_NE(message([&] { VecEnv(EnvConfig{}, 1, 0, torch::kCUDA); }).find("device = cuda"), std::string::npos);
+  }
 }
 
 }  // namespace

@@ -81,6 +81,18 @@ VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Devi
                int num_threads, int env_offset)
     : config_(config), device_(device) {
   if (env_offset < 0) throw ValueError("env_offset = " + std::to_string(env_offset) + ": expected >= 0");
+  // The device first: nothing is allocated on a device that cannot be used.
+  if (device_.is_cuda()) {
+#ifdef GALOPP_WITH_CUDA
+    if (!torch::cuda::is_available()) {
+      throw ValueError("device = cuda: no CUDA device is available to torch on this machine");
+    }
+#else
+    throw ValueError("device = cuda: this build of galopp has no CUDA backend (GALOPP_CUDA=OFF)");
+#endif
+  } else if (!device_.is_cpu()) {
+    throw ValueError("device = " + device_.str() + ": expected cpu or cuda");
+  }
   config_.validate("VecEnv");
   if (num_envs < 1 || num_envs > (1 << 24)) {
     throw ValueError("num_envs = " + std::to_string(num_envs) + ": expected 1..16777216");
@@ -127,20 +139,13 @@ VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Devi
   noise_ = torch::zeros({num_envs, dims_.num_agents, kNumActions}, torch::dtype(torch::kFloat32).device(device_));
   if (device_.is_cuda()) {
 #ifdef GALOPP_WITH_CUDA
-    if (!torch::cuda::is_available()) {
-      throw ValueError("device = cuda: no CUDA device is available to torch on this machine");
-    }
     error_word_ = torch::zeros({4}, torch::dtype(torch::kInt32).device(device_));
     backend_ = make_cuda_backend(error_word_.data_ptr<int32_t>());
-#else
-    throw ValueError("device = cuda: this build of galopp has no CUDA backend (GALOPP_CUDA=OFF)");
 #endif
-  } else if (device_.is_cpu()) {
+  } else {
     const int threads = num_threads > 0 ? num_threads
                                         : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     backend_ = make_cpu_backend(threads);
-  } else {
-    throw ValueError("device = " + device_.str() + ": expected cpu or cuda");
   }
   reset();
 }
