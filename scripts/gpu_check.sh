@@ -3,7 +3,9 @@
 # GPU tests (CPU-vs-CUDA differential, graph capture, device errors), compute-sanitizer
 # memcheck and racecheck on a short run, and the env-step benchmark; prints a short table
 # last. Logs and results go to $OUT (the device tool's output folder) when set.
-#   scripts/gpu_check.sh [quick]     quick: 500 steps per differential variant
+#   scripts/gpu_check.sh [quick|all]  quick: 500 steps per differential variant;
+#                                     all: one call of at most ~9 minutes doing everything,
+#                                     each stage under its own time limit (GPU time is scarce)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-/tmp/galopp_gpu_check}
@@ -11,7 +13,10 @@ mkdir -p "$OUT"
 export TORCH_CUDA_ARCH_LIST=9.0
 BUILD=${BUILD:-build-gpu}
 steps=10000
-[ "${1:-}" = quick ] && steps=500
+mode=${1:-full}
+[ "$mode" = quick ] && steps=500
+[ "$mode" = all ] && steps=${GALOPP_DIFF_STEPS:-1500}
+limit() { if [ "$mode" = all ]; then echo "timeout $1"; fi; }
 status() { printf '%-34s %s\n' "$1" "$2" >> "$OUT/summary.txt"; }
 : > "$OUT/summary.txt"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
@@ -29,21 +34,32 @@ fi
 status "ctest (CPU tests)" "$(grep -E 'tests passed|tests failed' "$OUT/ctest_cpu.log" | tail -1)"
 
 t0=$(date +%s)
-GALOPP_DIFF_STEPS=$steps "$BUILD/tests/test_vecenv" --gtest_filter='Cuda.*:*Differential*' > "$OUT/gpu_tests.log" 2>&1
+GALOPP_DIFF_STEPS=$steps $(limit 150) "$BUILD/tests/test_vecenv" --gtest_filter='Cuda.*:*Differential*' > "$OUT/gpu_tests.log" 2>&1
 rc=$?
 status "GPU tests ($steps steps/variant)" "$( [ $rc = 0 ] && echo ok || echo FAILED) $(grep -cE '^\[       OK' "$OUT/gpu_tests.log") ok, $(grep -cE '^\[  FAILED  \].*\(' "$OUT/gpu_tests.log") failed ($(( $(date +%s) - t0 )) s)"
 grep -E 'FAILED|Failure|first difference' "$OUT/gpu_tests.log" | head -20
 
 for tool in memcheck racecheck; do
-  GALOPP_DIFF_STEPS=40 compute-sanitizer --tool $tool --error-exitcode 9 \
+  GALOPP_DIFF_STEPS=40 $(limit 60) compute-sanitizer --tool $tool --error-exitcode 9 \
     "$BUILD/tests/test_vecenv" --gtest_filter='Cuda.Invalid*:*Differential*paper_gs:*Differential*N5_K2*:*Differential*random_maps_rsec*' \
     > "$OUT/sanitizer_$tool.log" 2>&1
   status "compute-sanitizer $tool" "rc=$? $(grep -E 'ERROR SUMMARY|RACECHECK SUMMARY' "$OUT/sanitizer_$tool.log" | tail -1)"
 done
 
-"$BUILD/galopp" bench --device cuda --envs 256,1024,4096,16384,65536 --seconds 2 --out "$OUT" > "$OUT/bench_cuda.txt" 2>&1
+$(limit 90) "$BUILD/galopp" bench --device cuda --envs 256,1024,4096,16384,65536 --seconds 2 --out "$OUT" > "$OUT/bench_cuda.txt" 2>&1
 status "bench --device cuda" "rc=$?"
-"$BUILD/galopp" bench --device cpu --envs 1024 --threads 1,16 --seconds 1 --out "$OUT" > "$OUT/bench_cpu.txt" 2>&1
+$(limit 30) "$BUILD/galopp" bench --device cpu --envs 1024 --threads 1,16 --seconds 1 --out "$OUT" > "$OUT/bench_cpu.txt" 2>&1
+if [ "$mode" = all ]; then
+  mkdir -p "$OUT/train"
+  timeout 100 "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
+    --set total_env_steps=2457600 --set minibatches=8 --set profile=true --set run_dir="$OUT/train" --no-eval --quiet \
+    > "$OUT/train.log" 2>&1
+  status "train (open_room, E=4096)" "rc=$? $(tail -1 "$OUT/train/progress.csv" | cut -d, -f1-3)"
+  timeout 75 "$BUILD/galopp" soak --device cuda --envs 65536 --env-steps 1000000000 --check-every 1000 \
+    --json "$OUT/soak.json" > "$OUT/soak.log" 2>&1
+  status "soak (E=65536, 1e9 env-steps)" "rc=$? $(grep -E 'env_steps\"|violations|free_bytes_m' "$OUT/soak.json" 2>/dev/null | tr -d ' \n')"
+  echo; echo "== train progress (update, env_steps, sps, ..., env_s, inference_s, learn_s) =="; tail -3 "$OUT/train/progress.csv"
+fi
 
 echo; echo "== bench (CPU of the GPU machine) =="; tail -4 "$OUT/bench_cpu.txt"
 echo; echo "== bench (CUDA) =="; grep -v '^wrote' "$OUT/bench_cuda.txt" | tail -9
