@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <vector>
 
 #if defined(__CUDACC__)
 #define GALOPP_HD __host__ __device__ __forceinline__
@@ -285,17 +286,18 @@ struct AreaTap {
   float weight;
 };
 
-// Most taps a destination index can take when shrinking s -> d.
-inline int area_max_taps(int s, int d) {
+// Upper bound of the taps a destination index can take when shrinking s -> d.
+inline int area_tap_bound(int s, int d) {
   const double scale = static_cast<double>(s) / d;
   return static_cast<int>(std::ceil(scale)) + 1;
 }
 
-// Fills taps[d * max_taps] (unused taps: weight 0, src 0). Mirrors OpenCV's
-// computeResizeAreaTab: partial cells at both ends weighted by their covered fraction,
-// normalized by the cell width; the integer-scale path (resizeAreaFast) gives the same
-// weights 1/scale.
-inline void area_taps(int s, int d, int max_taps, AreaTap* taps) {
+// Fills taps[d * max_taps] (unused taps: weight 0, src 0) and returns the most taps any
+// destination index uses. Mirrors OpenCV's computeResizeAreaTab: partial cells at both ends
+// weighted by their covered fraction, normalized by the cell width; the integer-scale path
+// (resizeAreaFast) gives the same weights 1/scale.
+inline int area_taps(int s, int d, int max_taps, AreaTap* taps) {
+  int used = 0;
   const double scale = static_cast<double>(s) / d;
   for (int i = 0; i < d * max_taps; ++i) taps[i] = AreaTap{0, 0.0f};
   for (int dx = 0; dx < d; ++dx) {
@@ -313,7 +315,21 @@ inline void area_taps(int s, int d, int max_taps, AreaTap* taps) {
       out[k++] = AreaTap{sx2c, static_cast<float>(std::fmin(std::fmin(fsx2 - sx2, 1.0), cell_width) /
                                                   cell_width)};
     }
+    used = k > used ? k : used;
   }
+  return used;
+}
+
+// The tap table of s -> d with rows of exactly the most taps used (fewer loop trips).
+inline int area_tap_table(int s, int d, std::vector<AreaTap>* table) {
+  const int bound = area_tap_bound(s, d);
+  std::vector<AreaTap> wide(static_cast<size_t>(d) * bound);
+  const int used = area_taps(s, d, bound, wide.data());
+  table->assign(static_cast<size_t>(d) * used, AreaTap{0, 0.0f});
+  for (int i = 0; i < d; ++i) {
+    for (int k = 0; k < used; ++k) (*table)[static_cast<size_t>(i) * used + k] = wide[static_cast<size_t>(i) * bound + k];
+  }
+  return used;
 }
 
 }  // namespace galopp

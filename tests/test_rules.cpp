@@ -244,9 +244,10 @@ TEST(Penalty, DecayCapAndStaleness) {
 
 TEST(InterArea, TapsSumToOneAndCoverTheSource) {
   for (auto [s, d] : std::vector<std::pair<int, int>>{{30, 15}, {30, 11}, {30, 13}, {17, 7}, {23, 7}, {64, 15}, {48, 15}, {15, 15}}) {
-    const int mt = area_max_taps(s, d);
-    std::vector<AreaTap> taps(d * mt);
-    area_taps(s, d, mt, taps.data());
+    std::vector<AreaTap> taps;
+    const int mt = area_tap_table(s, d, &taps);
+    EXPECT_LE(mt, area_tap_bound(s, d));
+    if (s % d == 0) EXPECT_EQ(mt, s / d) << "integer scale: exactly scale taps";
     std::vector<double> cover(s, 0.0);
     for (int i = 0; i < d; ++i) {
       double sum = 0;

@@ -114,12 +114,9 @@ VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Devi
   dims_.rmax = static_cast<float>(config_.rmax);
   dims_.seed = seed;
   dims_.env_offset = env_offset;
-  dims_.max_taps_r = area_max_taps(dims_.height, dims_.window);
-  dims_.max_taps_c = area_max_taps(dims_.width, dims_.window);
-
-  std::vector<AreaTap> tr(dims_.window * dims_.max_taps_r), tc(dims_.window * dims_.max_taps_c);
-  area_taps(dims_.height, dims_.window, dims_.max_taps_r, tr.data());
-  area_taps(dims_.width, dims_.window, dims_.max_taps_c, tc.data());
+  std::vector<AreaTap> tr, tc;
+  dims_.max_taps_r = area_tap_table(dims_.height, dims_.window, &tr);
+  dims_.max_taps_c = area_tap_table(dims_.width, dims_.window, &tc);
   static_assert(sizeof(AreaTap) == 8, "AreaTap is two 32-bit words");
   std::vector<int64_t> tr64(tr.size()), tc64(tc.size());
   std::memcpy(tr64.data(), tr.data(), tr.size() * sizeof(AreaTap));
