@@ -46,12 +46,7 @@ void TrainConfig::set(const std::string& key, const std::string& value, const st
 }
 
 void TrainConfig::apply_overrides(const std::vector<std::string>& overrides, const std::string& source) {
-  for (const auto& kv : overrides) {
-    const auto eq = kv.find('=');
-    if (eq == std::string::npos || eq == 0) throw ValueError("override '" + kv + "' (from " + source + "): expected key=value");
-    set(kv.substr(0, eq), kv.substr(eq + 1), source);
-  }
-  validate(source);
+  config::apply_overrides(*this, overrides, source);
 }
 
 void TrainConfig::validate(const std::string& source) const {
@@ -76,12 +71,7 @@ void TrainConfig::validate(const std::string& source) const {
 }
 
 TrainConfig TrainConfig::from_yaml_string(const std::string& text, const std::string& source) {
-  TrainConfig cfg;
-  for (const auto& [key, value] : config::yaml_section(text, source, "train", /*top_level_fallback=*/false)) {
-    cfg.set(key, value, source);
-  }
-  cfg.validate(source);
-  return cfg;
+  return config::from_yaml_section<TrainConfig>(text, source, "train", /*top_level_fallback=*/false);
 }
 
 TrainConfig TrainConfig::from_yaml_file(const std::string& path) {

@@ -49,14 +49,7 @@ void EnvConfig::set(const std::string& key, const std::string& value, const std:
 }
 
 void EnvConfig::apply_overrides(const std::vector<std::string>& overrides, const std::string& source) {
-  for (const auto& kv : overrides) {
-    const auto eq = kv.find('=');
-    if (eq == std::string::npos || eq == 0) {
-      throw ValueError("override '" + kv + "'" + where(source) + ": expected key=value");
-    }
-    set(kv.substr(0, eq), kv.substr(eq + 1), source);
-  }
-  validate(source);
+  config::apply_overrides(*this, overrides, source);
 }
 
 int EnvConfig::comm_range_sq() const {
@@ -80,12 +73,7 @@ void EnvConfig::validate(const std::string& source) const {
 }
 
 EnvConfig EnvConfig::from_yaml_string(const std::string& text_in, const std::string& source) {
-  EnvConfig cfg;
-  for (const auto& [key, value] : config::yaml_section(text_in, source, "env", /*top_level_fallback=*/true)) {
-    cfg.set(key, value, source);
-  }
-  cfg.validate(source);
-  return cfg;
+  return config::from_yaml_section<EnvConfig>(text_in, source, "env", /*top_level_fallback=*/true);
 }
 
 EnvConfig EnvConfig::from_yaml_file(const std::string& path) {

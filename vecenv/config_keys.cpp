@@ -110,6 +110,13 @@ std::vector<std::pair<std::string, std::string>> yaml_section(const std::string&
   return out;
 }
 
+void split_override(const std::string& kv, const std::string& source, std::string* key, std::string* value) {
+  const auto eq = kv.find('=');
+  if (eq == std::string::npos || eq == 0) throw ValueError("override '" + kv + "'" + where(source) + ": expected key=value");
+  *key = kv.substr(0, eq);
+  *value = kv.substr(eq + 1);
+}
+
 std::string read_text_file(const std::string& path, const std::string& what) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw ValueError(what + " '" + path + "' cannot be read");

@@ -53,6 +53,30 @@ void set_key(const std::vector<Key<Config>>& keys, Config& cfg, const std::strin
   throw_unknown_key(key, source, section, known);
 }
 
+// "key=value" -> key, value; an error naming the override and its source otherwise.
+void split_override(const std::string& kv, const std::string& source, std::string* key, std::string* value);
+
+// Applies "key=value" overrides through Config::set, then Config::validate.
+template <class Config>
+void apply_overrides(Config& cfg, const std::vector<std::string>& overrides, const std::string& source) {
+  for (const auto& kv : overrides) {
+    std::string key, value;
+    split_override(kv, source, &key, &value);
+    cfg.set(key, value, source);
+  }
+  cfg.validate(source);
+}
+
+// A validated Config from the `section:` mapping of a YAML document (defaults elsewhere).
+template <class Config>
+Config from_yaml_section(const std::string& text, const std::string& source, const std::string& section,
+                         bool top_level_fallback) {
+  Config cfg;
+  for (const auto& [key, value] : yaml_section(text, source, section, top_level_fallback)) cfg.set(key, value, source);
+  cfg.validate(source);
+  return cfg;
+}
+
 template <class Config>
 std::string to_yaml(const std::vector<Key<Config>>& keys, const Config& cfg, const std::string& indent = "") {
   std::string out;
