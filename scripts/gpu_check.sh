@@ -58,6 +58,10 @@ if [ "$mode" = all ]; then
   timeout 75 "$BUILD/galopp" soak --device cuda --envs 65536 --env-steps 1000000000 --check-every 1000 \
     --json "$OUT/soak.json" > "$OUT/soak.log" 2>&1
   status "soak (E=65536, 1e9 env-steps)" "rc=$? $(grep -E 'env_steps\"|violations|free_bytes_m' "$OUT/soak.json" 2>/dev/null | tr -d ' \n')"
+  PYTHONPATH="$BUILD/python" timeout 45 python3 bench/python_overhead.py --device cuda --envs 4096 --seconds 2 \
+    --cli "$BUILD/galopp" > "$OUT/python_overhead.txt" 2>&1
+  status "python step overhead (E=4096)" "rc=$? $(grep -E 'step\(actions\)' "$OUT/python_overhead.txt" | tr -s ' ')"
+  cp bench/results/python_overhead_cuda_*.json "$OUT/" 2>/dev/null
   echo; echo "== train progress (update, env_steps, sps, ..., env_s, inference_s, learn_s) =="; tail -3 "$OUT/train/progress.csv"
 fi
 
