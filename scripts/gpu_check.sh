@@ -8,8 +8,18 @@
 #                                     each stage under its own time limit (GPU time is scarce)
 set -uo pipefail
 cd "$(dirname "$0")/.."
-OUT=${OUT:-/tmp/galopp_gpu_check}
-mkdir -p "$OUT"
+# Everything is written under $WORK; $OUT (at most 8 files come back from the device tool)
+# receives the summary, the results files and one archive of all logs at the end.
+FINAL_OUT=${OUT:-/tmp/galopp_gpu_check}
+OUT=/tmp/galopp_gpu_work
+rm -rf "$OUT"; mkdir -p "$OUT" "$FINAL_OUT"
+finish() {
+  tar -czf "$FINAL_OUT/gpu_check_logs.tar.gz" -C "$OUT" --exclude='*.pt' . 2>/dev/null
+  cp "$OUT/summary.txt" "$FINAL_OUT/" 2>/dev/null
+  cp "$OUT"/env_step_cuda_*.json "$OUT"/soak.json "$OUT"/python_overhead_cuda_*.json "$FINAL_OUT/" 2>/dev/null
+  cp "$OUT/train/progress.csv" "$FINAL_OUT/train_progress.csv" 2>/dev/null
+}
+trap finish EXIT
 export TORCH_CUDA_ARCH_LIST=9.0
 BUILD=${BUILD:-build-gpu}
 steps=10000
@@ -26,7 +36,7 @@ if cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DGALOPP_CUDA=ON >
    cmake --build "$BUILD" -j 16 > "$OUT/build.log" 2>&1; then
   status build "ok ($(( $(date +%s) - t0 )) s)"
 else
-  status build FAILED; tail -40 "$OUT/cmake.log" "$OUT/build.log"; cat "$OUT/summary.txt"; exit 1
+  status build FAILED; tail -40 "$OUT/cmake.log" "$OUT/build.log" | grep -v '^\[' | tail -40; cat "$OUT/summary.txt"; exit 1
 fi
 
 # CPU tests on this machine too (same suite as CI, without the OpenCV oracle).
