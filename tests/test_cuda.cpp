@@ -93,6 +93,8 @@ struct Variant {
   std::string policy;  // random, rs, rsec, gs
 };
 
+void PrintTo(const Variant& v, std::ostream* os) { *os << v.name << " (" << v.policy << ")"; }
+
 void run_differential(const Variant& v, int envs, int steps) {
   VecEnv cpu(v.cfg, envs, 1234, torch::kCPU, 0), gpu(v.cfg, envs, 1234, torch::kCUDA);
   ASSERT_EQ(compare_all(cpu, gpu, false), "") << v.name << " after reset";
