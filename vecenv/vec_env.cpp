@@ -90,6 +90,8 @@ VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Devi
 #else
     throw ValueError("device = cuda: this build of galopp has no CUDA backend (GALOPP_CUDA=OFF)");
 #endif
+    // "cuda" means the current device: pin the index so that device checks compare equal.
+    if (!device_.has_index()) device_ = torch::empty({1}, torch::dtype(torch::kUInt8).device(device_)).device();
   } else if (!device_.is_cpu()) {
     throw ValueError("device = " + device_.str() + ": expected cpu or cuda");
   }
