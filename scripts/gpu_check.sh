@@ -40,35 +40,35 @@ else
 fi
 
 # CPU tests on this machine too (same suite as CI, without the OpenCV oracle).
-(cd "$BUILD" && ctest -E 'Differential|Cuda\.' -j 8 --output-on-failure > "$OUT/ctest_cpu.log" 2>&1)
+[ "${SKIP_CPU_TESTS:-0}" = 1 ] || (cd "$BUILD" && ctest -E 'Differential|Cuda\.' -j 8 --output-on-failure > "$OUT/ctest_cpu.log" 2>&1)
 status "ctest (CPU tests)" "$(grep -E 'tests passed|tests failed' "$OUT/ctest_cpu.log" | tail -1)"
 
 t0=$(date +%s)
-GALOPP_DIFF_STEPS=$steps $(limit 150) "$BUILD/tests/test_vecenv" --gtest_filter='Cuda.*:*Differential*' > "$OUT/gpu_tests.log" 2>&1
+GALOPP_DIFF_STEPS=$steps $(limit 110) "$BUILD/tests/test_vecenv" --gtest_filter='Cuda.*:*Differential*' > "$OUT/gpu_tests.log" 2>&1
 rc=$?
 status "GPU tests ($steps steps/variant)" "$( [ $rc = 0 ] && echo ok || echo FAILED) $(grep -cE '^\[       OK' "$OUT/gpu_tests.log") ok, $(grep -cE '^\[  FAILED  \].*\(' "$OUT/gpu_tests.log") failed ($(( $(date +%s) - t0 )) s)"
 grep -E 'FAILED|Failure|first difference' "$OUT/gpu_tests.log" | head -20
 
 for tool in memcheck racecheck; do
-  GALOPP_DIFF_STEPS=40 $(limit 60) compute-sanitizer --tool $tool --error-exitcode 9 \
+  GALOPP_DIFF_STEPS=40 $(limit 45) compute-sanitizer --tool $tool --error-exitcode 9 \
     "$BUILD/tests/test_vecenv" --gtest_filter='Cuda.Invalid*:*Differential*paper_gs:*Differential*N5_K2*:*Differential*random_maps_rsec*' \
     > "$OUT/sanitizer_$tool.log" 2>&1
   status "compute-sanitizer $tool" "rc=$? $(grep -E 'ERROR SUMMARY|RACECHECK SUMMARY' "$OUT/sanitizer_$tool.log" | tail -1)"
 done
 
-$(limit 90) "$BUILD/galopp" bench --device cuda --envs 256,1024,4096,16384,65536 --seconds 2 --out "$OUT" > "$OUT/bench_cuda.txt" 2>&1
+$(limit 70) "$BUILD/galopp" bench --device cuda --envs 256,1024,4096,16384,65536 --seconds 1.5 --out "$OUT" > "$OUT/bench_cuda.txt" 2>&1
 status "bench --device cuda" "rc=$?"
-$(limit 30) "$BUILD/galopp" bench --device cpu --envs 1024 --threads 1,16 --seconds 1 --out "$OUT" > "$OUT/bench_cpu.txt" 2>&1
+[ "${SKIP_CPU_TESTS:-0}" = 1 ] || $(limit 30) "$BUILD/galopp" bench --device cpu --envs 1024 --threads 1,16 --seconds 1 --out "$OUT" > "$OUT/bench_cpu.txt" 2>&1
 if [ "$mode" = all ]; then
   mkdir -p "$OUT/train"
-  timeout 100 "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
+  timeout 70 "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
     --set total_env_steps=2457600 --set minibatches=8 --set profile=true --set run_dir="$OUT/train" --no-eval --quiet \
     > "$OUT/train.log" 2>&1
   status "train (open_room, E=4096)" "rc=$? $(tail -1 "$OUT/train/progress.csv" | cut -d, -f1-3)"
-  timeout 75 "$BUILD/galopp" soak --device cuda --envs 65536 --env-steps 1000000000 --check-every 1000 \
+  timeout 70 "$BUILD/galopp" soak --device cuda --envs 65536 --env-steps 1000000000 --check-every 1000 \
     --json "$OUT/soak.json" > "$OUT/soak.log" 2>&1
   status "soak (E=65536, 1e9 env-steps)" "rc=$? $(grep -E 'env_steps\"|violations|free_bytes_m' "$OUT/soak.json" 2>/dev/null | tr -d ' \n')"
-  PYTHONPATH="$BUILD/python" timeout 45 python3 bench/python_overhead.py --device cuda --envs 4096 --seconds 2 \
+  PYTHONPATH="$BUILD/python" timeout 35 python3 bench/python_overhead.py --device cuda --envs 4096 --seconds 2 \
     --cli "$BUILD/galopp" > "$OUT/python_overhead.txt" 2>&1
   status "python step overhead (E=4096)" "rc=$? $(grep -E 'step\(actions\)' "$OUT/python_overhead.txt" | tr -s ' ')"
   cp bench/results/python_overhead_cuda_*.json "$OUT/" 2>/dev/null
