@@ -61,11 +61,11 @@ status "bench --device cuda" "rc=$?"
 [ "${SKIP_CPU_TESTS:-0}" = 1 ] || $(limit 30) "$BUILD/galopp" bench --device cpu --envs 1024 --threads 1,16 --seconds 1 --out "$OUT" > "$OUT/bench_cpu.txt" 2>&1
 if [ "$mode" = all ]; then
   mkdir -p "$OUT/train"
-  timeout 70 "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
+  [ "${SKIP_TRAIN:-0}" = 1 ] || timeout 70 "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
     --set total_env_steps=2457600 --set minibatches=8 --set profile=true --set run_dir="$OUT/train" --no-eval --quiet \
     > "$OUT/train.log" 2>&1
   status "train (open_room, E=4096)" "rc=$? $(tail -1 "$OUT/train/progress.csv" | cut -d, -f1-3)"
-  timeout 70 "$BUILD/galopp" soak --device cuda --envs 65536 --env-steps 1000000000 --check-every 1000 \
+  timeout ${SOAK_S:-70} "$BUILD/galopp" soak --device cuda --envs 65536 --env-steps 1000000000 --check-every 1000 \
     --json "$OUT/soak.json" > "$OUT/soak.log" 2>&1
   status "soak (E=65536, 1e9 env-steps)" "rc=$? $(grep -E 'env_steps\"|violations|free_bytes_m' "$OUT/soak.json" 2>/dev/null | tr -d ' \n')"
   PYTHONPATH="$BUILD/python" timeout 35 python3 bench/python_overhead.py --device cuda --envs 4096 --seconds 2 \

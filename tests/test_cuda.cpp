@@ -205,9 +205,14 @@ TEST(Cuda, BaselineAndStepCaptureInACudaGraph) {
   {
     c10::cuda::CUDAStreamGuard guard(stream);
     graph.capture_begin();
-    for (int k = 0; k < 10; ++k) {
-      graphed.baseline_actions(kBaselineGS);
-      graphed.step();
+    try {
+      for (int k = 0; k < 10; ++k) {
+        graphed.baseline_actions(kBaselineGS);
+        graphed.step();
+      }
+    } catch (...) {
+      graph.capture_end();  // leave no stream capturing behind for the tests that follow
+      throw;
     }
     graph.capture_end();
   }
