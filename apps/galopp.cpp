@@ -33,7 +33,9 @@ std::string run_capture(const std::string& cmd) {
   return out;
 }
 
+// The source commit: $GALOPP_COMMIT when set (copies of the tree without .git), else git.
 std::string git_commit() {
+  if (const char* c = std::getenv("GALOPP_COMMIT")) return c;
   const std::string c = run_capture(std::string("git -C ") + GALOPP_SOURCE_DIR + " rev-parse --short HEAD 2>/dev/null");
   const std::string dirty = run_capture(std::string("git -C ") + GALOPP_SOURCE_DIR + " status --porcelain -uno 2>/dev/null | head -1");
   return c.empty() ? "unknown" : c + (dirty.empty() ? "" : "-dirty");

@@ -21,6 +21,9 @@ finish() {
 }
 trap finish EXIT
 export TORCH_CUDA_ARCH_LIST=9.0
+# The device copy of the tree has no .git: pass the commit along (scripts/gpu_check.sh is
+# started from a checkout whose HEAD is recorded in the tree's .galopp_commit when present).
+[ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
 BUILD=${BUILD:-build-gpu}
 steps=10000
 mode=${1:-full}
