@@ -14,7 +14,7 @@ train:
   minibatches: 4
   lr: 0.0005
   entropy_coef: 0.01
-  gamma: 0.95
+  gamma: 0.99
   gae_lambda: 0.95
   run_dir: runs/quick
   eval_episodes: 100
