@@ -7,7 +7,7 @@ env:
   comm_range: 8
   episode_length: 100
 train:
-  total_env_steps: 160000
+  total_env_steps: 640000
   num_envs: 32
   rollout_steps: 50
   epochs: 4
