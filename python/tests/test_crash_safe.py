@@ -16,9 +16,11 @@ import galopp
 
 CLI = os.environ.get("GALOPP_CLI", os.path.join(os.path.dirname(os.path.dirname(galopp.__file__)), "..", "galopp"))
 
+# Long enough that 20 runs killed 0.3-2.5 s after their start cannot finish it.
+TOTAL_ENV_STEPS = 64000
 ARGS = ["--set", "map=small_room", "--set", "num_agents=2", "--set", "num_anchors=1", "--set", "sensing_range=5",
         "--set", "episode_length=20", "--set", "num_envs=8", "--set", "rollout_steps=10", "--set", "epochs=2",
-        "--set", "minibatches=2", "--set", "total_env_steps=9600", "--set", "checkpoint_every_episodes=1",
+        "--set", "minibatches=2", "--set", f"total_env_steps={TOTAL_ENV_STEPS}", "--set", "checkpoint_every_episodes=1",
         "--set", "device=cpu", "--set", "num_threads=1", "--set", "seed=11", "--no-eval", "--quiet"]
 
 
@@ -54,9 +56,8 @@ def test_sigkill_and_resume_gives_the_uninterrupted_result(tmp_path):
     p = train(run_dir, True)
     out, err = p.communicate(timeout=600)
     assert p.returncode == 0, err.decode()
-    assert kills >= 20 or resumes > 0
+    assert kills >= 20, f"the run finished after {kills} kills"
     assert resumes >= 5, f"only {resumes} resumes loaded a checkpoint"
-    assert not list(run_dir.glob("*.tmp")) or True  # a kill during a write may leave a temp file; it is never loaded
     a = galopp.load_policy(str(ref_dir / "policy.pt")).state_dict()
     b = galopp.load_policy(str(run_dir / "policy.pt")).state_dict()
     assert a.keys() == b.keys()
@@ -65,4 +66,4 @@ def test_sigkill_and_resume_gives_the_uninterrupted_result(tmp_path):
     # The log holds each update once, in order, after the truncation on resume.
     rows = (run_dir / "progress.csv").read_text().strip().splitlines()[1:]
     updates = [int(r.split(",")[0]) for r in rows]
-    assert updates == list(range(1, len(updates) + 1)) and updates[-1] == 9600 // 80
+    assert updates == list(range(1, len(updates) + 1)) and updates[-1] == TOTAL_ENV_STEPS // 80
