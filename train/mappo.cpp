@@ -475,17 +475,7 @@ void Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps) {
                  static_cast<long long>(env_steps_), static_cast<long long>(updates_));
   }
   const bool main = is_main_process();  // rank 0 writes logs, checkpoints and the policy
-  if (main) std::ofstream(cfg_.run_dir + "/config.yaml") << "env:\n" << [&] {
-    std::string s, line;
-    std::istringstream in(env_cfg_.to_yaml());
-    while (std::getline(in, line)) s += "  " + line + "\n";
-    return s;
-  }() << "train:\n" << [&] {
-    std::string s, line;
-    std::istringstream in(cfg_.to_yaml());
-    while (std::getline(in, line)) s += "  " + line + "\n";
-    return s;
-  }();
+  if (main) std::ofstream(cfg_.run_dir + "/config.yaml") << "env:\n" << env_cfg_.to_yaml("  ") << "train:\n" << cfg_.to_yaml("  ");
   const bool fresh_log = !(resume && file_exists(cfg_.run_dir + "/progress.csv"));
   if (!fresh_log && main) {
     // Drop log rows of updates after the checkpoint (written before an interruption).

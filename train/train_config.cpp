@@ -78,6 +78,6 @@ TrainConfig TrainConfig::from_yaml_file(const std::string& path) {
   return from_yaml_string(config::read_text_file(path, "config file"), path);
 }
 
-std::string TrainConfig::to_yaml() const { return config::to_yaml(key_specs(), *this); }
+std::string TrainConfig::to_yaml(const std::string& indent) const { return config::to_yaml(key_specs(), *this, indent); }
 
 }  // namespace galopp

@@ -46,7 +46,8 @@ struct TrainConfig {
   // Reads the `train:` section of a YAML document (absent section: defaults).
   static TrainConfig from_yaml_string(const std::string& text, const std::string& source);
   static TrainConfig from_yaml_file(const std::string& path);
-  std::string to_yaml() const;
+  // "key: value" lines, each prefixed by indent.
+  std::string to_yaml(const std::string& indent = "") const;
 };
 
 }  // namespace galopp

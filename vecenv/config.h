@@ -45,7 +45,8 @@ struct EnvConfig {
   int comm_range_sq() const;
   bool random_maps() const { return map == "random"; }
   int effective_pool_size() const { return pool_size > 0 ? pool_size : (random_maps() ? 1024 : 1); }
-  std::string to_yaml() const;
+  // "key: value" lines, each prefixed by indent.
+  std::string to_yaml(const std::string& indent = "") const;
   static std::vector<std::string> keys();
 };
 
