@@ -95,6 +95,8 @@ struct EnvPtrs {
 // Scratch of one environment for one step: shared memory on the GPU, the stack on the CPU.
 struct EnvScratch {
   int32_t old_pos[2 * kMaxAgents];
+  uint32_t adj[kMaxAgents];   // adjacency rows (bitmasks)
+  int32_t taken[kMaxAgents];  // spawning: free-list indices taken so far, sorted
   uint32_t comp[kMaxAgents];  // bitmask of each agent's connected component
   uint32_t localized;         // bitmask
   uint32_t leaders;           // agents that are the lowest index of their component
@@ -123,6 +125,8 @@ struct SerialPar {
   GALOPP_HD bool leader() const { return true; }
   // Reduction of per-item partial sums: serial, so the partials are already the totals.
   GALOPP_HD void reduce(EnvScratch&, double, double, float) const {}
+  // No staging buffer for observation images: observations read the maps.
+  GALOPP_HD float* image() const { return nullptr; }
   static constexpr bool kSerialReduce = true;
 };
 
@@ -177,19 +181,24 @@ GALOPP_HD float map_image_value(const EnvView& v, const uint8_t* obst, const flo
   return obst[r * v.d.width + c] ? kBlockedValue : staleness(m[r * v.d.width + c], v.d.rmax);
 }
 
-// One pixel of one agent's observation: row = (agent * 2 + channel) * g + y, column x.
-GALOPP_HD void observation_item(const EnvView& v, const uint8_t* obst, float* obs, int row, int x) {
+// One pixel of one agent's observation: row = (agent * 2 + channel) * g + y, column x. The
+// image values come from `img` [N, C] when the step staged them (GPU shared memory), else
+// from the agent maps and obstacles; both give the same floats.
+GALOPP_HD void observation_item(const EnvView& v, const uint8_t* obst, const float* img, float* obs, int row,
+                                int x) {
   const EnvDims& d = v.d;
   const int g = d.window;
   const int agent = row / (2 * g), channel = (row / g) % 2, y = row % g;
   const int item = row * g + x;
   const float* m = v.agent_map(agent);
+  const float* im = img ? img + agent * d.cells() : nullptr;
+  auto image = [&](int r, int c) { return im ? im[r * d.width + c] : map_image_value(v, obst, m, r, c); };
   float value;
   if (channel == 0) {
     const int r = v.pos()[2 * agent] - d.sensing_range + y;
     const int c = v.pos()[2 * agent + 1] - d.sensing_range + x;
     const bool inside = r >= 0 && r < d.height && c >= 0 && c < d.width;
-    value = inside ? map_image_value(v, obst, m, r, c) : kBlockedValue;
+    value = inside ? image(r, c) : kBlockedValue;
   } else {
     const AreaTap* ty = v.p.taps_r + y * d.max_taps_r;
     const AreaTap* tx = v.p.taps_c + x * d.max_taps_c;
@@ -199,7 +208,7 @@ GALOPP_HD void observation_item(const EnvView& v, const uint8_t* obst, float* ob
       float row = 0.0f;
       for (int b = 0; b < d.max_taps_c; ++b) {
         if (tx[b].weight == 0.0f) continue;
-        row += tx[b].weight * map_image_value(v, obst, m, ty[a].src, tx[b].src);
+        row += tx[b].weight * image(ty[a].src, tx[b].src);
       }
       value += ty[a].weight * row;
     }
@@ -208,10 +217,10 @@ GALOPP_HD void observation_item(const EnvView& v, const uint8_t* obst, float* ob
 }
 
 template <class Par>
-GALOPP_HD void write_observations(const Par& par, const EnvView& v, float* obs_env) {
+GALOPP_HD void write_observations(const Par& par, const EnvView& v, float* obs_env, const float* img = nullptr) {
   const uint8_t* obst = v.obstacles();
   par.loop2(v.d.num_agents * 2 * v.d.window, v.d.window,
-            [&](int row, int x) { observation_item(v, obst, obs_env, row, x); });
+            [&](int row, int x) { observation_item(v, obst, img, obs_env, row, x); });
 }
 
 // Gumbel noise for sampling a learned policy, from the env's own random stream: value
@@ -236,7 +245,7 @@ GALOPP_HD int pick_untaken(int j, const int32_t* taken, int num_taken) {
   return j;
 }
 
-GALOPP_HD void spawn_agents(const EnvView& v) {
+GALOPP_HD void spawn_agents(const EnvView& v, EnvScratch& s) {
   const EnvDims& d = v.d;
   const int e = v.e;
   int map = 0;
@@ -247,7 +256,7 @@ GALOPP_HD void spawn_agents(const EnvView& v) {
   v.p.map_id[e] = map;
   const int32_t* free_cells = v.p.pool_free_cells + static_cast<int64_t>(map) * d.cells();
   const int num_free = v.p.pool_free_count[map];
-  int32_t taken[kMaxAgents];
+  int32_t* taken = s.taken;
   int num_taken = 0;
   int32_t* pos = v.pos();
   for (int i = 0; i < d.num_agents; ++i) {
@@ -287,7 +296,7 @@ GALOPP_HD void spawn_agents(const EnvView& v) {
 GALOPP_HD void compute_graph(const EnvView& v, EnvScratch& s) {
   const EnvDims& d = v.d;
   const int N = d.num_agents;
-  uint32_t adj[kMaxAgents];
+  uint32_t* adj = s.adj;
   for (int i = 0; i < N; ++i) adj[i] = adjacency_row(v.pos(), N, i, d.rho2);
   s.localized = 0;
   s.leaders = 0;
@@ -310,7 +319,7 @@ template <class Par>
 GALOPP_HD void reset_env(const Par& par, const EnvView& v, EnvScratch& s, bool explicit_reset) {
   const EnvDims& d = v.d;
   if (par.leader()) {
-    spawn_agents(v);
+    spawn_agents(v, s);
     compute_graph(v, s);
     if (explicit_reset) {
       v.p.t[v.e] = 0;
@@ -345,13 +354,20 @@ GALOPP_HD void reset_env(const Par& par, const EnvView& v, EnvScratch& s, bool e
 // ---------------------------------------------------------------------------------------
 
 // Phases 4-6 for one cell: decay, FOV reset, merge within components, reward partials.
+// With img [N, C], also stages each agent's observation image value of the cell.
 GALOPP_HD void update_cell(const EnvView& v, const EnvScratch& s, const uint8_t* obst,
-                           const float* decay, int r, int c, double* reward, double* fresh,
+                           const float* decay, float* img, int r, int c, double* reward, double* fresh,
                            float* min_penalty) {
   const EnvDims& d = v.d;
   const int cell = r * d.width + c;
-  if (obst[cell]) return;  // obstacles carry no penalty, stay 0 in every map
   const int N = d.num_agents;
+  const int64_t C = d.cells();
+  if (obst[cell]) {  // obstacles carry no penalty, stay 0 in every map
+    if (img) {
+      for (int i = 0; i < N; ++i) img[i * C + cell] = kBlockedValue;
+    }
+    return;
+  }
   const int32_t* pos = v.pos();
   uint32_t seen = 0;
   for (int i = 0; i < N; ++i) {
@@ -364,21 +380,29 @@ GALOPP_HD void update_cell(const EnvView& v, const EnvScratch& s, const uint8_t*
   float* R = v.penalty();
   const float rn = seen ? 0.0f : decayed(R[cell], delta, d.rmax);
   R[cell] = rn;
-  const int64_t C = d.cells();
   float* m0 = v.agent_map(0) + cell;
   if (d.map_sharing == kCentralized) {
     for (int i = 0; i < N; ++i) m0[i * C] = rn;
+    if (img) {
+      const float value = staleness(rn, d.rmax);
+      for (int i = 0; i < N; ++i) img[i * C + cell] = value;
+    }
   } else {
-    float m[kMaxAgents];
-    for (int i = 0; i < N; ++i) m[i] = ((seen >> i) & 1u) ? 0.0f : decayed(m0[i * C], delta, d.rmax);
-    for (int i = 0; i < N; ++i) {
-      if (!((s.leaders >> i) & 1u)) continue;
+    // Each component (listed by its lowest agent, the leader) takes the max of its members'
+    // decayed values; components are disjoint, so every M_i is read once, then written. No
+    // per-agent array: it would live in local memory on the GPU.
+    for (uint32_t leaders = s.leaders; leaders; leaders &= leaders - 1) {
+      const uint32_t comp = s.comp[lowest_bit(leaders)];
       float mx = -d.rmax;
-      for (int j = i; j < N; ++j) {
-        if ((s.comp[i] >> j) & 1u) mx = m[j] > mx ? m[j] : mx;
+      for (uint32_t b = comp; b; b &= b - 1) {
+        const int j = lowest_bit(b);
+        const float mj = ((seen >> j) & 1u) ? 0.0f : decayed(m0[j * C], delta, d.rmax);
+        mx = mj > mx ? mj : mx;
       }
-      for (int j = i; j < N; ++j) {
-        if ((s.comp[i] >> j) & 1u) m0[j * C] = mx;
+      for (uint32_t b = comp; b; b &= b - 1) m0[lowest_bit(b) * C] = mx;
+      if (img) {
+        const float value = staleness(mx, d.rmax);
+        for (uint32_t b = comp; b; b &= b - 1) img[lowest_bit(b) * C + cell] = value;
       }
     }
   }
@@ -394,6 +418,7 @@ GALOPP_HD bool step_env(const Par& par, const EnvView& v, EnvScratch& s) {
   const uint8_t* obst = v.obstacles();
   const int32_t* act = v.actions();
   int32_t* pos = v.pos();
+  float* img = par.image();  // staged observation images, or nullptr
 
   // --- validate, then 1. move ---
   if (par.leader()) {
@@ -448,7 +473,7 @@ GALOPP_HD bool step_env(const Par& par, const EnvView& v, EnvScratch& s) {
     double reward = 0.0, fresh = 0.0;
     float min_penalty = 0.0f;
     par.loop2(d.height, d.width, [&](int r, int c) {
-      update_cell(v, s, obst, decay, r, c, &reward, &fresh, &min_penalty);
+      update_cell(v, s, obst, decay, img, r, c, &reward, &fresh, &min_penalty);
     });
     if constexpr (Par::kSerialReduce) {
       s.reward = reward;
@@ -494,11 +519,11 @@ GALOPP_HD bool step_env(const Par& par, const EnvView& v, EnvScratch& s) {
   // --- 8. observations; on done keep the final ones and reset ---
   const int64_t obs_off = static_cast<int64_t>(v.e) * N * d.obs_size();
   if (!s.done) {
-    write_observations(par, v, v.p.obs + obs_off);
+    write_observations(par, v, v.p.obs + obs_off, img);
     par.sync();
     return true;
   }
-  write_observations(par, v, v.p.final_obs + obs_off);
+  write_observations(par, v, v.p.final_obs + obs_off, img);
   par.loop(N * kStateDim, [&](int k) {
     v.p.final_state[static_cast<int64_t>(v.e) * N * kStateDim + k] = v.state()[k];
   });

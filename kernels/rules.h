@@ -83,6 +83,15 @@ GALOPP_HD void box_muller(uint32_t a, uint32_t b, float* n0, float* n1) {
   *n1 = radius * sinf(theta);
 }
 
+// Index of the lowest set bit of x != 0.
+GALOPP_HD int lowest_bit(uint32_t x) {
+#if defined(__CUDA_ARCH__)
+  return __ffs(x) - 1;
+#else
+  return __builtin_ctz(x);
+#endif
+}
+
 GALOPP_HD int popcount32(uint32_t x) {
 #if defined(__CUDA_ARCH__)
   return __popc(x);

@@ -6,6 +6,8 @@
 #include <fstream>
 #include <sstream>
 
+#include <ATen/autocast_mode.h>
+
 #include "vecenv/errors.h"
 #include "vecenv/files.h"
 #include "vecenv/progress.h"
@@ -110,6 +112,33 @@ torch::Device resolve_device(const std::string& name) {
   return cuda ? torch::Device(torch::kCUDA, 0) : torch::Device(torch::kCPU);
 }
 
+// The total 2-norm of the gradients, as a device scalar.
+torch::Tensor grad_norm(const std::vector<torch::Tensor>& params) {
+  std::vector<torch::Tensor> norms;
+  for (const auto& p : params) {
+    if (p.grad().defined()) norms.push_back(p.grad().norm(2));
+  }
+  return torch::stack(norms).norm(2);
+}
+
+// bf16 autocast of the network's forward passes on CUDA (precision: bf16); the outputs are
+// cast back to float32 before any loss or sampling.
+struct AutocastScope {
+  bool on;
+  explicit AutocastScope(bool enable) : on(enable) {
+    if (!on) return;
+    at::autocast::set_autocast_dtype(at::kCUDA, at::kBFloat16);
+    at::autocast::set_autocast_enabled(at::kCUDA, true);
+  }
+  ~AutocastScope() {
+    if (!on) return;
+    at::autocast::set_autocast_enabled(at::kCUDA, false);
+    at::autocast::clear_cache();
+  }
+  AutocastScope(const AutocastScope&) = delete;
+  AutocastScope& operator=(const AutocastScope&) = delete;
+};
+
 void check_finite(const torch::Tensor& t, const std::string& what) {
   if (!torch::isfinite(t).all().item<bool>()) {
     throw std::runtime_error("non-finite " + what + ": update stopped; the last good checkpoint is kept");
@@ -132,6 +161,10 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
                      std::to_string(env_cfg_.episode_length) + " (updates align with episode boundaries)");
   }
   torch::manual_seed(cfg_.seed);
+  if (device_.is_cuda()) {  // process-wide: TF32 tensor cores for float32 matmuls unless fp32
+    at::globalContext().setFloat32MatmulPrecision(cfg_.precision == "fp32" ? "highest" : "high");
+    bf16_ = cfg_.precision == "bf16";
+  }
   env_ = std::make_unique<VecEnv>(env_cfg_, local_envs_, cfg_.seed, device_, cfg_.num_threads, rank * local_envs_);
   const EnvDims& d = env_->dims();
   NetShape shape{d.num_agents, d.window, d.height, d.width, d.episode_length, cfg_.shared_actor};
@@ -198,7 +231,11 @@ void Trainer::collect_rollout(UpdateLog& log) {
   PhaseClock clock{cfg_.profile, device_.is_cuda()};
   const int T = env_cfg_.episode_length;
   auto value_of = [&](const torch::Tensor& obs, const torch::Tensor& state) {
-    auto v = net_->critic_value(net_->embed(obs, state));
+    torch::Tensor v;
+    {
+      AutocastScope autocast(bf16_);
+      v = net_->critic_value(net_->embed(obs, state)).to(torch::kFloat32);
+    }
     return cfg_.value_norm ? value_norm_.denormalize(v) : v;
   };
   double returns = 0, disconnection = 0;
@@ -206,9 +243,13 @@ void Trainer::collect_rollout(UpdateLog& log) {
     obs_[k].copy_(env_->obs());
     state_[k].copy_(env_->state());
     adj_[k].copy_(env_->adjacency());
-    const auto emb = net_->embed(obs_[k], state_[k]);
-    const auto logits = net_->actor_logits(emb, adj_[k]);
-    const auto v = net_->critic_value(emb);
+    torch::Tensor logits, v;
+    {
+      AutocastScope autocast(bf16_);
+      const auto emb = net_->embed(obs_[k], state_[k]);
+      logits = net_->actor_logits(emb, adj_[k]).to(torch::kFloat32);
+      v = net_->critic_value(emb).to(torch::kFloat32);
+    }
     const auto a = sample_actions(logits);
     log.inference_s += clock.lap();
     actions_[k].copy_(a);
@@ -267,13 +308,21 @@ void Trainer::learn(UpdateLog& log) {
   const auto act = actions_.view({n, N}), old_logp = logp_.view({n, N});
   const auto old_values = raw_values_.view({n}), targets = targets_all.view({n}), adv_all = advantages_.view({n});
   const int64_t mb = n / cfg_.minibatches;
-  double pl = 0, vl = 0, ent = 0, kl = 0, cf = 0, gn = 0;
+  // Sums of policy loss, value loss, entropy, approx_kl, clipfrac and gradient norm, on the device.
+  auto stats = torch::zeros({6}, torch::dtype(torch::kFloat64).device(device_));
+  auto first_bad = torch::full({}, -1.0, stats.options());
   int count = 0;
   for (int epoch = 0; epoch < cfg_.epochs; ++epoch) {
     const auto perm = torch::randperm(n, gen_, torch::dtype(torch::kInt64).device(device_));
     for (int m = 0; m < cfg_.minibatches; ++m) {
       const auto idx = perm.narrow(0, m * mb, mb);
-      const auto out = net_->forward(obs.index_select(0, idx), state.index_select(0, idx), adj.index_select(0, idx));
+      PolicyOutput out;
+      {
+        AutocastScope autocast(bf16_);
+        out = net_->forward(obs.index_select(0, idx), state.index_select(0, idx), adj.index_select(0, idx));
+      }
+      out.logits = out.logits.to(torch::kFloat32);
+      out.value = out.value.to(torch::kFloat32);
       const auto logp_all = torch::log_softmax(out.logits, -1);
       const auto logp = logp_all.gather(-1, act.index_select(0, idx).unsqueeze(-1)).squeeze(-1);
       const auto entropy = -(logp_all.exp() * logp_all).sum(-1);
@@ -291,8 +340,6 @@ void Trainer::learn(UpdateLog& log) {
       }
       const auto loss = ppo_loss(logp, old_logp.index_select(0, idx), adv, out.value, old_values.index_select(0, idx),
                                  targets.index_select(0, idx), entropy, cfg_);
-      check_finite(loss.total, "loss (policy " + std::to_string(loss.policy.item<double>()) + ", value " +
-                                   std::to_string(loss.value.item<double>()) + ")");
       optimizer_->zero_grad();
       loss.total.backward();
       if (dist_) {  // the mean over ranks of each rank's mean gradient (equal shards)
@@ -304,24 +351,34 @@ void Trainer::learn(UpdateLog& log) {
         dist_->all_reduce_sum(grads);
         for (auto& g : grads) g.div_(dist_->world_size());
       }
-      const double norm = torch::nn::utils::clip_grad_norm_(net_->parameters(), cfg_.max_grad_norm);
-      if (!std::isfinite(norm)) {
-        for (const auto& p : net_->named_parameters()) {
-          if (p.value().grad().defined()) check_finite(p.value().grad(), "gradient of " + p.key());
-        }
-        throw std::runtime_error("non-finite gradient norm: update stopped; the last good checkpoint is kept");
+      // Clipping as torch::nn::utils::clip_grad_norm_, but without reading the norm back:
+      // a non-finite norm zeroes this minibatch's gradient (nothing non-finite reaches the
+      // weights or Adam's moments) and is reported after the update.
+      const auto norm = grad_norm(net_->parameters());
+      const auto finite = torch::isfinite(norm);
+      const auto coef = torch::where(finite, (cfg_.max_grad_norm / (norm + 1e-6)).clamp_max(1.0), torch::zeros_like(norm));
+      for (auto& p : net_->parameters()) {
+        if (p.grad().defined()) p.mutable_grad().mul_(coef);
       }
       optimizer_->step();
-      pl += loss.policy.item<double>();
-      vl += loss.value.item<double>();
-      ent += loss.entropy.item<double>();
-      kl += loss.approx_kl.item<double>();
-      cf += loss.clipfrac.item<double>();
-      gn += norm;
+      const auto row = torch::stack({loss.policy.detach(), loss.value.detach(), loss.entropy.detach(), loss.approx_kl,
+                                     loss.clipfrac, norm.detach()}).to(torch::kFloat64);
+      const auto slot = torch::full({}, static_cast<double>(count), row.options());
+      stats += torch::where(finite, row, torch::zeros_like(row));
+      first_bad = torch::where(torch::logical_not(finite) & (first_bad < 0), slot, first_bad);
       ++count;
     }
   }
-  std::vector<torch::Tensor> sums = {torch::tensor({pl, vl, ent, kl, cf, log.explained_variance}, torch::kFloat64)};
+  // One read-back per update: the loss sums and the first minibatch with a non-finite norm.
+  const auto host = torch::cat({stats, first_bad.unsqueeze(0)}).cpu();
+  const auto* h = host.data_ptr<double>();
+  if (h[6] >= 0) {
+    const int bad = static_cast<int>(h[6]);
+    throw std::runtime_error("non-finite gradient norm at epoch " + std::to_string(bad / cfg_.minibatches) +
+                             ", minibatch " + std::to_string(bad % cfg_.minibatches) +
+                             " (its gradient was dropped): update stopped; the last good checkpoint is kept");
+  }
+  std::vector<torch::Tensor> sums = {torch::tensor({h[0], h[1], h[2], h[3], h[4], log.explained_variance}, torch::kFloat64)};
   if (dist_) {  // logged diagnostics: the mean over ranks
     dist_->all_reduce_sum(sums);
     sums[0] /= dist_->world_size();
@@ -333,7 +390,7 @@ void Trainer::learn(UpdateLog& log) {
   log.approx_kl = m[3].item<double>() / count;
   log.clipfrac = m[4].item<double>() / count;
   log.explained_variance = m[5].item<double>();
-  log.grad_norm = gn / count;  // after the all-reduce: the same on every rank
+  log.grad_norm = h[5] / count;  // after the all-reduce: the same on every rank
 }
 
 UpdateLog Trainer::update() {

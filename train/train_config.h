@@ -31,6 +31,8 @@ struct TrainConfig {
   int minibatches = 4;
   // Network.
   bool shared_actor = false;           // one actor for all agents instead of per-agent actors
+  std::string precision = "tf32";      // CUDA matmuls: fp32, tf32 (tensor cores, fp32 storage) or
+                                       // bf16 (autocast of the network; losses in fp32); CPU: fp32
   // Run.
   uint64_t seed = 1;
   std::string device = "auto";         // auto (cuda when available), cpu, cuda

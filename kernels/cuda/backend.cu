@@ -4,6 +4,7 @@
 #include <cub/block/block_reduce.cuh>
 #include <cuda_runtime.h>
 
+#include <cstdlib>
 #include <stdexcept>
 #include <string>
 
@@ -13,7 +14,7 @@
 namespace galopp {
 namespace {
 
-constexpr int kThreads = 128;  // per environment block
+constexpr int kThreads = 128;  // per environment block (reset; the default step)
 
 // Per-thread partial sums of the cell phase: reward, fresh cells, lowest penalty.
 struct Partials {
@@ -25,23 +26,26 @@ struct CombinePartials {
     return {a.reward + b.reward, a.fresh + b.fresh, fminf(a.min_penalty, b.min_penalty)};
   }
 };
-using BlockReducer = cub::BlockReduce<Partials, kThreads>;
 
 // Threads of the block owning one environment. Phases stride their items over the block's
-// threads; sync() is __syncthreads(); reduce() is CUB's block reduction.
+// threads; sync() is __syncthreads(); reduce() is CUB's block reduction; image() is the
+// block's shared-memory staging of the observation images (nullptr when not staged).
+template <int Threads>
 struct BlockPar {
-  typename BlockReducer::TempStorage* reduce_storage;  // shared
+  using Reducer = cub::BlockReduce<Partials, Threads>;
+  typename Reducer::TempStorage* reduce_storage;  // shared
+  float* staged = nullptr;                        // shared [N, C], or nullptr
 
   template <class F>
   GALOPP_HD void loop(int n, F&& f) const {
 #ifdef __CUDA_ARCH__
-    for (int i = threadIdx.x; i < n; i += blockDim.x) f(i);
+    for (int i = threadIdx.x; i < n; i += Threads) f(i);
 #endif
   }
   template <class F>
   GALOPP_HD void loop2(int n_outer, int n_inner, F&& f) const {
 #ifdef __CUDA_ARCH__
-    for (int k = threadIdx.x; k < n_outer * n_inner; k += blockDim.x) f(k / n_inner, k % n_inner);
+    for (int k = threadIdx.x; k < n_outer * n_inner; k += Threads) f(k / n_inner, k % n_inner);
 #endif
   }
   GALOPP_HD void sync() const {
@@ -58,7 +62,7 @@ struct BlockPar {
   }
   GALOPP_HD void reduce(EnvScratch& s, double a, double b, float c) const {
 #ifdef __CUDA_ARCH__
-    const Partials total = BlockReducer(*reduce_storage).Reduce(Partials{a, b, c}, CombinePartials{});
+    const Partials total = Reducer(*reduce_storage).Reduce(Partials{a, b, c}, CombinePartials{});
     if (threadIdx.x == 0) {  // the block aggregate is valid in thread 0
       s.reward = total.reward;
       s.fresh_cells = total.fresh;
@@ -66,6 +70,7 @@ struct BlockPar {
     }
 #endif
   }
+  GALOPP_HD float* image() const { return staged; }
   static constexpr bool kSerialReduce = false;
 };
 
@@ -73,23 +78,51 @@ struct BlockPar {
 // and observation pixels; the env's scratch in shared memory.
 __global__ void __launch_bounds__(kThreads) reset_kernel(EnvDims d, EnvPtrs p) {
   __shared__ EnvScratch s;
-  __shared__ typename BlockReducer::TempStorage reduce_storage;
-  reset_env(BlockPar{&reduce_storage}, EnvView{d, p, static_cast<int>(blockIdx.x)}, s, true);
+  __shared__ typename BlockPar<kThreads>::Reducer::TempStorage reduce_storage;
+  reset_env(BlockPar<kThreads>{&reduce_storage}, EnvView{d, p, static_cast<int>(blockIdx.x)}, s, true);
 }
 
-// Mapping: as reset_kernel. An env with an invalid action is not stepped; the first one
+// Mapping: block of Threads per environment (grid = E); cells, then observation pixels,
+// strided over the threads; serial graph and statistics phases on thread 0. Staged: the
+// cell phase also writes every agent's observation image [N, C] (staleness, or -1 on
+// obstacles) into dynamic shared memory, so the observation pass reads neither the maps
+// nor the obstacles from global memory again. MinBlocks > 0 caps the registers so that
+// many blocks fit on an SM. An env with an invalid action is not stepped; the first one
 // found is recorded in error_word [flag, env, agent, value].
-__global__ void __launch_bounds__(kThreads) step_kernel(EnvDims d, EnvPtrs p, int32_t* error_word) {
+template <int Threads, int MinBlocks, bool Staged>
+__global__ void __launch_bounds__(Threads, MinBlocks) step_kernel(EnvDims d, EnvPtrs p, int32_t* error_word) {
   __shared__ EnvScratch s;
-  __shared__ typename BlockReducer::TempStorage reduce_storage;
+  __shared__ typename BlockPar<Threads>::Reducer::TempStorage reduce_storage;
+  extern __shared__ float staged_images[];
   const int e = static_cast<int>(blockIdx.x);
-  const bool ok = step_env(BlockPar{&reduce_storage}, EnvView{d, p, e}, s);
+  const bool ok = step_env(BlockPar<Threads>{&reduce_storage, Staged ? staged_images : nullptr}, EnvView{d, p, e}, s);
   if (!ok && threadIdx.x == 0 && atomicCAS(error_word, 0, 1) == 0) {
     error_word[1] = e;
     error_word[2] = s.bad_action;
     error_word[3] = p.actions[static_cast<int64_t>(e) * d.num_agents + s.bad_action];
   }
 }
+
+using StepKernel = void (*)(EnvDims, EnvPtrs, int32_t*);
+
+// The step kernels to choose from (GALOPP_CUDA_STEP=name picks one; docs/PERF.md).
+struct StepVariant {
+  const char* name;
+  StepKernel kernel;
+  int threads;
+  bool staged;
+};
+const StepVariant kStepVariants[] = {
+    {"staged128", step_kernel<128, 1, true>, 128, true},
+    {"staged128b10", step_kernel<128, 10, true>, 128, true},
+    {"staged128b12", step_kernel<128, 12, true>, 128, true},
+    {"staged256", step_kernel<256, 1, true>, 256, true},
+    {"staged64b20", step_kernel<64, 20, true>, 64, true},
+    {"global128", step_kernel<128, 1, false>, 128, false},
+    {"global128b10", step_kernel<128, 10, false>, 128, false},
+    {"global64", step_kernel<64, 1, false>, 64, false},
+};
+constexpr const char* kDefaultStepVariant = "staged128";
 
 // Mapping: thread per (env, agent) for RS and GS.
 __global__ void agent_baseline_kernel(Baseline kind, EnvDims d, EnvPtrs p, int32_t* out) {
@@ -122,7 +155,40 @@ void check_launch(const char* what) {
 
 class CudaBackend final : public Backend {
  public:
-  explicit CudaBackend(int32_t* error_word) : error_word_(error_word) {}
+  explicit CudaBackend(int32_t* error_word) : error_word_(error_word) {
+    const char* want = std::getenv("GALOPP_CUDA_STEP");
+    const std::string name = want && *want ? want : kDefaultStepVariant;
+    for (const auto& v : kStepVariants) {
+      if (name == v.name) variant_ = &v;
+    }
+    if (!variant_) {
+      std::string names;
+      for (const auto& v : kStepVariants) names += std::string(names.empty() ? "" : ", ") + v.name;
+      throw std::invalid_argument("GALOPP_CUDA_STEP=" + name + ": expected one of " + names);
+    }
+    int device = 0;
+    cudaGetDevice(&device);
+    cudaDeviceGetAttribute(&max_dynamic_smem_, cudaDevAttrMaxSharedMemoryPerBlockOptin, device);
+    // Leave room for the static shared memory (scratch, reduction storage).
+    max_dynamic_smem_ -= 4096;
+    for (const auto& v : kStepVariants) {
+      if (v.staged) cudaFuncSetAttribute(v.kernel, cudaFuncAttributeMaxDynamicSharedMemorySize, max_dynamic_smem_);
+    }
+    check_launch("step kernel attributes");
+  }
+
+  // The variant that steps envs of these dimensions: a staged one falls back to global
+  // memory when the images do not fit in shared memory.
+  const StepVariant& step_variant(const EnvDims& d) const {
+    if (!variant_->staged || image_bytes(d) <= max_dynamic_smem_) return *variant_;
+    for (const auto& v : kStepVariants) {
+      if (!v.staged && v.threads == variant_->threads) return v;
+    }
+    return kStepVariants[5];
+  }
+  static int64_t image_bytes(const EnvDims& d) {
+    return static_cast<int64_t>(d.num_agents) * d.cells() * static_cast<int64_t>(sizeof(float));
+  }
 
   void reset(const EnvDims& d, const EnvPtrs& p, void* stream) override {
     reset_kernel<<<d.num_envs, kThreads, 0, static_cast<cudaStream_t>(stream)>>>(d, p);
@@ -130,7 +196,9 @@ class CudaBackend final : public Backend {
   }
 
   void step(const EnvDims& d, const EnvPtrs& p, void* stream) override {
-    step_kernel<<<d.num_envs, kThreads, 0, static_cast<cudaStream_t>(stream)>>>(d, p, error_word_);
+    const StepVariant& v = step_variant(d);
+    const size_t smem = v.staged ? static_cast<size_t>(image_bytes(d)) : 0;
+    v.kernel<<<d.num_envs, v.threads, smem, static_cast<cudaStream_t>(stream)>>>(d, p, error_word_);
     check_launch("step_kernel");
   }
 
@@ -153,6 +221,8 @@ class CudaBackend final : public Backend {
 
  private:
   int32_t* error_word_;
+  const StepVariant* variant_ = nullptr;
+  int max_dynamic_smem_ = 0;
 };
 
 }  // namespace
