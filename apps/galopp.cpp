@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <chrono>
 #include <cstdio>
 #include <ctime>
@@ -11,6 +12,7 @@
 
 #include "train/mappo.h"
 #include "vecenv/progress.h"
+#include "vecenv/backend.h"
 #include "vecenv/errors.h"
 #include "vecenv/files.h"
 #include "vecenv/evaluate.h"
@@ -135,7 +137,8 @@ int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policie
   return 0;
 }
 
-int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_after, int64_t stop_after) {
+int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_after, int64_t stop_after,
+              double time_limit) {
   const EnvConfig env_cfg = cfg_args.load();
   const TrainConfig cfg = cfg_args.load_train();
   auto dist = collective_from_environment();
@@ -144,8 +147,8 @@ int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_aft
   if (!quiet) std::cerr << fmt::format("train: {} envs x {} steps per update on {}, {} env-steps, run dir {}\n", cfg.num_envs,
                            cfg.rollout_steps, trainer.device().str(), cfg.total_env_steps, cfg.run_dir);
   const auto start = std::chrono::steady_clock::now();
-  trainer.train(resume, !quiet, stop_after);
-  if (trainer.env_steps() < cfg.total_env_steps) return 0;  // stopped early (--stop-after)
+  const bool timed_out = trainer.train(resume, !quiet, stop_after, time_limit);
+  if (!timed_out && trainer.env_steps() < cfg.total_env_steps) return 0;  // stopped early (--stop-after)
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (!trainer.is_main_process()) return 0;
   std::cerr << fmt::format("train: done in {:.1f} s; policy {}/policy.pt\n", seconds, cfg.run_dir);
@@ -263,7 +266,11 @@ int cmd_bench(const ConfigArgs& cfg_args, const std::vector<int>& env_counts, co
   nlohmann::json out = {{"card", card_name(device)}, {"date", today()}, {"commit", git_commit()},
                         {"device", device.str()}, {"config", cfg.to_yaml()}};
   const double copy_bw = cuda ? copy_bandwidth(device) : 0.0;
-  if (cuda) out["copy_bandwidth_bytes_per_s"] = copy_bw;
+  if (cuda) {
+    out["copy_bandwidth_bytes_per_s"] = copy_bw;
+    const char* kernel = std::getenv("GALOPP_CUDA_STEP");
+    out["step_kernel"] = kernel && *kernel ? kernel : cuda_step_variants().front();
+  }
   std::string table = fmt::format("| {:>7} | {:>7} | {:>14} | {:>16} | {:>10} |", "E", "threads", "env-steps/s",
                                   "agent-steps/s", "us/step");
   table += cuda ? fmt::format(" {:>8} | {:>7} | {:>9} |\n", "GB/s", "of D2D", "B/env") : "\n";
@@ -309,8 +316,8 @@ int cmd_bench(const ConfigArgs& cfg_args, const std::vector<int>& env_counts, co
   std::cout << "card: " << out["card"].get<std::string>() << " | commit " << out["commit"].get<std::string>() << " | "
             << out["date"].get<std::string>() << "\n";
   if (cuda) {
-    std::cout << fmt::format("D2D copy bandwidth {:.0f} GB/s (read + write); bytes one env-step must move: {:.0f}\n",
-                             copy_bw / 1e9, bytes);
+    std::cout << fmt::format("D2D copy bandwidth {:.0f} GB/s (read + write); bytes one env-step must move: {:.0f}; "
+                             "step kernel {}\n", copy_bw / 1e9, bytes, out["step_kernel"].get<std::string>());
   }
   std::cout << table;
   std::string card = out["card"].get<std::string>();
@@ -355,6 +362,11 @@ int main(int argc, char** argv) {
   bool resume = false, train_quiet = false, no_eval = false;
   int nproc = 0;
   int64_t stop_after = 0;
+  double time_limit = 0;
+  train->add_option("--time-limit", time_limit,
+                    "Seconds of training: stop at the first episode boundary after it, export the policy and "
+                    "evaluate it (the learning-rate schedule still spans total_env_steps)")
+      ->check(CLI::NonNegativeNumber);
   train->add_option("--stop-after", stop_after,
                     "Stop (with a checkpoint at the next episode boundary) once this many env-steps are done; "
                     "the schedule still spans total_env_steps");
@@ -376,6 +388,9 @@ int main(int argc, char** argv) {
   bench->add_option("--device", bench_device, "cpu or cuda")->capture_default_str();
   bench->add_option("--seconds", bench_seconds, "Timed seconds per point")->capture_default_str();
   bench->add_option("--out", bench_out, "Results directory")->capture_default_str();
+  bool list_kernels = false;
+  bench->add_flag("--list-step-kernels", list_kernels,
+                  "Print the CUDA step kernels that GALOPP_CUDA_STEP can name (the first is the default) and exit");
 
   // soak
   auto* soak = app.add_subcommand("soak", "Long run checking the invariant R == max M_i and flat device memory");
@@ -398,8 +413,12 @@ int main(int argc, char** argv) {
       return cmd_eval(eval_cfg, policies, eval_opt, eval_json, eval_checkpoint);
     }
     if (*train && nproc > 0) return launch_local(nproc, argc, argv);
-    if (*train) return cmd_train(train_cfg, resume, train_quiet, !no_eval, stop_after);
+    if (*train) return cmd_train(train_cfg, resume, train_quiet, !no_eval, stop_after, time_limit);
     if (*soak) return cmd_soak(soak_cfg, parse_device(soak_device), soak_envs, soak_steps, soak_check, soak_json);
+    if (*bench && list_kernels) {
+      for (const auto& name : cuda_step_variants()) std::cout << name << "\n";
+      return 0;
+    }
     if (*bench) return cmd_bench(bench_cfg, bench_envs, bench_threads, parse_device(bench_device), bench_seconds, bench_out);
   } catch (const std::exception& ex) {
     std::cerr << "galopp: error: " << ex.what() << "\n";

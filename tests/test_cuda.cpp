@@ -4,6 +4,7 @@
 #include <cstdlib>
 
 #include "tests/test_util.h"
+#include "vecenv/backend.h"
 #include "vecenv/evaluate.h"
 
 #ifdef GALOPP_WITH_CUDA
@@ -28,10 +29,11 @@ bool have_cuda() {
 #define SKIP_WITHOUT_CUDA() \
   if (!have_cuda()) GTEST_SKIP() << "no CUDA device: differential tests run on the GPU machine"
 
-int diff_steps() {
-  const char* s = std::getenv("GALOPP_DIFF_STEPS");
-  return s ? std::atoi(s) : 10000;
+int env_int(const char* name, int fallback) {
+  const char* s = std::getenv(name);
+  return s && *s ? std::atoi(s) : fallback;
 }
+int diff_steps() { return env_int("GALOPP_DIFF_STEPS", 10000); }
 
 // Buffers with an agent dimension at index 1.
 bool has_agent_dim(Buffer b) {
@@ -96,7 +98,9 @@ struct Variant {
 void PrintTo(const Variant& v, std::ostream* os) { *os << v.name << " (" << v.policy << ")"; }
 
 void run_differential(const Variant& v, int envs, int steps) {
-  VecEnv cpu(v.cfg, envs, 1234, torch::kCPU, 0), gpu(v.cfg, envs, 1234, torch::kCUDA);
+  // GALOPP_DIFF_THREADS: CPU threads of the reference (0: all cores; set it when shards of
+  // the suite run side by side, as scripts/gpu_check.sh does).
+  VecEnv cpu(v.cfg, envs, 1234, torch::kCPU, env_int("GALOPP_DIFF_THREADS", 0)), gpu(v.cfg, envs, 1234, torch::kCUDA);
   ASSERT_EQ(compare_all(cpu, gpu, false), "") << v.name << " after reset";
   torch::manual_seed(99);
   for (int t = 1; t <= steps; ++t) {
@@ -173,6 +177,38 @@ TEST_P(Differential, CpuAndCudaAgree) {
 
 INSTANTIATE_TEST_SUITE_P(Variants, Differential, ::testing::ValuesIn(variants()),
                          [](const auto& info) { return info.param.name; });
+
+// Every step kernel the backend offers (GALOPP_CUDA_STEP) against the CPU, on a few
+// variants for GALOPP_VARIANT_STEPS steps (default 400, across an episode end).
+#ifdef GALOPP_WITH_CUDA
+TEST(Cuda, EveryStepKernelVariantAgreesWithTheCpu) {
+  SKIP_WITHOUT_CUDA();
+  const auto all = variants();
+  const char* picks[] = {"paper_gs", "centralized_two_room", "N5_K2_two_room", "random_maps_rsec_l5"};
+  const char* before = std::getenv("GALOPP_CUDA_STEP");
+  const std::string saved = before ? before : "";
+  for (const std::string& kernel : cuda_step_variants()) {
+    setenv("GALOPP_CUDA_STEP", kernel.c_str(), 1);
+    for (const char* pick : picks) {
+      for (const Variant& v : all) {
+        if (v.name != pick) continue;
+        Variant short_run = v;
+        short_run.cfg.episode_length = 300;
+        SCOPED_TRACE("step kernel " + kernel + ", " + v.name);
+        run_differential(short_run, 64, env_int("GALOPP_VARIANT_STEPS", 400));
+      }
+    }
+  }
+  if (before) setenv("GALOPP_CUDA_STEP", saved.c_str(), 1); else unsetenv("GALOPP_CUDA_STEP");
+  EXPECT_THROW(
+      {
+        setenv("GALOPP_CUDA_STEP", "no_such_kernel", 1);
+        VecEnv bad(EnvConfig{}, 1, 0, torch::kCUDA);
+      },
+      std::invalid_argument);
+  if (before) setenv("GALOPP_CUDA_STEP", saved.c_str(), 1); else unsetenv("GALOPP_CUDA_STEP");
+}
+#endif
 
 TEST(Cuda, InvalidActionIsRaisedAtTheNextCheckAndItsEnvIsNotStepped) {
   SKIP_WITHOUT_CUDA();

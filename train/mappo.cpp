@@ -523,7 +523,8 @@ PolicyFn learned_policy(GalopNet net, bool sampled) {
 // ---------------------------------------------------------------------------------------
 // The training loop: progress, logs, checkpoints
 // ---------------------------------------------------------------------------------------
-void Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps) {
+bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, double time_limit_s) {
+  const auto started = std::chrono::steady_clock::now();
   make_directories(cfg_.run_dir);
   const std::string ckpt = cfg_.run_dir + "/checkpoint.pt";
   if (resume && file_exists(ckpt)) {
@@ -569,6 +570,7 @@ void Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps) {
   const int64_t steps_per_episode = static_cast<int64_t>(cfg_.num_envs) * env_cfg_.episode_length;
   double last_return = std::nan("");
   const int64_t stop = stop_at_env_steps > 0 ? std::min(stop_at_env_steps, cfg_.total_env_steps) : cfg_.total_env_steps;
+  bool timed_out = false;
   while (env_steps_ < stop) {
     const UpdateLog l = update();
     if (l.episodes > 0) last_return = l.episode_return;
@@ -598,10 +600,20 @@ void Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps) {
     if (main && boundary && cfg_.checkpoint_every_episodes > 0 && episodes % cfg_.checkpoint_every_episodes == 0) {
       save_checkpoint(ckpt);
     }
+    if (boundary && time_limit_s > 0 &&
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count() >= time_limit_s) {
+      timed_out = true;
+      break;
+    }
   }
   bar.finish();
+  if (timed_out && main) {
+    std::fprintf(stderr, "train: time limit of %.0f s reached at %lld of %lld env-steps\n", time_limit_s,
+                 static_cast<long long>(env_steps_), static_cast<long long>(cfg_.total_env_steps));
+  }
   if (main && episode_step_ == 0) save_checkpoint(ckpt);
-  if (main && env_steps_ >= cfg_.total_env_steps) export_policy(cfg_.run_dir + "/policy.pt");
+  if (main && (timed_out || env_steps_ >= cfg_.total_env_steps)) export_policy(cfg_.run_dir + "/policy.pt");
+  return timed_out;
 }
 
 }  // namespace galopp

@@ -67,7 +67,10 @@ class Trainer {
   // Trains to cfg.total_env_steps with progress, logs in run_dir, checkpoints; resumes
   // from run_dir/checkpoint.pt when `resume`. stop_at_env_steps > 0 ends the run early (at
   // the first update that reaches it) as an interruption would, the schedule unchanged.
-  void train(bool resume, bool progress = true, int64_t stop_at_env_steps = 0);
+  // time_limit_s > 0 ends it at the first episode boundary after that many seconds, with a
+  // checkpoint and the exported policy (the learning-rate schedule is not shortened).
+  // Returns true when the run ended on the time limit.
+  bool train(bool resume, bool progress = true, int64_t stop_at_env_steps = 0, double time_limit_s = 0);
   // One rollout and one learning phase.
   UpdateLog update();
 

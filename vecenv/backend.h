@@ -4,6 +4,8 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
+#include <vector>
 
 #include "kernels/baselines.h"
 
@@ -29,6 +31,9 @@ class Backend {
 std::unique_ptr<Backend> make_cpu_backend(int num_threads);
 // Defined in kernels/cuda/ when the CUDA backend is built; error_word is device memory
 // [4] int32: flag, env, agent, value.
+// The step kernel is chosen by name from cuda_step_variants() (environment variable
+// GALOPP_CUDA_STEP; default the first); every variant gives the same results.
 std::unique_ptr<Backend> make_cuda_backend(int32_t* error_word);
+std::vector<std::string> cuda_step_variants();
 
 }  // namespace galopp

@@ -6,6 +6,10 @@
 
 namespace galopp {
 
+#ifndef GALOPP_WITH_CUDA
+std::vector<std::string> cuda_step_variants() { return {}; }  // no CUDA backend in this build
+#endif
+
 #ifdef GALOPP_WITH_CUDA
 void* current_cuda_stream(int device_index);  // vecenv/cuda_stream.cpp
 #endif

@@ -105,7 +105,8 @@ __global__ void __launch_bounds__(Threads, MinBlocks) step_kernel(EnvDims d, Env
 
 using StepKernel = void (*)(EnvDims, EnvPtrs, int32_t*);
 
-// The step kernels to choose from (GALOPP_CUDA_STEP=name picks one; docs/PERF.md).
+// The step kernels to choose from (GALOPP_CUDA_STEP=name picks one; the first is the
+// default, the fastest measured: docs/PERF.md).
 struct StepVariant {
   const char* name;
   StepKernel kernel;
@@ -122,7 +123,6 @@ const StepVariant kStepVariants[] = {
     {"global128b10", step_kernel<128, 10, false>, 128, false},
     {"global64", step_kernel<64, 1, false>, 64, false},
 };
-constexpr const char* kDefaultStepVariant = "staged128";
 
 // Mapping: thread per (env, agent) for RS and GS.
 __global__ void agent_baseline_kernel(Baseline kind, EnvDims d, EnvPtrs p, int32_t* out) {
@@ -157,7 +157,7 @@ class CudaBackend final : public Backend {
  public:
   explicit CudaBackend(int32_t* error_word) : error_word_(error_word) {
     const char* want = std::getenv("GALOPP_CUDA_STEP");
-    const std::string name = want && *want ? want : kDefaultStepVariant;
+    const std::string name = want && *want ? want : kStepVariants[0].name;
     for (const auto& v : kStepVariants) {
       if (name == v.name) variant_ = &v;
     }
@@ -226,6 +226,12 @@ class CudaBackend final : public Backend {
 };
 
 }  // namespace
+
+std::vector<std::string> cuda_step_variants() {
+  std::vector<std::string> names;
+  for (const auto& v : kStepVariants) names.push_back(v.name);
+  return names;
+}
 
 std::unique_ptr<Backend> make_cuda_backend(int32_t* error_word) {
   return std::make_unique<CudaBackend>(error_word);

@@ -90,19 +90,21 @@ class GalopEnv(gym.Env):
 
 
 class GalopVectorEnv(gym.vector.VectorEnv):
-    """E environments stepped by galopp in one call; returns numpy arrays (copies).
+    """E environments stepped by galopp in one call (device "cpu" or "cuda"); returns numpy
+    arrays (copies).
 
     For zero-copy training use galopp.VecEnv directly: its buffers are torch tensors.
     """
 
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP} if hasattr(gym.vector, "AutoresetMode") else {}
 
-    def __init__(self, num_envs, config=None, seed=0, num_threads=0, **overrides):
+    def __init__(self, num_envs, config=None, seed=0, num_threads=0, device="cpu", **overrides):
         self._config = _config(config, overrides)
         self.num_envs = num_envs
         self._seed = seed
         self._threads = num_threads
-        self._env = _galopp.VecEnv(self._config, num_envs, "cpu", seed, num_threads)
+        self._device = device
+        self._env = _galopp.VecEnv(self._config, num_envs, device, seed, num_threads)
         n, g = self._env.num_agents, self._env.window
         self.single_observation_space, self.single_action_space = _single_spaces(n, g)
         self.observation_space = spaces.Dict(
@@ -115,22 +117,24 @@ class GalopVectorEnv(gym.vector.VectorEnv):
         self.action_space = spaces.MultiDiscrete(np.full((num_envs, n), 5))
 
     def _obs(self, b):
-        return {k: b[k].numpy().copy() for k in ("obs", "state", "adjacency")}
+        return {k: b[k].cpu().numpy().copy() for k in ("obs", "state", "adjacency")}
 
     def reset(self, *, seed=None, options=None):
         if seed is not None:
-            self._env = _galopp.VecEnv(self._config, self.num_envs, "cpu", int(seed), self._threads)
+            self._env = _galopp.VecEnv(self._config, self.num_envs, self._device, int(seed), self._threads)
             b = self._env.buffers()
         else:
             b = self._env.reset()
         return self._obs(b), {}
 
     def step(self, actions):
-        b = self._env.step(torch.as_tensor(np.asarray(actions, dtype=np.int32)).contiguous())
-        done = b["done"].numpy().astype(bool)
+        a = torch.as_tensor(np.asarray(actions, dtype=np.int32)).contiguous().to(self._env.device)
+        b = self._env.step(a)
+        self._env.check_errors()  # CUDA: invalid actions are reported here (CPU: by step)
+        done = b["done"].cpu().numpy().astype(bool)
         infos = {}
         if done.any():
-            infos["final_obs"] = {k: b["final_" + k].numpy().copy() for k in ("obs", "state", "adjacency")}
+            infos["final_obs"] = {k: b["final_" + k].cpu().numpy().copy() for k in ("obs", "state", "adjacency")}
             infos["_final_obs"] = done.copy()
-            infos["episode_return"] = b["episode_stats"][:, 0].numpy().copy()
-        return self._obs(b), b["reward"].numpy().copy(), np.zeros_like(done), done, infos
+            infos["episode_return"] = b["episode_stats"][:, 0].cpu().numpy().copy()
+        return self._obs(b), b["reward"].cpu().numpy().copy(), np.zeros_like(done), done, infos

@@ -78,30 +78,45 @@ def test_buffers_are_zero_copy_and_writes_are_seen(device):
     assert env.obs.device.type == device
 
 
-def test_bad_inputs_raise_and_leave_the_env_usable():
-    env = galopp.VecEnv(small(), 3, seed=1)
+@pytest.mark.parametrize("device", DEVICES)
+def test_bad_inputs_raise_and_leave_the_env_usable(device):
+    env = galopp.VecEnv(small(), 3, device=device, seed=1)
     before = {k: v.clone() for k, v in env.buffers().items()}
     with pytest.raises(TypeError, match="int32"):
-        env.step(torch.zeros((3, 2), dtype=torch.int64))
+        env.step(torch.zeros((3, 2), dtype=torch.int64, device=device))
     with pytest.raises(ValueError, match=r"\[3, 2\]"):
-        env.step(torch.zeros((2, 2), dtype=torch.int32))
-    bad = torch.zeros((3, 2), dtype=torch.int32)
+        env.step(torch.zeros((2, 2), dtype=torch.int32, device=device))
+    other = "cpu" if device == "cuda" else ("cuda" if "cuda" in DEVICES else None)
+    if other:
+        with pytest.raises(ValueError, match="device"):
+            env.step(torch.zeros((3, 2), dtype=torch.int32, device=other))
+    bad = torch.zeros((3, 2), dtype=torch.int32, device=device)
     bad[1, 1] = 9
     with pytest.raises(ValueError, match="action 9 of env 1, agent 1"):
+        # CPU: checked before stepping; CUDA: recorded on the device (no sync in step) and
+        # raised at the next check; the env with the bad action is not stepped.
         env.step(bad)
-    for k, v in env.buffers().items():
-        assert torch.equal(v, before[k]), k
+        env.check_errors()
+    if device == "cpu":
+        for k, v in env.buffers().items():
+            assert torch.equal(v, before[k]), k
+    else:
+        assert torch.equal(env.buffer("position")[1], before["position"][1])
+        env.check_errors()  # cleared
     with pytest.raises(ValueError, match="device"):
         galopp.VecEnv(small(), 1, device="tpu")
     with pytest.raises(ValueError, match="rs, rsec or gs"):
         env.baseline_actions("greedy")
     with pytest.raises(ValueError, match="g = 31"):
         galopp.VecEnv(galopp.EnvConfig(sensing_range=15), 1)
-    env.step(torch.zeros((3, 2), dtype=torch.int32))  # still usable
+    env.step(torch.zeros((3, 2), dtype=torch.int32, device=device))  # still usable
+    env.check_errors()
 
 
 @pytest.mark.skipif(not os.path.exists(CLI), reason="galopp CLI not built next to the package")
-def test_evaluate_is_bit_identical_to_the_cli(tmp_path):
+@pytest.mark.parametrize("device", DEVICES)
+def test_evaluate_is_bit_identical_to_the_cli(tmp_path, device):
+    # The CLI evaluates on the CPU; on CUDA the Python side must still agree bit for bit.
     out = tmp_path / "eval.json"
     subprocess.run(
         [CLI, "eval", "--policy", "gs", "--policy", "rsec", "--episodes", "6", "--seed", "4", "--quiet",
@@ -110,14 +125,15 @@ def test_evaluate_is_bit_identical_to_the_cli(tmp_path):
     cli = {r["policy"]: r for r in json.loads(out.read_text())["results"]}
     cfg = galopp.EnvConfig(map="two_room", episode_length=80)
     for name in ("gs", "rsec"):
-        py = galopp.evaluate(cfg, name, episodes=6, seed=4)
+        py = galopp.evaluate(cfg, name, episodes=6, seed=4, device=device)
         assert py["episode_return"][0] == cli[name]["episode_return"]["mean"]
         assert py["episode_return"][1] == cli[name]["episode_return"]["std"]
         assert py["disconnection_pct"][0] == cli[name]["disconnection_pct"]["mean"]
 
 
-def test_render_is_an_rgb_image():
-    env = galopp.VecEnv(small(), 2, seed=0)
+@pytest.mark.parametrize("device", DEVICES)
+def test_render_is_an_rgb_image(device):
+    env = galopp.VecEnv(small(), 2, device=device, seed=0)
     img = env.render(1, 4).numpy()
     assert img.shape == (60, 60, 3) and img.dtype == np.uint8
     assert img.max() > img.min()
@@ -135,13 +151,15 @@ def test_pettingzoo_parallel_api():
     parallel_api_test(env, num_cycles=120)
 
 
-def test_gymnasium_env_checker_and_vector_env():
+@pytest.mark.parametrize("device", DEVICES)
+def test_gymnasium_env_checker_and_vector_env(device):
     from gymnasium.utils.env_checker import check_env
 
     from galopp.gym_env import GalopEnv, GalopVectorEnv
 
     check_env(GalopEnv(map="small_room", num_agents=2, num_anchors=1, sensing_range=5, episode_length=25))
-    venv = GalopVectorEnv(4, map="small_room", num_agents=2, num_anchors=1, sensing_range=5, episode_length=10)
+    venv = GalopVectorEnv(4, map="small_room", num_agents=2, num_anchors=1, sensing_range=5, episode_length=10,
+                          device=device)
     obs, _ = venv.reset(seed=1)
     assert obs["obs"].shape == (4, 2, 2, 11, 11)
     for t in range(10):
@@ -150,9 +168,10 @@ def test_gymnasium_env_checker_and_vector_env():
     assert rew.shape == (4,) and obs["state"].shape == (4, 2, 6)
 
 
-def test_trainer_from_python_save_load_act(tmp_path):
+@pytest.mark.parametrize("device", DEVICES)
+def test_trainer_from_python_save_load_act(tmp_path, device):
     cfg = small(episode_length=20)
-    t = galopp.Trainer(cfg, {"num_envs": 4, "rollout_steps": 10, "total_env_steps": 400, "device": "cpu",
+    t = galopp.Trainer(cfg, {"num_envs": 4, "rollout_steps": 10, "total_env_steps": 400, "device": device,
                              "run_dir": str(tmp_path / "run")})
     logs = [t.update() for _ in range(4)]
     assert logs[-1]["env_steps"] == 160 and logs[1]["episode_return"] is not None
@@ -160,12 +179,13 @@ def test_trainer_from_python_save_load_act(tmp_path):
         assert np.isfinite(logs[-1][k]), k
     t.save(str(tmp_path / "ckpt.pt"))
     t.export_policy(str(tmp_path / "policy.pt"))
-    pol = galopp.load_policy(str(tmp_path / "policy.pt"))
+    pol = galopp.load_policy(str(tmp_path / "policy.pt"), device=device)
     assert pol.num_agents == 2 and pol.window == 11
-    env = galopp.VecEnv(cfg, 3, seed=2)
+    env = galopp.VecEnv(cfg, 3, device=device, seed=2)
     a = pol.act(env)
     assert a.dtype == torch.int32 and a.shape == (3, 2) and int(a.min()) >= 0 and int(a.max()) <= 4
-    m = galopp.evaluate(cfg, pol, episodes=4, sampled=True)
+    assert a.device.type == device
+    m = galopp.evaluate(cfg, pol, episodes=4, sampled=True, device=device)
     assert m["policy"] == "galopp-sampled" and m["episodes"] == 4
 
 
