@@ -56,8 +56,8 @@ if want bench; then
 $(limit 60) "$BUILD/galopp" bench --device cuda --envs 256,1024,4096,16384,65536 --seconds 1.5 --out "$OUT" > "$OUT/bench_cuda.txt" 2>&1
 status "bench --device cuda" "rc=$? [$(elapsed)]"
 mkdir -p "$OUT/variants"
-for v in $("$BUILD/galopp" bench --list-step-kernels 2>/dev/null); do
-  GALOPP_CUDA_STEP=$v $(limit 20) "$BUILD/galopp" bench --device cuda --envs 16384,65536 --seconds 1 \
+for v in ${VARIANTS:-$("$BUILD/galopp" bench --list-step-kernels 2>/dev/null)}; do
+  GALOPP_CUDA_STEP=$v $(limit 20) "$BUILD/galopp" bench --device cuda --envs ${VARIANT_ENVS:-16384,65536} --seconds 1 \
     --out "$OUT/variants/$v" > "$OUT/variants/$v.txt" 2>&1
   printf '%-14s %s\n' "$v" "$(grep -E '^\| *(16384|65536) ' "$OUT/variants/$v.txt" | awk -F'|' '{printf "E=%s %s  ", $2, $3}')" >> "$OUT/variants.txt"
 done
@@ -68,14 +68,32 @@ fi
 if [ "${SKIP_TRAIN:-0}" != 1 ] && want train; then
   for prec in tf32 bf16 fp32; do
     mkdir -p "$OUT/train_$prec"
-    $(limit 50) "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
-      --set total_env_steps=2457600 --set minibatches=8 --set precision=$prec --set profile=true \
+    $(limit 40) "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
+      --set total_env_steps=${TRAIN_STEPS:-2457600} --set minibatches=8 --set precision=$prec --set profile=true \
       --set run_dir="$OUT/train_$prec" --no-eval --quiet > "$OUT/train_$prec.log" 2>&1
     status "train $prec (open_room, E=4096)" "rc=$? $(tail -1 "$OUT/train_$prec/progress.csv" | cut -d, -f1-3) [$(elapsed)]"
   done
 fi
 
-# 3. Differential and GPU tests, sharded over processes (the CPU reference is the slow side).
+# The long open_room run (scripts/gpu_train.sh) in the background while the tests run:
+# LONG_S seconds of training (0: none), then the evaluation; its archive goes to $OUT.
+long_pid=
+if [ "${LONG_S:-0}" -gt 0 ]; then
+  OUT="$FINAL_OUT" BUILD="$BUILD" TIME_LIMIT=$LONG_S TOTAL=${LONG_TOTAL:-30000000} scripts/gpu_train.sh \
+    > "$OUT/long_train.txt" 2>&1 &
+  long_pid=$!
+  status "long train started" "[$(elapsed)]"
+fi
+
+# 3. compute-sanitizer on short runs.
+want sanitize && for tool in memcheck racecheck; do
+  GALOPP_DIFF_STEPS=40 GALOPP_VARIANT_STEPS=20 $(limit 60) compute-sanitizer --tool $tool --error-exitcode 9 \
+    "$BUILD/tests/test_vecenv" --gtest_filter='Cuda.Invalid*:Cuda.EveryStep*:*Differential*paper_gs:*Differential*N5_K2*:*Differential*random_maps_rsec*' \
+    > "$OUT/sanitizer_$tool.log" 2>&1
+  status "compute-sanitizer $tool" "rc=$? $(grep -E 'ERROR SUMMARY|RACECHECK SUMMARY' "$OUT/sanitizer_$tool.log" | tail -1) [$(elapsed)]"
+done
+
+# 4. Differential and GPU tests, sharded over processes (the CPU reference is the slow side).
 if want diff; then
 shards=${DIFF_SHARDS:-4}
 t0=$(date +%s)
@@ -91,14 +109,6 @@ cat "$OUT"/gpu_tests_*.log > "$OUT/gpu_tests.log"
 status "GPU tests ($steps steps/variant)" "$( [ $rc = 0 ] && echo ok || echo FAILED) $(grep -cE '^\[       OK' "$OUT/gpu_tests.log") ok, $(grep -cE '^\[  FAILED  \].*\(' "$OUT/gpu_tests.log") failed ($(( $(date +%s) - t0 )) s) [$(elapsed)]"
 grep -E 'FAILED|Failure|first difference' "$OUT/gpu_tests.log" | head -20
 fi
-
-# 4. compute-sanitizer on short runs.
-want sanitize && for tool in memcheck racecheck; do
-  GALOPP_DIFF_STEPS=40 GALOPP_VARIANT_STEPS=20 $(limit 60) compute-sanitizer --tool $tool --error-exitcode 9 \
-    "$BUILD/tests/test_vecenv" --gtest_filter='Cuda.Invalid*:Cuda.EveryStep*:*Differential*paper_gs:*Differential*N5_K2*:*Differential*random_maps_rsec*' \
-    > "$OUT/sanitizer_$tool.log" 2>&1
-  status "compute-sanitizer $tool" "rc=$? $(grep -E 'ERROR SUMMARY|RACECHECK SUMMARY' "$OUT/sanitizer_$tool.log" | tail -1) [$(elapsed)]"
-done
 
 # 5. pytest with device = cuda (gymnasium and PettingZoo travel as wheels in .whl/).
 if [ "${SKIP_PYTEST:-0}" != 1 ] && want pytest; then
@@ -126,6 +136,11 @@ if [ "${SKIP_CPU_TESTS:-0}" != 1 ] && want cpu; then
   status "ctest (CPU tests)" "$(grep -E 'tests passed|tests failed' "$OUT/ctest_cpu.log" | tail -1) [$(elapsed)]"
 fi
 
+if [ -n "$long_pid" ]; then
+  wait "$long_pid"
+  status "long train" "$(grep -E '^train: rc' "$OUT/long_train.txt") [$(elapsed)]"
+fi
+echo; echo "== long train =="; cat "$OUT/long_train.txt" 2>/dev/null | tail -22
 echo; echo "== step-kernel variants (env-steps/s) =="; cat "$OUT/variants.txt" 2>/dev/null
 echo; echo "== train (update, env_steps, sps, ..., env_s, inference_s, learn_s) =="
 for prec in tf32 bf16 fp32; do [ -f "$OUT/train_$prec/progress.csv" ] && echo "$prec: $(tail -1 "$OUT/train_$prec/progress.csv")"; done
