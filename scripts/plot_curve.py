@@ -29,23 +29,32 @@ def main():
                 returns.append(float(row["episode_return"]))
     if not steps:
         raise SystemExit(f"{a.run_dir}/progress.csv has no finished episodes yet")
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(steps, returns, label="GALOPP (training, sampled actions)", color="C0")
     eval_path = os.path.join(a.run_dir, "eval.json")
+    results = []
     if os.path.exists(eval_path):
         with open(eval_path) as f:
             results = json.load(f)["results"]
-        colors = {"gs": "C3", "rsec": "C2", "rs": "C7", "galopp": "C0", "galopp-sampled": "C9"}
+    means = {r["policy"]: r["episode_return"]["mean"] for r in results}
+    # Left: the whole run (symmetric log scale); right: linear, zoomed on GS and the end.
+    fig, axes = plt.subplots(1, 2 if "gs" in means else 1, figsize=(12 if "gs" in means else 7, 4), squeeze=False)
+    colors = {"gs": "C3", "rsec": "C2", "rs": "C7", "galopp": "C0", "galopp-sampled": "C9"}
+    for k, ax in enumerate(axes[0]):
+        ax.plot(steps, returns, label="GALOPP (training, sampled actions)", color="C0")
         for r in results:
             mean = r["episode_return"]["mean"]
             style = ":" if r["policy"].startswith("galopp") else "--"
             ax.axhline(mean, ls=style, color=colors.get(r["policy"], "k"), label=f"{r['policy']} eval: {mean:.4g}")
-    ax.set_xlabel("env-steps")
-    ax.set_ylabel("episode return (closer to 0 is better)")
-    ax.set_title(a.title or os.path.basename(os.path.normpath(a.run_dir)))
-    ax.set_yscale("symlog", linthresh=max(1.0, abs(min(returns)) / 1000))
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+        ax.set_xlabel("env-steps")
+        ax.set_ylabel("episode return (closer to 0 is better)")
+        ax.grid(alpha=0.3)
+        if k == 0:
+            ax.set_title(a.title or os.path.basename(os.path.normpath(a.run_dir)), fontsize=10)
+            ax.set_yscale("symlog", linthresh=max(1.0, abs(min(returns)) / 1000))
+            ax.legend(fontsize=8, loc="lower right")
+        else:
+            top = max(max(returns), *means.values())
+            ax.set_ylim(1.5 * means["gs"], top + 0.25 * abs(top))
+            ax.set_title("zoom: linear scale around GS", fontsize=10)
     fig.tight_layout()
     out = a.out or os.path.join(a.run_dir, "learning_curve.png")
     fig.savefig(out, dpi=120)

@@ -208,6 +208,21 @@ TEST(Cuda, EveryStepKernelVariantAgreesWithTheCpu) {
       std::invalid_argument);
   if (before) setenv("GALOPP_CUDA_STEP", saved.c_str(), 1); else unsetenv("GALOPP_CUDA_STEP");
 }
+
+// A staged kernel whose images [N, C] exceed shared memory (6 agents x 100 x 100 cells x 4 B
+// = 240 KB > 227 KB) runs the global-memory kernel instead, with the same results.
+TEST(Cuda, StagedKernelFallsBackWhenImagesDoNotFitInSharedMemory) {
+  SKIP_WITHOUT_CUDA();
+  Variant v{"large_random_maps", EnvConfig{}, "gs"};
+  v.cfg.map = "random";
+  v.cfg.random_height = 100;
+  v.cfg.random_width = 100;
+  v.cfg.pool_size = 4;
+  v.cfg.num_agents = 6;
+  v.cfg.num_anchors = 2;
+  v.cfg.episode_length = 120;
+  run_differential(v, 32, env_int("GALOPP_VARIANT_STEPS", 400) / 2);
+}
 #endif
 
 TEST(Cuda, InvalidActionIsRaisedAtTheNextCheckAndItsEnvIsNotStepped) {

@@ -112,16 +112,17 @@ struct StepVariant {
   StepKernel kernel;
   int threads;
   bool staged;
+  int min_blocks;
 };
 const StepVariant kStepVariants[] = {
-    {"staged128", step_kernel<128, 1, true>, 128, true},
-    {"staged128b10", step_kernel<128, 10, true>, 128, true},
-    {"staged128b12", step_kernel<128, 12, true>, 128, true},
-    {"staged256", step_kernel<256, 1, true>, 256, true},
-    {"staged64b20", step_kernel<64, 20, true>, 64, true},
-    {"global128", step_kernel<128, 1, false>, 128, false},
-    {"global128b10", step_kernel<128, 10, false>, 128, false},
-    {"global64", step_kernel<64, 1, false>, 64, false},
+    {"staged128b10", step_kernel<128, 10, true>, 128, true, 10},  // 21.1M env-steps/s, H100, E = 65536
+    {"staged128", step_kernel<128, 1, true>, 128, true, 1},       // 17.7M
+    {"staged128b12", step_kernel<128, 12, true>, 128, true, 12},
+    {"staged256", step_kernel<256, 1, true>, 256, true, 1},       // 13.5M
+    {"staged64b20", step_kernel<64, 20, true>, 64, true, 20},
+    {"global128", step_kernel<128, 1, false>, 128, false, 1},     // 17.9M
+    {"global128b10", step_kernel<128, 10, false>, 128, false, 10}, // 20.2M
+    {"global64", step_kernel<64, 1, false>, 64, false, 1},
 };
 
 // Mapping: thread per (env, agent) for RS and GS.
@@ -182,9 +183,12 @@ class CudaBackend final : public Backend {
   const StepVariant& step_variant(const EnvDims& d) const {
     if (!variant_->staged || image_bytes(d) <= max_dynamic_smem_) return *variant_;
     for (const auto& v : kStepVariants) {
-      if (!v.staged && v.threads == variant_->threads) return v;
+      if (!v.staged && v.threads == variant_->threads && v.min_blocks == variant_->min_blocks) return v;
     }
-    return kStepVariants[5];
+    for (const auto& v : kStepVariants) {
+      if (!v.staged) return v;
+    }
+    return *variant_;
   }
   static int64_t image_bytes(const EnvDims& d) {
     return static_cast<int64_t>(d.num_agents) * d.cells() * static_cast<int64_t>(sizeof(float));

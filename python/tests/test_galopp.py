@@ -88,7 +88,7 @@ def test_bad_inputs_raise_and_leave_the_env_usable(device):
         env.step(torch.zeros((2, 2), dtype=torch.int32, device=device))
     other = "cpu" if device == "cuda" else ("cuda" if "cuda" in DEVICES else None)
     if other:
-        with pytest.raises(ValueError, match="device"):
+        with pytest.raises(ValueError, match="actions are on " + other):
             env.step(torch.zeros((3, 2), dtype=torch.int32, device=other))
     bad = torch.zeros((3, 2), dtype=torch.int32, device=device)
     bad[1, 1] = 9
