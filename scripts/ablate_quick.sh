@@ -2,30 +2,42 @@
 # A small measured ablation of the learner on the quick preset (CPU-sized): each variant
 # trains for STEPS env-steps and is evaluated (100 episodes, argmax and sampled) against
 # RS, RSEC and GS on the same seeds. Writes docs/results/ablation_quick_<device>.md.
-#   scripts/ablate_quick.sh [STEPS]
+#   scripts/ablate_quick.sh [STEPS [name="--set k=v ..." ...]]
+# Without variants: the first round (gamma, entropy, shared actor, lambda). OUT_MD names the
+# output file (default docs/results/ablation_quick_<device>.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 STEPS=${1:-300000}
 BUILD=${BUILD:-build}
 device=${DEVICE:-cpu}
-out=docs/results/ablation_quick_${device}.md
-declare -A variants=(
-  [default]=""
-  [gamma_0.99]="--set gamma=0.99"
-  [entropy_0.001]="--set entropy_coef=0.001"
-  [shared_actor]="--set shared_actor=true"
-  [lambda_1_paper_G-V]="--set gae_lambda=1.0"
-)
+out=${OUT_MD:-docs/results/ablation_quick_${device}.md}
+declare -A variants=()
+names=()
+if [ $# -gt 1 ]; then
+  for spec in "${@:2}"; do
+    variants[${spec%%=*}]=${spec#*=}
+    names+=("${spec%%=*}")
+  done
+else
+  variants=(
+    [default]=""
+    [gamma_0.99]="--set gamma=0.99"
+    [entropy_0.001]="--set entropy_coef=0.001"
+    [shared_actor]="--set shared_actor=true"
+    [lambda_1_paper_G-V]="--set gae_lambda=1.0"
+  )
+  names=(default gamma_0.99 entropy_0.001 shared_actor lambda_1_paper_G-V)
+fi
 {
   echo "# Ablation on the quick preset ($device, $STEPS env-steps each, $(date -u +%Y-%m-%d), commit $(git rev-parse --short HEAD))"
   echo
   echo "configs/quick.yaml: small_room 15 x 15, 1 anchor + 1 auxiliary, l = 5, rho = 8, T = 100, 32 envs x 50 steps per"
-  echo "update. R_avg over 100 evaluation episodes (seed 0); closer to 0 is better."
+  echo "update, gamma $(grep -E '^\s+gamma:' configs/quick.yaml | awk '{print $2}'). R_avg over 100 evaluation episodes (seed 0); closer to 0 is better."
   echo
   echo "| variant | galopp (argmax) | galopp-sampled | RS | RSEC | GS | train s |"
   echo "|---|---|---|---|---|---|---|"
 } > "$out"
-for name in default gamma_0.99 entropy_0.001 shared_actor lambda_1_paper_G-V; do
+for name in "${names[@]}"; do
   dir=runs/ablate_$name
   echo "ablate: $name"
   start=$(date +%s)

@@ -77,6 +77,9 @@ fi
 
 # The long open_room run (scripts/gpu_train.sh) in the background while the tests run:
 # LONG_S seconds of training (0: none), then the evaluation; its archive goes to $OUT.
+# The GPU then time-slices between the two processes: every host read of the differential
+# tests waits behind training kernels (10,000-step variants took ~130 s each instead of
+# ~30 s on 2026-12-14), so give the differential stage the GPU alone when it must finish.
 long_pid=
 if [ "${LONG_S:-0}" -gt 0 ]; then
   OUT="$FINAL_OUT" BUILD="$BUILD" TIME_LIMIT=$LONG_S TOTAL=${LONG_TOTAL:-30000000} scripts/gpu_train.sh \
@@ -99,7 +102,8 @@ shards=${DIFF_SHARDS:-4}
 t0=$(date +%s)
 pids=()
 for ((i = 0; i < shards; i++)); do
-  GTEST_TOTAL_SHARDS=$shards GTEST_SHARD_INDEX=$i GALOPP_DIFF_THREADS=$(( 16 / shards )) GALOPP_DIFF_STEPS=$steps \
+  GTEST_TOTAL_SHARDS=$shards GTEST_SHARD_INDEX=$i GALOPP_DIFF_THREADS=$(( 16 / shards )) OMP_NUM_THREADS=$(( 16 / shards )) \
+    GALOPP_DIFF_STEPS=$steps \
     $(limit ${DIFF_LIMIT:-250}) "$BUILD/tests/test_vecenv" --gtest_filter='Cuda.*:*Differential*' > "$OUT/gpu_tests_$i.log" 2>&1 &
   pids+=($!)
 done
