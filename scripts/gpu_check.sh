@@ -59,7 +59,7 @@ mkdir -p "$OUT/variants"
 for v in ${VARIANTS:-$("$BUILD/galopp" bench --list-step-kernels 2>/dev/null)}; do
   GALOPP_CUDA_STEP=$v $(limit 20) "$BUILD/galopp" bench --device cuda --envs ${VARIANT_ENVS:-16384,65536} --seconds 1 \
     --out "$OUT/variants/$v" > "$OUT/variants/$v.txt" 2>&1
-  printf '%-14s %s\n' "$v" "$(grep -E '^\| *(16384|65536) ' "$OUT/variants/$v.txt" | awk -F'|' '{printf "E=%s %s  ", $2, $3}')" >> "$OUT/variants.txt"
+  printf '%-14s %s\n' "$v" "$(grep -E '^\| *(16384|65536) ' "$OUT/variants/$v.txt" | awk -F'|' '{printf "E=%s %s env-steps/s  ", $2, $4}')" >> "$OUT/variants.txt"
 done
 status "step-kernel variants" "$(wc -l < "$OUT/variants.txt" 2>/dev/null) measured [$(elapsed)]"
 fi
