@@ -21,7 +21,7 @@ FINAL_OUT=${OUT:-/tmp/galopp_gpu_check}
 OUT=/tmp/galopp_gpu_work
 rm -rf "$OUT"; mkdir -p "$OUT" "$FINAL_OUT"
 finish() {
-  tar -czf "$FINAL_OUT/gpu_check_logs.tar.gz" -C "$OUT" --exclude='*.pt' . 2>/dev/null
+  tar -czf "$FINAL_OUT/gpu_check_logs.tar.gz" -C "$OUT" --exclude='*.pt' --exclude='trace_update_*.json' . 2>/dev/null
   cp "$OUT/summary.txt" "$FINAL_OUT/" 2>/dev/null
   cp "$OUT"/env_step_cuda_*.json "$OUT"/soak.json "$OUT"/python_overhead_cuda_*.json "$FINAL_OUT/" 2>/dev/null
 }
@@ -70,6 +70,7 @@ if [ "${SKIP_TRAIN:-0}" != 1 ] && want train; then
     mkdir -p "$OUT/train_$prec"
     $(limit 40) "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
       --set total_env_steps=${TRAIN_STEPS:-2457600} --set minibatches=8 --set precision=$prec --set profile=true \
+      --set trace_update=$([ $prec = tf32 ] && echo 3 || echo 0) \
       --set run_dir="$OUT/train_$prec" --no-eval --quiet > "$OUT/train_$prec.log" 2>&1
     status "train $prec (open_room, E=4096)" "rc=$? $(tail -1 "$OUT/train_$prec/progress.csv" | cut -d, -f1-3) [$(elapsed)]"
   done
@@ -148,5 +149,7 @@ echo; echo "== long train =="; cat "$OUT/long_train.txt" 2>/dev/null | tail -22
 echo; echo "== step-kernel variants (env-steps/s) =="; cat "$OUT/variants.txt" 2>/dev/null
 echo; echo "== train (update, env_steps, sps, ..., env_s, inference_s, learn_s) =="
 for prec in tf32 bf16 fp32; do [ -f "$OUT/train_$prec/progress.csv" ] && echo "$prec: $(tail -1 "$OUT/train_$prec/progress.csv")"; done
+echo; echo "== where a tf32 update's GPU time goes (train_tf32/kernels_update_3.txt) =="
+head -22 "$OUT/train_tf32/kernels_update_3.txt" 2>/dev/null
 echo; echo "== bench (CUDA) =="; grep -v '^wrote' "$OUT/bench_cuda.txt" | tail -9
 echo; echo "== summary =="; cat "$OUT/summary.txt"

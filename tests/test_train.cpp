@@ -1,5 +1,7 @@
 // Trainer: GAE, the PPO loss, graph normalization, network shapes and gradients,
 // checkpoints, determinism and exact resume, and a short run that must beat RS.
+#include <fstream>
+#include <iterator>
 #include <gtest/gtest.h>
 
 
@@ -248,6 +250,20 @@ TEST(Trainer, NonFiniteLossStopsTheUpdateAndKeepsTheLastGoodCheckpoint) {
     EXPECT_TRUE(torch::isfinite(loaded[k]).all().item<bool>());
     EXPECT_TRUE(torch::equal(loaded[k], before[k])) << "parameter " << k;
   }
+}
+
+TEST(Trainer, TraceUpdateWritesATraceAndATimeTable) {
+  const std::string dir = temp_dir("trace");
+  TrainConfig cfg = tiny_train(dir);
+  cfg.trace_update = 2;
+  Trainer t(tiny_env(), cfg);
+  t.train(false, false);
+  EXPECT_FALSE(file_exists(dir + "/trace_update_1.json"));
+  ASSERT_TRUE(file_exists(dir + "/trace_update_2.json"));
+  std::ifstream in(dir + "/kernels_update_2.txt");
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("update 2 traced"), std::string::npos) << text;
+  EXPECT_NE(text.find("aten::"), std::string::npos) << text;  // the CPU ops of the update
 }
 
 TEST(Trainer, RolloutMustAlignWithEpisodes) {

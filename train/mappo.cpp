@@ -7,6 +7,10 @@
 #include <sstream>
 
 #include <ATen/autocast_mode.h>
+#include <torch/csrc/autograd/profiler_kineto.h>
+
+#include <algorithm>
+#include <map>
 
 #include "vecenv/errors.h"
 #include "vecenv/files.h"
@@ -393,6 +397,69 @@ void Trainer::learn(UpdateLog& log) {
   log.grad_norm = h[5] / count;  // after the all-reduce: the same on every rank
 }
 
+// One update under the torch (Kineto) profiler: a chrome trace and a table of where the
+// time went, by CUDA kernel (device time; no nesting) and by CPU op (inclusive times, so
+// nested ops count in their parents too).
+UpdateLog Trainer::traced_update() {
+  namespace prof = torch::autograd::profiler;
+  using torch::profiler::impl::ActivityType;
+  const torch::profiler::impl::ProfilerConfig config(torch::profiler::impl::ProfilerState::KINETO);
+  std::set<ActivityType> activities = {ActivityType::CPU};
+  if (device_.is_cuda()) activities.insert(ActivityType::CUDA);
+  prof::prepareProfiler(config, activities);
+  prof::enableProfiler(config, activities);
+  const auto start = std::chrono::steady_clock::now();
+  UpdateLog log;
+  try {
+    log = update();
+  } catch (...) {
+    prof::disableProfiler();
+    throw;
+  }
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  auto result = prof::disableProfiler();
+  if (!is_main_process()) return log;
+  const std::string stem = cfg_.run_dir + "/trace_update_" + std::to_string(updates_);
+  result->save(stem + ".json");
+  struct Total {
+    double ns = 0;
+    int64_t count = 0;
+  };
+  std::map<std::string, Total> gpu, cpu;
+  double gpu_ns = 0;
+  for (const auto& e : result->events()) {
+    const bool on_gpu = e.deviceType() == c10::DeviceType::CUDA;
+    auto& t = (on_gpu ? gpu : cpu)[e.name()];
+    t.ns += static_cast<double>(e.durationNs());
+    ++t.count;
+    if (on_gpu) gpu_ns += static_cast<double>(e.durationNs());
+  }
+  auto table = [](const std::map<std::string, Total>& m, const char* title, double total_ns) {
+    std::vector<std::pair<std::string, Total>> rows(m.begin(), m.end());
+    std::sort(rows.begin(), rows.end(), [](const auto& a, const auto& b) { return a.second.ns > b.second.ns; });
+    std::ostringstream os;
+    os << title << "\n| ms | % | calls | us/call | name |\n|---|---|---|---|---|\n";
+    for (size_t i = 0; i < rows.size() && i < 40; ++i) {
+      const auto& [name, t] = rows[i];
+      char line[96];
+      std::snprintf(line, sizeof line, "| %.2f | %.1f | %lld | %.1f | ", t.ns / 1e6, total_ns > 0 ? 100.0 * t.ns / total_ns : 0.0,
+                    static_cast<long long>(t.count), t.ns / 1e3 / std::max<int64_t>(1, t.count));
+      os << line << name.substr(0, 120) << " |\n";
+    }
+    return os.str();
+  };
+  std::ofstream out(cfg_.run_dir + "/kernels_update_" + std::to_string(updates_) + ".txt");
+  char head[256];
+  std::snprintf(head, sizeof head,
+                "update %lld traced: wall %.3f s (env %.3f, inference %.3f, learn %.3f); CUDA kernel time %.3f s "
+                "in %zu distinct kernels\n\n",
+                static_cast<long long>(updates_), wall, log.env_s, log.inference_s, log.learn_s, gpu_ns / 1e9, gpu.size());
+  out << head;
+  if (!gpu.empty()) out << table(gpu, "## CUDA kernels (device time)", gpu_ns) << "\n";
+  out << table(cpu, "## CPU ops (inclusive time, nested ops counted in their parents)", wall * 1e9);
+  return log;
+}
+
 UpdateLog Trainer::update() {
   const auto start = std::chrono::steady_clock::now();
   UpdateLog log;
@@ -572,7 +639,7 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
   const int64_t stop = stop_at_env_steps > 0 ? std::min(stop_at_env_steps, cfg_.total_env_steps) : cfg_.total_env_steps;
   bool timed_out = false;
   while (env_steps_ < stop) {
-    const UpdateLog l = update();
+    const UpdateLog l = cfg_.trace_update == updates_ + 1 ? traced_update() : update();
     if (l.episodes > 0) last_return = l.episode_return;
     csv << l.update << "," << l.env_steps << "," << l.sps << "," << l.episodes << ","
         << (l.episodes ? std::to_string(l.episode_return) : "") << "," << (l.episodes ? std::to_string(l.disconnection_pct) : "")

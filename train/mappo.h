@@ -73,6 +73,8 @@ class Trainer {
   bool train(bool resume, bool progress = true, int64_t stop_at_env_steps = 0, double time_limit_s = 0);
   // One rollout and one learning phase.
   UpdateLog update();
+  // update() under the torch profiler (train: trace_update), writing its trace and tables.
+  UpdateLog traced_update();
 
   void save_checkpoint(const std::string& path);
   void load_checkpoint(const std::string& path);

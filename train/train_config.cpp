@@ -36,6 +36,7 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_INT(C, checkpoint_every_episodes),
       GALOPP_KEY_INT(C, eval_episodes),
       GALOPP_KEY_BOOL(C, profile),
+      GALOPP_KEY_INT(C, trace_update),
   };
   return specs;
 }
@@ -69,6 +70,7 @@ void TrainConfig::validate(const std::string& source) const {
   check_range("num_threads", num_threads, 0, 4096, source);
   check_range("checkpoint_every_episodes", checkpoint_every_episodes, 0, 1 << 30, source);
   check_range("eval_episodes", eval_episodes, 0, 1 << 20, source);
+  check_range("trace_update", trace_update, 0, 1 << 30, source);
 }
 
 TrainConfig TrainConfig::from_yaml_string(const std::string& text, const std::string& source) {

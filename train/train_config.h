@@ -41,6 +41,9 @@ struct TrainConfig {
   int checkpoint_every_episodes = 10;  // checkpoints at episode boundaries (every T steps)
   int eval_episodes = 100;             // episodes of the final evaluation
   bool profile = false;                // synchronize around phases to log env / inference / learn time
+  int trace_update = 0;                // > 0: record that update with the torch (Kineto) profiler:
+                                       // run_dir/trace_update_<k>.json (chrome trace) and
+                                       // run_dir/kernels_update_<k>.txt (time by kernel / op)
 
   void set(const std::string& key, const std::string& value, const std::string& source);
   void apply_overrides(const std::vector<std::string>& overrides, const std::string& source);
