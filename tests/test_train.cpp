@@ -252,6 +252,41 @@ TEST(Trainer, NonFiniteLossStopsTheUpdateAndKeepsTheLastGoodCheckpoint) {
   }
 }
 
+TEST(Optimizer, ForeachAdamEqualsTorchAdam) {
+  torch::manual_seed(3);
+  NetShape shape{4, 15, 30, 30, 1000, false};
+  GalopNet a(shape), b(shape);
+  {
+    torch::NoGradGuard no_grad;
+    auto pa = a->parameters(), pb = b->parameters();
+    for (size_t k = 0; k < pa.size(); ++k) pb[k].copy_(pa[k]);
+  }
+  torch::optim::Adam oa(a->parameters(), torch::optim::AdamOptions(3e-4).eps(1e-5));
+  torch::optim::Adam ob(b->parameters(), torch::optim::AdamOptions(3e-4).eps(1e-5));
+  for (int step = 0; step < 6; ++step) {
+    auto pa = a->parameters(), pb = b->parameters();
+    for (size_t k = 0; k < pa.size(); ++k) {
+      const auto g = torch::randn_like(pa[k]) * (1.0 + step);
+      pa[k].mutable_grad() = g.clone();
+      pb[k].mutable_grad() = g.clone();
+    }
+    if (step == 3) {  // a learning-rate change between steps, as the schedule does
+      for (auto* o : {&oa, &ob}) static_cast<torch::optim::AdamOptions&>(o->param_groups()[0].options()).lr(1e-4);
+    }
+    oa.step();
+    foreach_adam_step(ob);
+  }
+  auto pa = a->parameters(), pb = b->parameters();
+  for (size_t k = 0; k < pa.size(); ++k) EXPECT_TRUE(torch::equal(pa[k], pb[k])) << "parameter " << k;
+  // The state is the optimizer's own: the same step count and moments.
+  for (size_t k = 0; k < pa.size(); ++k) {
+    const auto& sa = static_cast<torch::optim::AdamParamState&>(*oa.state().at(pa[k].unsafeGetTensorImpl()));
+    const auto& sb = static_cast<torch::optim::AdamParamState&>(*ob.state().at(pb[k].unsafeGetTensorImpl()));
+    EXPECT_EQ(sa.step(), sb.step());
+    EXPECT_TRUE(torch::equal(sa.exp_avg(), sb.exp_avg()) && torch::equal(sa.exp_avg_sq(), sb.exp_avg_sq())) << k;
+  }
+}
+
 TEST(Trainer, TraceUpdateWritesATraceAndATimeTable) {
   const std::string dir = temp_dir("trace");
   TrainConfig cfg = tiny_train(dir);

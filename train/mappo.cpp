@@ -105,6 +105,52 @@ torch::Tensor ValueNorm::denormalize(const torch::Tensor& x) const {
 }
 
 // ---------------------------------------------------------------------------------------
+// Adam with multi-tensor kernels
+// ---------------------------------------------------------------------------------------
+void foreach_adam_step(torch::optim::Adam& opt) {
+  torch::NoGradGuard no_grad;
+  for (auto& group : opt.param_groups()) {
+    const auto& o = static_cast<const torch::optim::AdamOptions&>(group.options());
+    if (o.weight_decay() != 0 || o.amsgrad()) {
+      throw std::logic_error("foreach_adam_step: weight decay and amsgrad are not implemented");
+    }
+    std::vector<torch::Tensor> params, grads, avgs, sqs;
+    int64_t step = 0;
+    for (auto& p : group.params()) {
+      if (!p.grad().defined()) continue;
+      auto& slot = opt.state()[p.unsafeGetTensorImpl()];
+      if (!slot) {  // as torch::optim::Adam initializes its state
+        auto fresh = std::make_unique<torch::optim::AdamParamState>();
+        fresh->step(0);
+        fresh->exp_avg(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+        fresh->exp_avg_sq(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+        slot = std::move(fresh);
+      }
+      auto& st = static_cast<torch::optim::AdamParamState&>(*slot);
+      st.step(st.step() + 1);
+      if (step != 0 && st.step() != step) throw std::logic_error("foreach_adam_step: parameters at different steps");
+      step = st.step();
+      params.push_back(p);
+      grads.push_back(p.grad());
+      avgs.push_back(st.exp_avg());
+      sqs.push_back(st.exp_avg_sq());
+    }
+    if (params.empty()) continue;
+    const double beta1 = std::get<0>(o.betas()), beta2 = std::get<1>(o.betas());
+    const double bias1 = 1 - std::pow(beta1, static_cast<double>(step));
+    const double bias2 = 1 - std::pow(beta2, static_cast<double>(step));
+    at::_foreach_mul_(avgs, beta1);
+    at::_foreach_add_(avgs, grads, 1 - beta1);
+    at::_foreach_mul_(sqs, beta2);
+    at::_foreach_addcmul_(sqs, grads, grads, 1 - beta2);
+    auto denoms = at::_foreach_sqrt(sqs);
+    at::_foreach_div_(denoms, std::sqrt(bias2));
+    at::_foreach_add_(denoms, o.eps());
+    at::_foreach_addcdiv_(params, avgs, denoms, -o.lr() / bias1);
+  }
+}
+
+// ---------------------------------------------------------------------------------------
 // Trainer
 // ---------------------------------------------------------------------------------------
 namespace {
@@ -116,13 +162,14 @@ torch::Device resolve_device(const std::string& name) {
   return cuda ? torch::Device(torch::kCUDA, 0) : torch::Device(torch::kCPU);
 }
 
-// The total 2-norm of the gradients, as a device scalar.
+// The total 2-norm of the gradients, as a device scalar (one multi-tensor kernel for the
+// per-parameter norms).
 torch::Tensor grad_norm(const std::vector<torch::Tensor>& params) {
-  std::vector<torch::Tensor> norms;
+  std::vector<torch::Tensor> grads;
   for (const auto& p : params) {
-    if (p.grad().defined()) norms.push_back(p.grad().norm(2));
+    if (p.grad().defined()) grads.push_back(p.grad());
   }
-  return torch::stack(norms).norm(2);
+  return torch::stack(at::_foreach_norm(grads, 2)).norm(2);
 }
 
 // bf16 autocast of the network's forward passes on CUDA (precision: bf16); the outputs are
@@ -361,10 +408,14 @@ void Trainer::learn(UpdateLog& log) {
       const auto norm = grad_norm(net_->parameters());
       const auto finite = torch::isfinite(norm);
       const auto coef = torch::where(finite, (cfg_.max_grad_norm / (norm + 1e-6)).clamp_max(1.0), torch::zeros_like(norm));
-      for (auto& p : net_->parameters()) {
-        if (p.grad().defined()) p.mutable_grad().mul_(coef);
+      {
+        std::vector<torch::Tensor> grads;
+        for (auto& p : net_->parameters()) {
+          if (p.grad().defined()) grads.push_back(p.grad());
+        }
+        at::_foreach_mul_(grads, coef);
       }
-      optimizer_->step();
+      foreach_adam_step(*optimizer_);
       const auto row = torch::stack({loss.policy.detach(), loss.value.detach(), loss.entropy.detach(), loss.approx_kl,
                                      loss.clipfrac, norm.detach()}).to(torch::kFloat64);
       const auto slot = torch::full({}, static_cast<double>(count), row.options());

@@ -58,6 +58,12 @@ struct UpdateLog {
   int episodes = 0;  // episodes that finished during this update
 };
 
+// torch::optim::Adam's update (no weight decay, no amsgrad) for all its parameters at once
+// with ATen's multi-tensor (_foreach) kernels, on the optimizer's own state (so its
+// checkpoints are unchanged): a few launches instead of eight per parameter. Same
+// arithmetic as Adam::step() (tested equal on the CPU).
+void foreach_adam_step(torch::optim::Adam& opt);
+
 class Trainer {
  public:
   // dist: the data-parallel collective (nullptr: one process). cfg.num_envs is the total
