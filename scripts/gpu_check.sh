@@ -12,7 +12,9 @@
 #            limit (GPU time is scarce); GALOPP_DIFF_STEPS sets the differential length.
 # Knobs: SKIP_CPU_TESTS=1, SKIP_TRAIN=1, SKIP_PYTEST=1, SOAK_S=<seconds> (0: no soak),
 #        DIFF_SHARDS (parallel shards of the differential suite, default 4),
-#        STAGES (comma-separated subset of bench,train,diff,sanitize,pytest,cpu; default all).
+#        STAGES (comma-separated subset of bench,train,diff,sanitize,pytest,cpu; default all),
+#        VARIANTS / VARIANT_ENVS (step kernels and E of the variant bench), PRECISIONS (of the
+#        train stage, default "tf32 bf16 fp32"), TRAIN_STEPS, DIFF_LIMIT, LONG_S / LONG_TOTAL.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 # Everything is written under $WORK; $OUT (at most 8 files come back from the device tool)
@@ -66,7 +68,7 @@ fi
 
 # 2. Training throughput at each precision (open_room, E = 4096, K = 100, 4 x 8 minibatches).
 if [ "${SKIP_TRAIN:-0}" != 1 ] && want train; then
-  for prec in tf32 bf16 fp32; do
+  for prec in ${PRECISIONS:-tf32 bf16 fp32}; do
     mkdir -p "$OUT/train_$prec"
     $(limit 40) "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
       --set total_env_steps=${TRAIN_STEPS:-2457600} --set minibatches=8 --set precision=$prec --set profile=true \
