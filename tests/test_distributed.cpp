@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <string>
 
+#include "tests/test_util.h"
 #include "train/mappo.h"
 #include "vecenv/files.h"
 
@@ -35,9 +36,7 @@ double max_difference(const std::string& a_path, const std::string& b_path, doub
 }
 
 TEST(Distributed, TwoRanksEqualOneProcessOverTheSameBatch) {
-  const std::string dir = std::string(::testing::TempDir()) + "/galopp_dist";
-  remove_tree(dir);
-  make_directories(dir);
+  const std::string dir = testing::temp_dir("dist");
   ASSERT_EQ(train(dir + "/single", "--set total_env_steps=240"), 0);
   ASSERT_EQ(train(dir + "/ranks", "--set total_env_steps=240 --nproc-per-node 2"), 0);
   double scale = 0;
@@ -51,9 +50,7 @@ TEST(Distributed, TwoRanksEqualOneProcessOverTheSameBatch) {
 }
 
 TEST(Distributed, ResumeWithAnotherNumberOfRanks) {
-  const std::string dir = std::string(::testing::TempDir()) + "/galopp_dist_resume";
-  remove_tree(dir);
-  make_directories(dir);
+  const std::string dir = testing::temp_dir("dist_resume");
   ASSERT_EQ(train(dir + "/single", "--set total_env_steps=480"), 0);
   // Two ranks stop after the first episode boundary (160 steps), one process finishes.
   ASSERT_EQ(train(dir + "/mixed", "--set total_env_steps=480 --stop-after 160 --nproc-per-node 2"), 0);

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 
+#include "tests/test_util.h"
 #include "train/mappo.h"
 #include "vecenv/errors.h"
 #include "vecenv/files.h"
@@ -12,12 +13,7 @@
 namespace galopp {
 namespace {
 
-std::string temp_dir(const std::string& name) {
-  const std::string d = std::string(::testing::TempDir()) + "/galopp_" + name;
-  remove_tree(d);
-  make_directories(d);
-  return d;
-}
+using testing::temp_dir;
 
 TEST(GAE, MatchesANaiveLoopIncludingTruncation) {
   torch::manual_seed(0);

@@ -1,4 +1,4 @@
-// Helpers shared by the VecEnv tests: small maps on disk, placing agents, buffer snapshots.
+// Helpers shared by the tests: small maps on disk, placing agents, buffer snapshots, temp dirs.
 #pragma once
 
 #include <gtest/gtest.h>
@@ -9,9 +9,18 @@
 #include <vector>
 
 #include "vecenv/errors.h"
+#include "vecenv/files.h"
 #include "vecenv/vec_env.h"
 
 namespace galopp::testing {
+
+// An empty directory galopp_<name> under the test temp dir (removed first if present).
+inline std::string temp_dir(const std::string& name) {
+  const std::string d = std::string(::testing::TempDir()) + "/galopp_" + name;
+  remove_tree(d);
+  make_directories(d);
+  return d;
+}
 
 inline std::string write_map(const std::string& name, const std::vector<std::string>& rows) {
   const std::string path = std::string(::testing::TempDir()) + "/" + name + ".txt";

@@ -162,16 +162,6 @@ torch::Device resolve_device(const std::string& name) {
   return cuda ? torch::Device(torch::kCUDA, 0) : torch::Device(torch::kCPU);
 }
 
-// The total 2-norm of the gradients, as a device scalar (one multi-tensor kernel for the
-// per-parameter norms).
-torch::Tensor grad_norm(const std::vector<torch::Tensor>& params) {
-  std::vector<torch::Tensor> grads;
-  for (const auto& p : params) {
-    if (p.grad().defined()) grads.push_back(p.grad());
-  }
-  return torch::stack(at::_foreach_norm(grads, 2)).norm(2);
-}
-
 // bf16 autocast of the network's forward passes on CUDA (precision: bf16); the outputs are
 // cast back to float32 before any loss or sampling.
 struct AutocastScope {
@@ -276,17 +266,24 @@ struct PhaseClock {
 
 }  // namespace
 
+PolicyOutput Trainer::policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj) {
+  AutocastScope autocast(bf16_);
+  const auto out = net_->forward(obs, state, adj);
+  return {out.logits.to(torch::kFloat32), out.value.to(torch::kFloat32)};
+}
+
+torch::Tensor Trainer::critic_forward(const torch::Tensor& obs, const torch::Tensor& state) {
+  AutocastScope autocast(bf16_);
+  return net_->critic_value(net_->embed(obs, state)).to(torch::kFloat32);
+}
+
 void Trainer::collect_rollout(UpdateLog& log) {
   torch::NoGradGuard no_grad;
   net_->eval();
   PhaseClock clock{cfg_.profile, device_.is_cuda()};
   const int T = env_cfg_.episode_length;
   auto value_of = [&](const torch::Tensor& obs, const torch::Tensor& state) {
-    torch::Tensor v;
-    {
-      AutocastScope autocast(bf16_);
-      v = net_->critic_value(net_->embed(obs, state)).to(torch::kFloat32);
-    }
+    const auto v = critic_forward(obs, state);
     return cfg_.value_norm ? value_norm_.denormalize(v) : v;
   };
   double returns = 0, disconnection = 0;
@@ -294,13 +291,9 @@ void Trainer::collect_rollout(UpdateLog& log) {
     obs_[k].copy_(env_->obs());
     state_[k].copy_(env_->state());
     adj_[k].copy_(env_->adjacency());
-    torch::Tensor logits, v;
-    {
-      AutocastScope autocast(bf16_);
-      const auto emb = net_->embed(obs_[k], state_[k]);
-      logits = net_->actor_logits(emb, adj_[k]).to(torch::kFloat32);
-      v = net_->critic_value(emb).to(torch::kFloat32);
-    }
+    const auto out = policy_forward(obs_[k], state_[k], adj_[k]);
+    const auto& logits = out.logits;
+    const auto& v = out.value;
     const auto a = sample_actions(logits);
     log.inference_s += clock.lap();
     actions_[k].copy_(a);
@@ -367,13 +360,7 @@ void Trainer::learn(UpdateLog& log) {
     const auto perm = torch::randperm(n, gen_, torch::dtype(torch::kInt64).device(device_));
     for (int m = 0; m < cfg_.minibatches; ++m) {
       const auto idx = perm.narrow(0, m * mb, mb);
-      PolicyOutput out;
-      {
-        AutocastScope autocast(bf16_);
-        out = net_->forward(obs.index_select(0, idx), state.index_select(0, idx), adj.index_select(0, idx));
-      }
-      out.logits = out.logits.to(torch::kFloat32);
-      out.value = out.value.to(torch::kFloat32);
+      const auto out = policy_forward(obs.index_select(0, idx), state.index_select(0, idx), adj.index_select(0, idx));
       const auto logp_all = torch::log_softmax(out.logits, -1);
       const auto logp = logp_all.gather(-1, act.index_select(0, idx).unsqueeze(-1)).squeeze(-1);
       const auto entropy = -(logp_all.exp() * logp_all).sum(-1);
@@ -393,28 +380,25 @@ void Trainer::learn(UpdateLog& log) {
                                  targets.index_select(0, idx), entropy, cfg_);
       optimizer_->zero_grad();
       loss.total.backward();
+      // The gradients, in place (with ranks, every parameter has one: all ranks reduce the
+      // same list).
+      std::vector<torch::Tensor> grads;
+      for (auto& p : net_->parameters()) {
+        if (dist_ && !p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
+        if (p.grad().defined()) grads.push_back(p.grad());
+      }
       if (dist_) {  // the mean over ranks of each rank's mean gradient (equal shards)
-        std::vector<torch::Tensor> grads;
-        for (auto& p : net_->parameters()) {
-          if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
-          grads.push_back(p.grad());
-        }
         dist_->all_reduce_sum(grads);
         for (auto& g : grads) g.div_(dist_->world_size());
       }
       // Clipping as torch::nn::utils::clip_grad_norm_, but without reading the norm back:
       // a non-finite norm zeroes this minibatch's gradient (nothing non-finite reaches the
-      // weights or Adam's moments) and is reported after the update.
-      const auto norm = grad_norm(net_->parameters());
+      // weights or Adam's moments) and is reported after the update. One multi-tensor kernel
+      // for the per-parameter norms, one for the scaling.
+      const auto norm = torch::stack(at::_foreach_norm(grads, 2)).norm(2);
       const auto finite = torch::isfinite(norm);
       const auto coef = torch::where(finite, (cfg_.max_grad_norm / (norm + 1e-6)).clamp_max(1.0), torch::zeros_like(norm));
-      {
-        std::vector<torch::Tensor> grads;
-        for (auto& p : net_->parameters()) {
-          if (p.grad().defined()) grads.push_back(p.grad());
-        }
-        at::_foreach_mul_(grads, coef);
-      }
+      at::_foreach_mul_(grads, coef);
       foreach_adam_step(*optimizer_);
       const auto row = torch::stack({loss.policy.detach(), loss.value.detach(), loss.entropy.detach(), loss.approx_kl,
                                      loss.clipfrac, norm.detach()}).to(torch::kFloat64);
@@ -524,7 +508,6 @@ UpdateLog Trainer::update() {
   env_steps_ += static_cast<int64_t>(cfg_.num_envs) * cfg_.rollout_steps;  // over all ranks
   log.update = updates_;
   log.env_steps = env_steps_;
-  if (device_.is_cuda()) torch::cuda::synchronize();
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   log.sps = static_cast<double>(cfg_.num_envs) * cfg_.rollout_steps / s;
   return log;

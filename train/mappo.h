@@ -99,6 +99,9 @@ class Trainer {
   void collect_rollout(UpdateLog& log);
   void learn(UpdateLog& log);
   torch::Tensor sample_actions(const torch::Tensor& logits);
+  // The network under the precision setting (bf16 autocast on CUDA), outputs in float32.
+  PolicyOutput policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj);
+  torch::Tensor critic_forward(const torch::Tensor& obs, const torch::Tensor& state);
   double current_lr() const;
 
   EnvConfig env_cfg_;
