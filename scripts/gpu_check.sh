@@ -12,6 +12,7 @@
 #            limit (GPU time is scarce); GALOPP_DIFF_STEPS sets the differential length.
 # Knobs: SKIP_CPU_TESTS=1, SKIP_TRAIN=1, SKIP_PYTEST=1, SOAK_S=<seconds> (0: no soak),
 #        DIFF_SHARDS (parallel shards of the differential suite, default 4),
+#        TRAIN_VARIANTS ("name:--set k=v ...;name2:..." tf32 training variants, 4 updates each),
 #        STAGES (comma-separated subset of bench,train,diff,sanitize,pytest,cpu; default all),
 #        VARIANTS / VARIANT_ENVS (step kernels and E of the variant bench), PRECISIONS (of the
 #        train stage, default "tf32 bf16 fp32"), TRAIN_STEPS, DIFF_LIMIT, LONG_S / LONG_TOTAL.
@@ -75,6 +76,17 @@ if [ "${SKIP_TRAIN:-0}" != 1 ] && want train; then
       --set trace_update=$([ $prec = tf32 ] && echo 3 || echo 0) \
       --set run_dir="$OUT/train_$prec" --no-eval --quiet > "$OUT/train_$prec.log" 2>&1
     status "train $prec (open_room, E=4096)" "rc=$? $(tail -1 "$OUT/train_$prec/progress.csv" | cut -d, -f1-3) [$(elapsed)]"
+  done
+  # Speed variants of the tf32 run: TRAIN_VARIANTS="name:--set k=v ...;name2:..." (4 updates each).
+  IFS=';' read -ra tvariants <<< "${TRAIN_VARIANTS:-}"
+  for tv in "${tvariants[@]}"; do
+    name=${tv%%:*}; args=${tv#*:}
+    mkdir -p "$OUT/trainv_$name"
+    # shellcheck disable=SC2086
+    $(limit 40) "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
+      --set total_env_steps=1638400 --set minibatches=8 --set precision=tf32 --set profile=true $args \
+      --set run_dir="$OUT/trainv_$name" --no-eval --quiet > "$OUT/trainv_$name.log" 2>&1
+    echo "$name ($args): $(tail -1 "$OUT/trainv_$name/progress.csv")" >> "$OUT/train_variants.txt"
   done
 fi
 
@@ -151,6 +163,7 @@ echo; echo "== long train =="; cat "$OUT/long_train.txt" 2>/dev/null | tail -22
 echo; echo "== step-kernel variants (env-steps/s) =="; cat "$OUT/variants.txt" 2>/dev/null
 echo; echo "== train (update, env_steps, sps, ..., env_s, inference_s, learn_s) =="
 for prec in tf32 bf16 fp32; do [ -f "$OUT/train_$prec/progress.csv" ] && echo "$prec: $(tail -1 "$OUT/train_$prec/progress.csv")"; done
+echo; echo "== train speed variants (tf32) =="; cat "$OUT/train_variants.txt" 2>/dev/null
 echo; echo "== where a tf32 update's GPU time goes (train_tf32/kernels_update_3.txt) =="
 head -22 "$OUT/train_tf32/kernels_update_3.txt" 2>/dev/null
 echo; echo "== bench (CUDA) =="; grep -v '^wrote' "$OUT/bench_cuda.txt" | tail -9

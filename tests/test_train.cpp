@@ -128,6 +128,44 @@ TEST(Network, EveryParameterReceivesGradientAndActorsAreIndividual) {
   EXPECT_FALSE(torch::allclose(out.logits[0][0], out.logits[0][1]));
 }
 
+// conv: gemm (im2col + matmul) is the same function as torch's conv2d, with the same
+// gradients, for every window the ConvNet accepts.
+TEST(Network, GemmConvolutionEqualsNativeConvolution) {
+  for (int l : {5, 6, 7}) {
+    const int g = 2 * l + 1;
+    torch::manual_seed(3);
+    GalopNet native(NetShape{3, g, 30, 30, 1000, false});
+    GalopNet gemm(NetShape{3, g, 30, 30, 1000, false});
+    {
+      torch::NoGradGuard no_grad;
+      auto src = native->parameters();
+      auto dst = gemm->parameters();
+      for (size_t i = 0; i < src.size(); ++i) dst[i].copy_(src[i]);
+    }
+    gemm->set_conv_gemm(true);
+    const auto obs = torch::rand({5, 3, 2, g, g}), st = torch::rand({5, 3, 6});
+    const auto adj = torch::ones({5, 3, 3}, torch::kUInt8);
+    auto a = native->forward(obs, st, adj), b = gemm->forward(obs, st, adj);
+    EXPECT_TRUE(torch::allclose(a.logits, b.logits, 1e-5, 1e-6)) << "l=" << l;
+    EXPECT_TRUE(torch::allclose(a.value, b.value, 1e-5, 1e-6)) << "l=" << l;
+    (a.logits.pow(2).sum() + a.value.pow(2).sum()).backward();
+    (b.logits.pow(2).sum() + b.value.pow(2).sum()).backward();
+    auto pa = native->named_parameters(), pb = gemm->named_parameters();
+    for (const auto& p : pa) {
+      const auto& ga = p.value().grad();
+      const auto& gb = pb[p.key()].grad();
+      EXPECT_TRUE(torch::allclose(ga, gb, 1e-4, 1e-6))
+          << "l=" << l << " " << p.key() << ": max diff " << (ga - gb).abs().max().item<double>();
+    }
+    // The comparison can fail: a perturbed conv2 weight changes the output.
+    {
+      torch::NoGradGuard no_grad;
+      gemm->named_parameters()["conv2.weight"].add_(0.1);
+    }
+    EXPECT_FALSE(torch::allclose(a.logits, gemm->forward(obs, st, adj).logits, 1e-5, 1e-6));
+  }
+}
+
 EnvConfig tiny_env() {
   EnvConfig e;
   e.map = "small_room";

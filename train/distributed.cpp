@@ -23,7 +23,10 @@ Collective::Collective(int rank, int world_size, const std::string& master_addr,
   }
   c10d::TCPStoreOptions opts;
   opts.port = static_cast<uint16_t>(master_port);
-  opts.isServer = rank == 0;
+  // Under `--nproc-per-node` the launcher hosts the store (GALOPP_LAUNCHER_STORE=1) on a port
+  // the kernel picked, so no rank can race another program for a guessed port.
+  const char* hosted = std::getenv("GALOPP_LAUNCHER_STORE");
+  opts.isServer = rank == 0 && !(hosted && std::string(hosted) == "1");
   opts.numWorkers = world_size;
   opts.waitWorkers = true;
   opts.timeout = std::chrono::minutes(10);
@@ -106,18 +109,26 @@ int launch_local(int nproc, int argc, char** argv) {
     if (a.rfind("--nproc-per-node=", 0) == 0) continue;
     args.push_back(a);
   }
+  // The store lives here, in the launcher, for as long as the ranks run: MASTER_PORT when
+  // set, else a free port the kernel assigns (port 0).
   const char* port_env = std::getenv("MASTER_PORT");
-  const std::string port = port_env ? port_env : std::to_string(20000 + getpid() % 20000);
+  c10d::TCPStoreOptions opts;
+  opts.port = static_cast<uint16_t>(port_env ? std::atoi(port_env) : 0);
+  opts.isServer = true;
+  opts.waitWorkers = false;
+  opts.timeout = std::chrono::minutes(10);
+  const auto store = c10::make_intrusive<c10d::TCPStore>("127.0.0.1", opts);
+  const std::string port = std::to_string(store->getPort());
   std::vector<pid_t> children;
   for (int r = 0; r < nproc; ++r) {
     std::vector<std::string> env_strings = {"RANK=" + std::to_string(r), "LOCAL_RANK=" + std::to_string(r),
                                             "WORLD_SIZE=" + std::to_string(nproc), "MASTER_ADDR=127.0.0.1",
-                                            "MASTER_PORT=" + port};
+                                            "MASTER_PORT=" + port, "GALOPP_LAUNCHER_STORE=1"};
     for (char** e = environ; *e; ++e) {
       const std::string kv = *e;
       const std::string name = kv.substr(0, kv.find('='));
       if (name != "RANK" && name != "LOCAL_RANK" && name != "WORLD_SIZE" && name != "MASTER_ADDR" &&
-          name != "MASTER_PORT") {
+          name != "MASTER_PORT" && name != "GALOPP_LAUNCHER_STORE") {
         env_strings.push_back(kv);
       }
     }

@@ -45,7 +45,8 @@ std::shared_ptr<Collective> collective_from_environment();
 
 // Starts `nproc` copies of this program (argv without --nproc-per-node) with RANK,
 // LOCAL_RANK, WORLD_SIZE, MASTER_ADDR=127.0.0.1 and MASTER_PORT set; returns 0 when all
-// succeed.
+// succeed. The launcher itself hosts the TCPStore (on MASTER_PORT when set, else on a port
+// the kernel assigns) and tells the ranks with GALOPP_LAUNCHER_STORE=1.
 int launch_local(int nproc, int argc, char** argv);
 
 }  // namespace galopp

@@ -205,11 +205,13 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
   if (device_.is_cuda()) {  // process-wide: TF32 tensor cores for float32 matmuls unless fp32
     at::globalContext().setFloat32MatmulPrecision(cfg_.precision == "fp32" ? "highest" : "high");
     bf16_ = cfg_.precision == "bf16";
+    at::globalContext().setBenchmarkCuDNN(cfg_.cudnn_benchmark);
   }
   env_ = std::make_unique<VecEnv>(env_cfg_, local_envs_, cfg_.seed, device_, cfg_.num_threads, rank * local_envs_);
   const EnvDims& d = env_->dims();
   NetShape shape{d.num_agents, d.window, d.height, d.width, d.episode_length, cfg_.shared_actor};
   net_ = GalopNet(shape);
+  net_->set_conv_gemm(cfg_.conv == "gemm");
   net_->to(device_);
   if (dist_) {  // same seed gives the same initialization; make it certain
     auto params = net_->parameters();

@@ -9,6 +9,14 @@ namespace galopp {
 
 namespace nn = torch::nn;
 
+namespace {
+// The paper's ConvNet, one row per layer: in, out, kernel, stride, padding.
+struct ConvSpec {
+  int64_t in, out, kernel, stride, padding;
+};
+constexpr ConvSpec kConv[3] = {{2, 16, 8, 4, 1}, {16, 32, 4, 2, 1}, {32, 32, 3, 1, 1}};
+}  // namespace
+
 AgentLinearImpl::AgentLinearImpl(int num_agents, int in, int out) {
   // Same initialization as nn::Linear: U(-1/sqrt(in), 1/sqrt(in)) for weight and bias.
   const double bound = 1.0 / std::sqrt(static_cast<double>(in));
@@ -27,9 +35,12 @@ GalopNetImpl::GalopNetImpl(const NetShape& shape) : shape_(shape) {
     throw ValueError("the paper's ConvNet needs a window g >= 10 (sensing_range >= 5); got g = " +
                      std::to_string(shape.window));
   }
-  conv1 = register_module("conv1", nn::Conv2d(nn::Conv2dOptions(2, 16, 8).stride(4).padding(1)));
-  conv2 = register_module("conv2", nn::Conv2d(nn::Conv2dOptions(16, 32, 4).stride(2).padding(1)));
-  conv3 = register_module("conv3", nn::Conv2d(nn::Conv2dOptions(32, 32, 3).stride(1).padding(1)));
+  nn::Conv2d* convs[3] = {&conv1, &conv2, &conv3};
+  for (int i = 0; i < 3; ++i) {
+    const ConvSpec& c = kConv[i];
+    *convs[i] = register_module("conv" + std::to_string(i + 1),
+                                nn::Conv2d(nn::Conv2dOptions(c.in, c.out, c.kernel).stride(c.stride).padding(c.padding)));
+  }
   {
     torch::NoGradGuard no_grad;
     const auto probe = torch::zeros({1, 2, shape.window, shape.window});
@@ -60,12 +71,22 @@ torch::Tensor GalopNetImpl::normalize_state(const torch::Tensor& state) const {
   return torch::cat({mu_r, mu_c, cov}, -1);
 }
 
+torch::Tensor GalopNetImpl::conv(int layer, const torch::Tensor& x) {
+  nn::Conv2d& m = layer == 0 ? conv1 : layer == 1 ? conv2 : conv3;
+  if (!conv_gemm_) return m(x);
+  const int64_t stride = kConv[layer].stride, padding = kConv[layer].padding;
+  const auto& w = m->weight;  // [O, C, k, k]
+  const int64_t B = x.size(0), O = w.size(0), k = w.size(2);
+  const int64_t oh = (x.size(2) + 2 * padding - k) / stride + 1, ow = (x.size(3) + 2 * padding - k) / stride + 1;
+  const auto cols = torch::im2col(x, {k, k}, {1, 1}, {padding, padding}, {stride, stride});  // [B, C k k, L]
+  const auto out = torch::matmul(cols.transpose(1, 2), w.view({O, -1}).t()) + m->bias;  // [B, L, O]
+  return out.transpose(1, 2).reshape({B, O, oh, ow});
+}
+
 torch::Tensor GalopNetImpl::embed(const torch::Tensor& obs, const torch::Tensor& state) {
   const auto B = obs.size(0), N = obs.size(1);
   auto x = obs.reshape({B * N, 2, obs.size(3), obs.size(4)});
-  x = torch::relu(conv1(x));
-  x = torch::relu(conv2(x));
-  x = torch::relu(conv3(x));
+  for (int i = 0; i < 3; ++i) x = torch::relu(conv(i, x));
   x = x.reshape({B, N, -1});
   return torch::cat({x, normalize_state(state)}, -1);
 }

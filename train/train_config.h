@@ -33,6 +33,9 @@ struct TrainConfig {
   bool shared_actor = false;           // one actor for all agents instead of per-agent actors
   std::string precision = "tf32";      // CUDA matmuls: fp32, tf32 (tensor cores, fp32 storage) or
                                        // bf16 (autocast of the network; losses in fp32); CPU: fp32
+  std::string conv = "native";         // the ConvNet as torch conv2d (cuDNN) or gemm (im2col + matmul);
+                                       // same weights and function, a speed choice (docs/PERF.md)
+  bool cudnn_benchmark = false;        // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
   std::string device = "auto";         // auto (cuda when available), cpu, cuda
