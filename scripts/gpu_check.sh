@@ -77,6 +77,8 @@ if [ "${SKIP_TRAIN:-0}" != 1 ] && want train; then
       --set run_dir="$OUT/train_$prec" --no-eval --quiet > "$OUT/train_$prec.log" 2>&1
     status "train $prec (open_room, E=4096)" "rc=$? $(tail -1 "$OUT/train_$prec/progress.csv" | cut -d, -f1-3) [$(elapsed)]"
   done
+  $(limit 60) "$BUILD/tests/test_train" --gtest_filter='TrainerCuda.*' > "$OUT/test_train_cuda.log" 2>&1
+  status "trainer GPU tests (graphs)" "rc=$? $(grep -E '^\[  (PASSED|FAILED) ' "$OUT/test_train_cuda.log" | tr '\n' ' ') [$(elapsed)]"
   # Speed variants of the tf32 run: TRAIN_VARIANTS="name:--set k=v ...;name2:..." (4 updates each).
   IFS=';' read -ra tvariants <<< "${TRAIN_VARIANTS:-}"
   for tv in "${tvariants[@]}"; do

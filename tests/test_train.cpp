@@ -335,6 +335,37 @@ TEST(Trainer, TraceUpdateWritesATraceAndATimeTable) {
   EXPECT_NE(text.find("aten::"), std::string::npos) << text;  // the CPU ops of the update
 }
 
+// cuda_graph: update 1 runs eagerly, update 2 captures the rollout steps, later updates
+// replay them; the run must equal the eager one to the bit (the policy noise is the env's
+// counter-based stream, so replays draw the same samples). Skipped without a GPU.
+TEST(TrainerCuda, GraphedRolloutEqualsEager) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device: runs on the GPU machine";
+  auto run = [](bool graph, std::vector<double>* losses) {
+    TrainConfig cfg = tiny_train(temp_dir(graph ? "graph_on" : "graph_off"));
+    cfg.device = "cuda";
+    cfg.num_envs = 64;
+    cfg.cuda_graph = graph;
+    cfg.precision = "fp32";
+    Trainer t(tiny_env(), cfg);
+    for (int k = 0; k < 5; ++k) {  // 5 updates x 10 steps: crosses 2 episode ends
+      const auto l = t.update();
+      losses->push_back(l.policy_loss);
+      losses->push_back(l.value_loss);
+      losses->push_back(l.episode_return);
+    }
+    return parameters_of(t);
+  };
+  std::vector<double> eager_losses, graph_losses;
+  const auto eager = run(false, &eager_losses);
+  const auto graphed = run(true, &graph_losses);
+  EXPECT_EQ(eager_losses, graph_losses);
+  ASSERT_EQ(eager.size(), graphed.size());
+  for (size_t i = 0; i < eager.size(); ++i) {
+    EXPECT_TRUE(torch::equal(eager[i], graphed[i])) << "parameter " << i << ": max diff "
+                                                    << (eager[i] - graphed[i]).abs().max().item<double>();
+  }
+}
+
 TEST(Trainer, RolloutMustAlignWithEpisodes) {
   TrainConfig cfg = tiny_train(temp_dir("align"));
   cfg.rollout_steps = 7;

@@ -91,9 +91,12 @@ void ValueNorm::update(const torch::Tensor& x, Collective* dist) {
   }
   const auto total = count + n;
   const auto delta = batch_mean - mean;
-  mean = mean + delta * n / total;
-  var = (var * count + batch_var * n + delta.pow(2) * count * n / total) / total;
-  count = total;
+  // In place: the rollout's CUDA graphs read these tensors at fixed addresses.
+  const auto new_mean = mean + delta * n / total;
+  const auto new_var = (var * count + batch_var * n + delta.pow(2) * count * n / total) / total;
+  mean.copy_(new_mean);
+  var.copy_(new_var);
+  count.copy_(total);
 }
 
 torch::Tensor ValueNorm::normalize(const torch::Tensor& x) const {
@@ -279,6 +282,63 @@ torch::Tensor Trainer::critic_forward(const torch::Tensor& obs, const torch::Ten
   return net_->critic_value(net_->embed(obs, state)).to(torch::kFloat32);
 }
 
+// One rollout step in two phases with fixed addresses (rollout buffers at k, the env's
+// buffers, the network's parameters, the value normalizer), so each can be a CUDA graph.
+void Trainer::rollout_inference(int k) {
+  obs_[k].copy_(env_->obs());
+  state_[k].copy_(env_->state());
+  adj_[k].copy_(env_->adjacency());
+  const auto out = policy_forward(obs_[k], state_[k], adj_[k]);
+  const auto a = sample_actions(out.logits);
+  actions_[k].copy_(a);
+  logp_[k].copy_(torch::log_softmax(out.logits, -1).gather(-1, a.unsqueeze(-1)).squeeze(-1));
+  raw_values_[k].copy_(out.value);
+  values_[k].copy_(cfg_.value_norm ? value_norm_.denormalize(out.value) : out.value);
+  env_->actions().copy_(a);
+}
+
+void Trainer::rollout_env_step(int k) {
+  env_->step();
+  rewards_[k].copy_(env_->reward() * reward_scale_);
+}
+
+bool Trainer::use_graphs() const {
+#ifdef GALOPP_WITH_CUDA
+  return cfg_.cuda_graph && device_.is_cuda();
+#else
+  return false;
+#endif
+}
+
+#ifdef GALOPP_WITH_CUDA
+void Trainer::capture_rollout_step(int k) {
+  // Captured on a side stream, replayed on the current one, in capture order every update,
+  // so all graphs can share one memory pool.
+  if (k == 0) graph_pool_ = at::cuda::graph_pool_handle();
+  auto stream = c10::cuda::getStreamFromPool();
+  for (int phase = 0; phase < 2; ++phase) {
+    auto graph = std::make_unique<at::cuda::CUDAGraph>();
+    {
+      c10::cuda::CUDAStreamGuard guard(stream);
+      graph->capture_begin(graph_pool_);
+      try {
+        phase == 0 ? rollout_inference(k) : rollout_env_step(k);
+      } catch (...) {
+        graph->capture_end();
+        throw;
+      }
+      graph->capture_end();
+    }
+    rollout_graphs_.push_back(std::move(graph));
+  }
+}
+
+void Trainer::replay_rollout_graph(int i) { rollout_graphs_.at(i)->replay(); }
+#else
+void Trainer::capture_rollout_step(int) {}
+void Trainer::replay_rollout_graph(int) {}
+#endif
+
 void Trainer::collect_rollout(UpdateLog& log) {
   torch::NoGradGuard no_grad;
   net_->eval();
@@ -289,23 +349,23 @@ void Trainer::collect_rollout(UpdateLog& log) {
     return cfg_.value_norm ? value_norm_.denormalize(v) : v;
   };
   double returns = 0, disconnection = 0;
+  // With cuda_graph, update 1 runs eagerly (warm-up: cuBLAS handles, allocator), update 2
+  // captures each step k's two phases as graphs, and every later update replays them.
+  const bool graphs = use_graphs();
+  const bool capture = graphs && updates_ > 0 && rollout_graphs_.empty();
   for (int k = 0; k < cfg_.rollout_steps; ++k) {
-    obs_[k].copy_(env_->obs());
-    state_[k].copy_(env_->state());
-    adj_[k].copy_(env_->adjacency());
-    const auto out = policy_forward(obs_[k], state_[k], adj_[k]);
-    const auto& logits = out.logits;
-    const auto& v = out.value;
-    const auto a = sample_actions(logits);
-    log.inference_s += clock.lap();
-    actions_[k].copy_(a);
-    logp_[k].copy_(torch::log_softmax(logits, -1).gather(-1, a.unsqueeze(-1)).squeeze(-1));
-    raw_values_[k].copy_(v);
-    values_[k].copy_(cfg_.value_norm ? value_norm_.denormalize(v) : v);
-    env_->actions().copy_(a);
-    env_->step();
-    log.env_s += clock.lap();
-    rewards_[k].copy_(env_->reward() * reward_scale_);
+    if (!graphs || updates_ == 0) {
+      rollout_inference(k);
+      log.inference_s += clock.lap();
+      rollout_env_step(k);
+      log.env_s += clock.lap();
+    } else {
+      if (capture) capture_rollout_step(k);
+      replay_rollout_graph(2 * k);
+      log.inference_s += clock.lap();
+      replay_rollout_graph(2 * k + 1);
+      log.env_s += clock.lap();
+    }
     if (++episode_step_ == T) {  // every env finishes now: episodes run in lock step
       episode_step_ = 0;
       dones_[k].fill_(1.0f);
@@ -553,9 +613,14 @@ void Trainer::load_checkpoint(const std::string& path) {
   net_->load(model);
   archive.read("optimizer", optim);
   optimizer_->load(optim);
-  archive.read("value_mean", value_norm_.mean);
-  archive.read("value_var", value_norm_.var);
-  archive.read("value_count", value_norm_.count);
+  torch::Tensor mean, var, count;
+  archive.read("value_mean", mean);
+  archive.read("value_var", var);
+  archive.read("value_count", count);
+  value_norm_.mean.copy_(mean);
+  value_norm_.var.copy_(var);
+  value_norm_.count.copy_(count);
+  rollout_graphs_.clear();  // captured against the state before the load
   torch::Tensor counters, rng, episode, episodes_done;
   archive.read("counters", counters);
   archive.read("rng_state", rng);

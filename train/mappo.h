@@ -5,6 +5,10 @@
 #pragma once
 
 #include <torch/torch.h>
+#ifdef GALOPP_WITH_CUDA
+#include <ATen/cuda/CUDAGraph.h>
+#include <c10/cuda/CUDAGuard.h>
+#endif
 
 #include <functional>
 #include <memory>
@@ -103,6 +107,14 @@ class Trainer {
   PolicyOutput policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj);
   torch::Tensor critic_forward(const torch::Tensor& obs, const torch::Tensor& state);
   double current_lr() const;
+  // The rollout's step k: inference (observations into the buffers, the policy, the
+  // sampled actions into the env) and the env step (with its reward). With cuda_graph each
+  // phase is captured once as a CUDA graph and replayed.
+  void rollout_inference(int k);
+  void rollout_env_step(int k);
+  bool use_graphs() const;
+  void capture_rollout_step(int k);
+  void replay_rollout_graph(int i);
 
   EnvConfig env_cfg_;
   TrainConfig cfg_;
@@ -121,6 +133,12 @@ class Trainer {
   // Rollout storage [K, E, ...] on the device.
   torch::Tensor obs_, state_, adj_, actions_, logp_, values_, raw_values_, rewards_, dones_, final_values_;
   torch::Tensor advantages_, returns_;
+#ifdef GALOPP_WITH_CUDA
+  std::vector<std::unique_ptr<at::cuda::CUDAGraph>> rollout_graphs_;  // [2 K]: inference, env step
+  at::cuda::MempoolId_t graph_pool_{0, 0};
+#else
+  std::vector<int> rollout_graphs_;
+#endif
 };
 
 // Loads an exported policy (or a checkpoint) and returns it with its shape.

@@ -35,6 +35,7 @@ struct TrainConfig {
                                        // bf16 (autocast of the network; losses in fp32); CPU: fp32
   std::string conv = "native";         // the ConvNet as torch conv2d (cuDNN) or gemm (im2col + matmul);
                                        // same weights and function, a speed choice (docs/PERF.md)
+  bool cuda_graph = false;             // CUDA: each rollout step's inference and env step as CUDA graphs
   bool cudnn_benchmark = false;        // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
