@@ -335,35 +335,60 @@ TEST(Trainer, TraceUpdateWritesATraceAndATimeTable) {
   EXPECT_NE(text.find("aten::"), std::string::npos) << text;  // the CPU ops of the update
 }
 
-// cuda_graph: update 1 runs eagerly, update 2 captures the rollout steps, later updates
-// replay them; the run must equal the eager one to the bit (the policy noise is the env's
-// counter-based stream, so replays draw the same samples). Skipped without a GPU.
-TEST(TrainerCuda, GraphedRolloutEqualsEager) {
+// cuda_graph: update 1 runs eagerly, update 2 captures (the rollout steps; with all, also
+// the learning minibatch), later updates replay; the run must equal the eager one to the
+// bit (the policy noise is the env's counter-based stream, so replays draw the same
+// samples). Skipped without a GPU.
+TEST(TrainerCuda, GraphedRunEqualsEager) {
   if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device: runs on the GPU machine";
-  auto run = [](bool graph, std::vector<double>* losses) {
-    TrainConfig cfg = tiny_train(temp_dir(graph ? "graph_on" : "graph_off"));
+  auto run = [](const std::string& graph, const std::string& adam, std::vector<double>* losses) {
+    TrainConfig cfg = tiny_train(temp_dir("graph_" + graph + "_" + adam));
     cfg.device = "cuda";
     cfg.num_envs = 64;
     cfg.cuda_graph = graph;
+    cfg.adam = adam;
     cfg.precision = "fp32";
     Trainer t(tiny_env(), cfg);
     for (int k = 0; k < 5; ++k) {  // 5 updates x 10 steps: crosses 2 episode ends
       const auto l = t.update();
-      losses->push_back(l.policy_loss);
-      losses->push_back(l.value_loss);
-      losses->push_back(l.episode_return);
+      for (double v : {l.policy_loss, l.value_loss, l.entropy, l.grad_norm, l.episode_return}) losses->push_back(v);
     }
     return parameters_of(t);
   };
-  std::vector<double> eager_losses, graph_losses;
-  const auto eager = run(false, &eager_losses);
-  const auto graphed = run(true, &graph_losses);
-  EXPECT_EQ(eager_losses, graph_losses);
-  ASSERT_EQ(eager.size(), graphed.size());
-  for (size_t i = 0; i < eager.size(); ++i) {
-    EXPECT_TRUE(torch::equal(eager[i], graphed[i])) << "parameter " << i << ": max diff "
-                                                    << (eager[i] - graphed[i]).abs().max().item<double>();
+  for (const std::string adam : {"foreach", "fused"}) {
+    std::vector<double> eager_losses, graph_losses;
+    const auto eager = run("off", adam, &eager_losses);
+    const std::string graph = adam == "fused" ? "all" : "rollout";
+    const auto graphed = run(graph, adam, &graph_losses);
+    EXPECT_EQ(eager_losses, graph_losses) << "cuda_graph: " << graph;
+    ASSERT_EQ(eager.size(), graphed.size());
+    for (size_t i = 0; i < eager.size(); ++i) {
+      EXPECT_TRUE(torch::equal(eager[i], graphed[i])) << "cuda_graph: " << graph << ", parameter " << i
+                                                      << ": max diff " << (eager[i] - graphed[i]).abs().max().item<double>();
+    }
   }
+}
+
+// adam: fused is Adam too: the same run as adam: foreach within float rounding, and the
+// graph-only combination without it is refused.
+TEST(Trainer, FusedAdamTracksForeachAdam) {
+  torch::set_num_threads(1);
+  auto run = [](const std::string& adam) {
+    TrainConfig cfg = tiny_train(temp_dir("adam_" + adam));
+    cfg.adam = adam;
+    Trainer t(tiny_env(), cfg);
+    for (int k = 0; k < 3; ++k) t.update();
+    return parameters_of(t);
+  };
+  const auto a = run("foreach"), b = run("fused");
+  double worst = 0;
+  for (size_t i = 0; i < a.size(); ++i) worst = std::max(worst, (a[i] - b[i]).abs().max().item<double>());
+  EXPECT_LT(worst, 1e-4) << "after 3 updates x 4 minibatches";
+  TrainConfig bad;
+  bad.cuda_graph = "all";
+  EXPECT_THROW(bad.validate("test"), ValueError);
+  bad.adam = "fused";
+  EXPECT_NO_THROW(bad.validate("test"));
 }
 
 TEST(Trainer, RolloutMustAlignWithEpisodes) {

@@ -240,6 +240,14 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
   rewards_ = torch::zeros({K, E}, f32);
   dones_ = torch::zeros({K, E}, f32);
   final_values_ = torch::zeros({K, E}, f32);
+  advantages_ = torch::zeros({K, E}, f32);
+  returns_ = torch::zeros({K, E}, f32);
+  targets_ = torch::zeros({K, E}, f32);
+  mb_idx_ = torch::zeros({K * E / cfg_.minibatches}, torch::dtype(torch::kInt64).device(device_));
+  lr_t_ = torch::full({}, cfg_.lr, f32);
+  stats_ = torch::zeros({6}, torch::dtype(torch::kFloat64).device(device_));
+  first_bad_ = torch::full({}, -1.0, stats_.options());
+  slot_ = torch::zeros({}, stats_.options());
 }
 
 double Trainer::current_lr() const {
@@ -304,7 +312,7 @@ void Trainer::rollout_env_step(int k) {
 
 bool Trainer::use_graphs() const {
 #ifdef GALOPP_WITH_CUDA
-  return cfg_.cuda_graph && device_.is_cuda();
+  return cfg_.cuda_graph != "off" && device_.is_cuda();
 #else
   return false;
 #endif
@@ -385,91 +393,188 @@ void Trainer::collect_rollout(UpdateLog& log) {
     }
   }
   const auto last_value = value_of(env_->obs(), env_->state());
-  advantages_ = compute_gae(rewards_, values_, dones_, final_values_, last_value, cfg_.gamma, cfg_.gae_lambda);
-  returns_ = advantages_ + values_;
+  advantages_.copy_(compute_gae(rewards_, values_, dones_, final_values_, last_value, cfg_.gamma, cfg_.gae_lambda));
+  returns_.copy_(advantages_ + values_);
   if (log.episodes > 0) {
     log.episode_return = returns / log.episodes;
     log.disconnection_pct = disconnection / log.episodes;
   }
 }
 
+// One minibatch of the PPO update: forward, losses, backward, clipping, Adam, and the
+// sums of the logged losses (stats_) and the first minibatch with a non-finite gradient
+// norm (first_bad_), all on the device. Every tensor it reads has a fixed address (the
+// rollout buffers, targets_, mb_idx_ when graphed), so it can be captured as one graph.
+void Trainer::learn_minibatch(const torch::Tensor& idx) {
+  const EnvDims& d = env_->dims();
+  const int64_t n = static_cast<int64_t>(cfg_.rollout_steps) * local_envs_, N = d.num_agents, g = d.window;
+  const auto obs = obs_.view({n, N, 2, g, g}), state = state_.view({n, N, kStateDim}), adj = adj_.view({n, N, N});
+  const auto act = actions_.view({n, N}), old_logp = logp_.view({n, N});
+  const auto old_values = raw_values_.view({n}), targets = targets_.view({n}), adv_all = advantages_.view({n});
+  const auto out = policy_forward(obs.index_select(0, idx), state.index_select(0, idx), adj.index_select(0, idx));
+  const auto logp_all = torch::log_softmax(out.logits, -1);
+  const auto logp = logp_all.gather(-1, act.index_select(0, idx).unsqueeze(-1)).squeeze(-1);
+  const auto entropy = -(logp_all.exp() * logp_all).sum(-1);
+  auto adv = adv_all.index_select(0, idx);
+  if (cfg_.advantage_norm) {
+    if (dist_) {  // moments of the minibatch over all ranks
+      std::vector<torch::Tensor> m = {adv.sum(), adv.pow(2).sum(), torch::tensor(static_cast<double>(adv.numel()))};
+      dist_->all_reduce_sum(m);
+      const double cnt = m[2].item<double>(), mean = m[0].item<double>() / cnt;
+      const double var = (m[1].item<double>() - cnt * mean * mean) / std::max(1.0, cnt - 1);
+      adv = (adv - mean) / (std::sqrt(std::max(var, 0.0)) + 1e-8);
+    } else {
+      adv = (adv - adv.mean()) / (adv.std() + 1e-8);
+    }
+  }
+  const auto loss = ppo_loss(logp, old_logp.index_select(0, idx), adv, out.value, old_values.index_select(0, idx),
+                             targets.index_select(0, idx), entropy, cfg_);
+  if (!learn_graph_captured_) optimizer_->zero_grad();  // graphed: backward overwrites the graph's gradients
+  loss.total.backward();
+  // The gradients, in place (with ranks, every parameter has one: all ranks reduce the
+  // same list).
+  std::vector<torch::Tensor> grads;
+  for (auto& p : net_->parameters()) {
+    if (dist_ && !p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
+    if (p.grad().defined()) grads.push_back(p.grad());
+  }
+  if (dist_) {  // the mean over ranks of each rank's mean gradient (equal shards)
+    dist_->all_reduce_sum(grads);
+    for (auto& gr : grads) gr.div_(dist_->world_size());
+  }
+  // Clipping as torch::nn::utils::clip_grad_norm_, but without reading the norm back:
+  // a non-finite norm zeroes this minibatch's gradient (nothing non-finite reaches the
+  // weights or Adam's moments) and is reported after the update. One multi-tensor kernel
+  // for the per-parameter norms, one for the scaling.
+  const auto norm = torch::stack(at::_foreach_norm(grads, 2)).norm(2);
+  const auto finite = torch::isfinite(norm);
+  const auto coef = torch::where(finite, (cfg_.max_grad_norm / (norm + 1e-6)).clamp_max(1.0), torch::zeros_like(norm));
+  at::_foreach_mul_(grads, coef);
+  if (cfg_.adam == "fused") {
+    fused_adam_step(torch::logical_not(finite).to(torch::kFloat32));
+  } else {
+    foreach_adam_step(*optimizer_);
+  }
+  const auto row = torch::stack({loss.policy.detach(), loss.value.detach(), loss.entropy.detach(), loss.approx_kl,
+                                 loss.clipfrac, norm.detach()}).to(torch::kFloat64);
+  stats_.add_(torch::where(finite, row, torch::zeros_like(row)));
+  first_bad_.copy_(torch::where(torch::logical_not(finite) & (first_bad_ < 0), slot_, first_bad_));
+  slot_.add_(1.0);
+}
+
+// Adam as torch::optim::Adam(fused) does it: one kernel for all parameters, the learning
+// rate and the step counts read from device tensors (so a graph replays it unchanged), the
+// step skipped where found_inf is 1. The moments live in optimizer_'s state (checkpoints
+// unchanged); its host step counts advance in advance_adam_steps().
+void Trainer::fused_adam_step(const torch::Tensor& found_inf) {
+  torch::NoGradGuard no_grad;
+  auto& group = optimizer_->param_groups().at(0);
+  const auto& o = static_cast<const torch::optim::AdamOptions&>(group.options());
+  std::vector<torch::Tensor> params, grads, avgs, sqs;
+  for (auto& p : group.params()) {
+    auto& slot = optimizer_->state()[p.unsafeGetTensorImpl()];
+    if (!slot) {  // as torch::optim::Adam initializes its state
+      auto fresh = std::make_unique<torch::optim::AdamParamState>();
+      fresh->step(0);
+      fresh->exp_avg(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+      fresh->exp_avg_sq(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+      slot = std::move(fresh);
+    }
+    auto& st = static_cast<torch::optim::AdamParamState&>(*slot);
+    params.push_back(p);
+    grads.push_back(p.grad().defined() ? p.grad() : torch::zeros_like(p));
+    avgs.push_back(st.exp_avg());
+    sqs.push_back(st.exp_avg_sq());
+  }
+  if (adam_steps_.empty()) {  // from the host counts (a resumed run continues them)
+    for (auto& p : group.params()) {
+      const auto& st = static_cast<torch::optim::AdamParamState&>(*optimizer_->state()[p.unsafeGetTensorImpl()]);
+      adam_steps_.push_back(torch::full({}, static_cast<float>(st.step()), p.options().dtype(torch::kFloat32)));
+    }
+  }
+  at::_foreach_add_(adam_steps_, 1.0);
+  at::_fused_adam_(params, grads, avgs, sqs, {}, adam_steps_, lr_t_, std::get<0>(o.betas()), std::get<1>(o.betas()),
+                   0.0, o.eps(), false, false, std::nullopt, found_inf);
+  at::_foreach_sub_(adam_steps_, std::vector<torch::Tensor>(adam_steps_.size(), found_inf));
+}
+
+void Trainer::advance_adam_steps() {
+  for (auto& p : optimizer_->param_groups().at(0).params()) {
+    auto& slot = optimizer_->state()[p.unsafeGetTensorImpl()];
+    if (slot) {
+      auto& st = static_cast<torch::optim::AdamParamState&>(*slot);
+      st.step(st.step() + 1);
+    }
+  }
+}
+
+bool Trainer::use_learn_graph() const { return use_graphs() && cfg_.cuda_graph == "all" && !dist_; }
+
+#ifdef GALOPP_WITH_CUDA
+void Trainer::capture_learn_minibatch() {
+  optimizer_->zero_grad();  // the graph's backward allocates the gradients in its own pool
+  learn_pool_ = at::cuda::graph_pool_handle();
+  learn_graph_ = std::make_unique<at::cuda::CUDAGraph>();
+  auto stream = c10::cuda::getStreamFromPool();
+  c10::cuda::CUDAStreamGuard guard(stream);
+  learn_graph_->capture_begin(learn_pool_);
+  try {
+    learn_minibatch(mb_idx_);
+  } catch (...) {
+    learn_graph_->capture_end();
+    learn_graph_.reset();
+    throw;
+  }
+  learn_graph_->capture_end();
+  learn_graph_captured_ = true;
+}
+void Trainer::replay_learn_graph() { learn_graph_->replay(); }
+#else
+void Trainer::capture_learn_minibatch() {}
+void Trainer::replay_learn_graph() {}
+#endif
+
 void Trainer::learn(UpdateLog& log) {
   net_->train();
   const double lr = current_lr();
   for (auto& group : optimizer_->param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+  lr_t_.fill_(lr);
   log.lr = lr;
   // Non-finite inputs stop the update before anything is changed, naming the tensor.
   check_finite(rewards_, "rewards of the rollout");
   check_finite(values_, "value predictions of the rollout");
   check_finite(logp_, "action log-probabilities of the rollout");
   if (cfg_.value_norm) value_norm_.update(returns_, dist_.get());
-  const auto targets_all = cfg_.value_norm ? value_norm_.normalize(returns_) : returns_;
+  targets_.copy_(cfg_.value_norm ? value_norm_.normalize(returns_) : returns_);
   {
     const auto var_ret = returns_.var();
     log.explained_variance = var_ret.item<double>() > 0 ? 1.0 - ((returns_ - values_).var() / var_ret).item<double>() : 0.0;
   }
-  const EnvDims& d = env_->dims();
-  const int64_t n = static_cast<int64_t>(cfg_.rollout_steps) * local_envs_, N = d.num_agents, g = d.window;
-  const auto obs = obs_.view({n, N, 2, g, g}), state = state_.view({n, N, kStateDim}), adj = adj_.view({n, N, N});
-  const auto act = actions_.view({n, N}), old_logp = logp_.view({n, N});
-  const auto old_values = raw_values_.view({n}), targets = targets_all.view({n}), adv_all = advantages_.view({n});
+  const int64_t n = static_cast<int64_t>(cfg_.rollout_steps) * local_envs_;
   const int64_t mb = n / cfg_.minibatches;
-  // Sums of policy loss, value loss, entropy, approx_kl, clipfrac and gradient norm, on the device.
-  auto stats = torch::zeros({6}, torch::dtype(torch::kFloat64).device(device_));
-  auto first_bad = torch::full({}, -1.0, stats.options());
-  int count = 0;
+  stats_.zero_();
+  first_bad_.fill_(-1.0);
+  slot_.zero_();
+  // Graphed (cuda_graph: all): update 1 runs eagerly (Adam's state, warm-up), the first
+  // minibatch of update 2 is captured, every minibatch after replays it.
+  const bool graph = use_learn_graph() && updates_ > 0;
+  const int count = cfg_.epochs * cfg_.minibatches;
   for (int epoch = 0; epoch < cfg_.epochs; ++epoch) {
     const auto perm = torch::randperm(n, gen_, torch::dtype(torch::kInt64).device(device_));
     for (int m = 0; m < cfg_.minibatches; ++m) {
       const auto idx = perm.narrow(0, m * mb, mb);
-      const auto out = policy_forward(obs.index_select(0, idx), state.index_select(0, idx), adj.index_select(0, idx));
-      const auto logp_all = torch::log_softmax(out.logits, -1);
-      const auto logp = logp_all.gather(-1, act.index_select(0, idx).unsqueeze(-1)).squeeze(-1);
-      const auto entropy = -(logp_all.exp() * logp_all).sum(-1);
-      auto adv = adv_all.index_select(0, idx);
-      if (cfg_.advantage_norm) {
-        if (dist_) {  // moments of the minibatch over all ranks
-          std::vector<torch::Tensor> m = {adv.sum(), adv.pow(2).sum(), torch::tensor(static_cast<double>(adv.numel()))};
-          dist_->all_reduce_sum(m);
-          const double cnt = m[2].item<double>(), mean = m[0].item<double>() / cnt;
-          const double var = (m[1].item<double>() - cnt * mean * mean) / std::max(1.0, cnt - 1);
-          adv = (adv - mean) / (std::sqrt(std::max(var, 0.0)) + 1e-8);
-        } else {
-          adv = (adv - adv.mean()) / (adv.std() + 1e-8);
-        }
+      if (graph) {
+        mb_idx_.copy_(idx);
+        if (!learn_graph_captured_) capture_learn_minibatch();
+        replay_learn_graph();
+      } else {
+        learn_minibatch(idx);
       }
-      const auto loss = ppo_loss(logp, old_logp.index_select(0, idx), adv, out.value, old_values.index_select(0, idx),
-                                 targets.index_select(0, idx), entropy, cfg_);
-      optimizer_->zero_grad();
-      loss.total.backward();
-      // The gradients, in place (with ranks, every parameter has one: all ranks reduce the
-      // same list).
-      std::vector<torch::Tensor> grads;
-      for (auto& p : net_->parameters()) {
-        if (dist_ && !p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
-        if (p.grad().defined()) grads.push_back(p.grad());
-      }
-      if (dist_) {  // the mean over ranks of each rank's mean gradient (equal shards)
-        dist_->all_reduce_sum(grads);
-        for (auto& g : grads) g.div_(dist_->world_size());
-      }
-      // Clipping as torch::nn::utils::clip_grad_norm_, but without reading the norm back:
-      // a non-finite norm zeroes this minibatch's gradient (nothing non-finite reaches the
-      // weights or Adam's moments) and is reported after the update. One multi-tensor kernel
-      // for the per-parameter norms, one for the scaling.
-      const auto norm = torch::stack(at::_foreach_norm(grads, 2)).norm(2);
-      const auto finite = torch::isfinite(norm);
-      const auto coef = torch::where(finite, (cfg_.max_grad_norm / (norm + 1e-6)).clamp_max(1.0), torch::zeros_like(norm));
-      at::_foreach_mul_(grads, coef);
-      foreach_adam_step(*optimizer_);
-      const auto row = torch::stack({loss.policy.detach(), loss.value.detach(), loss.entropy.detach(), loss.approx_kl,
-                                     loss.clipfrac, norm.detach()}).to(torch::kFloat64);
-      const auto slot = torch::full({}, static_cast<double>(count), row.options());
-      stats += torch::where(finite, row, torch::zeros_like(row));
-      first_bad = torch::where(torch::logical_not(finite) & (first_bad < 0), slot, first_bad);
-      ++count;
+      if (cfg_.adam == "fused") advance_adam_steps();
     }
   }
+  const auto& stats = stats_;
+  const auto& first_bad = first_bad_;
   // One read-back per update: the loss sums and the first minibatch with a non-finite norm.
   const auto host = torch::cat({stats, first_bad.unsqueeze(0)}).cpu();
   const auto* h = host.data_ptr<double>();
@@ -621,6 +726,9 @@ void Trainer::load_checkpoint(const std::string& path) {
   value_norm_.var.copy_(var);
   value_norm_.count.copy_(count);
   rollout_graphs_.clear();  // captured against the state before the load
+  adam_steps_.clear();
+  learn_graph_.reset();
+  learn_graph_captured_ = false;
   torch::Tensor counters, rng, episode, episodes_done;
   archive.read("counters", counters);
   archive.read("rng_state", rng);

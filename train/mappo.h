@@ -115,6 +115,14 @@ class Trainer {
   bool use_graphs() const;
   void capture_rollout_step(int k);
   void replay_rollout_graph(int i);
+  // The learning phase: one minibatch (graph-capturable), the fused Adam step, and the
+  // minibatch as a CUDA graph (cuda_graph: all).
+  void learn_minibatch(const torch::Tensor& idx);
+  void fused_adam_step(const torch::Tensor& found_inf);
+  void advance_adam_steps();
+  bool use_learn_graph() const;
+  void capture_learn_minibatch();
+  void replay_learn_graph();
 
   EnvConfig env_cfg_;
   TrainConfig cfg_;
@@ -132,12 +140,20 @@ class Trainer {
   int64_t episode_step_ = 0;  // steps into the current (lock-step) episode of every env
   // Rollout storage [K, E, ...] on the device.
   torch::Tensor obs_, state_, adj_, actions_, logp_, values_, raw_values_, rewards_, dones_, final_values_;
-  torch::Tensor advantages_, returns_;
+  torch::Tensor advantages_, returns_, targets_;
+  // Learning-phase state at fixed addresses: minibatch indices, learning rate, loss sums,
+  // first non-finite minibatch, minibatch counter, Adam's step counts (adam: fused).
+  torch::Tensor mb_idx_, lr_t_, stats_, first_bad_, slot_;
+  std::vector<torch::Tensor> adam_steps_;
+  bool learn_graph_captured_ = false;
 #ifdef GALOPP_WITH_CUDA
+  std::unique_ptr<at::cuda::CUDAGraph> learn_graph_;
+  at::cuda::MempoolId_t learn_pool_{0, 0};
   std::vector<std::unique_ptr<at::cuda::CUDAGraph>> rollout_graphs_;  // [2 K]: inference, env step
   at::cuda::MempoolId_t graph_pool_{0, 0};
 #else
   std::vector<int> rollout_graphs_;
+  std::unique_ptr<int> learn_graph_;
 #endif
 };
 

@@ -30,7 +30,8 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_CHOICE(C, precision, "fp32", "tf32", "bf16"),
       GALOPP_KEY_CHOICE(C, conv, "native", "gemm"),
       GALOPP_KEY_BOOL(C, cudnn_benchmark),
-      GALOPP_KEY_BOOL(C, cuda_graph),
+      GALOPP_KEY_CHOICE(C, cuda_graph, "off", "rollout", "all"),
+      GALOPP_KEY_CHOICE(C, adam, "foreach", "fused"),
       {"seed", [](C& c, const std::string& v, const std::string& s) { c.seed = static_cast<uint64_t>(config::parse_int64("seed", v, s)); },
        [](const C& c) { return std::to_string(c.seed); }},
       GALOPP_KEY_CHOICE(C, device, "auto", "cpu", "cuda"),
@@ -74,6 +75,10 @@ void TrainConfig::validate(const std::string& source) const {
   check_range("checkpoint_every_episodes", checkpoint_every_episodes, 0, 1 << 30, source);
   check_range("eval_episodes", eval_episodes, 0, 1 << 20, source);
   check_range("trace_update", trace_update, 0, 1 << 30, source);
+  if (cuda_graph == "all" && adam != "fused") {
+    throw ValueError(source + ": cuda_graph: all captures the optimizer step too and needs adam: fused (got adam: " +
+                     adam + ")");
+  }
 }
 
 TrainConfig TrainConfig::from_yaml_string(const std::string& text, const std::string& source) {

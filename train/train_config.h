@@ -35,7 +35,10 @@ struct TrainConfig {
                                        // bf16 (autocast of the network; losses in fp32); CPU: fp32
   std::string conv = "native";         // the ConvNet as torch conv2d (cuDNN) or gemm (im2col + matmul);
                                        // same weights and function, a speed choice (docs/PERF.md)
-  bool cuda_graph = false;             // CUDA: each rollout step's inference and env step as CUDA graphs
+  std::string cuda_graph = "off";      // CUDA graphs: off, rollout (each rollout step's inference and env
+                                       // step) or all (also the learning minibatch; needs adam: fused)
+  std::string adam = "foreach";        // foreach (multi-tensor, equal to torch::optim::Adam to the bit) or
+                                       // fused (one kernel, lr and steps on the device; graph-capturable)
   bool cudnn_benchmark = false;        // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
