@@ -128,44 +128,6 @@ TEST(Network, EveryParameterReceivesGradientAndActorsAreIndividual) {
   EXPECT_FALSE(torch::allclose(out.logits[0][0], out.logits[0][1]));
 }
 
-// conv: gemm (im2col + matmul) is the same function as torch's conv2d, with the same
-// gradients, for every window the ConvNet accepts.
-TEST(Network, GemmConvolutionEqualsNativeConvolution) {
-  for (int l : {5, 6, 7}) {
-    const int g = 2 * l + 1;
-    torch::manual_seed(3);
-    GalopNet native(NetShape{3, g, 30, 30, 1000, false});
-    GalopNet gemm(NetShape{3, g, 30, 30, 1000, false});
-    {
-      torch::NoGradGuard no_grad;
-      auto src = native->parameters();
-      auto dst = gemm->parameters();
-      for (size_t i = 0; i < src.size(); ++i) dst[i].copy_(src[i]);
-    }
-    gemm->set_conv_gemm(true);
-    const auto obs = torch::rand({5, 3, 2, g, g}), st = torch::rand({5, 3, 6});
-    const auto adj = torch::ones({5, 3, 3}, torch::kUInt8);
-    auto a = native->forward(obs, st, adj), b = gemm->forward(obs, st, adj);
-    EXPECT_TRUE(torch::allclose(a.logits, b.logits, 1e-5, 1e-6)) << "l=" << l;
-    EXPECT_TRUE(torch::allclose(a.value, b.value, 1e-5, 1e-6)) << "l=" << l;
-    (a.logits.pow(2).sum() + a.value.pow(2).sum()).backward();
-    (b.logits.pow(2).sum() + b.value.pow(2).sum()).backward();
-    auto pa = native->named_parameters(), pb = gemm->named_parameters();
-    for (const auto& p : pa) {
-      const auto& ga = p.value().grad();
-      const auto& gb = pb[p.key()].grad();
-      EXPECT_TRUE(torch::allclose(ga, gb, 1e-4, 1e-6))
-          << "l=" << l << " " << p.key() << ": max diff " << (ga - gb).abs().max().item<double>();
-    }
-    // The comparison can fail: a perturbed conv2 weight changes the output.
-    {
-      torch::NoGradGuard no_grad;
-      gemm->named_parameters()["conv2.weight"].add_(0.1);
-    }
-    EXPECT_FALSE(torch::allclose(a.logits, gemm->forward(obs, st, adj).logits, 1e-5, 1e-6));
-  }
-}
-
 EnvConfig tiny_env() {
   EnvConfig e;
   e.map = "small_room";
@@ -336,12 +298,19 @@ TEST(Trainer, TraceUpdateWritesATraceAndATimeTable) {
 }
 
 // cuda_graph: update 1 runs eagerly, update 2 captures (the rollout steps; with all, also
-// the learning minibatch), later updates replay; the run must equal the eager one to the
-// bit (the policy noise is the env's counter-based stream, so replays draw the same
-// samples). Skipped without a GPU.
+// the learning minibatch), later updates replay. The env side must be identical (episode
+// returns to the bit: the policy noise is the env's counter-based stream), the learning
+// equal within float noise: CUDA's backward accumulates with atomics (gather,
+// index_select), so even two eager runs differ at ~1e-8 (seen on an H200: the first,
+// eager, update's policy loss already differed in the 7th digit). A graph that replayed
+// stale or nothing would change the episodes. Skipped without a GPU.
 TEST(TrainerCuda, GraphedRunEqualsEager) {
   if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device: runs on the GPU machine";
-  auto run = [](const std::string& graph, const std::string& adam, std::vector<double>* losses) {
+  struct Run {
+    std::vector<UpdateLog> logs;
+    std::vector<torch::Tensor> params;
+  };
+  auto run = [](const std::string& graph, const std::string& adam) {
     TrainConfig cfg = tiny_train(temp_dir("graph_" + graph + "_" + adam));
     cfg.device = "cuda";
     cfg.num_envs = 64;
@@ -349,22 +318,28 @@ TEST(TrainerCuda, GraphedRunEqualsEager) {
     cfg.adam = adam;
     cfg.precision = "fp32";
     Trainer t(tiny_env(), cfg);
-    for (int k = 0; k < 5; ++k) {  // 5 updates x 10 steps: crosses 2 episode ends
-      const auto l = t.update();
-      for (double v : {l.policy_loss, l.value_loss, l.entropy, l.grad_norm, l.episode_return}) losses->push_back(v);
-    }
-    return parameters_of(t);
+    Run r;
+    for (int k = 0; k < 5; ++k) r.logs.push_back(t.update());  // 5 updates x 10 steps: 2 episode ends
+    r.params = parameters_of(t);
+    return r;
   };
   for (const std::string adam : {"foreach", "fused"}) {
-    std::vector<double> eager_losses, graph_losses;
-    const auto eager = run("off", adam, &eager_losses);
     const std::string graph = adam == "fused" ? "all" : "rollout";
-    const auto graphed = run(graph, adam, &graph_losses);
-    EXPECT_EQ(eager_losses, graph_losses) << "cuda_graph: " << graph;
-    ASSERT_EQ(eager.size(), graphed.size());
-    for (size_t i = 0; i < eager.size(); ++i) {
-      EXPECT_TRUE(torch::equal(eager[i], graphed[i])) << "cuda_graph: " << graph << ", parameter " << i
-                                                      << ": max diff " << (eager[i] - graphed[i]).abs().max().item<double>();
+    const Run eager = run("off", adam), graphed = run(graph, adam);
+    for (size_t u = 0; u < eager.logs.size(); ++u) {
+      const UpdateLog &a = eager.logs[u], &b = graphed.logs[u];
+      const std::string where = "cuda_graph: " + graph + ", update " + std::to_string(u + 1);
+      EXPECT_EQ(a.episodes, b.episodes) << where;
+      EXPECT_EQ(a.episode_return, b.episode_return) << where;
+      EXPECT_NEAR(a.policy_loss, b.policy_loss, 1e-6) << where;
+      EXPECT_NEAR(a.value_loss, b.value_loss, 1e-5 * std::abs(a.value_loss) + 1e-7) << where;
+      EXPECT_NEAR(a.entropy, b.entropy, 1e-5) << where;
+      EXPECT_NEAR(a.grad_norm, b.grad_norm, 1e-4 * a.grad_norm + 1e-7) << where;
+    }
+    ASSERT_EQ(eager.params.size(), graphed.params.size());
+    for (size_t i = 0; i < eager.params.size(); ++i) {
+      const double diff = (eager.params[i] - graphed.params[i]).abs().max().item<double>();
+      EXPECT_LT(diff, 1e-6) << "cuda_graph: " << graph << ", parameter " << i;
     }
   }
 }

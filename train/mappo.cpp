@@ -214,7 +214,6 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
   const EnvDims& d = env_->dims();
   NetShape shape{d.num_agents, d.window, d.height, d.width, d.episode_length, cfg_.shared_actor};
   net_ = GalopNet(shape);
-  net_->set_conv_gemm(cfg_.conv == "gemm");
   net_->to(device_);
   if (dist_) {  // same seed gives the same initialization; make it certain
     auto params = net_->parameters();
@@ -312,7 +311,8 @@ void Trainer::rollout_env_step(int k) {
 
 bool Trainer::use_graphs() const {
 #ifdef GALOPP_WITH_CUDA
-  return cfg_.cuda_graph != "off" && device_.is_cuda();
+  // Not under bf16 autocast: its weight-cast cache does not belong in a graph.
+  return cfg_.cuda_graph != "off" && device_.is_cuda() && !bf16_;
 #else
   return false;
 #endif

@@ -71,22 +71,12 @@ torch::Tensor GalopNetImpl::normalize_state(const torch::Tensor& state) const {
   return torch::cat({mu_r, mu_c, cov}, -1);
 }
 
-torch::Tensor GalopNetImpl::conv(int layer, const torch::Tensor& x) {
-  nn::Conv2d& m = layer == 0 ? conv1 : layer == 1 ? conv2 : conv3;
-  if (!conv_gemm_) return m(x);
-  const int64_t stride = kConv[layer].stride, padding = kConv[layer].padding;
-  const auto& w = m->weight;  // [O, C, k, k]
-  const int64_t B = x.size(0), O = w.size(0), k = w.size(2);
-  const int64_t oh = (x.size(2) + 2 * padding - k) / stride + 1, ow = (x.size(3) + 2 * padding - k) / stride + 1;
-  const auto cols = torch::im2col(x, {k, k}, {1, 1}, {padding, padding}, {stride, stride});  // [B, C k k, L]
-  const auto out = torch::matmul(cols.transpose(1, 2), w.view({O, -1}).t()) + m->bias;  // [B, L, O]
-  return out.transpose(1, 2).reshape({B, O, oh, ow});
-}
-
 torch::Tensor GalopNetImpl::embed(const torch::Tensor& obs, const torch::Tensor& state) {
   const auto B = obs.size(0), N = obs.size(1);
   auto x = obs.reshape({B * N, 2, obs.size(3), obs.size(4)});
-  for (int i = 0; i < 3; ++i) x = torch::relu(conv(i, x));
+  x = torch::relu(conv1(x));
+  x = torch::relu(conv2(x));
+  x = torch::relu(conv3(x));
   x = x.reshape({B, N, -1});
   return torch::cat({x, normalize_state(state)}, -1);
 }

@@ -51,21 +51,12 @@ class GalopNetImpl : public torch::nn::Module {
   // sign(s) log1p(|s|) / log1p(T / 2) for covariance entries (0.5 per step at most).
   torch::Tensor normalize_state(const torch::Tensor& state) const;
 
-  // How the three convolutions run; the weights and the function are the same either way.
-  //   native: torch's conv2d (cuDNN on CUDA);
-  //   gemm:   im2col + one matmul per layer (the observation needs no gradient, so conv1's
-  //           backward is a single weight GEMM; no cuDNN algorithm choice for tiny channels).
-  void set_conv_gemm(bool gemm) { conv_gemm_ = gemm; }
-  bool conv_gemm() const { return conv_gemm_; }
-
   const NetShape& shape() const { return shape_; }
   int embedding_size() const { return embedding_size_; }
 
  private:
   NetShape shape_;
   int embedding_size_ = 0;
-  bool conv_gemm_ = false;
-  torch::Tensor conv(int layer, const torch::Tensor& x);  // layer 0, 1, 2
   torch::nn::Conv2d conv1{nullptr}, conv2{nullptr}, conv3{nullptr};
   torch::nn::Linear gcn{nullptr};
   torch::nn::Linear actor1{nullptr}, actor2{nullptr}, actor3{nullptr};  // shared actor

@@ -28,7 +28,6 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_INT(C, minibatches),
       GALOPP_KEY_BOOL(C, shared_actor),
       GALOPP_KEY_CHOICE(C, precision, "fp32", "tf32", "bf16"),
-      GALOPP_KEY_CHOICE(C, conv, "native", "gemm"),
       GALOPP_KEY_BOOL(C, cudnn_benchmark),
       GALOPP_KEY_CHOICE(C, cuda_graph, "off", "rollout", "all"),
       GALOPP_KEY_CHOICE(C, adam, "foreach", "fused"),

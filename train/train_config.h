@@ -33,13 +33,11 @@ struct TrainConfig {
   bool shared_actor = false;           // one actor for all agents instead of per-agent actors
   std::string precision = "tf32";      // CUDA matmuls: fp32, tf32 (tensor cores, fp32 storage) or
                                        // bf16 (autocast of the network; losses in fp32); CPU: fp32
-  std::string conv = "native";         // the ConvNet as torch conv2d (cuDNN) or gemm (im2col + matmul);
-                                       // same weights and function, a speed choice (docs/PERF.md)
-  std::string cuda_graph = "off";      // CUDA graphs: off, rollout (each rollout step's inference and env
+  std::string cuda_graph = "rollout";  // CUDA graphs: off, rollout (each rollout step's inference and env
                                        // step) or all (also the learning minibatch; needs adam: fused)
   std::string adam = "foreach";        // foreach (multi-tensor, equal to torch::optim::Adam to the bit) or
                                        // fused (one kernel, lr and steps on the device; graph-capturable)
-  bool cudnn_benchmark = false;        // CUDA: let cuDNN time its algorithms for each shape (process-wide)
+  bool cudnn_benchmark = true;         // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
   std::string device = "auto";         // auto (cuda when available), cpu, cuda
