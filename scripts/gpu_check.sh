@@ -11,7 +11,8 @@
 #     all:   one call of at most ~9.5 minutes doing everything, each stage under its own time
 #            limit (GPU time is scarce); GALOPP_DIFF_STEPS sets the differential length.
 # Knobs: SKIP_CPU_TESTS=1, SKIP_TRAIN=1, SKIP_PYTEST=1, SOAK_S=<seconds> (0: no soak),
-#        DIFF_SHARDS (parallel shards of the differential suite, default 4),
+#        DIFF_SHARDS (parallel shards of the differential suite, default 4), GTEST_FILTER_DIFF
+#        (the diff stage's gtest filter, default 'Cuda.*:*Differential*'),
 #        TRAIN_VARIANTS ("name:--set k=v ...;name2:..." tf32 training variants, 4 updates each),
 #        STAGES (comma-separated subset of bench,train,diff,sanitize,pytest,cpu; default all),
 #        VARIANTS / VARIANT_ENVS (step kernels and E of the variant bench), PRECISIONS (of the
@@ -121,7 +122,7 @@ pids=()
 for ((i = 0; i < shards; i++)); do
   GTEST_TOTAL_SHARDS=$shards GTEST_SHARD_INDEX=$i GALOPP_DIFF_THREADS=$(( 16 / shards )) OMP_NUM_THREADS=$(( 16 / shards )) \
     GALOPP_DIFF_STEPS=$steps \
-    $(limit ${DIFF_LIMIT:-250}) "$BUILD/tests/test_vecenv" --gtest_filter='Cuda.*:*Differential*' > "$OUT/gpu_tests_$i.log" 2>&1 &
+    $(limit ${DIFF_LIMIT:-250}) "$BUILD/tests/test_vecenv" --gtest_filter="${GTEST_FILTER_DIFF:-Cuda.*:*Differential*}" > "$OUT/gpu_tests_$i.log" 2>&1 &
   pids+=($!)
 done
 rc=0
