@@ -110,6 +110,18 @@ torch::Tensor ValueNorm::denormalize(const torch::Tensor& x) const {
 // ---------------------------------------------------------------------------------------
 // Adam with multi-tensor kernels
 // ---------------------------------------------------------------------------------------
+torch::optim::AdamParamState& adam_state(torch::optim::Adam& opt, const torch::Tensor& p) {
+  auto& slot = opt.state()[p.unsafeGetTensorImpl()];
+  if (!slot) {  // as torch::optim::Adam initializes its state
+    auto fresh = std::make_unique<torch::optim::AdamParamState>();
+    fresh->step(0);
+    fresh->exp_avg(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+    fresh->exp_avg_sq(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+    slot = std::move(fresh);
+  }
+  return static_cast<torch::optim::AdamParamState&>(*slot);
+}
+
 void foreach_adam_step(torch::optim::Adam& opt) {
   torch::NoGradGuard no_grad;
   for (auto& group : opt.param_groups()) {
@@ -121,15 +133,7 @@ void foreach_adam_step(torch::optim::Adam& opt) {
     int64_t step = 0;
     for (auto& p : group.params()) {
       if (!p.grad().defined()) continue;
-      auto& slot = opt.state()[p.unsafeGetTensorImpl()];
-      if (!slot) {  // as torch::optim::Adam initializes its state
-        auto fresh = std::make_unique<torch::optim::AdamParamState>();
-        fresh->step(0);
-        fresh->exp_avg(torch::zeros_like(p, torch::MemoryFormat::Preserve));
-        fresh->exp_avg_sq(torch::zeros_like(p, torch::MemoryFormat::Preserve));
-        slot = std::move(fresh);
-      }
-      auto& st = static_cast<torch::optim::AdamParamState&>(*slot);
+      auto& st = adam_state(opt, p);
       st.step(st.step() + 1);
       if (step != 0 && st.step() != step) throw std::logic_error("foreach_adam_step: parameters at different steps");
       step = st.step();
@@ -472,15 +476,7 @@ void Trainer::fused_adam_step(const torch::Tensor& found_inf) {
   const auto& o = static_cast<const torch::optim::AdamOptions&>(group.options());
   std::vector<torch::Tensor> params, grads, avgs, sqs;
   for (auto& p : group.params()) {
-    auto& slot = optimizer_->state()[p.unsafeGetTensorImpl()];
-    if (!slot) {  // as torch::optim::Adam initializes its state
-      auto fresh = std::make_unique<torch::optim::AdamParamState>();
-      fresh->step(0);
-      fresh->exp_avg(torch::zeros_like(p, torch::MemoryFormat::Preserve));
-      fresh->exp_avg_sq(torch::zeros_like(p, torch::MemoryFormat::Preserve));
-      slot = std::move(fresh);
-    }
-    auto& st = static_cast<torch::optim::AdamParamState&>(*slot);
+    auto& st = adam_state(*optimizer_, p);
     params.push_back(p);
     grads.push_back(p.grad().defined() ? p.grad() : torch::zeros_like(p));
     avgs.push_back(st.exp_avg());
@@ -488,8 +484,8 @@ void Trainer::fused_adam_step(const torch::Tensor& found_inf) {
   }
   if (adam_steps_.empty()) {  // from the host counts (a resumed run continues them)
     for (auto& p : group.params()) {
-      const auto& st = static_cast<torch::optim::AdamParamState&>(*optimizer_->state()[p.unsafeGetTensorImpl()]);
-      adam_steps_.push_back(torch::full({}, static_cast<float>(st.step()), p.options().dtype(torch::kFloat32)));
+      adam_steps_.push_back(
+          torch::full({}, static_cast<float>(adam_state(*optimizer_, p).step()), p.options().dtype(torch::kFloat32)));
     }
   }
   at::_foreach_add_(adam_steps_, 1.0);
@@ -500,11 +496,8 @@ void Trainer::fused_adam_step(const torch::Tensor& found_inf) {
 
 void Trainer::advance_adam_steps() {
   for (auto& p : optimizer_->param_groups().at(0).params()) {
-    auto& slot = optimizer_->state()[p.unsafeGetTensorImpl()];
-    if (slot) {
-      auto& st = static_cast<torch::optim::AdamParamState&>(*slot);
-      st.step(st.step() + 1);
-    }
+    auto& st = adam_state(*optimizer_, p);
+    st.step(st.step() + 1);
   }
 }
 

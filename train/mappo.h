@@ -67,6 +67,8 @@ struct UpdateLog {
 // checkpoints are unchanged): a few launches instead of eight per parameter. Same
 // arithmetic as Adam::step() (tested equal on the CPU).
 void foreach_adam_step(torch::optim::Adam& opt);
+// A parameter's Adam state, created as torch::optim::Adam creates it when absent.
+torch::optim::AdamParamState& adam_state(torch::optim::Adam& opt, const torch::Tensor& p);
 
 class Trainer {
  public:
