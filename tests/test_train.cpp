@@ -366,6 +366,26 @@ TEST(Trainer, FusedAdamTracksForeachAdam) {
   EXPECT_NO_THROW(bad.validate("test"));
 }
 
+// conv_layout: nhwc stores the observations channels-last and gathers minibatches in that
+// order: the same training within float rounding (a wrong permutation would transpose
+// the images and change it completely).
+TEST(Trainer, ChannelsLastObservationsTrackNchw) {
+  torch::set_num_threads(1);
+  auto run = [](const std::string& layout) {
+    TrainConfig cfg = tiny_train(temp_dir("layout_" + layout));
+    cfg.conv_layout = layout;
+    Trainer t(tiny_env(), cfg);
+    std::vector<double> returns;
+    for (int k = 0; k < 4; ++k) returns.push_back(t.update().episode_return);
+    return std::make_pair(returns, parameters_of(t));
+  };
+  const auto a = run("nchw"), b = run("nhwc");
+  EXPECT_EQ(a.first, b.first);  // the first episodes' returns (sampled with the same noise)
+  double worst = 0;
+  for (size_t i = 0; i < a.second.size(); ++i) worst = std::max(worst, (a.second[i] - b.second[i]).abs().max().item<double>());
+  EXPECT_LT(worst, 1e-4) << "after 4 updates";
+}
+
 TEST(Trainer, RolloutMustAlignWithEpisodes) {
   TrainConfig cfg = tiny_train(temp_dir("align"));
   cfg.rollout_steps = 7;

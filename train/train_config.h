@@ -37,6 +37,8 @@ struct TrainConfig {
                                        // step) or all (also the learning minibatch; needs adam: fused)
   std::string adam = "foreach";        // foreach (multi-tensor, equal to torch::optim::Adam to the bit) or
                                        // fused (one kernel, lr and steps on the device; graph-capturable)
+  std::string conv_layout = "nchw";    // memory layout of the stored observations: nchw, or nhwc (channels
+                                       // last, cuDNN's native layout; same results within float rounding)
   bool cudnn_benchmark = true;         // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
