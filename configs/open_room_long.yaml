@@ -1,6 +1,7 @@
-# The paper's open_room setting trained past the paper's budget: the run of
-# docs/results/open_room_h100 (GALOPP beats GS after ~220M env-steps; 336M in 9.5 minutes
-# on one H100 at ~662k env-steps/s). 500M env-steps is the learning-rate schedule's span.
+# The paper's open_room setting trained past the paper's budget, as in
+# docs/results/open_room_h200_run2: 380M env-steps with the learning rate decayed linearly
+# to zero over them (400 s on one H200 at ~955k env-steps/s; GALOPP passes GS after
+# ~160M). Run 1 (docs/results/open_room_h100) used a 500M schedule stopped at 336M.
 env:
   map: open_room
   num_agents: 4
@@ -9,7 +10,7 @@ env:
   comm_range: 20
   episode_length: 1000
 train:
-  total_env_steps: 500000000
+  total_env_steps: 380000000
   num_envs: 4096
   rollout_steps: 100
   epochs: 4
@@ -20,5 +21,5 @@ train:
   entropy_coef: 0.01
   device: cuda
   run_dir: runs/open_room_long
-  checkpoint_every_episodes: 5
+  checkpoint_every_episodes: 20
   eval_episodes: 100
