@@ -344,6 +344,38 @@ TEST(TrainerCuda, GraphedRunEqualsEager) {
   }
 }
 
+// A resumed run is a fresh process for the graphs: its first update must run eagerly
+// again (cuDNN's algorithm search cannot happen inside a capture) and the captures come
+// after it. Same result as the uninterrupted graphed run, within float noise.
+TEST(TrainerCuda, GraphedRunResumes) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device: runs on the GPU machine";
+  auto config = [](const std::string& dir) {
+    TrainConfig cfg = tiny_train(dir);
+    cfg.device = "cuda";
+    cfg.num_envs = 64;
+    cfg.total_env_steps = 64 * 10 * 8;
+    cfg.cuda_graph = "all";
+    cfg.adam = "fused";
+    cfg.precision = "fp32";
+    return cfg;
+  };
+  const std::string dir_a = temp_dir("graph_full"), dir_b = temp_dir("graph_resumed");
+  Trainer full(tiny_env(), config(dir_a));
+  full.train(false, false);
+  {
+    Trainer first(tiny_env(), config(dir_b));
+    first.train(false, false, /*stop_at_env_steps=*/64 * 10 * 4);
+  }
+  Trainer resumed(tiny_env(), config(dir_b));
+  resumed.train(true, false);
+  EXPECT_EQ(resumed.env_steps(), full.env_steps());
+  const auto a = parameters_of(full), b = parameters_of(resumed);
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t k = 0; k < a.size(); ++k) {
+    EXPECT_LT((a[k] - b[k]).abs().max().item<double>(), 1e-5) << "parameter " << k;
+  }
+}
+
 // adam: fused is Adam too: the same run as adam: foreach within float rounding, and the
 // graph-only combination without it is refused.
 TEST(Trainer, FusedAdamTracksForeachAdam) {

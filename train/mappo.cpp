@@ -368,9 +368,12 @@ void Trainer::collect_rollout(UpdateLog& log) {
   // With cuda_graph, update 1 runs eagerly (warm-up: cuBLAS handles, allocator), update 2
   // captures each step k's two phases as graphs, and every later update replays them.
   const bool graphs = use_graphs();
-  const bool capture = graphs && updates_ > 0 && rollout_graphs_.empty();
+  // The warm-up is this process's first update, also after a resume (cuDNN's algorithm
+  // search and first allocations must not happen inside a capture).
+  const bool warm = process_updates_ > 0;
+  const bool capture = graphs && warm && rollout_graphs_.empty();
   for (int k = 0; k < cfg_.rollout_steps; ++k) {
-    if (!graphs || updates_ == 0) {
+    if (!graphs || !warm) {
       rollout_inference(k);
       log.inference_s += clock.lap();
       rollout_env_step(k);
@@ -560,7 +563,7 @@ void Trainer::learn(UpdateLog& log) {
   slot_.zero_();
   // Graphed (cuda_graph: all): update 1 runs eagerly (Adam's state, warm-up), the first
   // minibatch of update 2 is captured, every minibatch after replays it.
-  const bool graph = use_learn_graph() && updates_ > 0;
+  const bool graph = use_learn_graph() && process_updates_ > 0;
   const int count = cfg_.epochs * cfg_.minibatches;
   for (int epoch = 0; epoch < cfg_.epochs; ++epoch) {
     const auto perm = torch::randperm(n, gen_, torch::dtype(torch::kInt64).device(device_));
@@ -675,6 +678,7 @@ UpdateLog Trainer::update() {
   log.learn_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - learn_start).count();
   env_->check_errors();
   ++updates_;
+  ++process_updates_;
   env_steps_ += static_cast<int64_t>(cfg_.num_envs) * cfg_.rollout_steps;  // over all ranks
   log.update = updates_;
   log.env_steps = env_steps_;
