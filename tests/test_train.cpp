@@ -209,6 +209,25 @@ TEST(Trainer, CheckpointRoundTripAndExactResume) {
   EXPECT_FALSE(file_exists(dir_a + "/checkpoint.pt.tmp"));
 }
 
+// A run killed before its log was first flushed leaves an empty progress.csv and no
+// checkpoint; the resumed run starts over and must write the header and every row once.
+TEST(Trainer, ResumeAfterAnEmptyLogWritesTheHeader) {
+  torch::set_num_threads(1);
+  const std::string dir = temp_dir("empty_log");
+  std::ofstream(dir + "/progress.csv", std::ios::trunc);
+  std::ofstream(dir + "/metrics.jsonl", std::ios::trunc);
+  Trainer t(tiny_env(), tiny_train(dir));
+  t.train(/*resume=*/true, false);
+  std::ifstream in(dir + "/progress.csv");
+  std::string line;
+  ASSERT_TRUE(std::getline(in, line));
+  EXPECT_EQ(line.rfind("update,env_steps,", 0), 0u) << line;
+  int64_t expect = 1;
+  while (std::getline(in, line)) EXPECT_EQ(std::stoll(line.substr(0, line.find(','))), expect++) << line;
+  EXPECT_EQ(expect - 1, t.updates());
+  EXPECT_FALSE(file_exists(dir + "/progress.csv.tmp"));
+}
+
 TEST(Trainer, NonFiniteLossStopsTheUpdateAndKeepsTheLastGoodCheckpoint) {
   torch::set_num_threads(1);
   const std::string dir = temp_dir("nan");

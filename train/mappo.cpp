@@ -806,6 +806,12 @@ PolicyFn learned_policy(GalopNet net, bool sampled) {
 // ---------------------------------------------------------------------------------------
 // The training loop: progress, logs, checkpoints
 // ---------------------------------------------------------------------------------------
+namespace {
+const std::string kProgressHeader =
+    "update,env_steps,sps,episodes,episode_return,disconnection_pct,policy_loss,value_loss,entropy,approx_kl,"
+    "clipfrac,explained_variance,grad_norm,lr,env_s,inference_s,learn_s\n";
+}  // namespace
+
 bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, double time_limit_s) {
   const auto started = std::chrono::steady_clock::now();
   make_directories(cfg_.run_dir);
@@ -819,17 +825,14 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
   if (main) std::ofstream(cfg_.run_dir + "/config.yaml") << "env:\n" << env_cfg_.to_yaml("  ") << "train:\n" << cfg_.to_yaml("  ");
   const bool fresh_log = !(resume && file_exists(cfg_.run_dir + "/progress.csv"));
   if (!fresh_log && main) {
-    // Drop log rows of updates after the checkpoint (written before an interruption).
+    // Drop log rows of updates after the checkpoint (written before an interruption). The
+    // CSV header is written anew: a run killed before its first flush leaves an empty
+    // file. The trimmed log replaces the old one by rename, so a kill here tears nothing.
     auto keep = [&](const std::string& path, bool csv_file) {
       std::ifstream in(path);
-      std::string line, kept;
-      bool header = csv_file;
+      std::string line, kept = csv_file ? kProgressHeader : "";
       while (std::getline(in, line)) {
-        if (header) {
-          kept += line + "\n";
-          header = false;
-          continue;
-        }
+        if (csv_file && line.rfind("update,", 0) == 0) continue;  // the header
         int64_t u = -1;
         try {
           u = csv_file ? std::stoll(line.substr(0, line.find(','))) : nlohmann::json::parse(line).at("update").get<int64_t>();
@@ -838,17 +841,16 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
         }
         if (u <= updates_) kept += line + "\n";
       }
-      std::ofstream(path, std::ios::trunc) << kept;
+      const std::string tmp = path + ".tmp";
+      std::ofstream(tmp, std::ios::trunc) << kept;
+      if (std::rename(tmp.c_str(), path.c_str()) != 0) throw std::runtime_error("cannot rename " + tmp + " to " + path);
     };
     keep(cfg_.run_dir + "/progress.csv", true);
     keep(cfg_.run_dir + "/metrics.jsonl", false);
   }
   std::ofstream csv(main ? cfg_.run_dir + "/progress.csv" : "/dev/null", fresh_log ? std::ios::trunc : std::ios::app);
   std::ofstream jsonl(main ? cfg_.run_dir + "/metrics.jsonl" : "/dev/null", fresh_log ? std::ios::trunc : std::ios::app);
-  if (fresh_log) {
-    csv << "update,env_steps,sps,episodes,episode_return,disconnection_pct,policy_loss,value_loss,entropy,approx_kl,"
-           "clipfrac,explained_variance,grad_norm,lr,env_s,inference_s,learn_s\n";
-  }
+  if (fresh_log) csv << kProgressHeader;
   Progress bar("train", cfg_.total_env_steps, "env-steps", progress && main);
   const int64_t steps_per_episode = static_cast<int64_t>(cfg_.num_envs) * env_cfg_.episode_length;
   double last_return = std::nan("");
