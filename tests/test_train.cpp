@@ -159,6 +159,16 @@ std::vector<torch::Tensor> parameters_of(Trainer& t) {
   return out;
 }
 
+// The largest absolute difference between two parameter lists of the same network.
+double max_difference(const std::vector<torch::Tensor>& a, const std::vector<torch::Tensor>& b) {
+  EXPECT_EQ(a.size(), b.size());
+  double worst = 0;
+  for (size_t i = 0; i < std::min(a.size(), b.size()); ++i) {
+    worst = std::max(worst, (a[i] - b[i]).abs().max().item<double>());
+  }
+  return worst;
+}
+
 TEST(Trainer, SameSeedSameLossesOtherSeedOther) {
   torch::set_num_threads(1);
   auto run = [](uint64_t seed) {
@@ -388,11 +398,7 @@ TEST(TrainerCuda, GraphedRunResumes) {
   Trainer resumed(tiny_env(), config(dir_b));
   resumed.train(true, false);
   EXPECT_EQ(resumed.env_steps(), full.env_steps());
-  const auto a = parameters_of(full), b = parameters_of(resumed);
-  ASSERT_EQ(a.size(), b.size());
-  for (size_t k = 0; k < a.size(); ++k) {
-    EXPECT_LT((a[k] - b[k]).abs().max().item<double>(), 1e-5) << "parameter " << k;
-  }
+  EXPECT_LT(max_difference(parameters_of(full), parameters_of(resumed)), 1e-5);
 }
 
 // adam: fused is Adam too: the same run as adam: foreach within float rounding, and the
@@ -406,10 +412,7 @@ TEST(Trainer, FusedAdamTracksForeachAdam) {
     for (int k = 0; k < 3; ++k) t.update();
     return parameters_of(t);
   };
-  const auto a = run("foreach"), b = run("fused");
-  double worst = 0;
-  for (size_t i = 0; i < a.size(); ++i) worst = std::max(worst, (a[i] - b[i]).abs().max().item<double>());
-  EXPECT_LT(worst, 1e-4) << "after 3 updates x 4 minibatches";
+  EXPECT_LT(max_difference(run("foreach"), run("fused")), 1e-4) << "after 3 updates x 4 minibatches";
   TrainConfig bad;
   bad.cuda_graph = "all";
   EXPECT_THROW(bad.validate("test"), ValueError);
@@ -432,9 +435,7 @@ TEST(Trainer, ChannelsLastObservationsTrackNchw) {
   };
   const auto a = run("nchw"), b = run("nhwc");
   EXPECT_EQ(a.first, b.first);  // the first episodes' returns (sampled with the same noise)
-  double worst = 0;
-  for (size_t i = 0; i < a.second.size(); ++i) worst = std::max(worst, (a.second[i] - b.second[i]).abs().max().item<double>());
-  EXPECT_LT(worst, 1e-4) << "after 4 updates";
+  EXPECT_LT(max_difference(a.second, b.second), 1e-4) << "after 4 updates";
 }
 
 TEST(Trainer, RolloutMustAlignWithEpisodes) {
