@@ -327,26 +327,29 @@ bool Trainer::use_graphs() const {
 }
 
 #ifdef GALOPP_WITH_CUDA
-void Trainer::capture_rollout_step(int k) {
-  // Captured on a side stream, replayed on the current one, in capture order every update,
-  // so all graphs can share one memory pool.
-  if (k == 0) graph_pool_ = at::cuda::graph_pool_handle();
-  auto stream = c10::cuda::getStreamFromPool();
-  for (int phase = 0; phase < 2; ++phase) {
-    auto graph = std::make_unique<at::cuda::CUDAGraph>();
-    {
-      c10::cuda::CUDAStreamGuard guard(stream);
-      graph->capture_begin(graph_pool_);
-      try {
-        phase == 0 ? rollout_inference(k) : rollout_env_step(k);
-      } catch (...) {
-        graph->capture_end();
-        throw;
-      }
-      graph->capture_end();
-    }
-    rollout_graphs_.push_back(std::move(graph));
+namespace {
+// fn's kernels captured as a graph on a side stream (replayed later on the current one),
+// allocating from pool; nothing is left capturing when fn throws.
+std::unique_ptr<at::cuda::CUDAGraph> capture_graph(at::cuda::MempoolId_t pool, const std::function<void()>& fn) {
+  auto graph = std::make_unique<at::cuda::CUDAGraph>();
+  c10::cuda::CUDAStreamGuard guard(c10::cuda::getStreamFromPool());
+  graph->capture_begin(pool);
+  try {
+    fn();
+  } catch (...) {
+    graph->capture_end();
+    throw;
   }
+  graph->capture_end();
+  return graph;
+}
+}  // namespace
+
+void Trainer::capture_rollout_step(int k) {
+  // Replayed in capture order every update, so all graphs can share one memory pool.
+  if (k == 0) graph_pool_ = at::cuda::graph_pool_handle();
+  rollout_graphs_.push_back(capture_graph(graph_pool_, [&] { rollout_inference(k); }));
+  rollout_graphs_.push_back(capture_graph(graph_pool_, [&] { rollout_env_step(k); }));
 }
 
 void Trainer::replay_rollout_graph(int i) { rollout_graphs_.at(i)->replay(); }
@@ -365,11 +368,10 @@ void Trainer::collect_rollout(UpdateLog& log) {
     return cfg_.value_norm ? value_norm_.denormalize(v) : v;
   };
   double returns = 0, disconnection = 0;
-  // With cuda_graph, update 1 runs eagerly (warm-up: cuBLAS handles, allocator), update 2
-  // captures each step k's two phases as graphs, and every later update replays them.
+  // With cuda_graph, this process's first update runs eagerly as warm-up, also after a
+  // resume (cuDNN's algorithm search and first allocations must not happen inside a
+  // capture); the second captures each step k's two phases as graphs; later ones replay.
   const bool graphs = use_graphs();
-  // The warm-up is this process's first update, also after a resume (cuDNN's algorithm
-  // search and first allocations must not happen inside a capture).
   const bool warm = process_updates_ > 0;
   const bool capture = graphs && warm && rollout_graphs_.empty();
   for (int k = 0; k < cfg_.rollout_steps; ++k) {
@@ -446,7 +448,7 @@ void Trainer::learn_minibatch(const torch::Tensor& idx) {
   }
   const auto loss = ppo_loss(logp, old_logp.index_select(0, idx), adv, out.value, old_values.index_select(0, idx),
                              targets.index_select(0, idx), entropy, cfg_);
-  if (!learn_graph_captured_) optimizer_->zero_grad();  // graphed: backward overwrites the graph's gradients
+  optimizer_->zero_grad();
   loss.total.backward();
   // The gradients, in place (with ranks, every parameter has one: all ranks reduce the
   // same list).
@@ -518,21 +520,10 @@ bool Trainer::use_learn_graph() const { return use_graphs() && cfg_.cuda_graph =
 
 #ifdef GALOPP_WITH_CUDA
 void Trainer::capture_learn_minibatch() {
-  optimizer_->zero_grad();  // the graph's backward allocates the gradients in its own pool
+  // The graph's backward allocates the gradients in its own pool (zero_grad sets them to
+  // none first), and every replay overwrites them.
   learn_pool_ = at::cuda::graph_pool_handle();
-  learn_graph_ = std::make_unique<at::cuda::CUDAGraph>();
-  auto stream = c10::cuda::getStreamFromPool();
-  c10::cuda::CUDAStreamGuard guard(stream);
-  learn_graph_->capture_begin(learn_pool_);
-  try {
-    learn_minibatch(mb_idx_);
-  } catch (...) {
-    learn_graph_->capture_end();
-    learn_graph_.reset();
-    throw;
-  }
-  learn_graph_->capture_end();
-  learn_graph_captured_ = true;
+  learn_graph_ = capture_graph(learn_pool_, [&] { learn_minibatch(mb_idx_); });
 }
 void Trainer::replay_learn_graph() { learn_graph_->replay(); }
 #else
@@ -561,8 +552,8 @@ void Trainer::learn(UpdateLog& log) {
   stats_.zero_();
   first_bad_.fill_(-1.0);
   slot_.zero_();
-  // Graphed (cuda_graph: all): update 1 runs eagerly (Adam's state, warm-up), the first
-  // minibatch of update 2 is captured, every minibatch after replays it.
+  // Graphed (cuda_graph: all): this process's first update runs eagerly (Adam's state,
+  // warm-up), the first minibatch of its second is captured, every minibatch after replays it.
   const bool graph = use_learn_graph() && process_updates_ > 0;
   const int count = cfg_.epochs * cfg_.minibatches;
   for (int epoch = 0; epoch < cfg_.epochs; ++epoch) {
@@ -571,7 +562,7 @@ void Trainer::learn(UpdateLog& log) {
       const auto idx = perm.narrow(0, m * mb, mb);
       if (graph) {
         mb_idx_.copy_(idx);
-        if (!learn_graph_captured_) capture_learn_minibatch();
+        if (!learn_graph_) capture_learn_minibatch();
         replay_learn_graph();
       } else {
         learn_minibatch(idx);
@@ -579,10 +570,8 @@ void Trainer::learn(UpdateLog& log) {
       if (cfg_.adam == "fused") advance_adam_steps();
     }
   }
-  const auto& stats = stats_;
-  const auto& first_bad = first_bad_;
   // One read-back per update: the loss sums and the first minibatch with a non-finite norm.
-  const auto host = torch::cat({stats, first_bad.unsqueeze(0)}).cpu();
+  const auto host = torch::cat({stats_, first_bad_.unsqueeze(0)}).cpu();
   const auto* h = host.data_ptr<double>();
   if (h[6] >= 0) {
     const int bad = static_cast<int>(h[6]);
@@ -735,7 +724,6 @@ void Trainer::load_checkpoint(const std::string& path) {
   rollout_graphs_.clear();  // captured against the state before the load
   adam_steps_.clear();
   learn_graph_.reset();
-  learn_graph_captured_ = false;
   torch::Tensor counters, rng, episode, episodes_done;
   archive.read("counters", counters);
   archive.read("rng_state", rng);

@@ -148,7 +148,6 @@ class Trainer {
   // first non-finite minibatch, minibatch counter, Adam's step counts (adam: fused).
   torch::Tensor mb_idx_, lr_t_, stats_, first_bad_, slot_;
   std::vector<torch::Tensor> adam_steps_;
-  bool learn_graph_captured_ = false;
 #ifdef GALOPP_WITH_CUDA
   std::unique_ptr<at::cuda::CUDAGraph> learn_graph_;
   at::cuda::MempoolId_t learn_pool_{0, 0};

@@ -9,14 +9,6 @@ namespace galopp {
 
 namespace nn = torch::nn;
 
-namespace {
-// The paper's ConvNet, one row per layer: in, out, kernel, stride, padding.
-struct ConvSpec {
-  int64_t in, out, kernel, stride, padding;
-};
-constexpr ConvSpec kConv[3] = {{2, 16, 8, 4, 1}, {16, 32, 4, 2, 1}, {32, 32, 3, 1, 1}};
-}  // namespace
-
 AgentLinearImpl::AgentLinearImpl(int num_agents, int in, int out) {
   // Same initialization as nn::Linear: U(-1/sqrt(in), 1/sqrt(in)) for weight and bias.
   const double bound = 1.0 / std::sqrt(static_cast<double>(in));
@@ -35,12 +27,9 @@ GalopNetImpl::GalopNetImpl(const NetShape& shape) : shape_(shape) {
     throw ValueError("the paper's ConvNet needs a window g >= 10 (sensing_range >= 5); got g = " +
                      std::to_string(shape.window));
   }
-  nn::Conv2d* convs[3] = {&conv1, &conv2, &conv3};
-  for (int i = 0; i < 3; ++i) {
-    const ConvSpec& c = kConv[i];
-    *convs[i] = register_module("conv" + std::to_string(i + 1),
-                                nn::Conv2d(nn::Conv2dOptions(c.in, c.out, c.kernel).stride(c.stride).padding(c.padding)));
-  }
+  conv1 = register_module("conv1", nn::Conv2d(nn::Conv2dOptions(2, 16, 8).stride(4).padding(1)));
+  conv2 = register_module("conv2", nn::Conv2d(nn::Conv2dOptions(16, 32, 4).stride(2).padding(1)));
+  conv3 = register_module("conv3", nn::Conv2d(nn::Conv2dOptions(32, 32, 3).stride(1).padding(1)));
   {
     torch::NoGradGuard no_grad;
     const auto probe = torch::zeros({1, 2, shape.window, shape.window});
