@@ -109,6 +109,40 @@ TEST(Network, ShapesForEveryWindowAndTeamSize) {
   EXPECT_THROW(GalopNet(NetShape{2, 7, 30, 30, 1000, false}), ValueError);
 }
 
+// conv: dense runs the ConvNet as GEMMs with matrices built from the kernels: the same
+// embeddings and the same kernel gradients as torch's convolutions, for every window.
+TEST(Network, DenseConvolutionsEqualTorchConvolutions) {
+  for (int l : {5, 6, 7}) {
+    const int g = 2 * l + 1;
+    NetShape s{3, g, 30, 30, 1000, false};
+    GalopNet direct(s);
+    s.dense_conv = true;
+    GalopNet dense(s);
+    {
+      torch::NoGradGuard no_grad;
+      const auto from = direct->parameters(), to = dense->parameters();
+      for (size_t i = 0; i < from.size(); ++i) to[i].copy_(from[i]);
+    }
+    torch::manual_seed(l);
+    const auto obs = torch::rand({5, 3, 2, g, g}), state = torch::rand({5, 3, 6}) * 10;
+    const auto a = direct->embed(obs, state), b = dense->embed(obs, state);
+    ASSERT_EQ(a.sizes(), b.sizes());
+    EXPECT_GT(a.narrow(-1, 0, 32).abs().sum().item<double>(), 1.0) << "l=" << l << ": the features are all zero";
+    EXPECT_LT((a - b).abs().max().item<double>(), 1e-5) << "l=" << l;
+    (a * torch::arange(a.numel()).view(a.sizes()).sin()).sum().backward();
+    (b * torch::arange(b.numel()).view(b.sizes()).sin()).sum().backward();
+    const auto want = direct->named_parameters(), got = dense->named_parameters();
+    for (const auto& p : want) {
+      if (p.key().rfind("conv", 0) != 0) continue;
+      const auto& gw = p.value().grad();
+      const auto& gd = got[p.key()].grad();
+      ASSERT_TRUE(gd.defined()) << p.key();
+      EXPECT_LT((gw - gd).abs().max().item<double>(), 1e-5 * (1.0 + gw.abs().max().item<double>()))
+          << "l=" << l << " " << p.key();
+    }
+  }
+}
+
 TEST(Network, EveryParameterReceivesGradientAndActorsAreIndividual) {
   for (bool shared : {false, true}) {
     GalopNet net(NetShape{3, 15, 30, 30, 1000, shared});
@@ -420,21 +454,34 @@ TEST(Trainer, FusedAdamTracksForeachAdam) {
   EXPECT_NO_THROW(bad.validate("test"));
 }
 
+// Four tiny CPU updates with one setting changed: the first episodes' returns and the final
+// parameters.
+std::pair<std::vector<double>, std::vector<torch::Tensor>> four_updates(const std::string& name,
+                                                                       const std::string& key,
+                                                                       const std::string& value) {
+  TrainConfig cfg = tiny_train(temp_dir(name + "_" + value));
+  cfg.set(key, value, "test");
+  Trainer t(tiny_env(), cfg);
+  std::vector<double> returns;
+  for (int k = 0; k < 4; ++k) returns.push_back(t.update().episode_return);
+  return {returns, parameters_of(t)};
+}
+
 // conv_layout: nhwc stores the observations channels-last and gathers minibatches in that
 // order: the same training within float rounding (a wrong permutation would transpose
 // the images and change it completely).
 TEST(Trainer, ChannelsLastObservationsTrackNchw) {
   torch::set_num_threads(1);
-  auto run = [](const std::string& layout) {
-    TrainConfig cfg = tiny_train(temp_dir("layout_" + layout));
-    cfg.conv_layout = layout;
-    Trainer t(tiny_env(), cfg);
-    std::vector<double> returns;
-    for (int k = 0; k < 4; ++k) returns.push_back(t.update().episode_return);
-    return std::make_pair(returns, parameters_of(t));
-  };
-  const auto a = run("nchw"), b = run("nhwc");
+  const auto a = four_updates("layout", "conv_layout", "nchw"), b = four_updates("layout", "conv_layout", "nhwc");
   EXPECT_EQ(a.first, b.first);  // the first episodes' returns (sampled with the same noise)
+  EXPECT_LT(max_difference(a.second, b.second), 1e-4) << "after 4 updates";
+}
+
+// conv: dense trains like torch's convolutions within float rounding.
+TEST(Trainer, DenseConvolutionsTrackDirect) {
+  torch::set_num_threads(1);
+  const auto a = four_updates("conv", "conv", "direct"), b = four_updates("conv", "conv", "dense");
+  EXPECT_EQ(a.first, b.first);
   EXPECT_LT(max_difference(a.second, b.second), 1e-4) << "after 4 updates";
 }
 

@@ -21,6 +21,37 @@ torch::Tensor AgentLinearImpl::forward(const torch::Tensor& x) {
   return torch::bmm(x.transpose(0, 1), weight).transpose(0, 1) + bias;
 }
 
+DenseConv::DenseConv(int64_t in_h, int64_t in_w, int64_t kernel, int64_t stride, int64_t padding)
+    : out_h((in_h + 2 * padding - kernel) / stride + 1),
+      out_w((in_w + 2 * padding - kernel) / stride + 1),
+      in_pixels(in_h * in_w) {
+  placement = torch::zeros({kernel * kernel, out_h * out_w * in_pixels});
+  auto p = placement.accessor<float, 2>();
+  for (int64_t oy = 0; oy < out_h; ++oy) {
+    for (int64_t ox = 0; ox < out_w; ++ox) {
+      for (int64_t r = 0; r < kernel; ++r) {
+        for (int64_t c = 0; c < kernel; ++c) {
+          const int64_t iy = oy * stride - padding + r, ix = ox * stride - padding + c;
+          if (iy < 0 || iy >= in_h || ix < 0 || ix >= in_w) continue;  // a padding tap: stays 0
+          p[r * kernel + c][(oy * out_w + ox) * in_pixels + iy * in_w + ix] = 1.0F;
+        }
+      }
+    }
+  }
+}
+
+torch::Tensor DenseConv::matrix(const torch::Tensor& weight) const {
+  const int64_t co = weight.size(0), ci = weight.size(1), out_pixels = out_h * out_w;
+  const auto m = weight.reshape({co * ci, -1}).matmul(placement);  // [co*ci, out_pixels*in_pixels]
+  return m.view({co, ci, out_pixels, in_pixels}).permute({0, 2, 1, 3}).reshape({co * out_pixels, ci * in_pixels});
+}
+
+torch::Tensor DenseConv::forward(const torch::Tensor& x, const torch::Tensor& weight,
+                                 const torch::Tensor& bias) const {
+  const auto b = out_h * out_w == 1 ? bias : bias.repeat_interleave(out_h * out_w);
+  return torch::linear(x, matrix(weight), b);
+}
+
 GalopNetImpl::GalopNetImpl(const NetShape& shape) : shape_(shape) {
   // conv1 (k8, s4, p1) must leave at least 2 x 2 for conv2's 4 x 4 kernel over padding 1.
   if (shape.window < 10) {
@@ -34,6 +65,11 @@ GalopNetImpl::GalopNetImpl(const NetShape& shape) : shape_(shape) {
     torch::NoGradGuard no_grad;
     const auto probe = torch::zeros({1, 2, shape.window, shape.window});
     embedding_size_ = static_cast<int>(conv3(conv2(conv1(probe))).numel()) + 6;
+  }
+  if (shape.dense_conv) {
+    dense1 = DenseConv(shape.window, shape.window, 8, 4, 1);
+    dense2 = DenseConv(dense1.out_h, dense1.out_w, 4, 2, 1);
+    dense3 = DenseConv(dense2.out_h, dense2.out_w, 3, 1, 1);
   }
   const int d = embedding_size_;
   gcn = register_module("gcn", nn::Linear(d, d));
@@ -62,6 +98,16 @@ torch::Tensor GalopNetImpl::normalize_state(const torch::Tensor& state) const {
 
 torch::Tensor GalopNetImpl::embed(const torch::Tensor& obs, const torch::Tensor& state) {
   const auto B = obs.size(0), N = obs.size(1);
+  if (shape_.dense_conv) {
+    for (DenseConv* dc : {&dense1, &dense2, &dense3}) {  // the placements follow the weights' device
+      if (dc->placement.device() != conv1->weight.device()) dc->placement = dc->placement.to(conv1->weight.device());
+    }
+    auto x = obs.reshape({B * N, -1});  // NCHW flatten order, as the matrices expect
+    x = torch::relu(dense1.forward(x, conv1->weight, conv1->bias));
+    x = torch::relu(dense2.forward(x, conv2->weight, conv2->bias));
+    x = torch::relu(dense3.forward(x, conv3->weight, conv3->bias));
+    return torch::cat({x.view({B, N, -1}), normalize_state(state)}, -1);
+  }
   auto x = obs.reshape({B * N, 2, obs.size(3), obs.size(4)});
   x = torch::relu(conv1(x));
   x = torch::relu(conv2(x));

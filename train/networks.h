@@ -17,6 +17,27 @@ struct NetShape {
   int height = 30, width = 30;
   int episode_length = 1000;
   bool shared_actor = false;
+  // Run each convolution as one GEMM with a dense matrix built from its kernel (the same
+  // function and parameters; see DenseConv). Off: torch's convolution (cuDNN on CUDA).
+  bool dense_conv = false;
+};
+
+// A convolution as a dense matrix. For a layer with kernel k, stride s, padding p on a
+// C_in x H x W input (C_out x Ho x Wo output), placement [k*k, Ho*Wo*H*W] holds 1 where kernel
+// tap (r, c) meets input pixel (iy, ix) for output pixel (oy, ox): iy = oy*s - p + r,
+// ix = ox*s - p + c. matrix(weight) = weight [C_out*C_in, k*k] x placement, rearranged to
+// [C_out*Ho*Wo, C_in*H*W] (rows and columns in NCHW flatten order), so that
+// x.flatten(1) x matrix^T + bias equals conv(x).flatten(1) up to float rounding. The matrix
+// is built in every forward pass (a [C_out*C_in, k*k] x [k*k, ...] product, tiny next to the
+// layer), so gradients reach the kernel through that product: no scatter, no atomics.
+struct DenseConv {
+  DenseConv() = default;
+  DenseConv(int64_t in_h, int64_t in_w, int64_t kernel, int64_t stride, int64_t padding);
+  torch::Tensor matrix(const torch::Tensor& weight) const;
+  // x [M, C_in*H*W] -> [M, C_out*Ho*Wo]
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) const;
+  int64_t out_h = 0, out_w = 0, in_pixels = 0;
+  torch::Tensor placement;  // float32 on the weights' device (moved on first use)
 };
 
 // N independent linear layers applied in one batched matmul: x [B, N, in] -> [B, N, out].
@@ -58,6 +79,7 @@ class GalopNetImpl : public torch::nn::Module {
   NetShape shape_;
   int embedding_size_ = 0;
   torch::nn::Conv2d conv1{nullptr}, conv2{nullptr}, conv3{nullptr};
+  DenseConv dense1, dense2, dense3;  // used when shape.dense_conv
   torch::nn::Linear gcn{nullptr};
   torch::nn::Linear actor1{nullptr}, actor2{nullptr}, actor3{nullptr};  // shared actor
   AgentLinear agent1{nullptr}, agent2{nullptr}, agent3{nullptr};        // per-agent actors

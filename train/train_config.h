@@ -39,6 +39,9 @@ struct TrainConfig {
                                        // fused (one kernel, lr and steps on the device; graph-capturable)
   std::string conv_layout = "nchw";    // memory layout of the stored observations: nchw, or nhwc (channels
                                        // last, cuDNN's native layout; same results within float rounding)
+  std::string conv = "direct";         // direct (torch's convolution: cuDNN on CUDA) or dense (each layer
+                                       // as one GEMM with a matrix built from its kernel; same function
+                                       // and parameters, see DenseConv in train/networks.h)
   bool cudnn_benchmark = true;         // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
