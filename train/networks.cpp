@@ -17,8 +17,9 @@ AgentLinearImpl::AgentLinearImpl(int num_agents, int in, int out) {
 }
 
 torch::Tensor AgentLinearImpl::forward(const torch::Tensor& x) {
-  // [B, N, in] -> [N, B, in] x [N, in, out] -> [N, B, out] -> [B, N, out]
-  return torch::bmm(x.transpose(0, 1), weight).transpose(0, 1) + bias;
+  // [B, N, in] -> [N, B, in] x [N, in, out] + bias -> [N, B, out] -> [B, N, out]; the bias
+  // is added in the GEMM's epilogue (baddbmm), not by a separate pass over the output.
+  return torch::baddbmm(bias.unsqueeze(1), x.transpose(0, 1), weight).transpose(0, 1);
 }
 
 DenseConv::DenseConv(int64_t in_h, int64_t in_w, int64_t kernel, int64_t stride, int64_t padding)
