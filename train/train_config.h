@@ -39,9 +39,10 @@ struct TrainConfig {
                                        // fused (one kernel, lr and steps on the device; graph-capturable)
   std::string conv_layout = "nchw";    // memory layout of the stored observations: nchw, or nhwc (channels
                                        // last, cuDNN's native layout; same results within float rounding)
-  std::string conv = "direct";         // direct (torch's convolution: cuDNN on CUDA) or dense (each layer
-                                       // as one GEMM with a matrix built from its kernel; same function
-                                       // and parameters, see DenseConv in train/networks.h)
+  std::string conv = "auto";           // direct (torch's convolution: cuDNN on CUDA), dense (each layer as
+                                       // one GEMM with a matrix built from its kernel; same function and
+                                       // parameters, see DenseConv in train/networks.h) or auto: dense on
+                                       // the CPU (measured faster), direct on CUDA (dense not yet measured)
   bool cudnn_benchmark = true;         // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
