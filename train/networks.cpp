@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <string>
+#include <variant>
 
 #include "vecenv/errors.h"
 
@@ -22,10 +23,14 @@ torch::Tensor AgentLinearImpl::forward(const torch::Tensor& x) {
   return torch::baddbmm(bias.unsqueeze(1), x.transpose(0, 1), weight).transpose(0, 1);
 }
 
-DenseConv::DenseConv(int64_t in_h, int64_t in_w, int64_t kernel, int64_t stride, int64_t padding)
-    : out_h((in_h + 2 * padding - kernel) / stride + 1),
-      out_w((in_w + 2 * padding - kernel) / stride + 1),
-      in_pixels(in_h * in_w) {
+DenseConv::DenseConv(const nn::Conv2d& conv, int64_t in_h, int64_t in_w) : in_pixels(in_h * in_w) {
+  // The paper's layers are square with explicit padding; read them from the module so the
+  // layer table stays written once (the Conv2dOptions in GalopNetImpl's constructor).
+  const auto& o = conv->options;
+  const int64_t kernel = o.kernel_size()->at(0), stride = o.stride()->at(0);
+  const int64_t padding = std::get<torch::ExpandingArray<2>>(o.padding())->at(0);
+  out_h = (in_h + 2 * padding - kernel) / stride + 1;
+  out_w = (in_w + 2 * padding - kernel) / stride + 1;
   placement = torch::zeros({kernel * kernel, out_h * out_w * in_pixels});
   auto p = placement.accessor<float, 2>();
   for (int64_t oy = 0; oy < out_h; ++oy) {
@@ -68,9 +73,9 @@ GalopNetImpl::GalopNetImpl(const NetShape& shape) : shape_(shape) {
     embedding_size_ = static_cast<int>(conv3(conv2(conv1(probe))).numel()) + 6;
   }
   if (shape.dense_conv) {
-    dense1 = DenseConv(shape.window, shape.window, 8, 4, 1);
-    dense2 = DenseConv(dense1.out_h, dense1.out_w, 4, 2, 1);
-    dense3 = DenseConv(dense2.out_h, dense2.out_w, 3, 1, 1);
+    dense1 = DenseConv(conv1, shape.window, shape.window);
+    dense2 = DenseConv(conv2, dense1.out_h, dense1.out_w);
+    dense3 = DenseConv(conv3, dense2.out_h, dense2.out_w);
   }
   const int d = embedding_size_;
   gcn = register_module("gcn", nn::Linear(d, d));
@@ -99,22 +104,22 @@ torch::Tensor GalopNetImpl::normalize_state(const torch::Tensor& state) const {
 
 torch::Tensor GalopNetImpl::embed(const torch::Tensor& obs, const torch::Tensor& state) {
   const auto B = obs.size(0), N = obs.size(1);
+  torch::Tensor x;
   if (shape_.dense_conv) {
     for (DenseConv* dc : {&dense1, &dense2, &dense3}) {  // the placements follow the weights' device
       if (dc->placement.device() != conv1->weight.device()) dc->placement = dc->placement.to(conv1->weight.device());
     }
-    auto x = obs.reshape({B * N, -1});  // NCHW flatten order, as the matrices expect
+    x = obs.reshape({B * N, -1});  // NCHW flatten order, as the matrices expect
     x = torch::relu(dense1.forward(x, conv1->weight, conv1->bias));
     x = torch::relu(dense2.forward(x, conv2->weight, conv2->bias));
     x = torch::relu(dense3.forward(x, conv3->weight, conv3->bias));
-    return torch::cat({x.view({B, N, -1}), normalize_state(state)}, -1);
+  } else {
+    x = obs.reshape({B * N, 2, obs.size(3), obs.size(4)});
+    x = torch::relu(conv1(x));
+    x = torch::relu(conv2(x));
+    x = torch::relu(conv3(x));
   }
-  auto x = obs.reshape({B * N, 2, obs.size(3), obs.size(4)});
-  x = torch::relu(conv1(x));
-  x = torch::relu(conv2(x));
-  x = torch::relu(conv3(x));
-  x = x.reshape({B, N, -1});
-  return torch::cat({x, normalize_state(state)}, -1);
+  return torch::cat({x.reshape({B, N, -1}), normalize_state(state)}, -1);
 }
 
 torch::Tensor GalopNetImpl::normalized_adjacency(const torch::Tensor& adjacency) {

@@ -32,7 +32,8 @@ struct NetShape {
 // layer), so gradients reach the kernel through that product: no scatter, no atomics.
 struct DenseConv {
   DenseConv() = default;
-  DenseConv(int64_t in_h, int64_t in_w, int64_t kernel, int64_t stride, int64_t padding);
+  // For conv (its kernel, stride and padding) on an in_h x in_w input.
+  DenseConv(const torch::nn::Conv2d& conv, int64_t in_h, int64_t in_w);
   torch::Tensor matrix(const torch::Tensor& weight) const;
   // x [M, C_in*H*W] -> [M, C_out*Ho*Wo]
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) const;
