@@ -90,7 +90,11 @@ if [ "${SKIP_TRAIN:-0}" != 1 ] && want train; then
     $(limit 40) "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
       --set total_env_steps=1638400 --set minibatches=8 --set precision=tf32 --set profile=true $args \
       --set run_dir="$OUT/trainv_$name" --no-eval --quiet > "$OUT/trainv_$name.log" 2>&1
-    echo "$name ($args): $(tail -1 "$OUT/trainv_$name/progress.csv")" >> "$OUT/train_variants.txt"
+    # After warm-up: the mean per-update sps from update 4 on (the graphs are captured in update 2).
+    mean=$(awk -F, 'NR > 1 && $1 >= 4 { s += $3; n++ } END { if (n) printf "%.0f over %d updates", s / n, n }' \
+      "$OUT/trainv_$name/progress.csv" 2>/dev/null)
+    echo "$name ($args): mean sps from update 4: ${mean:-none}; last: $(tail -1 "$OUT/trainv_$name/progress.csv")" \
+      >> "$OUT/train_variants.txt"
   done
 fi
 
