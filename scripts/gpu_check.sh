@@ -13,7 +13,7 @@
 # Knobs: SKIP_CPU_TESTS=1, SKIP_TRAIN=1, SKIP_PYTEST=1, SOAK_S=<seconds> (0: no soak),
 #        DIFF_SHARDS (parallel shards of the differential suite, default 4), GTEST_FILTER_DIFF
 #        (the diff stage's gtest filter, default 'Cuda.*:*Differential*'),
-#        TRAIN_VARIANTS ("name:--set k=v ...;name2:..." tf32 training variants, 4 updates each
+#        TRAIN_VARIANTS ("name:--set k=v ...;name2:..." tf32 training variants, 4 updates each, TV_LIMIT s each
 #        unless they set total_env_steps; default: conv: dense, profiled and unsynchronized),
 #        STAGES (comma-separated subset of bench,train,diff,sanitize,pytest,cpu; default all),
 #        VARIANTS / VARIANT_ENVS (step kernels and E of the variant bench), PRECISIONS (of the
@@ -87,7 +87,7 @@ if [ "${SKIP_TRAIN:-0}" != 1 ] && want train; then
     name=${tv%%:*}; args=${tv#*:}
     mkdir -p "$OUT/trainv_$name"
     # shellcheck disable=SC2086
-    $(limit 40) "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
+    $(limit ${TV_LIMIT:-40}) "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
       --set total_env_steps=1638400 --set minibatches=8 --set precision=tf32 --set profile=true $args \
       --set run_dir="$OUT/trainv_$name" --no-eval --quiet > "$OUT/trainv_$name.log" 2>&1
     # After warm-up: the mean per-update sps from update 4 on (the graphs are captured in update 2).

@@ -41,8 +41,8 @@ struct TrainConfig {
                                        // last, cuDNN's native layout; same results within float rounding)
   std::string conv = "auto";           // direct (torch's convolution: cuDNN on CUDA), dense (each layer as
                                        // one GEMM with a matrix built from its kernel; same function and
-                                       // parameters, see DenseConv in train/networks.h) or auto: dense on
-                                       // the CPU (measured faster), direct on CUDA (dense not yet measured)
+                                       // parameters, see DenseConv in train/networks.h) or auto: dense
+                                       // (measured faster on the CPU and on an H100, docs/PERF.md)
   bool cudnn_benchmark = true;         // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
