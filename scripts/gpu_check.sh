@@ -28,7 +28,8 @@ rm -rf "$OUT"; mkdir -p "$OUT" "$FINAL_OUT"
 finish() {
   tar -czf "$FINAL_OUT/gpu_check_logs.tar.gz" -C "$OUT" --exclude='*.pt' --exclude='trace_update_*.json' . 2>/dev/null
   cp "$OUT/summary.txt" "$FINAL_OUT/" 2>/dev/null
-  cp "$OUT"/env_step_cuda_*.json "$OUT"/soak.json "$OUT"/python_overhead_cuda_*.json "$FINAL_OUT/" 2>/dev/null
+  cp "$OUT"/env_step_cuda_*.json "$OUT"/soak.json "$OUT"/python_overhead_cuda_*.json "$OUT"/train_ops_cuda_*.json \
+    "$FINAL_OUT/" 2>/dev/null
 }
 trap finish EXIT
 export TORCH_CUDA_ARCH_LIST=9.0
@@ -82,7 +83,11 @@ if [ "${SKIP_TRAIN:-0}" != 1 ] && want train; then
   $(limit 60) "$BUILD/tests/test_train" --gtest_filter='TrainerCuda.*' > "$OUT/test_train_cuda.log" 2>&1
   status "trainer GPU tests (graphs)" "rc=$? $(grep -E '^\[  (PASSED|FAILED) ' "$OUT/test_train_cuda.log" | tr '\n' ' ') [$(elapsed)]"
   # Speed variants of the tf32 run: TRAIN_VARIANTS="name:--set k=v ...;name2:..." (4 updates each).
-  IFS=';' read -ra tvariants <<< "${TRAIN_VARIANTS-dense:--set conv=dense;densenoprof:--set conv=dense --set profile=false --set total_env_steps=4915200}"
+  # Which op is the update's slowest GEMM (docs/PERF.md): the candidates timed alone.
+  GALOPP_COMMIT=${GALOPP_COMMIT:-} $(limit 60) python3 bench/train_ops.py --device cuda --tf32 --out "$OUT" \
+    > "$OUT/train_ops.txt" 2>&1
+  status "train ops (bench/train_ops.py)" "rc=$? [$(elapsed)]"
+  IFS=';' read -ra tvariants <<< "${TRAIN_VARIANTS-noprof:--set profile=false --set total_env_steps=4915200;broadcastnoprof:--set gcn_mix=broadcast --set profile=false --set total_env_steps=4915200;broadcast:--set gcn_mix=broadcast --set trace_update=3}"
   for tv in "${tvariants[@]}"; do
     name=${tv%%:*}; args=${tv#*:}
     mkdir -p "$OUT/trainv_$name"
@@ -172,6 +177,7 @@ echo; echo "== step-kernel variants (env-steps/s) =="; cat "$OUT/variants.txt" 2
 echo; echo "== train (update, env_steps, sps, ..., env_s, inference_s, learn_s) =="
 for prec in tf32 bf16 fp32; do [ -f "$OUT/train_$prec/progress.csv" ] && echo "$prec: $(tail -1 "$OUT/train_$prec/progress.csv")"; done
 echo; echo "== train speed variants (tf32) =="; cat "$OUT/train_variants.txt" 2>/dev/null
+echo; echo "== train ops alone (forward + backward) =="; grep -E '^\|' "$OUT/train_ops.txt" 2>/dev/null
 echo; echo "== where a tf32 update's GPU time goes (train_tf32/kernels_update_3.txt) =="
 head -22 "$OUT/train_tf32/kernels_update_3.txt" 2>/dev/null
 echo; echo "== bench (CUDA) =="; grep -v '^wrote' "$OUT/bench_cuda.txt" | tail -9

@@ -143,6 +143,38 @@ TEST(Network, DenseConvolutionsEqualTorchConvolutions) {
   }
 }
 
+TEST(Network, BroadcastGraphMixEqualsBmm) {
+  for (int n : {2, 3, 5}) {
+    NetShape s{n, 11, 30, 30, 1000, false};
+    GalopNet with_bmm(s);
+    s.broadcast_mix = true;
+    GalopNet broadcast(s);
+    {
+      torch::NoGradGuard no_grad;
+      const auto from = with_bmm->parameters(), to = broadcast->parameters();
+      for (size_t i = 0; i < from.size(); ++i) to[i].copy_(from[i]);
+    }
+    torch::manual_seed(n);
+    // A directed (non-symmetric) adjacency, so a transposed mix cannot pass.
+    const auto adj = (torch::rand({6, n, n}) < 0.5).to(torch::kUInt8);
+    const auto emb = torch::randn({6, n, 38});
+    const auto a = with_bmm->actor_logits(emb, adj), b = broadcast->actor_logits(emb, adj);
+    ASSERT_EQ(a.sizes(), b.sizes());
+    EXPECT_LT((a - b).abs().max().item<double>(), 1e-5) << "N=" << n;
+    (a * torch::arange(a.numel()).view(a.sizes()).sin()).sum().backward();
+    (b * torch::arange(b.numel()).view(b.sizes()).sin()).sum().backward();
+    const auto want = with_bmm->named_parameters(), got = broadcast->named_parameters();
+    for (const auto& p : want) {
+      const auto& gw = p.value().grad();
+      if (!gw.defined()) continue;  // the convolutions and the critic are not on this path
+      const auto& gb = got[p.key()].grad();
+      ASSERT_TRUE(gb.defined()) << p.key();
+      EXPECT_LT((gw - gb).abs().max().item<double>(), 1e-5 * (1.0 + gw.abs().max().item<double>()))
+          << "N=" << n << " " << p.key();
+    }
+  }
+}
+
 TEST(Network, EveryParameterReceivesGradientAndActorsAreIndividual) {
   for (bool shared : {false, true}) {
     GalopNet net(NetShape{3, 15, 30, 30, 1000, shared});

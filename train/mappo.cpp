@@ -217,7 +217,8 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
   env_ = std::make_unique<VecEnv>(env_cfg_, local_envs_, cfg_.seed, device_, cfg_.num_threads, rank * local_envs_);
   const EnvDims& d = env_->dims();
   NetShape shape{d.num_agents, d.window, d.height, d.width, d.episode_length, cfg_.shared_actor,
-                 cfg_.conv != "direct"};  // auto: dense, measured faster on both backends
+                 cfg_.conv != "direct",  // auto: dense, measured faster on both backends
+                 cfg_.gcn_mix == "broadcast" || (cfg_.gcn_mix == "auto" && !device_.is_cuda())};
   net_ = GalopNet(shape);
   net_->to(device_);
   if (dist_) {  // same seed gives the same initialization; make it certain

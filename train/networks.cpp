@@ -130,7 +130,8 @@ torch::Tensor GalopNetImpl::normalized_adjacency(const torch::Tensor& adjacency)
 }
 
 torch::Tensor GalopNetImpl::actor_logits(const torch::Tensor& emb, const torch::Tensor& adjacency) {
-  auto h = gcn(torch::bmm(normalized_adjacency(adjacency), emb));
+  const auto a = normalized_adjacency(adjacency);  // [B, N, N]; emb [B, N, F]
+  auto h = gcn(shape_.broadcast_mix ? (a.unsqueeze(-1) * emb.unsqueeze(-3)).sum(-2) : torch::bmm(a, emb));
   if (shape_.shared_actor) {
     h = torch::relu(actor1(h));
     h = torch::relu(actor2(h));

@@ -20,6 +20,10 @@ struct NetShape {
   // Run each convolution as one GEMM with a dense matrix built from its kernel (the same
   // function and parameters; see DenseConv). Off: torch's convolution (cuDNN on CUDA).
   bool dense_conv = false;
+  // The graph convolution's mix A_hat x H as a broadcast product summed over the neighbours
+  // ([B, N, N, 1] x [B, 1, N, F], sum over j) instead of bmm's B tiny N x N GEMMs. The same
+  // function; see the train key gcn_mix.
+  bool broadcast_mix = false;
 };
 
 // A convolution as a dense matrix. For a layer with kernel k, stride s, padding p on a

@@ -43,6 +43,10 @@ struct TrainConfig {
                                        // one GEMM with a matrix built from its kernel; same function and
                                        // parameters, see DenseConv in train/networks.h) or auto: dense
                                        // (measured faster on the CPU and on an H100, docs/PERF.md)
+  std::string gcn_mix = "auto";        // the graph convolution's A_hat x H: bmm (B tiny N x N GEMMs),
+                                       // broadcast (a broadcast product summed over neighbours; the
+                                       // same function) or auto: broadcast on the CPU (measured faster),
+                                       // bmm on CUDA (broadcast not yet measured there)
   bool cudnn_benchmark = true;         // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
