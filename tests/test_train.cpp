@@ -109,69 +109,69 @@ TEST(Network, ShapesForEveryWindowAndTeamSize) {
   EXPECT_THROW(GalopNet(NetShape{2, 7, 30, 30, 1000, false}), ValueError);
 }
 
+// Two networks that differ only in how they compute (shape b), with a's parameters copied
+// into b.
+std::pair<GalopNet, GalopNet> twin_nets(const NetShape& a, const NetShape& b) {
+  GalopNet first(a), second(b);
+  torch::NoGradGuard no_grad;
+  const auto from = first->parameters(), to = second->parameters();
+  for (size_t i = 0; i < from.size(); ++i) to[i].copy_(from[i]);
+  return {first, second};
+}
+
+// outputs a of net x and b of net y agree within 1e-5, and so do the gradients of a
+// weighted sum of them in every parameter of x that has one (its name starting with
+// prefix).
+void expect_same_function(const GalopNet& x, const torch::Tensor& a, const GalopNet& y, const torch::Tensor& b,
+                          const std::string& prefix, const std::string& label) {
+  ASSERT_EQ(a.sizes(), b.sizes()) << label;
+  EXPECT_LT((a - b).abs().max().item<double>(), 1e-5) << label;
+  (a * torch::arange(a.numel()).view(a.sizes()).sin()).sum().backward();
+  (b * torch::arange(b.numel()).view(b.sizes()).sin()).sum().backward();
+  const auto want = x->named_parameters(), got = y->named_parameters();
+  int compared = 0;
+  for (const auto& p : want) {
+    const auto& gw = p.value().grad();
+    if (p.key().rfind(prefix, 0) != 0 || !gw.defined()) continue;
+    const auto& gy = got[p.key()].grad();
+    ASSERT_TRUE(gy.defined()) << label << " " << p.key();
+    EXPECT_LT((gw - gy).abs().max().item<double>(), 1e-5 * (1.0 + gw.abs().max().item<double>()))
+        << label << " " << p.key();
+    ++compared;
+  }
+  EXPECT_GT(compared, 0) << label << ": no gradient compared";
+}
+
 // conv: dense runs the ConvNet as GEMMs with matrices built from the kernels: the same
 // embeddings and the same kernel gradients as torch's convolutions, for every window.
 TEST(Network, DenseConvolutionsEqualTorchConvolutions) {
   for (int l : {5, 6, 7}) {
     const int g = 2 * l + 1;
     NetShape s{3, g, 30, 30, 1000, false};
-    GalopNet direct(s);
-    s.dense_conv = true;
-    GalopNet dense(s);
-    {
-      torch::NoGradGuard no_grad;
-      const auto from = direct->parameters(), to = dense->parameters();
-      for (size_t i = 0; i < from.size(); ++i) to[i].copy_(from[i]);
-    }
+    NetShape dense_shape = s;
+    dense_shape.dense_conv = true;
+    auto [direct, dense] = twin_nets(s, dense_shape);
     torch::manual_seed(l);
     const auto obs = torch::rand({5, 3, 2, g, g}), state = torch::rand({5, 3, 6}) * 10;
     const auto a = direct->embed(obs, state), b = dense->embed(obs, state);
-    ASSERT_EQ(a.sizes(), b.sizes());
     EXPECT_GT(a.narrow(-1, 0, 32).abs().sum().item<double>(), 1.0) << "l=" << l << ": the features are all zero";
-    EXPECT_LT((a - b).abs().max().item<double>(), 1e-5) << "l=" << l;
-    (a * torch::arange(a.numel()).view(a.sizes()).sin()).sum().backward();
-    (b * torch::arange(b.numel()).view(b.sizes()).sin()).sum().backward();
-    const auto want = direct->named_parameters(), got = dense->named_parameters();
-    for (const auto& p : want) {
-      if (p.key().rfind("conv", 0) != 0) continue;
-      const auto& gw = p.value().grad();
-      const auto& gd = got[p.key()].grad();
-      ASSERT_TRUE(gd.defined()) << p.key();
-      EXPECT_LT((gw - gd).abs().max().item<double>(), 1e-5 * (1.0 + gw.abs().max().item<double>()))
-          << "l=" << l << " " << p.key();
-    }
+    expect_same_function(direct, a, dense, b, "conv", "l=" + std::to_string(l));
   }
 }
 
+// gcn_mix: broadcast computes A_hat x H without bmm: the same logits and gradients.
 TEST(Network, BroadcastGraphMixEqualsBmm) {
   for (int n : {2, 3, 5}) {
     NetShape s{n, 11, 30, 30, 1000, false};
-    GalopNet with_bmm(s);
-    s.broadcast_mix = true;
-    GalopNet broadcast(s);
-    {
-      torch::NoGradGuard no_grad;
-      const auto from = with_bmm->parameters(), to = broadcast->parameters();
-      for (size_t i = 0; i < from.size(); ++i) to[i].copy_(from[i]);
-    }
+    NetShape broadcast_shape = s;
+    broadcast_shape.broadcast_mix = true;
+    auto [with_bmm, broadcast] = twin_nets(s, broadcast_shape);
     torch::manual_seed(n);
     // A directed (non-symmetric) adjacency, so a transposed mix cannot pass.
     const auto adj = (torch::rand({6, n, n}) < 0.5).to(torch::kUInt8);
     const auto emb = torch::randn({6, n, 38});
     const auto a = with_bmm->actor_logits(emb, adj), b = broadcast->actor_logits(emb, adj);
-    ASSERT_EQ(a.sizes(), b.sizes());
-    EXPECT_LT((a - b).abs().max().item<double>(), 1e-5) << "N=" << n;
-    (a * torch::arange(a.numel()).view(a.sizes()).sin()).sum().backward();
-    (b * torch::arange(b.numel()).view(b.sizes()).sin()).sum().backward();
-    const auto want = with_bmm->named_parameters(), got = broadcast->named_parameters();
-    for (const auto& p : want) {
-      const auto& gw = p.value().grad();
-      if (!gw.defined()) continue;  // the convolutions and the critic are not on this path
-      const auto& gb = got[p.key()].grad();
-      ASSERT_TRUE(gb.defined()) << p.key();
-      EXPECT_LT((gw - gb).abs().max().item<double>(), 1e-5 * (1.0 + gw.abs().max().item<double>()))
-          << "N=" << n << " " << p.key();
-    }
+    expect_same_function(with_bmm, a, broadcast, b, "", "N=" + std::to_string(n));
   }
 }
 
