@@ -13,8 +13,9 @@
 # Knobs: SKIP_CPU_TESTS=1, SKIP_TRAIN=1, SKIP_PYTEST=1, SOAK_S=<seconds> (0: no soak),
 #        DIFF_SHARDS (parallel shards of the differential suite, default 4), GTEST_FILTER_DIFF
 #        (the diff stage's gtest filter, default 'Cuda.*:*Differential*'),
-#        TRAIN_VARIANTS ("name:--set k=v ...;name2:..." tf32 training variants, 4 updates each, TV_LIMIT s each
-#        unless they set total_env_steps; default: conv: dense, profiled and unsynchronized),
+#        TRAIN_VARIANTS ("name:--set k=v ...;name2:..." tf32 training variants, 4 updates each
+#        unless they set total_env_steps, TV_LIMIT s each; default: the defaults and gcn_mix:
+#        broadcast unsynchronized for 12 updates, and one traced broadcast run),
 #        STAGES (comma-separated subset of bench,train,diff,sanitize,pytest,cpu; default all),
 #        VARIANTS / VARIANT_ENVS (step kernels and E of the variant bench), PRECISIONS (of the
 #        train stage, default "tf32 bf16 fp32"), TRAIN_STEPS, DIFF_LIMIT, LONG_S / LONG_TOTAL.
@@ -82,11 +83,11 @@ if [ "${SKIP_TRAIN:-0}" != 1 ] && want train; then
   done
   $(limit 60) "$BUILD/tests/test_train" --gtest_filter='TrainerCuda.*' > "$OUT/test_train_cuda.log" 2>&1
   status "trainer GPU tests (graphs)" "rc=$? $(grep -E '^\[  (PASSED|FAILED) ' "$OUT/test_train_cuda.log" | tr '\n' ' ') [$(elapsed)]"
-  # Speed variants of the tf32 run: TRAIN_VARIANTS="name:--set k=v ...;name2:..." (4 updates each).
   # Which op is the update's slowest GEMM (docs/PERF.md): the candidates timed alone.
   GALOPP_COMMIT=${GALOPP_COMMIT:-} $(limit 60) python3 bench/train_ops.py --device cuda --tf32 --out "$OUT" \
     > "$OUT/train_ops.txt" 2>&1
   status "train ops (bench/train_ops.py)" "rc=$? [$(elapsed)]"
+  # Speed variants of the tf32 run: TRAIN_VARIANTS="name:--set k=v ...;name2:..." (4 updates each).
   IFS=';' read -ra tvariants <<< "${TRAIN_VARIANTS-noprof:--set profile=false --set total_env_steps=4915200;broadcastnoprof:--set gcn_mix=broadcast --set profile=false --set total_env_steps=4915200;broadcast:--set gcn_mix=broadcast --set trace_update=3}"
   for tv in "${tvariants[@]}"; do
     name=${tv%%:*}; args=${tv#*:}

@@ -45,8 +45,8 @@ struct TrainConfig {
                                        // (measured faster on the CPU and on an H100, docs/PERF.md)
   std::string gcn_mix = "auto";        // the graph convolution's A_hat x H: bmm (B tiny N x N GEMMs),
                                        // broadcast (a broadcast product summed over neighbours; the
-                                       // same function) or auto: broadcast on the CPU (measured faster),
-                                       // bmm on CUDA (broadcast not yet measured there)
+                                       // same function) or auto: broadcast on the CPU (the op alone measured
+                                       // 1.15-4x faster; end to end within noise), bmm on CUDA (not measured)
   bool cudnn_benchmark = true;         // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
