@@ -15,6 +15,7 @@ import argparse
 import datetime
 import json
 import os
+import platform
 import subprocess
 import time
 
@@ -26,6 +27,14 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def sync(device):
     if device == "cuda":
         torch.cuda.synchronize()
+
+
+def cpu_name():
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        return platform.processor() or "cpu"
 
 
 def candidates(batch, agents, device):
@@ -83,7 +92,7 @@ def main():
     if args.device == "cuda" and not torch.cuda.is_available():
         raise SystemExit("train_ops: --device cuda, but torch sees no CUDA device")
     torch.backends.cuda.matmul.allow_tf32 = args.tf32
-    card = torch.cuda.get_device_name() if args.device == "cuda" else "cpu"
+    card = torch.cuda.get_device_name() if args.device == "cuda" else cpu_name()
     print(f"card: {card} | batch {args.batch} | agents {args.agents} | tf32 {args.tf32}")
     print(f"| {'op (forward + backward)':<40} | {'us':>10} | top kernel (device us) |")
     print(f"|{'-' * 42}|{'-' * 12}|------------------------|")
