@@ -97,7 +97,7 @@ if(GALOPP_WITH_CUDA)
 endif()
 
 # train: networks, MAPPO, checkpoints.
-add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/distributed.cpp)
+add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/eval_marks.cpp train/distributed.cpp)
 target_link_libraries(galopp_train PUBLIC galopp_vecenv)
 
 # ---- apps ---------------------------------------------------------------------------------

@@ -1,9 +1,9 @@
-# The paper's two_room setting: 2 anchors + 2 auxiliaries, l = 7 (15 x 15), rho = 20, Delta = 1,
+# The paper's two_room setting: 1 anchor + 2 auxiliaries (its two_room team), l = 7 (15 x 15), rho = 20, Delta = 1,
 # Rmax = 400, T = 1000, decentralized maps, connected spawn; budget 30,000 episodes x 1000 steps.
 env:
   map: two_room
-  num_agents: 4
-  num_anchors: 2
+  num_agents: 3
+  num_anchors: 1
   sensing_range: 7
   comm_range: 20
   episode_length: 1000

@@ -2,6 +2,8 @@
 // checkpoints, determinism and exact resume, and a short run that must beat RS.
 #include <fstream>
 #include <iterator>
+#include <map>
+#include <sstream>
 #include <gtest/gtest.h>
 
 
@@ -521,6 +523,126 @@ TEST(Trainer, RolloutMustAlignWithEpisodes) {
   TrainConfig cfg = tiny_train(temp_dir("align"));
   cfg.rollout_steps = 7;
   EXPECT_THROW(Trainer(tiny_env(), cfg), ValueError);
+}
+
+// actor_input: concat feeds [embedding, GCN output] to the actors: twice the first layer's
+// inputs, and the logits then depend on an agent's own embedding beyond what the mix gives.
+TEST(Network, ConcatActorInputReadsEmbeddingAndGraphVector) {
+  NetShape plain{3, 15, 30, 30, 1000, false};
+  NetShape concat = plain;
+  concat.actor_concat = true;
+  GalopNet a(plain), b(concat);
+  const auto params_of = [](GalopNet& n) {
+    std::map<std::string, std::vector<int64_t>> m;
+    for (const auto& p : n->named_parameters()) m[p.key()] = p.value().sizes().vec();
+    return m;
+  };
+  const int d = a->embedding_size();
+  EXPECT_EQ(params_of(a)["agent1.weight"], (std::vector<int64_t>{3, d, 500}));
+  EXPECT_EQ(params_of(b)["agent1.weight"], (std::vector<int64_t>{3, 2 * d, 500}));
+  auto obs = torch::rand({2, 3, 2, 15, 15}), st = torch::rand({2, 3, 6});
+  auto adj = torch::ones({2, 3, 3}, torch::kUInt8) - torch::eye(3, torch::kUInt8);
+  const auto emb = b->embed(obs, st);
+  const auto logits = b->actor_logits(emb, adj);
+  EXPECT_EQ(logits.sizes().vec(), (std::vector<int64_t>{2, 3, 5}));
+  // By hand: [emb, gcn(A_hat emb)] through agent 0's layers.
+  const auto h = torch::cat({emb, b->named_modules()["gcn"]->as<torch::nn::Linear>()->forward(
+                                     torch::bmm(GalopNetImpl::normalized_adjacency(adj), emb))}, -1);
+  auto w = b->named_parameters();
+  auto x = torch::relu(torch::matmul(h.select(1, 0), w["agent1.weight"][0]) + w["agent1.bias"][0]);
+  x = torch::relu(torch::matmul(x, w["agent2.weight"][0]) + w["agent2.bias"][0]);
+  x = torch::matmul(x, w["agent3.weight"][0]) + w["agent3.bias"][0];
+  EXPECT_TRUE(torch::allclose(x, logits.select(1, 0), 1e-4, 1e-5));
+}
+
+// A policy exported with actor_input: concat loads back as the same function.
+TEST(Trainer, ConcatPolicyExportsAndLoads) {
+  torch::set_num_threads(1);
+  const std::string dir = temp_dir("concat_export");
+  TrainConfig cfg = tiny_train(dir);
+  cfg.actor_input = "concat";
+  Trainer t(tiny_env(), cfg);
+  t.update();
+  t.export_policy(dir + "/policy.pt");
+  GalopNet loaded = load_policy(dir + "/policy.pt", torch::kCPU);
+  EXPECT_TRUE(loaded->shape().actor_concat);
+  auto obs = torch::rand({2, 2, 2, 11, 11}), st = torch::rand({2, 2, 6});
+  auto adj = torch::ones({2, 2, 2}, torch::kUInt8);
+  torch::NoGradGuard no_grad;
+  // The trainer's net runs dense convolutions (conv: auto on the CPU), the loaded one torch's:
+  // the same function up to float rounding.
+  EXPECT_TRUE(torch::allclose(t.net()->forward(obs, st, adj).logits, loaded->forward(obs, st, adj).logits, 1e-4, 1e-5));
+}
+
+// entropy_schedule: linear moves the coefficient from entropy_coef to entropy_coef_final:
+// with a large start and 0 at the end, the first update's loss differs from a constant
+// schedule's at 0 only through the entropy term, and the last update's weight is ~0.
+TEST(Trainer, LinearEntropyScheduleChangesTheObjective) {
+  torch::set_num_threads(1);
+  auto first_entropy_loss = [](const std::string& schedule, double coef) {
+    TrainConfig cfg = tiny_train(temp_dir("ent_" + schedule + std::to_string(coef)));
+    cfg.entropy_schedule = schedule;
+    cfg.entropy_coef = coef;
+    cfg.entropy_coef_final = 0.0;
+    Trainer t(tiny_env(), cfg);
+    std::vector<double> pl;
+    for (int k = 0; k < 8; ++k) pl.push_back(t.update().policy_loss);
+    return pl;
+  };
+  const auto constant0 = first_entropy_loss("constant", 0.0);
+  const auto linear = first_entropy_loss("linear", 5.0);
+  const auto constant5 = first_entropy_loss("constant", 5.0);
+  // Update 1 uses coef 5 in both linear and constant-5 runs: the same first update.
+  EXPECT_EQ(linear[0], constant5[0]);
+  EXPECT_NE(linear[0], constant0[0]);
+  // Later updates diverge from the constant-5 run as the coefficient decays.
+  EXPECT_NE(linear.back(), constant5.back());
+}
+
+// eval_every writes evals.csv: a GS reference row, then argmax and sampled rows at each
+// mark and at the end; the marks do not change training (progress.csv equal but for time).
+TEST(Trainer, EvaluationMarksWriteRowsAndLeaveTrainingUnchanged) {
+  torch::set_num_threads(1);
+  auto run = [](const std::string& name, int64_t every) {
+    const std::string dir = temp_dir(name);
+    TrainConfig cfg = tiny_train(dir);
+    cfg.eval_every = every;
+    cfg.eval_mark_episodes = 3;
+    Trainer t(tiny_env(), cfg);
+    t.train(false, false);
+    return dir;
+  };
+  const std::string with = run("marks_on", 120), without = run("marks_off", 0);
+  std::ifstream in(with + "/evals.csv");
+  std::string line;
+  std::vector<std::string> rows;
+  while (std::getline(in, line)) rows.push_back(line);
+  // total 320 env-steps at 40 per update: marks at 120, 240 (first update at or past each) and 320.
+  ASSERT_EQ(rows.size(), 1u + 1 + 3 * 2) << with;
+  EXPECT_EQ(rows[0].rfind("env_steps,train_seconds,policy", 0), 0u);
+  EXPECT_EQ(rows[1].rfind("0,0.000,gs,3,", 0), 0u) << rows[1];
+  EXPECT_EQ(rows[2].rfind("120,", 0), 0u) << rows[2];
+  EXPECT_NE(rows[2].find(",galopp,3,"), std::string::npos) << rows[2];
+  EXPECT_NE(rows[3].find(",galopp-sampled,3,"), std::string::npos) << rows[3];
+  EXPECT_EQ(rows[4].rfind("240,", 0), 0u) << rows[4];
+  EXPECT_EQ(rows[6].rfind("320,", 0), 0u) << rows[6];
+  EXPECT_FALSE(file_exists(without + "/evals.csv"));
+  // progress.csv: the loss and return columns agree (columns 0, 1 and 3..13; 2 and 14..16 are times).
+  auto columns = [](const std::string& path) {
+    std::ifstream f(path);
+    std::string l;
+    std::vector<std::string> out;
+    while (std::getline(f, l)) {
+      std::stringstream ss(l);
+      std::string c, kept;
+      for (int i = 0; std::getline(ss, c, ','); ++i) {
+        if (i != 2 && i < 14) kept += c + ",";
+      }
+      out.push_back(kept);
+    }
+    return out;
+  };
+  EXPECT_EQ(columns(with + "/progress.csv"), columns(without + "/progress.csv"));
 }
 
 // A short CPU run of the quick preset's setting must clearly beat RS.

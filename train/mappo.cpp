@@ -1,4 +1,5 @@
 #include "train/mappo.h"
+#include "train/eval_marks.h"
 
 #include <chrono>
 #include <cmath>
@@ -11,6 +12,7 @@
 
 #include <algorithm>
 #include <map>
+#include <optional>
 
 #include "vecenv/errors.h"
 #include "vecenv/files.h"
@@ -44,7 +46,7 @@ torch::Tensor compute_gae(const torch::Tensor& rewards, const torch::Tensor& val
 // ---------------------------------------------------------------------------------------
 PpoLoss ppo_loss(const torch::Tensor& logp, const torch::Tensor& old_logp, const torch::Tensor& advantages,
                  const torch::Tensor& values, const torch::Tensor& old_values, const torch::Tensor& targets,
-                 const torch::Tensor& entropy, const TrainConfig& cfg) {
+                 const torch::Tensor& entropy, const TrainConfig& cfg, const torch::Tensor& entropy_coef) {
   PpoLoss out;
   const auto log_ratio = logp - old_logp;
   const auto ratio = log_ratio.exp();
@@ -59,7 +61,8 @@ PpoLoss ppo_loss(const torch::Tensor& logp, const torch::Tensor& old_logp, const
   }
   out.value = 0.5 * vloss.mean();
   out.entropy = entropy.mean();
-  out.total = out.policy + cfg.value_coef * out.value - cfg.entropy_coef * out.entropy;
+  out.total = entropy_coef.defined() ? out.policy + cfg.value_coef * out.value - entropy_coef * out.entropy
+                                      : out.policy + cfg.value_coef * out.value - cfg.entropy_coef * out.entropy;
   {
     torch::NoGradGuard no_grad;
     out.approx_kl = ((ratio - 1.0) - log_ratio).mean();
@@ -218,7 +221,8 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
   const EnvDims& d = env_->dims();
   NetShape shape{d.num_agents, d.window, d.height, d.width, d.episode_length, cfg_.shared_actor,
                  cfg_.conv != "direct",  // auto: dense, measured faster on both backends
-                 cfg_.gcn_mix == "broadcast" || (cfg_.gcn_mix == "auto" && !device_.is_cuda())};
+                 cfg_.gcn_mix == "broadcast" || (cfg_.gcn_mix == "auto" && !device_.is_cuda()),
+                 cfg_.actor_input == "concat"};
   net_ = GalopNet(shape);
   net_->to(device_);
   if (dist_) {  // same seed gives the same initialization; make it certain
@@ -254,6 +258,7 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
   targets_ = torch::zeros({K, E}, f32);
   mb_idx_ = torch::zeros({K * E / cfg_.minibatches}, torch::dtype(torch::kInt64).device(device_));
   lr_t_ = torch::full({}, cfg_.lr, f32);
+  entropy_coef_t_ = torch::full({}, cfg_.entropy_coef, f32);
   stats_ = torch::zeros({6}, torch::dtype(torch::kFloat64).device(device_));
   first_bad_ = torch::full({}, -1.0, stats_.options());
   slot_ = torch::zeros({}, stats_.options());
@@ -262,6 +267,12 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
 double Trainer::current_lr() const {
   if (cfg_.lr_schedule == "constant") return cfg_.lr;
   return cfg_.lr * std::max(0.0, 1.0 - static_cast<double>(updates_) / total_updates_);
+}
+
+double Trainer::current_entropy_coef() const {
+  if (cfg_.entropy_schedule == "constant") return cfg_.entropy_coef;
+  const double f = std::min(1.0, static_cast<double>(updates_) / total_updates_);
+  return cfg_.entropy_coef + f * (cfg_.entropy_coef_final - cfg_.entropy_coef);
 }
 
 torch::Tensor Trainer::sample_actions(const torch::Tensor& logits) {
@@ -449,7 +460,7 @@ void Trainer::learn_minibatch(const torch::Tensor& idx) {
     }
   }
   const auto loss = ppo_loss(logp, old_logp.index_select(0, idx), adv, out.value, old_values.index_select(0, idx),
-                             targets.index_select(0, idx), entropy, cfg_);
+                             targets.index_select(0, idx), entropy, cfg_, entropy_coef_t_);
   optimizer_->zero_grad();
   loss.total.backward();
   // The gradients, in place (with ranks, every parameter has one: all ranks reduce the
@@ -539,6 +550,7 @@ void Trainer::learn(UpdateLog& log) {
   for (auto& group : optimizer_->param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
   lr_t_.fill_(lr);
   log.lr = lr;
+  entropy_coef_t_.fill_(current_entropy_coef());
   // Non-finite inputs stop the update before anything is changed, naming the tensor.
   check_finite(rewards_, "rewards of the rollout");
   check_finite(values_, "value predictions of the rollout");
@@ -683,6 +695,14 @@ UpdateLog Trainer::update() {
 // episode counters; written to a temp file and renamed (atomic on POSIX). Taken at episode
 // boundaries, where an env's state is a function of (seed, env, episode) alone.
 // ---------------------------------------------------------------------------------------
+namespace {
+// What load_policy needs to rebuild the network: [N, g, H, W, T, shared_actor, actor_concat].
+torch::Tensor shape_tensor(const NetShape& s) {
+  return torch::tensor({int64_t(s.num_agents), int64_t(s.window), int64_t(s.height), int64_t(s.width),
+                        int64_t(s.episode_length), int64_t(s.shared_actor), int64_t(s.actor_concat)}, torch::kInt64);
+}
+}  // namespace
+
 void Trainer::save_checkpoint(const std::string& path) {
   if (episode_step_ != 0) throw std::logic_error("checkpoints are taken at episode boundaries");
   torch::serialize::OutputArchive archive, model, optim;
@@ -701,9 +721,7 @@ void Trainer::save_checkpoint(const std::string& path) {
   archive.write("env_episodes_done", env_->buffer(Buffer::kEpisodesDone).max().cpu());
   archive.write("env_config", c10::IValue(env_cfg_.to_yaml()));
   archive.write("train_config", c10::IValue(cfg_.to_yaml()));
-  const auto& s = net_->shape();
-  archive.write("shape", torch::tensor({s.num_agents, s.window, s.height, s.width, s.episode_length, int(s.shared_actor)},
-                                       torch::kInt64));
+  archive.write("shape", shape_tensor(net_->shape()));
   const std::string tmp = path + ".tmp";
   archive.save_to(tmp);
   if (std::rename(tmp.c_str(), path.c_str()) != 0) throw std::runtime_error("cannot rename " + tmp + " to " + path);
@@ -745,9 +763,7 @@ void Trainer::export_policy(const std::string& path) {
   torch::serialize::OutputArchive archive, model;
   net_->save(model);
   archive.write("model", model);
-  const auto& s = net_->shape();
-  archive.write("shape", torch::tensor({s.num_agents, s.window, s.height, s.width, s.episode_length, int(s.shared_actor)},
-                                       torch::kInt64));
+  archive.write("shape", shape_tensor(net_->shape()));
   archive.write("env_config", c10::IValue(env_cfg_.to_yaml()));
   const std::string tmp = path + ".tmp";
   archive.save_to(tmp);
@@ -768,6 +784,7 @@ GalopNet load_policy(const std::string& path, const torch::Device& device) {
   s.width = static_cast<int>(shape[3].item<int64_t>());
   s.episode_length = static_cast<int>(shape[4].item<int64_t>());
   s.shared_actor = shape[5].item<int64_t>() != 0;
+  s.actor_concat = shape.numel() > 6 && shape[6].item<int64_t>() != 0;  // absent in older files
   GalopNet net(s);
   archive.read("model", model);
   net->load(model);
@@ -846,6 +863,14 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
   double last_return = std::nan("");
   const int64_t stop = stop_at_env_steps > 0 ? std::min(stop_at_env_steps, cfg_.total_env_steps) : cfg_.total_env_steps;
   bool timed_out = false;
+  // Evaluations at marks (eval_every): GS once, then the policy; their time is not training time.
+  std::optional<EvalMarks> marks;
+  if (main && cfg_.eval_every > 0) marks.emplace(env_cfg_, cfg_, device_, resume ? env_steps_ : -1);
+  double marks_s = 0;
+  auto seconds_since = [](std::chrono::steady_clock::time_point t) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+  };
+  const auto train_started = std::chrono::steady_clock::now();
   while (env_steps_ < stop) {
     const UpdateLog l = cfg_.trace_update == updates_ + 1 ? traced_update() : update();
     if (l.episodes > 0) last_return = l.episode_return;
@@ -874,6 +899,11 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
     const int64_t episodes = env_steps_ / steps_per_episode;
     if (main && boundary && cfg_.checkpoint_every_episodes > 0 && episodes % cfg_.checkpoint_every_episodes == 0) {
       save_checkpoint(ckpt);
+    }
+    if (marks && marks->due(env_steps_)) {
+      const auto t0 = std::chrono::steady_clock::now();
+      marks->evaluate(net_, env_steps_, marks->resumed_train_seconds() + seconds_since(train_started) - marks_s);
+      marks_s += seconds_since(t0);
     }
     if (boundary && time_limit_s > 0 &&
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count() >= time_limit_s) {

@@ -37,10 +37,11 @@ struct PpoLoss {
 
 // The PPO objective of one minibatch. logp, old_logp: [B, N] (log-prob of the taken action
 // per agent); advantages: [B] team advantages broadcast over agents; values, old_values,
-// targets: [B] in the critic's (normalized) units; entropy: [B, N].
+// targets: [B] in the critic's (normalized) units; entropy: [B, N]. entropy_coef: a scalar
+// tensor (the scheduled coefficient, read on the device); undefined: cfg.entropy_coef.
 PpoLoss ppo_loss(const torch::Tensor& logp, const torch::Tensor& old_logp, const torch::Tensor& advantages,
                  const torch::Tensor& values, const torch::Tensor& old_values, const torch::Tensor& targets,
-                 const torch::Tensor& entropy, const TrainConfig& cfg);
+                 const torch::Tensor& entropy, const TrainConfig& cfg, const torch::Tensor& entropy_coef = {});
 
 // Running mean and variance of returns (parallel Welford); the critic learns normalized
 // returns and the trainer denormalizes its predictions for GAE.
@@ -109,6 +110,7 @@ class Trainer {
   PolicyOutput policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj);
   torch::Tensor critic_forward(const torch::Tensor& obs, const torch::Tensor& state);
   double current_lr() const;
+  double current_entropy_coef() const;
   // The rollout's step k: inference (observations into the buffers, the policy, the
   // sampled actions into the env) and the env step (with its reward). With cuda_graph each
   // phase is captured once as a CUDA graph and replayed.
@@ -146,7 +148,7 @@ class Trainer {
   torch::Tensor advantages_, returns_, targets_;
   // Learning-phase state at fixed addresses: minibatch indices, learning rate, loss sums,
   // first non-finite minibatch, minibatch counter, Adam's step counts (adam: fused).
-  torch::Tensor mb_idx_, lr_t_, stats_, first_bad_, slot_;
+  torch::Tensor mb_idx_, lr_t_, entropy_coef_t_, stats_, first_bad_, slot_;
   std::vector<torch::Tensor> adam_steps_;
 #ifdef GALOPP_WITH_CUDA
   std::unique_ptr<at::cuda::CUDAGraph> learn_graph_;

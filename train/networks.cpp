@@ -79,12 +79,13 @@ GalopNetImpl::GalopNetImpl(const NetShape& shape) : shape_(shape) {
   }
   const int d = embedding_size_;
   gcn = register_module("gcn", nn::Linear(d, d));
+  const int actor_in = shape.actor_concat ? 2 * d : d;
   if (shape.shared_actor) {
-    actor1 = register_module("actor1", nn::Linear(d, 500));
+    actor1 = register_module("actor1", nn::Linear(actor_in, 500));
     actor2 = register_module("actor2", nn::Linear(500, 256));
     actor3 = register_module("actor3", nn::Linear(256, 5));
   } else {
-    agent1 = register_module("agent1", AgentLinear(shape.num_agents, d, 500));
+    agent1 = register_module("agent1", AgentLinear(shape.num_agents, actor_in, 500));
     agent2 = register_module("agent2", AgentLinear(shape.num_agents, 500, 256));
     agent3 = register_module("agent3", AgentLinear(shape.num_agents, 256, 5));
   }
@@ -132,6 +133,7 @@ torch::Tensor GalopNetImpl::normalized_adjacency(const torch::Tensor& adjacency)
 torch::Tensor GalopNetImpl::actor_logits(const torch::Tensor& emb, const torch::Tensor& adjacency) {
   const auto a = normalized_adjacency(adjacency);  // [B, N, N]; emb [B, N, F]
   auto h = gcn(shape_.broadcast_mix ? (a.unsqueeze(-1) * emb.unsqueeze(-3)).sum(-2) : torch::bmm(a, emb));
+  if (shape_.actor_concat) h = torch::cat({emb, h}, -1);
   if (shape_.shared_actor) {
     h = torch::relu(actor1(h));
     h = torch::relu(actor2(h));

@@ -2,7 +2,8 @@
 //   ConvNet  2->16 (k8, s4, p1), 16->32 (k4, s2, p1), 32->32 (k3, s1, p1), ReLU each, flatten
 //   embedding = [ConvNet features, normalized 6-value state]          (32 + 6 = 38 at l = 7)
 //   GraphNet one GCN layer 38->38 with A_hat = D^-1/2 (A + I) D^-1/2 (no activation, as in the table)
-//   Actor    38-500-256-5, ReLU, softmax; per agent ("individual actor networks") or shared
+//   Actor    38-500-256-5, ReLU, softmax; per agent ("individual actor networks") or shared;
+//            with actor_concat it reads [embedding, GCN output]: 76-500-256-5
 //   Critic   38-500-256-1 on the mean over agents of the ConvNet embeddings (centralized)
 // The flatten size is derived from the window g, so l = 5, 6, 7 all work.
 #pragma once
@@ -24,6 +25,10 @@ struct NetShape {
   // ([B, N, N, 1] x [B, 1, N, F], sum over j) instead of bmm's B tiny N x N GEMMs. The same
   // function; see the train key gcn_mix.
   bool broadcast_mix = false;
+  // The actors read [embedding, GCN output] (the paper's text: "the ConvNet embedding and
+  // the GraphNet vector", 2 x 38 inputs at l = 7) instead of the GCN output alone (its
+  // table's 38 inputs). See the train key actor_input.
+  bool actor_concat = false;
 };
 
 // A convolution as a dense matrix. For a layer with kernel k, stride s, padding p on a

@@ -22,11 +22,14 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_DOUBLE(C, clip),
       GALOPP_KEY_DOUBLE(C, value_clip),
       GALOPP_KEY_DOUBLE(C, entropy_coef),
+      GALOPP_KEY_CHOICE(C, entropy_schedule, "constant", "linear"),
+      GALOPP_KEY_DOUBLE(C, entropy_coef_final),
       GALOPP_KEY_DOUBLE(C, value_coef),
       GALOPP_KEY_DOUBLE(C, max_grad_norm),
       GALOPP_KEY_INT(C, epochs),
       GALOPP_KEY_INT(C, minibatches),
       GALOPP_KEY_BOOL(C, shared_actor),
+      GALOPP_KEY_CHOICE(C, actor_input, "gcn", "concat"),
       GALOPP_KEY_CHOICE(C, precision, "fp32", "tf32", "bf16"),
       GALOPP_KEY_BOOL(C, cudnn_benchmark),
       GALOPP_KEY_CHOICE(C, conv_layout, "nchw", "nhwc"),
@@ -41,6 +44,8 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_STRING(C, run_dir),
       GALOPP_KEY_INT(C, checkpoint_every_episodes),
       GALOPP_KEY_INT(C, eval_episodes),
+      GALOPP_KEY_INT64(C, eval_every),
+      GALOPP_KEY_INT(C, eval_mark_episodes),
       GALOPP_KEY_BOOL(C, profile),
       GALOPP_KEY_INT(C, trace_update),
   };
@@ -69,6 +74,7 @@ void TrainConfig::validate(const std::string& source) const {
   check_range("clip", clip, 1e-6, 10.0, source);
   check_range("value_clip", value_clip, 0.0, 1e6, source);
   check_range("entropy_coef", entropy_coef, 0.0, 100.0, source);
+  check_range("entropy_coef_final", entropy_coef_final, 0.0, 100.0, source);
   check_range("value_coef", value_coef, 0.0, 100.0, source);
   check_range("max_grad_norm", max_grad_norm, 0.0, 1e6, source);
   check_range("epochs", epochs, 1, 1000, source);
@@ -76,6 +82,8 @@ void TrainConfig::validate(const std::string& source) const {
   check_range("num_threads", num_threads, 0, 4096, source);
   check_range("checkpoint_every_episodes", checkpoint_every_episodes, 0, 1 << 30, source);
   check_range("eval_episodes", eval_episodes, 0, 1 << 20, source);
+  check_range("eval_every", static_cast<double>(eval_every), 0, 1e13, source);
+  check_range("eval_mark_episodes", eval_mark_episodes, 0, 1 << 20, source);
   check_range("trace_update", trace_update, 0, 1 << 30, source);
   if (cuda_graph == "all" && adam != "fused") {
     throw ValueError(source + ": cuda_graph: all captures the optimizer step too and needs adam: fused (got adam: " +

@@ -25,12 +25,16 @@ struct TrainConfig {
   double clip = 0.2;                   // surrogate clip epsilon
   double value_clip = 0.2;             // value clip (normalized units); 0 disables
   double entropy_coef = 0.01;
+  std::string entropy_schedule = "constant";  // constant, or linear from entropy_coef to entropy_coef_final
+  double entropy_coef_final = 0.0;
   double value_coef = 0.5;
   double max_grad_norm = 0.5;
   int epochs = 4;
   int minibatches = 4;
   // Network.
   bool shared_actor = false;           // one actor for all agents instead of per-agent actors
+  std::string actor_input = "gcn";     // gcn (the paper's table: the actor reads the GCN output, 38 at l = 7)
+                                       // or concat ([embedding, GCN output], as the paper's text says)
   std::string precision = "tf32";      // CUDA matmuls: fp32, tf32 (tensor cores, fp32 storage) or
                                        // bf16 (autocast of the network; losses in fp32); CPU: fp32
   std::string cuda_graph = "rollout";  // CUDA graphs: off, rollout (each rollout step's inference and env
@@ -55,6 +59,9 @@ struct TrainConfig {
   std::string run_dir = "runs/default";
   int checkpoint_every_episodes = 10;  // checkpoints at episode boundaries (every T steps)
   int eval_episodes = 100;             // episodes of the final evaluation
+  int64_t eval_every = 0;              // > 0: evaluate argmax and sampled every this many env-steps during
+                                       // training (run_dir/evals.csv, GS on the same episodes as reference)
+  int eval_mark_episodes = 0;          // episodes of each such evaluation (0: eval_episodes)
   bool profile = false;                // synchronize around phases to log env / inference / learn time
   int trace_update = 0;                // > 0: record that update with the torch (Kineto) profiler:
                                        // run_dir/trace_update_<k>.json (chrome trace) and

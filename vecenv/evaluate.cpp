@@ -26,6 +26,7 @@ EvalMetrics summarize(const std::string& name, const torch::Tensor& stats) {
   m.policy = name;
   m.episodes = static_cast<int>(stats.size(0));
   m.episode_return = mean_std(stats.select(1, kStatReturn));
+  m.episode_return_min = stats.select(1, kStatReturn).min().item<double>();
   m.disconnection_pct = mean_std(stats.select(1, kStatDisconnected));
   m.mean_staleness = mean_std(stats.select(1, kStatMeanStaleness));
   m.fresh_fraction = mean_std(stats.select(1, kStatFreshFraction));
@@ -79,6 +80,7 @@ nlohmann::json to_json(const EvalMetrics& m) {
   return {{"policy", m.policy},
           {"episodes", m.episodes},
           {"episode_return", ms(m.episode_return)},
+          {"episode_return_min", m.episode_return_min},
           {"disconnection_pct", ms(m.disconnection_pct)},
           {"mean_staleness", ms(m.mean_staleness)},
           {"fresh_fraction", ms(m.fresh_fraction)},

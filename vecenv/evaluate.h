@@ -28,6 +28,7 @@ struct EvalMetrics {
   std::string policy;
   int episodes = 0;
   MeanStd episode_return;       // R_ep (negative; closer to 0 is better)
+  double episode_return_min = 0;  // the worst episode's R_ep
   MeanStd disconnection_pct;    // % of auxiliary-steps unlocalized
   MeanStd mean_staleness;       // -R over free cells, averaged over the T steps
   MeanStd fresh_fraction;       // fraction of free cells with R == 0, averaged over steps

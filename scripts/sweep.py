@@ -1,0 +1,258 @@
+#!/usr/bin/env python3
+"""galopp sweep: train a grid of configurations x seeds concurrently, one row per run.
+
+Each run is one `galopp train` process (its own run dir under OUT/runs/), so several small
+trainers share one GPU (or the CPU cores). A row per finished run goes to OUT/results.jsonl
+and OUT/results.csv: the variant, its overrides, the seed, the env-steps and training seconds
+at which the argmax and the sampled policy first passed GS (from the run's evaluation marks,
+train key eval_every), and the final evaluation against RS, RSEC and GS (the paper's protocol,
+the same seeded episodes for every policy). OUT/summary.md aggregates the variants over seeds.
+A second call with the same OUT skips the runs that already have a row (resume); a run that
+fails (an invalid config, a crash) gets a row with its error and the others go on.
+
+  scripts/sweep.py --config configs/open_room.yaml --out sweeps/cadence \\
+      --variant base="" --variant k25="rollout_steps=25" --grid epochs=4,8 --seeds 1,2,3 \\
+      --set eval_every=2500000 --parallel 4
+
+--variant NAME="k=v k=v" adds a named variant; --grid key=v1,v2 crosses every variant with each
+value (with no --variant, the grid alone). --set applies to every run.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import concurrent.futures as cf
+import itertools
+import json
+import math
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def parse_variants(variants: list[str], grids: list[str]) -> list[tuple[str, list[str]]]:
+    """[(name, ["key=value", ...])] from --variant NAME="k=v ..." and --grid key=v1,v2."""
+    base: list[tuple[str, list[str]]] = []
+    for v in variants:
+        if "=" not in v:
+            raise SystemExit(f"sweep: --variant '{v}': expected NAME=\"key=value ...\"")
+        name, _, rest = v.partition("=")
+        base.append((name, rest.split()))
+    if not base:
+        base = [("", [])]
+    axes = []
+    for g in grids:
+        key, _, values = g.partition("=")
+        if not key or not values:
+            raise SystemExit(f"sweep: --grid '{g}': expected key=v1,v2,...")
+        axes.append([(f"{key}={v}", f"{key}{v}") for v in values.split(",")])
+    out = []
+    for name, sets in base:
+        for combo in itertools.product(*axes) if axes else [()]:
+            parts = [name] if name else []
+            parts += [tag for _, tag in combo]
+            out.append(("_".join(parts) or "default", sets + [kv for kv, _ in combo]))
+    names = [n for n, _ in out]
+    if len(set(names)) != len(names):
+        raise SystemExit(f"sweep: variant names repeat: {names}")
+    return out
+
+
+def read_evals(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def first_pass(evals: list[dict], policy: str) -> tuple[float | None, float | None]:
+    """(env_steps, train_seconds) of the first mark where policy's R_avg beats GS's."""
+    gs = [float(r["r_avg"]) for r in evals if r["policy"] == "gs"]
+    if not gs:
+        return None, None
+    for r in evals:
+        if r["policy"] == policy and float(r["r_avg"]) > gs[0]:
+            return int(r["env_steps"]), float(r["train_seconds"])
+    return None, None
+
+
+def z_score(a: dict, b: dict) -> float:
+    """(a - b) / standard error of the difference of two means over independent episodes."""
+    se = math.sqrt(a["episode_return"]["std"] ** 2 / a["episodes"] + b["episode_return"]["std"] ** 2 / b["episodes"])
+    diff = a["episode_return"]["mean"] - b["episode_return"]["mean"]
+    return diff / se if se > 0 else (math.inf if diff > 0 else -math.inf if diff < 0 else 0.0)
+
+
+def result_row(name: str, sets: list[str], seed: int, run_dir: Path, rc: int, err: str, wall: float) -> dict:
+    row = {"variant": name, "overrides": " ".join(sets), "seed": seed, "run_dir": str(run_dir),
+           "status": "ok" if rc == 0 else "failed", "wall_seconds": round(wall, 2)}
+    if rc != 0:
+        row["error"] = err.strip().splitlines()[-1] if err.strip() else f"exit code {rc}"
+        return row
+    eval_path = run_dir / "eval.json"
+    if not eval_path.exists():
+        row["status"] = "failed"
+        row["error"] = "no eval.json (run stopped early?)"
+        return row
+    ev = json.loads(eval_path.read_text())
+    res = {r["policy"]: r for r in ev["results"]}
+    row["env_steps"] = ev["env_steps"]
+    row["train_seconds"] = round(ev["train_seconds"], 2)
+    for p in ("galopp", "galopp-sampled", "rs", "rsec", "gs"):
+        if p in res:
+            row[f"{p}_r_avg"] = res[p]["episode_return"]["mean"]
+            row[f"{p}_r_std"] = res[p]["episode_return"]["std"]
+            row[f"{p}_worst_staleness"] = res[p]["worst_staleness_max"]
+            if "episode_return_min" in res[p]:
+                row[f"{p}_worst_return"] = res[p]["episode_return_min"]
+    if "gs" in res:
+        for p in ("galopp", "galopp-sampled"):
+            if p in res:
+                row[f"{p}_z_vs_gs"] = round(z_score(res[p], res["gs"]), 2)
+                row[f"{p}_gain_vs_gs_pct"] = round(100 * (1 - res[p]["episode_return"]["mean"] / res["gs"]["episode_return"]["mean"]), 2)
+    evals = read_evals(run_dir / "evals.csv")
+    for p in ("galopp", "galopp-sampled"):
+        steps, secs = first_pass(evals, p)
+        row[f"{p}_pass_gs_env_steps"] = steps
+        row[f"{p}_pass_gs_train_seconds"] = secs
+    return row
+
+
+CSV_FIELDS = ["variant", "seed", "status", "env_steps", "train_seconds", "wall_seconds",
+              "galopp_r_avg", "galopp_r_std", "galopp-sampled_r_avg", "galopp-sampled_r_std", "gs_r_avg", "gs_r_std",
+              "galopp_z_vs_gs", "galopp-sampled_z_vs_gs", "galopp_gain_vs_gs_pct", "galopp-sampled_gain_vs_gs_pct",
+              "galopp_pass_gs_env_steps", "galopp_pass_gs_train_seconds",
+              "galopp-sampled_pass_gs_env_steps", "galopp-sampled_pass_gs_train_seconds",
+              "galopp_worst_return", "gs_worst_return", "galopp_worst_staleness", "gs_worst_staleness",
+              "rs_r_avg", "rsec_r_avg", "overrides", "error", "run_dir"]
+
+
+def fmt(v, spec=".0f") -> str:
+    if v is None or v == "":
+        return "-"
+    if isinstance(v, (int, float)):
+        return format(v, spec)
+    return str(v)
+
+
+def write_tables(out: Path, rows: list[dict], aggregate: str) -> str:
+    with open(out / "results.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CSV_FIELDS, extrasaction="ignore")
+        w.writeheader()
+        for r in sorted(rows, key=lambda r: (r["variant"], r["seed"])):
+            w.writerow(r)
+    lines = ["| variant | seed | argmax R_avg | sampled R_avg | GS R_avg | argmax z | sampled z | "
+             "argmax passes GS at (env-steps, s) | sampled passes GS at | train s |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: (r["variant"], r["seed"])):
+        if r["status"] != "ok":
+            lines.append(f"| {r['variant']} | {r['seed']} | failed: {r.get('error', '')} | | | | | | | |")
+            continue
+        def when(p):
+            s, t = r.get(f"{p}_pass_gs_env_steps"), r.get(f"{p}_pass_gs_train_seconds")
+            return "never" if s is None else f"{s / 1e6:.2f}M, {t:.0f} s"
+        lines.append(f"| {r['variant']} | {r['seed']} | {fmt(r.get('galopp_r_avg'))} | {fmt(r.get('galopp-sampled_r_avg'))} | "
+                     f"{fmt(r.get('gs_r_avg'))} | {fmt(r.get('galopp_z_vs_gs'), '.1f')} | "
+                     f"{fmt(r.get('galopp-sampled_z_vs_gs'), '.1f')} | {when('galopp')} | {when('galopp-sampled')} | "
+                     f"{fmt(r.get('train_seconds'), '.0f')} |")
+    # Per variant over seeds: mean gain and the runs that beat GS by >= 3 standard errors.
+    agg = ["| variant | seeds ok | argmax gain vs GS % (mean) | sampled gain % | argmax >= 3 SE | sampled >= 3 SE | train s (mean) |",
+           "|---|---|---|---|---|---|---|"]
+    by: dict[str, list[dict]] = {}
+    for r in rows:
+        by.setdefault(r["variant"], []).append(r)
+    for name in sorted(by):
+        ok = [r for r in by[name] if r["status"] == "ok"]
+        def mean(key):
+            vals = [r[key] for r in ok if r.get(key) is not None]
+            return sum(vals) / len(vals) if vals else None
+        def wins(p):
+            return sum(1 for r in ok if (r.get(f"{p}_z_vs_gs") or -1e9) >= 3)
+        agg.append(f"| {name} | {len(ok)}/{len(by[name])} | {fmt(mean('galopp_gain_vs_gs_pct'), '+.1f')} | "
+                   f"{fmt(mean('galopp-sampled_gain_vs_gs_pct'), '+.1f')} | {wins('galopp')}/{len(ok)} | "
+                   f"{wins('galopp-sampled')}/{len(ok)} | {fmt(mean('train_seconds'), '.0f')} |")
+    text = "# Sweep summary\n\n" + aggregate + "\n\n## Per variant\n\n" + "\n".join(agg) + "\n\n## Per run\n\n" + "\n".join(lines) + "\n"
+    (out / "summary.md").write_text(text)
+    return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--config", required=True, help="base YAML config")
+    ap.add_argument("--out", required=True, help="sweep directory (results, run dirs)")
+    ap.add_argument("--variant", action="append", default=[], help='NAME="key=value ..." (repeatable)')
+    ap.add_argument("--grid", action="append", default=[], help="key=v1,v2,... crossed with every variant")
+    ap.add_argument("--set", action="append", default=[], help="key=value for every run")
+    ap.add_argument("--seeds", default="1", help="comma-separated training seeds")
+    ap.add_argument("--parallel", type=int, default=1, help="runs at a time")
+    ap.add_argument("--binary", default=str(ROOT / "build" / "galopp"))
+    ap.add_argument("--time-limit", type=float, default=0, help="per-run --time-limit seconds (0: none)")
+    ap.add_argument("--quiet", action="store_true")
+    a = ap.parse_args(argv)
+    if not Path(a.binary).exists():
+        raise SystemExit(f"sweep: {a.binary} not found (build first: scripts/build.sh)")
+    out = Path(a.out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    variants = parse_variants(a.variant, a.grid)
+    seeds = [int(s) for s in a.seeds.split(",") if s]
+    results_path = out / "results.jsonl"
+    rows: list[dict] = []
+    if results_path.exists():
+        rows = [json.loads(l) for l in results_path.read_text().splitlines() if l.strip()]
+    done = {(r["variant"], r["seed"]) for r in rows if r["status"] == "ok"}
+    rows = [r for r in rows if (r["variant"], r["seed"]) in done]  # failed runs are retried
+    todo = [(n, s, seed) for n, s in variants for seed in seeds if (n, seed) not in done]
+    if not a.quiet:
+        print(f"sweep: {len(variants)} variants x {len(seeds)} seeds; {len(done)} done, {len(todo)} to run, "
+              f"{a.parallel} at a time", flush=True)
+    lock = threading.Lock()
+    new_steps = 0
+
+    def run(job):
+        nonlocal new_steps
+        name, sets, seed = job
+        run_dir = out / "runs" / f"{name}__s{seed}"
+        cmd = [a.binary, "train", "--config", a.config, "--quiet"]
+        for kv in a.set + sets + [f"seed={seed}", f"run_dir={run_dir}"]:
+            cmd += ["--set", kv]
+        if a.time_limit > 0:
+            cmd += ["--time-limit", str(a.time_limit)]
+        run_dir.mkdir(parents=True, exist_ok=True)
+        t0 = time.time()
+        with open(run_dir / "stdout.txt", "w") as so, open(run_dir / "stderr.txt", "w") as se:
+            rc = subprocess.call(cmd, stdout=so, stderr=se)
+        wall = time.time() - t0
+        err = (run_dir / "stderr.txt").read_text()
+        row = result_row(name, sets, seed, run_dir, rc, err, wall)
+        with lock:
+            rows.append(row)
+            with open(results_path, "a") as f:
+                f.write(json.dumps(row) + "\n")
+            new_steps += row.get("env_steps", 0) or 0
+            if not a.quiet:
+                status = row["status"] if row["status"] != "ok" else (
+                    f"argmax {fmt(row.get('galopp_r_avg'))} sampled {fmt(row.get('galopp-sampled_r_avg'))} "
+                    f"GS {fmt(row.get('gs_r_avg'))} in {row['train_seconds']:.0f} s")
+                print(f"sweep: {name} seed {seed}: {status}" + (f" ({row.get('error')})" if row["status"] != "ok" else ""),
+                      flush=True)
+        return row
+
+    t0 = time.time()
+    with cf.ThreadPoolExecutor(max_workers=max(1, a.parallel)) as pool:
+        list(pool.map(run, todo))
+    wall = time.time() - t0
+    aggregate = (f"{len(todo)} runs this call in {wall:.0f} s, {a.parallel} at a time: "
+                 f"{new_steps / wall if wall > 0 and todo else 0:,.0f} env-steps/s aggregate (training, evaluation and start-up included).")
+    text = write_tables(out, rows, aggregate)
+    if not a.quiet:
+        print(text)
+    return 0 if all(r["status"] == "ok" for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,38 @@
+// Evaluations at fixed marks during training (train key eval_every): the current policy,
+// argmax (the paper's) and sampled, on the same seeded episodes as GS, the reference
+// evaluated once per run. One CSV row per policy and mark, run_dir/evals.csv:
+//   env_steps, train_seconds, policy, episodes, r_avg, r_std, worst_staleness_max,
+//   disconnection_pct, eval_seconds
+// train_seconds counts training only (not these evaluations). The GS row has env_steps 0.
+#pragma once
+
+#include <string>
+
+#include "train/networks.h"
+#include "train/train_config.h"
+#include "vecenv/evaluate.h"
+
+namespace galopp {
+
+class EvalMarks {
+ public:
+  // resume_env_steps >= 0: keep the rows of marks up to it (a resumed run), else start anew.
+  EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const torch::Device& device, int64_t resume_env_steps);
+  bool enabled() const { return every_ > 0; }
+  // Whether a mark is due after env_steps (every eval_every env-steps, and at the end).
+  bool due(int64_t env_steps) const;
+  // Evaluates net (argmax and sampled) at env_steps and appends their rows.
+  void evaluate(GalopNet net, int64_t env_steps, double train_seconds);
+  // The training seconds of the last kept mark (a resumed run continues the count).
+  double resumed_train_seconds() const { return resumed_seconds_; }
+
+ private:
+  void append(const EvalMetrics& m, int64_t env_steps, double train_seconds);
+  EnvConfig env_cfg_;
+  EvalOptions opt_;
+  std::string path_;
+  int64_t every_ = 0, total_ = 0, last_mark_ = 0;
+  double resumed_seconds_ = 0;
+};
+
+}  // namespace galopp
