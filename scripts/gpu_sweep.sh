@@ -26,7 +26,9 @@ case "${1:-}" in
     if [ "${MPS:-1}" = 1 ] && command -v nvidia-cuda-mps-control >/dev/null; then
       export CUDA_MPS_PIPE_DIRECTORY=/tmp/mps_pipe CUDA_MPS_LOG_DIRECTORY=/tmp/mps_log
       mkdir -p "$CUDA_MPS_PIPE_DIRECTORY" "$CUDA_MPS_LOG_DIRECTORY"
-      if nvidia-cuda-mps-control -d && "$BUILD/galopp" bench --device cuda --envs 64 --seconds 0.2 --out /tmp >/dev/null 2>&1; then
+      # A warm machine may still run the daemon of an earlier call: keep it.
+      pgrep -x nvidia-cuda-mps >/dev/null || nvidia-cuda-mps-control -d 2>/dev/null
+      if "$BUILD/galopp" bench --device cuda --envs 64 --seconds 0.2 --out /tmp >/dev/null 2>&1; then
         echo "mps: on"; echo on > /tmp/mps_state
       else
         echo quit | nvidia-cuda-mps-control 2>/dev/null; echo "mps: off (did not start)"; echo off > /tmp/mps_state
@@ -39,6 +41,7 @@ case "${1:-}" in
       export CUDA_MPS_PIPE_DIRECTORY=/tmp/mps_pipe CUDA_MPS_LOG_DIRECTORY=/tmp/mps_log
     fi
     dir=/tmp/sweeps/$name
+    mkdir -p /tmp/sweeps
     t0=$(date +%s)
     PYTHONUNBUFFERED=1 timeout "${SWEEP_LIMIT:-540}" python3 scripts/sweep.py --binary "$BUILD/galopp" --out "$dir" \
       --set device=cuda "$@" > "$dir.log" 2>&1
