@@ -73,32 +73,26 @@ torch::Device parse_device(const std::string& s) {
   }
 }
 
-// Config from --config and --set key=value overrides.
+// Config from --config and --set key=value overrides, for one command (its name: eval,
+// train, bench or soak).
 struct ConfigArgs {
+  std::string command;
   std::string path;
   std::vector<std::string> overrides;
   void add(CLI::App* app) {
+    command = app->get_name();
     app->add_option("--config", path, "YAML config file (env keys at the top level or under env:)");
-    app->add_option("--set", overrides, "Config override key=value (env or train key; repeatable)");
-  }
-  // Overrides go to the env config when the key is an env key, else to the train config.
-  std::pair<std::vector<std::string>, std::vector<std::string>> split() const {
-    std::vector<std::string> env, train;
-    const auto env_keys = EnvConfig::keys();
-    for (const auto& kv : overrides) {
-      const std::string key = kv.substr(0, kv.find('='));
-      (std::find(env_keys.begin(), env_keys.end(), key) != env_keys.end() ? env : train).push_back(kv);
-    }
-    return {env, train};
+    app->add_option("--set", overrides, command == "train" ? "Config override key=value (env or train key; repeatable)"
+                                                           : "Config override key=value (env key; repeatable)");
   }
   EnvConfig load() const {
     EnvConfig cfg = path.empty() ? EnvConfig{} : EnvConfig::from_yaml_file(path);
-    cfg.apply_overrides(split().first, "--set");
+    cfg.apply_overrides(split_overrides(overrides, command).env, "--set");
     return cfg;
   }
   TrainConfig load_train() const {
     TrainConfig cfg = path.empty() ? TrainConfig{} : TrainConfig::from_yaml_file(path);
-    cfg.apply_overrides(split().second, "--set");
+    cfg.apply_overrides(split_overrides(overrides, command).train, "--set");
     return cfg;
   }
 };

@@ -25,3 +25,22 @@ target_link_libraries(test_distributed PRIVATE galopp_train GTest::gtest_main)
 target_compile_definitions(test_distributed PRIVATE GALOPP_CLI_PATH="$<TARGET_FILE:galopp>")
 add_dependencies(test_distributed galopp)
 gtest_discover_tests(test_distributed DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
+
+# The command line: exit status and message of the built binary (tests/cli_expect.sh). Each
+# command gets the arguments of a short run, so that a regression that runs ends quickly.
+set(GALOPP_CLI_EXPECT ${CMAKE_CURRENT_SOURCE_DIR}/cli_expect.sh)
+set(GALOPP_CLI_TMP ${CMAKE_CURRENT_BINARY_DIR}/cli_tmp)
+set(GALOPP_SHORT_eval --policy rs --episodes 1 --quiet)
+set(GALOPP_SHORT_bench --envs 1 --threads 1 --seconds 0.01 --out ${GALOPP_CLI_TMP})
+set(GALOPP_SHORT_soak --envs 2 --env-steps 40 --check-every 10)
+set(GALOPP_SHORT_train --stop-after 1 --no-eval --quiet --set device=cpu --set run_dir=${GALOPP_CLI_TMP}/train)
+foreach(cmd eval bench soak train)
+  add_test(NAME Cli.${cmd}RefusesAnUnknownSetKey
+           COMMAND ${GALOPP_CLI_EXPECT} 2 "num_agentz.*galopp ${cmd}"
+                   $<TARGET_FILE:galopp> ${cmd} --set num_agentz=3 --set map=small_room ${GALOPP_SHORT_${cmd}})
+endforeach()
+foreach(cmd eval bench soak)
+  add_test(NAME Cli.${cmd}RefusesATrainKey
+           COMMAND ${GALOPP_CLI_EXPECT} 2 "'lr'.*galopp ${cmd}"
+                   $<TARGET_FILE:galopp> ${cmd} --set lr=0.1 --set map=small_room ${GALOPP_SHORT_${cmd}})
+endforeach()

@@ -552,5 +552,40 @@ TEST(Trainer, ShortRunBeatsRandomSearch) {
       << "galopp " << learned.episode_return.mean << " vs rs " << rs.episode_return.mean;
 }
 
+// The message of f()'s ValueError; "" when it does not throw, "other: ..." for another
+// exception.
+template <class F>
+std::string error_of(F&& f) {
+  try {
+    f();
+  } catch (const ValueError& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    return std::string("other: ") + e.what();
+  }
+  return "";
+}
+
+void expect_all_in(const std::string& msg, const std::vector<std::string>& parts) {
+  EXPECT_FALSE(msg.empty()) << "no ValueError";
+  for (const auto& p : parts) EXPECT_NE(msg.find(p), std::string::npos) << "'" << p << "' not in: " << msg;
+}
+
+TEST(Config, SetOverridesAreCheckedForTheirCommand) {
+  const auto t = split_overrides({"num_agents=3", "lr=0.1"}, "train");
+  EXPECT_EQ(t.env, std::vector<std::string>{"num_agents=3"});
+  EXPECT_EQ(t.train, std::vector<std::string>{"lr=0.1"});
+  const auto e = split_overrides({"map=two_room"}, "eval");
+  EXPECT_EQ(e.env, std::vector<std::string>{"map=two_room"});
+  EXPECT_TRUE(e.train.empty());
+  for (const std::string cmd : {"eval", "bench", "soak", "train"}) {
+    expect_all_in(error_of([&] { split_overrides({"num_agentz=3"}, cmd); }), {"'num_agentz'", "galopp " + cmd});
+  }
+  for (const std::string cmd : {"eval", "bench", "soak"}) {
+    expect_all_in(error_of([&] { split_overrides({"lr=0.1"}, cmd); }), {"'lr'", "galopp " + cmd, "train key"});
+  }
+  expect_all_in(error_of([] { split_overrides({"lr"}, "train"); }), {"'lr'", "key=value"});
+}
+
 }  // namespace
 }  // namespace galopp

@@ -1,5 +1,8 @@
 #include "train/train_config.h"
 
+#include <algorithm>
+
+#include "vecenv/config.h"
 #include "vecenv/config_keys.h"
 #include "vecenv/errors.h"
 
@@ -92,5 +95,38 @@ TrainConfig TrainConfig::from_yaml_file(const std::string& path) {
 }
 
 std::string TrainConfig::to_yaml(const std::string& indent) const { return config::to_yaml(key_specs(), *this, indent); }
+
+SplitOverrides split_overrides(const std::vector<std::string>& overrides, const std::string& command) {
+  SplitOverrides out;
+  const auto env_keys = EnvConfig::keys();
+  std::vector<std::string> train_keys;
+  for (const auto& k : key_specs()) train_keys.push_back(k.name);
+  auto has = [](const std::vector<std::string>& keys, const std::string& key) {
+    return std::find(keys.begin(), keys.end(), key) != keys.end();
+  };
+  auto list = [](const std::vector<std::string>& keys) {
+    std::string s;
+    for (const auto& k : keys) s += (s.empty() ? "" : ", ") + k;
+    return s;
+  };
+  const std::string source = "--set of galopp " + command;
+  const bool trains = command == "train";
+  for (const auto& kv : overrides) {
+    std::string key, value;
+    config::split_override(kv, source, &key, &value);
+    if (has(env_keys, key)) {
+      out.env.push_back(kv);
+    } else if (has(train_keys, key) && trains) {
+      out.train.push_back(kv);
+    } else if (has(train_keys, key)) {
+      throw ValueError("--set " + kv + ": '" + key + "' is a train key, which galopp " + command +
+                       " does not use (only galopp train does); env keys: " + list(env_keys));
+    } else {
+      throw ValueError("--set " + kv + ": unknown key '" + key + "' for galopp " + command + "; env keys: " +
+                       list(env_keys) + (trains ? "; train keys: " + list(train_keys) : ""));
+    }
+  }
+  return out;
+}
 
 }  // namespace galopp

@@ -70,4 +70,13 @@ struct TrainConfig {
   std::string to_yaml(const std::string& indent = "") const;
 };
 
+// The CLI's --set overrides of one command (train, eval, bench, soak), split into env keys
+// and train keys. Every command reads the env keys; only `train` reads the train keys. An
+// unknown key, or a train key given to a command that does not train, is a ValueError
+// naming the key and the command.
+struct SplitOverrides {
+  std::vector<std::string> env, train;
+};
+SplitOverrides split_overrides(const std::vector<std::string>& overrides, const std::string& command);
+
 }  // namespace galopp
