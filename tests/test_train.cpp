@@ -587,5 +587,40 @@ TEST(Config, SetOverridesAreCheckedForTheirCommand) {
   expect_all_in(error_of([] { split_overrides({"lr"}, "train"); }), {"'lr'", "key=value"});
 }
 
+TEST(Config, MisspelledSectionsAndStrayKeysAreErrorsNamingTheFile) {
+  const std::string trian = "env:\n  map: two_room\ntrian:\n  lr: 0.1\n";
+  expect_all_in(error_of([&] { EnvConfig::from_yaml_string(trian, "a.yaml"); }), {"'trian'", "a.yaml"});
+  expect_all_in(error_of([&] { TrainConfig::from_yaml_string(trian, "a.yaml"); }), {"'trian'", "a.yaml"});
+  // A flat file with a misspelled section.
+  const std::string flat_trian = "map: two_room\ntrian:\n  lr: 0.1\n";
+  expect_all_in(error_of([&] { EnvConfig::from_yaml_string(flat_trian, "b.yaml"); }), {"'trian'", "b.yaml"});
+  expect_all_in(error_of([&] { TrainConfig::from_yaml_string(flat_trian, "b.yaml"); }), {"'trian'", "b.yaml"});
+  // Env keys at the top level beside a train: section are env keys.
+  const std::string beside = "map: two_room\nnum_agents: 3\ntrain:\n  lr: 0.1\n";
+  const EnvConfig env = EnvConfig::from_yaml_string(beside, "c.yaml");
+  EXPECT_EQ(env.map, "two_room");
+  EXPECT_EQ(env.num_agents, 3);
+  EXPECT_DOUBLE_EQ(TrainConfig::from_yaml_string(beside, "c.yaml").lr, 0.1);
+  // Env keys both at the top level and under env: is ambiguous.
+  const std::string both = "map: two_room\nenv:\n  num_agents: 3\n";
+  expect_all_in(error_of([&] { EnvConfig::from_yaml_string(both, "d.yaml"); }), {"'map'", "d.yaml"});
+  // A train key where env keys go, read by either loader.
+  expect_all_in(error_of([] { TrainConfig::from_yaml_string("lr: 0.1\n", "e.yaml"); }), {"'lr'", "e.yaml"});
+  expect_all_in(error_of([] { EnvConfig::from_yaml_string("lr: 0.1\n", "e.yaml"); }), {"'lr'", "e.yaml"});
+  expect_all_in(error_of([] { TrainConfig::from_yaml_string("env:\n  lr: 0.1\n", "f.yaml"); }), {"'lr'", "f.yaml"});
+  // An env key under train: and an unknown key under train:.
+  expect_all_in(error_of([] { TrainConfig::from_yaml_string("train:\n  map: x\n", "g.yaml"); }), {"'map'", "g.yaml"});
+  expect_all_in(error_of([] { TrainConfig::from_yaml_string("train:\n  lrr: 1\n", "h.yaml"); }), {"'lrr'", "h.yaml"});
+}
+
+TEST(Config, ShippedConfigsLoad) {
+  for (const char* name : {"four_room", "open_room", "open_room_long", "quick", "two_room"}) {
+    const std::string path = std::string(GALOPP_SOURCE_DIR) + "/configs/" + name + ".yaml";
+    EXPECT_EQ(error_of([&] { EnvConfig::from_yaml_file(path); }), "") << path;
+    EXPECT_EQ(error_of([&] { TrainConfig::from_yaml_file(path); }), "") << path;
+  }
+  EXPECT_EQ(EnvConfig::from_yaml_file(std::string(GALOPP_SOURCE_DIR) + "/configs/quick.yaml").map, "small_room");
+}
+
 }  // namespace
 }  // namespace galopp

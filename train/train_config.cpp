@@ -87,7 +87,19 @@ void TrainConfig::validate(const std::string& source) const {
 }
 
 TrainConfig TrainConfig::from_yaml_string(const std::string& text, const std::string& source) {
-  return config::from_yaml_section<TrainConfig>(text, source, "train", /*top_level_fallback=*/false);
+  // The whole document is checked: a train key where env keys go is an error too.
+  const auto env_keys = EnvConfig::keys();
+  const auto sections = config::yaml_sections(text, source, env_keys);
+  for (const auto& kv : sections.env) {
+    if (std::find(env_keys.begin(), env_keys.end(), kv.first) == env_keys.end()) {
+      throw ValueError("unknown env config key '" + kv.first + "'" + config::where(source) +
+                       ": env keys stand at the top level or under env:, train keys under train:");
+    }
+  }
+  TrainConfig cfg;
+  for (const auto& [key, value] : sections.train) cfg.set(key, value, source);
+  cfg.validate(source);
+  return cfg;
 }
 
 TrainConfig TrainConfig::from_yaml_file(const std::string& path) {

@@ -63,7 +63,8 @@ struct TrainConfig {
   void set(const std::string& key, const std::string& value, const std::string& source);
   void apply_overrides(const std::vector<std::string>& overrides, const std::string& source);
   void validate(const std::string& source) const;
-  // Reads the `train:` section of a YAML document (absent section: defaults).
+  // Reads the `train:` section of a YAML document (absent section: defaults); the rest of
+  // the document is checked as EnvConfig reads it (unknown sections and keys are errors).
   static TrainConfig from_yaml_string(const std::string& text, const std::string& source);
   static TrainConfig from_yaml_file(const std::string& path);
   // "key: value" lines, each prefixed by indent.

@@ -73,7 +73,10 @@ void EnvConfig::validate(const std::string& source) const {
 }
 
 EnvConfig EnvConfig::from_yaml_string(const std::string& text_in, const std::string& source) {
-  return config::from_yaml_section<EnvConfig>(text_in, source, "env", /*top_level_fallback=*/true);
+  EnvConfig cfg;
+  for (const auto& [key, value] : config::yaml_sections(text_in, source, keys()).env) cfg.set(key, value, source);
+  cfg.validate(source);
+  return cfg;
 }
 
 EnvConfig EnvConfig::from_yaml_file(const std::string& path) {

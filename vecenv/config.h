@@ -37,7 +37,8 @@ struct EnvConfig {
   void apply_overrides(const std::vector<std::string>& overrides, const std::string& source);
   // Range checks of single values and of their combinations that need no map.
   void validate(const std::string& source) const;
-  // Loads the top-level mapping of a YAML file (or its `env:` section when present).
+  // Loads the env keys of a YAML file: at its top level (beside an optional train:
+  // section) or under env:. Unknown sections and keys are errors naming the file.
   static EnvConfig from_yaml_file(const std::string& path);
   static EnvConfig from_yaml_string(const std::string& text, const std::string& source);
 

@@ -1,5 +1,6 @@
 #include "vecenv/config_keys.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -72,41 +73,62 @@ void check_range(const std::string& key, double value, double lo, double hi, con
   if (!(value >= lo && value <= hi)) bad_value(key, text(value), "a value in [" + text(lo) + ", " + text(hi) + "]", source);
 }
 
-std::vector<std::pair<std::string, std::string>> yaml_section(const std::string& text_in, const std::string& source,
-                                                              const std::string& section, bool top_level_fallback) {
+namespace {
+
+using Pairs = std::vector<std::pair<std::string, std::string>>;
+
+// The key: value pairs of one section's mapping (null: none).
+void read_section(const YAML::Node& node, const std::string& section, const std::string& source, Pairs* out) {
+  if (node.IsNull()) return;
+  if (!node.IsMap()) throw ValueError("config " + source + ": section '" + section + "' must be a mapping of key: value");
+  for (const auto& kv : node) {
+    if (!kv.first.IsScalar()) {
+      throw ValueError("config " + source + ": section '" + section + "' has a key that is not a plain name");
+    }
+    const std::string key = kv.first.as<std::string>();
+    if (!kv.second.IsScalar()) throw ValueError("config key '" + key + "'" + where(source) + ": expected a scalar value");
+    out->emplace_back(key, kv.second.as<std::string>());
+  }
+}
+
+}  // namespace
+
+YamlSections yaml_sections(const std::string& text_in, const std::string& source, const std::vector<std::string>& env_keys) {
   YAML::Node root;
   try {
     root = YAML::Load(text_in);
   } catch (const YAML::Exception& ex) {
     throw ValueError("config " + source + " is not valid YAML: " + ex.what());
   }
-  std::vector<std::pair<std::string, std::string>> out;
+  YamlSections out;
   if (!root || root.IsNull()) return out;
   if (!root.IsMap()) throw ValueError("config " + source + ": expected a mapping of key: value");
-  YAML::Node node;
-  if (root[section]) {
-    node = root[section];
-  } else if (top_level_fallback && !root["env"] && !root["train"]) {
-    node = root;
-  } else {
-    return out;
-  }
-  if (node.IsNull()) return out;
-  if (!node.IsMap()) throw ValueError("config " + source + ": section '" + section + "' must be a mapping of key: value");
+  Pairs top;
+  bool env_section = false;
   try {
-    for (const auto& kv : node) {
-      if (!kv.first.IsScalar()) {
-        throw ValueError("config " + source + ": section '" + section + "' has a key that is not a plain name");
-      }
+    for (const auto& kv : root) {
+      if (!kv.first.IsScalar()) throw ValueError("config " + source + ": a top-level key is not a plain name");
       const std::string key = kv.first.as<std::string>();
-      if (!kv.second.IsScalar()) {
+      if (key == "env" || key == "train") {
+        env_section = env_section || key == "env";
+        read_section(kv.second, key, source, key == "env" ? &out.env : &out.train);
+      } else if (kv.second.IsMap() && std::find(env_keys.begin(), env_keys.end(), key) == env_keys.end()) {
+        throw ValueError("config " + source + ": unknown section '" + key +
+                         "'; the sections are env and train (env keys may also stand at the top level)");
+      } else if (!kv.second.IsScalar()) {
         throw ValueError("config key '" + key + "'" + where(source) + ": expected a scalar value");
+      } else {
+        top.emplace_back(key, kv.second.as<std::string>());
       }
-      out.emplace_back(key, kv.second.as<std::string>());
     }
   } catch (const YAML::Exception& ex) {
     throw ValueError("config " + source + ": " + ex.what());
   }
+  if (env_section && !top.empty()) {
+    throw ValueError("config " + source + ": key '" + top.front().first +
+                     "' at the top level beside an env: section; env keys go in one place (under env:)");
+  }
+  if (!env_section) out.env = std::move(top);
   return out;
 }
 

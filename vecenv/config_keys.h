@@ -22,11 +22,15 @@ void check_range(const std::string& key, double value, double lo, double hi, con
 std::string text(double x);
 std::string where(const std::string& source);
 
-// The scalar key: value pairs of a YAML document's `section:` mapping; with
-// top_level_fallback, a document without that section is read as the section itself.
-// Malformed YAML, non-mappings and non-scalar values are errors naming the source.
-std::vector<std::pair<std::string, std::string>> yaml_section(const std::string& text, const std::string& source,
-                                                              const std::string& section, bool top_level_fallback);
+// The scalar key: value pairs of a config document: env keys (at the top level, or under
+// `env:`) and train keys (under `train:`). Errors naming the source: malformed YAML,
+// non-mappings, non-scalar values, a top-level mapping other than env: and train: (an
+// unknown section, e.g. `trian:`), and env keys both at the top level and under env:.
+// env_keys tells an env key with a non-scalar value from an unknown section.
+struct YamlSections {
+  std::vector<std::pair<std::string, std::string>> env, train;
+};
+YamlSections yaml_sections(const std::string& text, const std::string& source, const std::vector<std::string>& env_keys);
 std::string read_text_file(const std::string& path, const std::string& what);
 
 template <class Config>
@@ -65,16 +69,6 @@ void apply_overrides(Config& cfg, const std::vector<std::string>& overrides, con
     cfg.set(key, value, source);
   }
   cfg.validate(source);
-}
-
-// A validated Config from the `section:` mapping of a YAML document (defaults elsewhere).
-template <class Config>
-Config from_yaml_section(const std::string& text, const std::string& source, const std::string& section,
-                         bool top_level_fallback) {
-  Config cfg;
-  for (const auto& [key, value] : yaml_section(text, source, section, top_level_fallback)) cfg.set(key, value, source);
-  cfg.validate(source);
-  return cfg;
 }
 
 template <class Config>
