@@ -622,5 +622,32 @@ TEST(Config, ShippedConfigsLoad) {
   EXPECT_EQ(EnvConfig::from_yaml_file(std::string(GALOPP_SOURCE_DIR) + "/configs/quick.yaml").map, "small_room");
 }
 
+TEST(Config, GradientClipAndMinibatchesAreChecked) {
+  TrainConfig c;
+  c.max_grad_norm = 0;
+  expect_all_in(error_of([&] { c.validate("t.yaml"); }), {"max_grad_norm", "t.yaml"});
+  TrainConfig d;
+  d.num_envs = 4;
+  d.rollout_steps = 10;
+  d.minibatches = 3;
+  expect_all_in(error_of([&] { d.validate("u.yaml"); }), {"minibatches = 3", "40", "u.yaml"});
+  d.minibatches = 4;
+  EXPECT_EQ(error_of([&] { d.validate("u.yaml"); }), "");
+}
+
+// reward_scale: 0 (1 / free cells) is one number for every env: a random pool's maps have
+// other free-cell counts, so it is refused there; an explicit scale is accepted.
+TEST(Trainer, RewardScaleZeroNeedsMapsOfOneFreeCellCount) {
+  EnvConfig env = tiny_env();
+  env.map = "random";
+  env.random_height = 12;
+  env.random_width = 12;
+  env.pool_size = 16;
+  TrainConfig cfg = tiny_train(temp_dir("reward_scale"));
+  expect_all_in(error_of([&] { Trainer t(env, cfg); }), {"reward_scale", "random"});
+  cfg.reward_scale = 0.01;
+  EXPECT_EQ(error_of([&] { Trainer t(env, cfg); }), "");
+}
+
 }  // namespace
 }  // namespace galopp

@@ -204,6 +204,11 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
                      std::to_string(world));
   }
   local_envs_ = cfg_.num_envs / world;
+  if ((static_cast<int64_t>(cfg_.rollout_steps) * local_envs_) % cfg_.minibatches != 0) {
+    throw ValueError("minibatches = " + std::to_string(cfg_.minibatches) + " must divide each rank's rollout_steps x " +
+                     "num_envs / WORLD_SIZE = " + std::to_string(cfg_.rollout_steps) + " x " +
+                     std::to_string(local_envs_));
+  }
   if (env_cfg_.episode_length % cfg_.rollout_steps != 0) {
     throw ValueError("rollout_steps = " + std::to_string(cfg_.rollout_steps) + " must divide episode_length = " +
                      std::to_string(env_cfg_.episode_length) + " (updates align with episode boundaries)");
@@ -228,8 +233,17 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
   optimizer_ = std::make_unique<torch::optim::Adam>(net_->parameters(), torch::optim::AdamOptions(cfg_.lr).eps(1e-5));
   gen_ = at::globalContext().defaultGenerator(device_);
   value_norm_.init(device_);
-  const int free_cells = env_->pool().free_count[0];
-  reward_scale_ = cfg_.reward_scale > 0 ? cfg_.reward_scale : 1.0 / free_cells;
+  // reward_scale: 0 is 1 / free cells, one number for every env: refused for a pool whose
+  // maps differ in free cells (a random pool), where it would be map 0's for all.
+  const auto& free_cells = env_->pool().free_count;
+  const auto [fewest, most] = std::minmax_element(free_cells.begin(), free_cells.end());
+  if (cfg_.reward_scale == 0 && *fewest != *most) {
+    throw ValueError("reward_scale = 0 (1 / free cells) needs maps of one free-cell count; map = " + env_cfg_.map +
+                     " gives a pool of " + std::to_string(free_cells.size()) + " maps with " +
+                     std::to_string(*fewest) + " to " + std::to_string(*most) +
+                     " free cells: set reward_scale (e.g. 1 / the mean free-cell count)");
+  }
+  reward_scale_ = cfg_.reward_scale > 0 ? cfg_.reward_scale : 1.0 / free_cells.front();
   const int64_t per_update = static_cast<int64_t>(cfg_.num_envs) * cfg_.rollout_steps;
   total_updates_ = std::max<int64_t>(1, (cfg_.total_env_steps + per_update - 1) / per_update);
 

@@ -73,9 +73,20 @@ void TrainConfig::validate(const std::string& source) const {
   check_range("value_clip", value_clip, 0.0, 1e6, source);
   check_range("entropy_coef", entropy_coef, 0.0, 100.0, source);
   check_range("value_coef", value_coef, 0.0, 100.0, source);
-  check_range("max_grad_norm", max_grad_norm, 0.0, 1e6, source);
+  // Gradients are clipped to this norm; 0 would zero every gradient.
+  if (!(max_grad_norm > 0 && max_grad_norm <= 1e6)) {
+    config::bad_value("max_grad_norm", config::text(max_grad_norm), "a value in (0, 1e+06]", source);
+  }
   check_range("epochs", epochs, 1, 1000, source);
-  check_range("minibatches", minibatches, 1, num_envs * rollout_steps, source);
+  // Every sample of a rollout is in exactly one minibatch of an epoch.
+  const int64_t batch = static_cast<int64_t>(num_envs) * rollout_steps;
+  check_range("minibatches", minibatches, 1, static_cast<double>(batch), source);
+  if (batch % minibatches != 0) {
+    throw ValueError("minibatches = " + std::to_string(minibatches) + config::where(source) +
+                     ": must divide rollout_steps x num_envs = " + std::to_string(rollout_steps) + " x " +
+                     std::to_string(num_envs) + " = " + std::to_string(batch) +
+                     " (the remainder would be left out of every epoch)");
+  }
   check_range("num_threads", num_threads, 0, 4096, source);
   check_range("checkpoint_every_episodes", checkpoint_every_episodes, 0, 1 << 30, source);
   check_range("eval_episodes", eval_episodes, 0, 1 << 20, source);
