@@ -131,6 +131,14 @@ TEST(Maps, ShippedReferenceMaps) {
   EXPECT_NE(error_of([] { resolve_map("five_room"); }).find("five_room"), std::string::npos);
 }
 
+// The unknown-map error lists every map shipped in the maps directory.
+TEST(Maps, UnknownMapErrorListsEveryShippedMap) {
+  const std::string msg = error_of([] { resolve_map("five_room"); });
+  for (const char* name : {"open_room", "two_room", "four_room", "small_room"}) {
+    EXPECT_NE(msg.find(name), std::string::npos) << name << " not in: " << msg;
+  }
+}
+
 TEST(Maps, AsciiParsingAndErrors) {
   const GridMap m = parse_ascii_map("..#\r\n#..\n\n", "t");
   EXPECT_EQ(m.height, 2);

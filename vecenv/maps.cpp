@@ -1,5 +1,9 @@
 #include "vecenv/maps.h"
 
+#include <dirent.h>
+
+#include <algorithm>
+
 #include <fstream>
 #include <sstream>
 
@@ -197,13 +201,28 @@ std::string maps_dir() {
 #endif
 }
 
+std::vector<std::string> shipped_maps() {
+  std::vector<std::string> names;
+  if (DIR* dir = opendir(maps_dir().c_str())) {
+    while (const dirent* e = readdir(dir)) {
+      const std::string file = e->d_name;
+      if (file.size() > 4 && file.compare(file.size() - 4, 4, ".txt") == 0) names.push_back(file.substr(0, file.size() - 4));
+    }
+    closedir(dir);
+  }
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
 GridMap resolve_map(const std::string& spec) {
   if (spec.find('/') == std::string::npos && spec.find('.') == std::string::npos) {
     const std::string path = maps_dir() + "/" + spec + ".txt";
     std::ifstream probe(path);
     if (!probe) {
-      throw ValueError("map '" + spec + "': no shipped map of that name in " + maps_dir() +
-                       " (shipped: open_room, two_room, four_room; or give a file path, or 'random')");
+      std::string shipped;
+      for (const auto& name : shipped_maps()) shipped += (shipped.empty() ? "" : ", ") + name;
+      throw ValueError("map '" + spec + "': no shipped map of that name in " + maps_dir() + " (shipped: " +
+                       (shipped.empty() ? "none" : shipped) + "; or give a file path, or 'random')");
     }
     GridMap m = load_map_file(path);
     m.name = spec;

@@ -27,7 +27,9 @@ GridMap parse_pgm_map(const std::string& bytes, const std::string& name);
 GridMap load_map_file(const std::string& path);
 // Directory of the shipped maps: $GALOPP_MAPS_DIR, else the source tree's maps/.
 std::string maps_dir();
-// A shipped map name (open_room, two_room, four_room) or a path.
+// The shipped map names: the .txt files of maps_dir(), sorted.
+std::vector<std::string> shipped_maps();
+// A shipped map name (open_room, two_room, four_room, small_room) or a path.
 GridMap resolve_map(const std::string& spec);
 // Rejects maps that break SPEC 1 (not 4-connected, fewer free cells than agents) and
 // windows larger than the map (SPEC 11), naming the map and the reason.
