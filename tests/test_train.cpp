@@ -649,5 +649,46 @@ TEST(Trainer, RewardScaleZeroNeedsMapsOfOneFreeCellCount) {
   EXPECT_EQ(error_of([&] { Trainer t(env, cfg); }), "");
 }
 
+// --resume: a checkpoint of another env config, team or env count is refused, naming both
+// values; the same setting loads.
+TEST(Trainer, ResumeRefusesAnotherEnvConfigTeamOrEnvCount) {
+  torch::set_num_threads(1);
+  const std::string dir = temp_dir("mismatch");
+  const std::string ckpt = dir + "/checkpoint.pt";
+  {
+    Trainer t(tiny_env(), tiny_train(dir));
+    t.update();
+    t.update();
+    t.save_checkpoint(ckpt);
+  }
+  auto load_with = [&](const EnvConfig& env, const TrainConfig& cfg) {
+    return error_of([&] {
+      Trainer other(env, cfg);
+      other.load_checkpoint(ckpt);
+    });
+  };
+  TrainConfig more_envs = tiny_train(temp_dir("mismatch_envs"));
+  more_envs.num_envs = 8;
+  expect_all_in(load_with(tiny_env(), more_envs), {"num_envs", "4", "8", ckpt});
+  EnvConfig team = tiny_env();
+  team.num_agents = 3;
+  expect_all_in(load_with(team, tiny_train(temp_dir("mismatch_team"))), {"num_agents", "2", "3"});
+  EnvConfig rho = tiny_env();
+  rho.comm_range = 9;
+  expect_all_in(load_with(rho, tiny_train(temp_dir("mismatch_rho"))), {"comm_range", "8", "9"});
+  TrainConfig shared = tiny_train(temp_dir("mismatch_shared"));
+  shared.shared_actor = true;
+  expect_all_in(load_with(tiny_env(), shared), {"shared_actor"});
+  EXPECT_EQ(load_with(tiny_env(), tiny_train(temp_dir("mismatch_same"))), "");
+  // Through --resume (train(resume = true)) in the checkpoint's run directory.
+  TrainConfig resume_cfg = tiny_train(dir);
+  resume_cfg.num_envs = 8;
+  expect_all_in(error_of([&] {
+                  Trainer r(tiny_env(), resume_cfg);
+                  r.train(/*resume=*/true, false);
+                }),
+                {"num_envs"});
+}
+
 }  // namespace
 }  // namespace galopp

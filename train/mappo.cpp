@@ -723,9 +723,58 @@ void Trainer::save_checkpoint(const std::string& path) {
   if (std::rename(tmp.c_str(), path.c_str()) != 0) throw std::runtime_error("cannot rename " + tmp + " to " + path);
 }
 
+namespace {
+
+// "key: value" lines (EnvConfig::to_yaml, TrainConfig::to_yaml) as a map.
+std::map<std::string, std::string> yaml_lines(const std::string& text) {
+  std::map<std::string, std::string> out;
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto colon = line.find(": ");
+    if (colon != std::string::npos) out[line.substr(0, colon)] = line.substr(colon + 2);
+  }
+  return out;
+}
+
+[[noreturn]] void refuse_checkpoint(const std::string& path, const std::string& what, const std::string& saved,
+                                    const std::string& run) {
+  throw ValueError("checkpoint " + path + " is of another run: " + what + " = " + saved + " in the checkpoint, " + run +
+                   " in this run");
+}
+
+}  // namespace
+
 void Trainer::load_checkpoint(const std::string& path) {
   torch::serialize::InputArchive archive, model, optim;
   archive.load_from(path, device_);
+  // The run must be the checkpoint's: the same env config, team shape and env count.
+  {
+    c10::IValue env_yaml, train_yaml;
+    archive.read("env_config", env_yaml);
+    archive.read("train_config", train_yaml);
+    const auto saved_env = yaml_lines(env_yaml.toStringRef()), run_env = yaml_lines(env_cfg_.to_yaml());
+    for (const auto& [key, value] : run_env) {
+      const auto it = saved_env.find(key);
+      if (it != saved_env.end() && it->second != value) refuse_checkpoint(path, "env config key " + key, it->second, value);
+    }
+    torch::Tensor shape;
+    archive.read("shape", shape);
+    shape = shape.cpu();
+    const auto& s = net_->shape();
+    const int64_t run_shape[] = {s.num_agents, s.window, s.height, s.width, s.episode_length, int(s.shared_actor)};
+    const char* names[] = {"num_agents", "window", "height", "width", "episode_length", "shared_actor"};
+    for (int i = 0; i < 6; ++i) {
+      if (shape[i].item<int64_t>() != run_shape[i]) {
+        refuse_checkpoint(path, std::string("network ") + names[i], std::to_string(shape[i].item<int64_t>()),
+                          std::to_string(run_shape[i]));
+      }
+    }
+    const auto saved_envs = yaml_lines(train_yaml.toStringRef())["num_envs"];
+    if (saved_envs != std::to_string(cfg_.num_envs)) {
+      refuse_checkpoint(path, "num_envs", saved_envs, std::to_string(cfg_.num_envs));
+    }
+  }
   archive.read("model", model);
   net_->load(model);
   archive.read("optimizer", optim);
