@@ -343,6 +343,62 @@ TEST(Trainer, NonFiniteLossStopsTheUpdateAndKeepsTheLastGoodCheckpoint) {
   }
 }
 
+// Parameters and Adam state (moments and step counts) of a trainer, copied.
+struct TrainState {
+  std::vector<torch::Tensor> params, avgs, sqs;
+  std::vector<int64_t> steps;
+};
+
+TrainState train_state_of(Trainer& t) {
+  torch::NoGradGuard no_grad;
+  TrainState s;
+  for (const auto& p : t.net()->parameters()) {
+    const auto& st = adam_state(t.optimizer(), p);
+    s.params.push_back(p.detach().clone());
+    s.avgs.push_back(st.exp_avg().clone());
+    s.sqs.push_back(st.exp_avg_sq().clone());
+    s.steps.push_back(st.step());
+  }
+  return s;
+}
+
+// A NaN gradient in the second minibatch of an update (a gradient hook, so the rollout is
+// finite): that minibatch and every later one of the update leave the weights and Adam's
+// moments and step counts as the first minibatch left them, and the update stops naming it.
+TEST(Trainer, NonFiniteMinibatchChangesNeitherWeightsNorAdamState) {
+  torch::set_num_threads(1);
+  for (const std::string adam : {"foreach", "fused"}) {
+    TrainConfig cfg = tiny_train(temp_dir("nan_mb_" + adam));
+    cfg.adam = adam;
+    Trainer t(tiny_env(), cfg);
+    t.update();  // Adam's state exists
+    int calls = 0;
+    TrainState at_bad;
+    auto p0 = t.net()->parameters().front();
+    p0.register_hook([&](const torch::Tensor& g) {
+      if (++calls != 2) return g;
+      at_bad = train_state_of(t);  // after minibatch 0's step, before minibatch 1's
+      return torch::full_like(g, std::nanf(""));
+    });
+    try {
+      t.update();
+      ADD_FAILURE() << adam << ": no error for a NaN gradient";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("non-finite gradient norm at epoch 0, minibatch 1"), std::string::npos)
+          << e.what();
+    }
+    EXPECT_EQ(calls, cfg.epochs * cfg.minibatches) << adam;
+    const TrainState after = train_state_of(t);
+    ASSERT_EQ(after.params.size(), at_bad.params.size());
+    for (size_t k = 0; k < after.params.size(); ++k) {
+      EXPECT_TRUE(torch::equal(after.params[k], at_bad.params[k])) << adam << ": parameter " << k;
+      EXPECT_TRUE(torch::equal(after.avgs[k], at_bad.avgs[k])) << adam << ": exp_avg " << k;
+      EXPECT_TRUE(torch::equal(after.sqs[k], at_bad.sqs[k])) << adam << ": exp_avg_sq " << k;
+      EXPECT_EQ(after.steps[k], at_bad.steps[k]) << adam << ": step " << k;
+    }
+  }
+}
+
 TEST(Optimizer, ForeachAdamEqualsTorchAdam) {
   torch::manual_seed(3);
   NetShape shape{4, 15, 30, 30, 1000, false};
@@ -365,7 +421,11 @@ TEST(Optimizer, ForeachAdamEqualsTorchAdam) {
       for (auto* o : {&oa, &ob}) static_cast<torch::optim::AdamOptions&>(o->param_groups()[0].options()).lr(1e-4);
     }
     oa.step();
-    foreach_adam_step(ob);
+    if (step % 2 == 0) {
+      foreach_adam_step(ob);
+    } else {  // a skip of 0 is Adam's step to the bit
+      foreach_adam_step(ob, torch::zeros({}));
+    }
   }
   auto pa = a->parameters(), pb = b->parameters();
   for (size_t k = 0; k < pa.size(); ++k) EXPECT_TRUE(torch::equal(pa[k], pb[k])) << "parameter " << k;
@@ -374,6 +434,15 @@ TEST(Optimizer, ForeachAdamEqualsTorchAdam) {
     const auto& sa = static_cast<torch::optim::AdamParamState&>(*oa.state().at(pa[k].unsafeGetTensorImpl()));
     const auto& sb = static_cast<torch::optim::AdamParamState&>(*ob.state().at(pb[k].unsafeGetTensorImpl()));
     EXPECT_EQ(sa.step(), sb.step());
+    EXPECT_TRUE(torch::equal(sa.exp_avg(), sb.exp_avg()) && torch::equal(sa.exp_avg_sq(), sb.exp_avg_sq())) << k;
+  }
+  // A skip of 1 with NaN gradients changes no weight or moment.
+  for (auto& p : pb) p.mutable_grad() = torch::full_like(p, std::nanf(""));
+  foreach_adam_step(ob, torch::ones({}));
+  for (size_t k = 0; k < pa.size(); ++k) {
+    const auto& sa = static_cast<torch::optim::AdamParamState&>(*oa.state().at(pa[k].unsafeGetTensorImpl()));
+    const auto& sb = static_cast<torch::optim::AdamParamState&>(*ob.state().at(pb[k].unsafeGetTensorImpl()));
+    EXPECT_TRUE(torch::equal(pa[k], pb[k])) << "skipped step, parameter " << k;
     EXPECT_TRUE(torch::equal(sa.exp_avg(), sb.exp_avg()) && torch::equal(sa.exp_avg_sq(), sb.exp_avg_sq())) << k;
   }
 }

@@ -122,7 +122,7 @@ torch::optim::AdamParamState& adam_state(torch::optim::Adam& opt, const torch::T
   return static_cast<torch::optim::AdamParamState&>(*slot);
 }
 
-void foreach_adam_step(torch::optim::Adam& opt) {
+void foreach_adam_step(torch::optim::Adam& opt, const torch::Tensor& skip) {
   torch::NoGradGuard no_grad;
   for (auto& group : opt.param_groups()) {
     const auto& o = static_cast<const torch::optim::AdamOptions&>(group.options());
@@ -146,13 +146,27 @@ void foreach_adam_step(torch::optim::Adam& opt) {
     const double beta1 = std::get<0>(o.betas()), beta2 = std::get<1>(o.betas());
     const double bias1 = 1 - std::pow(beta1, static_cast<double>(step));
     const double bias2 = 1 - std::pow(beta2, static_cast<double>(step));
-    at::_foreach_mul_(avgs, beta1);
-    at::_foreach_add_(avgs, grads, 1 - beta1);
-    at::_foreach_mul_(sqs, beta2);
-    at::_foreach_addcmul_(sqs, grads, grads, 1 - beta2);
+    if (skip.defined()) {
+      // A no-op where skip is 1, without reading it back: zero gradients (by selection, as
+      // NaN x 0 is NaN), betas of 1 (the moments stay), infinite denominators (the weights
+      // stay). Where skip is 0 each factor is exactly 1 or beta, so the arithmetic is Adam's.
+      const auto bad = skip.to(torch::kBool);
+      for (auto& g : grads) g.masked_fill_(bad, 0.0);
+      const auto f32 = skip.options().dtype(torch::kFloat32);
+      at::_foreach_mul_(avgs, torch::where(bad, torch::ones({}, f32), torch::full({}, beta1, f32)));
+      at::_foreach_add_(avgs, grads, 1 - beta1);
+      at::_foreach_mul_(sqs, torch::where(bad, torch::ones({}, f32), torch::full({}, beta2, f32)));
+      at::_foreach_addcmul_(sqs, grads, grads, 1 - beta2);
+    } else {
+      at::_foreach_mul_(avgs, beta1);
+      at::_foreach_add_(avgs, grads, 1 - beta1);
+      at::_foreach_mul_(sqs, beta2);
+      at::_foreach_addcmul_(sqs, grads, grads, 1 - beta2);
+    }
     auto denoms = at::_foreach_sqrt(sqs);
     at::_foreach_div_(denoms, std::sqrt(bias2));
     at::_foreach_add_(denoms, o.eps());
+    if (skip.defined()) at::_foreach_div_(denoms, (1.0 - skip).to(torch::kFloat32));
     at::_foreach_addcdiv_(params, avgs, denoms, -o.lr() / bias1);
   }
 }
@@ -478,21 +492,24 @@ void Trainer::learn_minibatch(const torch::Tensor& idx) {
     for (auto& gr : grads) gr.div_(dist_->world_size());
   }
   // Clipping as torch::nn::utils::clip_grad_norm_, but without reading the norm back:
-  // a non-finite norm zeroes this minibatch's gradient (nothing non-finite reaches the
-  // weights or Adam's moments) and is reported after the update. One multi-tensor kernel
-  // for the per-parameter norms, one for the scaling.
+  // from the first minibatch of this update with a non-finite norm on, Adam's step is a
+  // no-op on the device (weights, moments and step counts unchanged; learn() corrects the
+  // host step counts) and the update stops after it. One multi-tensor kernel for the
+  // per-parameter norms, one for the scaling.
   const auto norm = torch::stack(at::_foreach_norm(grads, 2)).norm(2);
   const auto finite = torch::isfinite(norm);
-  const auto coef = torch::where(finite, (cfg_.max_grad_norm / (norm + 1e-6)).clamp_max(1.0), torch::zeros_like(norm));
+  const auto ok = finite & (first_bad_ < 0);
+  const auto coef = torch::where(ok, (cfg_.max_grad_norm / (norm + 1e-6)).clamp_max(1.0), torch::zeros_like(norm));
   at::_foreach_mul_(grads, coef);
+  const auto skip = torch::logical_not(ok).to(torch::kFloat32);
   if (cfg_.adam == "fused") {
-    fused_adam_step(torch::logical_not(finite).to(torch::kFloat32));
+    fused_adam_step(skip);
   } else {
-    foreach_adam_step(*optimizer_);
+    foreach_adam_step(*optimizer_, skip);
   }
   const auto row = torch::stack({loss.policy.detach(), loss.value.detach(), loss.entropy.detach(), loss.approx_kl,
                                  loss.clipfrac, norm.detach()}).to(torch::kFloat64);
-  stats_.add_(torch::where(finite, row, torch::zeros_like(row)));
+  stats_.add_(torch::where(ok, row, torch::zeros_like(row)));
   first_bad_.copy_(torch::where(torch::logical_not(finite) & (first_bad_ < 0), slot_, first_bad_));
   slot_.add_(1.0);
 }
@@ -590,10 +607,18 @@ void Trainer::learn(UpdateLog& log) {
   const auto host = torch::cat({stats_, first_bad_.unsqueeze(0)}).cpu();
   const auto* h = host.data_ptr<double>();
   if (h[6] >= 0) {
+    // Minibatch `bad` and every later one stepped nothing on the device; their host step
+    // counts are taken back, so Adam's state is the one minibatch `bad` found.
     const int bad = static_cast<int>(h[6]);
+    for (auto& p : optimizer_->param_groups().at(0).params()) {
+      if (!optimizer_->state().count(p.unsafeGetTensorImpl())) continue;
+      auto& st = adam_state(*optimizer_, p);
+      st.step(st.step() - (count - bad));
+    }
     throw std::runtime_error("non-finite gradient norm at epoch " + std::to_string(bad / cfg_.minibatches) +
                              ", minibatch " + std::to_string(bad % cfg_.minibatches) +
-                             " (its gradient was dropped): update stopped; the last good checkpoint is kept");
+                             ": update stopped there (that minibatch and later ones changed nothing); the last good "
+                             "checkpoint is kept");
   }
   std::vector<torch::Tensor> sums = {torch::tensor({h[0], h[1], h[2], h[3], h[4], log.explained_variance}, torch::kFloat64)};
   if (dist_) {  // logged diagnostics: the mean over ranks

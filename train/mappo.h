@@ -65,8 +65,10 @@ struct UpdateLog {
 // torch::optim::Adam's update (no weight decay, no amsgrad) for all its parameters at once
 // with ATen's multi-tensor (_foreach) kernels, on the optimizer's own state (so its
 // checkpoints are unchanged): a few launches instead of eight per parameter. Same
-// arithmetic as Adam::step() (tested equal on the CPU).
-void foreach_adam_step(torch::optim::Adam& opt);
+// arithmetic as Adam::step() (tested equal on the CPU). skip (optional, a 0-dim float
+// tensor on the device): where it is 1 the step changes no weight or moment (the host step
+// counts still advance: the caller takes them back), with no read-back.
+void foreach_adam_step(torch::optim::Adam& opt, const torch::Tensor& skip = {});
 // A parameter's Adam state, created as torch::optim::Adam creates it when absent.
 torch::optim::AdamParamState& adam_state(torch::optim::Adam& opt, const torch::Tensor& p);
 
@@ -94,6 +96,7 @@ class Trainer {
   void export_policy(const std::string& path);
 
   GalopNet& net() { return net_; }
+  torch::optim::Adam& optimizer() { return *optimizer_; }
   VecEnv& env() { return *env_; }
   int64_t env_steps() const { return env_steps_; }
   int64_t updates() const { return updates_; }
