@@ -166,7 +166,8 @@ int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_aft
 }
 
 // Long run checking the SPEC invariant (R == max_i M_i) on sampled envs and that device
-// memory stays flat.
+// memory stays flat after the first check (which allocates the check's own buffers).
+// Testing: GALOPP_SOAK_CORRUPT_CHECK=k corrupts the k-th check's copy of R (a violation).
 int cmd_soak(const ConfigArgs& cfg_args, const torch::Device& device, int E, int64_t total_env_steps, int check_every,
              const std::string& json_path) {
   const EnvConfig cfg = cfg_args.load();
@@ -187,9 +188,10 @@ int cmd_soak(const ConfigArgs& cfg_args, const torch::Device& device, int E, int
   for (int k = 0; k < 8; ++k) action_sets.push_back(torch::randint(0, kNumActions, {E, cfg.num_agents}, opts));
   const int sample = std::min(E, 256);
   const auto sample_idx = torch::randperm(E, torch::dtype(torch::kInt64).device(device)).narrow(0, 0, sample);
+  const char* corrupt_env = std::getenv("GALOPP_SOAK_CORRUPT_CHECK");
+  const int64_t corrupt_check = corrupt_env ? std::atoll(corrupt_env) : 0;
   Progress bar("soak", steps * E, "env-steps");
-  const int64_t free0 = free_bytes();
-  int64_t checks = 0, violations = 0, min_free = free0, max_free = free0;
+  int64_t checks = 0, violations = 0, free_after_first = 0, min_free = 0, max_free = 0;
   const auto start = std::chrono::steady_clock::now();
   for (int64_t t = 1; t <= steps; ++t) {
     if (t % 50 == 0) {
@@ -201,10 +203,12 @@ int cmd_soak(const ConfigArgs& cfg_args, const torch::Device& device, int E, int
     if (t % check_every == 0 || t == steps) {
       env.check_errors();
       const auto maps = env.buffer(Buffer::kAgentMaps).index_select(0, sample_idx);
-      const auto R = env.buffer(Buffer::kPenalty).index_select(0, sample_idx);
+      auto R = env.buffer(Buffer::kPenalty).index_select(0, sample_idx);
       ++checks;
+      if (checks == corrupt_check) R.add_(1.0f);
       if (!torch::equal(std::get<0>(maps.max(1)), R)) ++violations;
       const int64_t f = free_bytes();
+      if (checks == 1) free_after_first = min_free = max_free = f;
       min_free = std::min(min_free, f);
       max_free = std::max(max_free, f);
       bar.update(t * E, fmt::format("| checks {} | violations {}", checks, violations));
@@ -216,7 +220,7 @@ int cmd_soak(const ConfigArgs& cfg_args, const torch::Device& device, int E, int
                         {"num_envs", E}, {"env_steps", steps * E}, {"seconds", seconds},
                         {"env_steps_per_s", steps * E / seconds}, {"invariant_checks", checks},
                         {"sampled_envs_per_check", sample}, {"invariant_violations", violations},
-                        {"device_free_bytes_start", free0}, {"device_free_bytes_min", min_free},
+                        {"device_free_bytes_after_first_check", free_after_first}, {"device_free_bytes_min", min_free},
                         {"device_free_bytes_max", max_free}};
   std::cout << out.dump(2) << "\n";
   write_json(json_path, out);

@@ -45,3 +45,11 @@ foreach(cmd eval bench soak)
            COMMAND ${GALOPP_CLI_EXPECT} 2 "'lr'.*galopp ${cmd}"
                    $<TARGET_FILE:galopp> ${cmd} --set lr=0.1 --set map=small_room ${GALOPP_SHORT_${cmd}})
 endforeach()
+# galopp soak on the CPU: a short clean run exits 0; a corrupted invariant check exits 1.
+add_test(NAME Cli.SoakShortRunExitsZero
+         COMMAND ${GALOPP_CLI_EXPECT} 0 "\"invariant_violations\": 0"
+                 $<TARGET_FILE:galopp> soak --set map=small_room --envs 4 --env-steps 2000 --check-every 50)
+add_test(NAME Cli.SoakCorruptedCheckExitsOne
+         COMMAND ${GALOPP_CLI_EXPECT} 1 "\"invariant_violations\": 1"
+                 env GALOPP_SOAK_CORRUPT_CHECK=3
+                 $<TARGET_FILE:galopp> soak --set map=small_room --envs 4 --env-steps 2000 --check-every 50)
