@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs what galopp needs and is missing: Debian packages (compiler libraries) and the
-# PyPI wheel torch==2.11.0 (LibTorch for C++) plus the Python test tools. Idempotent.
+# PyPI wheel torch==2.11.0 (LibTorch for C++), the Python test tools and scikit-build-core
+# (the build backend that `pip install --no-build-isolation .` needs installed). Idempotent.
 set -euo pipefail
 debs=(cmake ninja-build g++ libopencv-dev libeigen3-dev libgtest-dev libgmock-dev libyaml-cpp-dev
       libcli11-dev nlohmann-json3-dev pybind11-dev)
@@ -14,8 +15,9 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 py_missing=()
 python3 -c 'import torch, sys; sys.exit(0 if torch.__version__.startswith("2.11.0") else 1)' 2>/dev/null || py_missing+=("torch==2.11.0")
-for m in numpy pytest yaml matplotlib gymnasium pettingzoo; do
-  python3 -c "import $m" 2>/dev/null || py_missing+=("$( [ $m = yaml ] && echo pyyaml || echo $m )")
+for m in numpy pytest yaml matplotlib gymnasium pettingzoo scikit_build_core; do
+  case $m in yaml) pkg=pyyaml ;; scikit_build_core) pkg="scikit-build-core>=0.8" ;; *) pkg=$m ;; esac
+  python3 -c "import $m" 2>/dev/null || py_missing+=("$pkg")
 done
 if [ ${#py_missing[@]} -gt 0 ]; then
   echo "install_deps: pip install ${py_missing[*]}"
