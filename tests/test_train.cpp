@@ -759,5 +759,24 @@ TEST(Trainer, ResumeRefusesAnotherEnvConfigTeamOrEnvCount) {
                 {"num_envs"});
 }
 
+// A policy of another team size or window is refused when it first acts, naming both.
+TEST(Trainer, PolicyOfAnotherTeamOrWindowIsRefused) {
+  torch::set_num_threads(1);
+  const std::string dir = temp_dir("policy_shape");
+  Trainer t(tiny_env(), tiny_train(dir));
+  t.export_policy(dir + "/policy.pt");
+  EvalOptions opt;
+  opt.episodes = 1;
+  opt.progress = false;
+  EnvConfig team = tiny_env();
+  team.num_agents = 3;
+  expect_all_in(error_of([&] { evaluate(team, "galopp", learned_policy(load_policy(dir + "/policy.pt", torch::kCPU), false), opt); }),
+                {"N = 2", "N = 3"});
+  EnvConfig window = tiny_env();
+  window.sensing_range = 4;
+  expect_all_in(error_of([&] { evaluate(window, "galopp", learned_policy(load_policy(dir + "/policy.pt", torch::kCPU), false), opt); }),
+                {"g = 11", "g = 9"});
+}
+
 }  // namespace
 }  // namespace galopp
