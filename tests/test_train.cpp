@@ -345,6 +345,62 @@ TEST(Trainer, NonFiniteLossStopsTheUpdateAndKeepsTheLastGoodCheckpoint) {
   }
 }
 
+// Parameters and Adam state (moments and step counts) of a trainer, copied.
+struct TrainState {
+  std::vector<torch::Tensor> params, avgs, sqs;
+  std::vector<int64_t> steps;
+};
+
+TrainState train_state_of(Trainer& t) {
+  torch::NoGradGuard no_grad;
+  TrainState s;
+  for (const auto& p : t.net()->parameters()) {
+    const auto& st = adam_state(t.optimizer(), p);
+    s.params.push_back(p.detach().clone());
+    s.avgs.push_back(st.exp_avg().clone());
+    s.sqs.push_back(st.exp_avg_sq().clone());
+    s.steps.push_back(st.step());
+  }
+  return s;
+}
+
+// A NaN gradient in the second minibatch of an update (a gradient hook, so the rollout is
+// finite): that minibatch and every later one of the update leave the weights and Adam's
+// moments and step counts as the first minibatch left them, and the update stops naming it.
+TEST(Trainer, NonFiniteMinibatchChangesNeitherWeightsNorAdamState) {
+  torch::set_num_threads(1);
+  for (const std::string adam : {"foreach", "fused"}) {
+    TrainConfig cfg = tiny_train(temp_dir("nan_mb_" + adam));
+    cfg.adam = adam;
+    Trainer t(tiny_env(), cfg);
+    t.update();  // Adam's state exists
+    int calls = 0;
+    TrainState at_bad;
+    auto p0 = t.net()->parameters().front();
+    p0.register_hook([&](const torch::Tensor& g) {
+      if (++calls != 2) return g;
+      at_bad = train_state_of(t);  // after minibatch 0's step, before minibatch 1's
+      return torch::full_like(g, std::nanf(""));
+    });
+    try {
+      t.update();
+      ADD_FAILURE() << adam << ": no error for a NaN gradient";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("non-finite gradient norm at epoch 0, minibatch 1"), std::string::npos)
+          << e.what();
+    }
+    EXPECT_EQ(calls, cfg.epochs * cfg.minibatches) << adam;
+    const TrainState after = train_state_of(t);
+    ASSERT_EQ(after.params.size(), at_bad.params.size());
+    for (size_t k = 0; k < after.params.size(); ++k) {
+      EXPECT_TRUE(torch::equal(after.params[k], at_bad.params[k])) << adam << ": parameter " << k;
+      EXPECT_TRUE(torch::equal(after.avgs[k], at_bad.avgs[k])) << adam << ": exp_avg " << k;
+      EXPECT_TRUE(torch::equal(after.sqs[k], at_bad.sqs[k])) << adam << ": exp_avg_sq " << k;
+      EXPECT_EQ(after.steps[k], at_bad.steps[k]) << adam << ": step " << k;
+    }
+  }
+}
+
 TEST(Optimizer, ForeachAdamEqualsTorchAdam) {
   torch::manual_seed(3);
   NetShape shape{4, 15, 30, 30, 1000, false};
@@ -367,7 +423,11 @@ TEST(Optimizer, ForeachAdamEqualsTorchAdam) {
       for (auto* o : {&oa, &ob}) static_cast<torch::optim::AdamOptions&>(o->param_groups()[0].options()).lr(1e-4);
     }
     oa.step();
-    foreach_adam_step(ob);
+    if (step % 2 == 0) {
+      foreach_adam_step(ob);
+    } else {  // a skip of 0 is Adam's step to the bit
+      foreach_adam_step(ob, torch::zeros({}));
+    }
   }
   auto pa = a->parameters(), pb = b->parameters();
   for (size_t k = 0; k < pa.size(); ++k) EXPECT_TRUE(torch::equal(pa[k], pb[k])) << "parameter " << k;
@@ -376,6 +436,15 @@ TEST(Optimizer, ForeachAdamEqualsTorchAdam) {
     const auto& sa = static_cast<torch::optim::AdamParamState&>(*oa.state().at(pa[k].unsafeGetTensorImpl()));
     const auto& sb = static_cast<torch::optim::AdamParamState&>(*ob.state().at(pb[k].unsafeGetTensorImpl()));
     EXPECT_EQ(sa.step(), sb.step());
+    EXPECT_TRUE(torch::equal(sa.exp_avg(), sb.exp_avg()) && torch::equal(sa.exp_avg_sq(), sb.exp_avg_sq())) << k;
+  }
+  // A skip of 1 with NaN gradients changes no weight or moment.
+  for (auto& p : pb) p.mutable_grad() = torch::full_like(p, std::nanf(""));
+  foreach_adam_step(ob, torch::ones({}));
+  for (size_t k = 0; k < pa.size(); ++k) {
+    const auto& sa = static_cast<torch::optim::AdamParamState&>(*oa.state().at(pa[k].unsafeGetTensorImpl()));
+    const auto& sb = static_cast<torch::optim::AdamParamState&>(*ob.state().at(pb[k].unsafeGetTensorImpl()));
+    EXPECT_TRUE(torch::equal(pa[k], pb[k])) << "skipped step, parameter " << k;
     EXPECT_TRUE(torch::equal(sa.exp_avg(), sb.exp_avg()) && torch::equal(sa.exp_avg_sq(), sb.exp_avg_sq())) << k;
   }
 }
@@ -672,6 +741,163 @@ TEST(Trainer, ShortRunBeatsRandomSearch) {
   // Returns are negative: beating RS by a margin means at most 70% of RS's penalty.
   EXPECT_GT(learned.episode_return.mean, 0.7 * rs.episode_return.mean)
       << "galopp " << learned.episode_return.mean << " vs rs " << rs.episode_return.mean;
+}
+
+// The message of f()'s ValueError; "" when it does not throw, "other: ..." for another
+// exception.
+template <class F>
+std::string error_of(F&& f) {
+  try {
+    f();
+  } catch (const ValueError& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    return std::string("other: ") + e.what();
+  }
+  return "";
+}
+
+void expect_all_in(const std::string& msg, const std::vector<std::string>& parts) {
+  EXPECT_FALSE(msg.empty()) << "no ValueError";
+  for (const auto& p : parts) EXPECT_NE(msg.find(p), std::string::npos) << "'" << p << "' not in: " << msg;
+}
+
+TEST(Config, SetOverridesAreCheckedForTheirCommand) {
+  const auto t = split_overrides({"num_agents=3", "lr=0.1"}, "train");
+  EXPECT_EQ(t.env, std::vector<std::string>{"num_agents=3"});
+  EXPECT_EQ(t.train, std::vector<std::string>{"lr=0.1"});
+  const auto e = split_overrides({"map=two_room"}, "eval");
+  EXPECT_EQ(e.env, std::vector<std::string>{"map=two_room"});
+  EXPECT_TRUE(e.train.empty());
+  for (const std::string cmd : {"eval", "bench", "soak", "train"}) {
+    expect_all_in(error_of([&] { split_overrides({"num_agentz=3"}, cmd); }), {"'num_agentz'", "galopp " + cmd});
+  }
+  for (const std::string cmd : {"eval", "bench", "soak"}) {
+    expect_all_in(error_of([&] { split_overrides({"lr=0.1"}, cmd); }), {"'lr'", "galopp " + cmd, "train key"});
+  }
+  expect_all_in(error_of([] { split_overrides({"lr"}, "train"); }), {"'lr'", "key=value"});
+}
+
+TEST(Config, MisspelledSectionsAndStrayKeysAreErrorsNamingTheFile) {
+  const std::string trian = "env:\n  map: two_room\ntrian:\n  lr: 0.1\n";
+  expect_all_in(error_of([&] { EnvConfig::from_yaml_string(trian, "a.yaml"); }), {"'trian'", "a.yaml"});
+  expect_all_in(error_of([&] { TrainConfig::from_yaml_string(trian, "a.yaml"); }), {"'trian'", "a.yaml"});
+  // A flat file with a misspelled section.
+  const std::string flat_trian = "map: two_room\ntrian:\n  lr: 0.1\n";
+  expect_all_in(error_of([&] { EnvConfig::from_yaml_string(flat_trian, "b.yaml"); }), {"'trian'", "b.yaml"});
+  expect_all_in(error_of([&] { TrainConfig::from_yaml_string(flat_trian, "b.yaml"); }), {"'trian'", "b.yaml"});
+  // Env keys at the top level beside a train: section are env keys.
+  const std::string beside = "map: two_room\nnum_agents: 3\ntrain:\n  lr: 0.1\n";
+  const EnvConfig env = EnvConfig::from_yaml_string(beside, "c.yaml");
+  EXPECT_EQ(env.map, "two_room");
+  EXPECT_EQ(env.num_agents, 3);
+  EXPECT_DOUBLE_EQ(TrainConfig::from_yaml_string(beside, "c.yaml").lr, 0.1);
+  // Env keys both at the top level and under env: is ambiguous.
+  const std::string both = "map: two_room\nenv:\n  num_agents: 3\n";
+  expect_all_in(error_of([&] { EnvConfig::from_yaml_string(both, "d.yaml"); }), {"'map'", "d.yaml"});
+  // A train key where env keys go, read by either loader.
+  expect_all_in(error_of([] { TrainConfig::from_yaml_string("lr: 0.1\n", "e.yaml"); }), {"'lr'", "e.yaml"});
+  expect_all_in(error_of([] { EnvConfig::from_yaml_string("lr: 0.1\n", "e.yaml"); }), {"'lr'", "e.yaml"});
+  expect_all_in(error_of([] { TrainConfig::from_yaml_string("env:\n  lr: 0.1\n", "f.yaml"); }), {"'lr'", "f.yaml"});
+  // An env key under train: and an unknown key under train:.
+  expect_all_in(error_of([] { TrainConfig::from_yaml_string("train:\n  map: x\n", "g.yaml"); }), {"'map'", "g.yaml"});
+  expect_all_in(error_of([] { TrainConfig::from_yaml_string("train:\n  lrr: 1\n", "h.yaml"); }), {"'lrr'", "h.yaml"});
+}
+
+TEST(Config, ShippedConfigsLoad) {
+  for (const char* name : {"four_room", "open_room", "open_room_long", "quick", "two_room"}) {
+    const std::string path = std::string(GALOPP_SOURCE_DIR) + "/configs/" + name + ".yaml";
+    EXPECT_EQ(error_of([&] { EnvConfig::from_yaml_file(path); }), "") << path;
+    EXPECT_EQ(error_of([&] { TrainConfig::from_yaml_file(path); }), "") << path;
+  }
+  EXPECT_EQ(EnvConfig::from_yaml_file(std::string(GALOPP_SOURCE_DIR) + "/configs/quick.yaml").map, "small_room");
+}
+
+TEST(Config, GradientClipAndMinibatchesAreChecked) {
+  TrainConfig c;
+  c.max_grad_norm = 0;
+  expect_all_in(error_of([&] { c.validate("t.yaml"); }), {"max_grad_norm", "t.yaml"});
+  TrainConfig d;
+  d.num_envs = 4;
+  d.rollout_steps = 10;
+  d.minibatches = 3;
+  expect_all_in(error_of([&] { d.validate("u.yaml"); }), {"minibatches = 3", "40", "u.yaml"});
+  d.minibatches = 4;
+  EXPECT_EQ(error_of([&] { d.validate("u.yaml"); }), "");
+}
+
+// reward_scale: 0 (1 / free cells) is one number for every env: a random pool's maps have
+// other free-cell counts, so it is refused there; an explicit scale is accepted.
+TEST(Trainer, RewardScaleZeroNeedsMapsOfOneFreeCellCount) {
+  EnvConfig env = tiny_env();
+  env.map = "random";
+  env.random_height = 12;
+  env.random_width = 12;
+  env.pool_size = 16;
+  TrainConfig cfg = tiny_train(temp_dir("reward_scale"));
+  expect_all_in(error_of([&] { Trainer t(env, cfg); }), {"reward_scale", "random"});
+  cfg.reward_scale = 0.01;
+  EXPECT_EQ(error_of([&] { Trainer t(env, cfg); }), "");
+}
+
+// --resume: a checkpoint of another env config, team or env count is refused, naming both
+// values; the same setting loads.
+TEST(Trainer, ResumeRefusesAnotherEnvConfigTeamOrEnvCount) {
+  torch::set_num_threads(1);
+  const std::string dir = temp_dir("mismatch");
+  const std::string ckpt = dir + "/checkpoint.pt";
+  {
+    Trainer t(tiny_env(), tiny_train(dir));
+    t.update();
+    t.update();
+    t.save_checkpoint(ckpt);
+  }
+  auto load_with = [&](const EnvConfig& env, const TrainConfig& cfg) {
+    return error_of([&] {
+      Trainer other(env, cfg);
+      other.load_checkpoint(ckpt);
+    });
+  };
+  TrainConfig more_envs = tiny_train(temp_dir("mismatch_envs"));
+  more_envs.num_envs = 8;
+  expect_all_in(load_with(tiny_env(), more_envs), {"num_envs", "4", "8", ckpt});
+  EnvConfig team = tiny_env();
+  team.num_agents = 3;
+  expect_all_in(load_with(team, tiny_train(temp_dir("mismatch_team"))), {"num_agents", "2", "3"});
+  EnvConfig rho = tiny_env();
+  rho.comm_range = 9;
+  expect_all_in(load_with(rho, tiny_train(temp_dir("mismatch_rho"))), {"comm_range", "8", "9"});
+  TrainConfig shared = tiny_train(temp_dir("mismatch_shared"));
+  shared.shared_actor = true;
+  expect_all_in(load_with(tiny_env(), shared), {"shared_actor"});
+  EXPECT_EQ(load_with(tiny_env(), tiny_train(temp_dir("mismatch_same"))), "");
+  // Through --resume (train(resume = true)) in the checkpoint's run directory.
+  TrainConfig resume_cfg = tiny_train(dir);
+  resume_cfg.num_envs = 8;
+  expect_all_in(error_of([&] {
+                  Trainer r(tiny_env(), resume_cfg);
+                  r.train(/*resume=*/true, false);
+                }),
+                {"num_envs"});
+}
+
+// A policy of another team size or window is refused when it first acts, naming both.
+TEST(Trainer, PolicyOfAnotherTeamOrWindowIsRefused) {
+  torch::set_num_threads(1);
+  const std::string dir = temp_dir("policy_shape");
+  Trainer t(tiny_env(), tiny_train(dir));
+  t.export_policy(dir + "/policy.pt");
+  EvalOptions opt;
+  opt.episodes = 1;
+  opt.progress = false;
+  EnvConfig team = tiny_env();
+  team.num_agents = 3;
+  expect_all_in(error_of([&] { evaluate(team, "galopp", learned_policy(load_policy(dir + "/policy.pt", torch::kCPU), false), opt); }),
+                {"N = 2", "N = 3"});
+  EnvConfig window = tiny_env();
+  window.sensing_range = 4;
+  expect_all_in(error_of([&] { evaluate(window, "galopp", learned_policy(load_policy(dir + "/policy.pt", torch::kCPU), false), opt); }),
+                {"g = 11", "g = 9"});
 }
 
 }  // namespace

@@ -125,7 +125,7 @@ torch::optim::AdamParamState& adam_state(torch::optim::Adam& opt, const torch::T
   return static_cast<torch::optim::AdamParamState&>(*slot);
 }
 
-void foreach_adam_step(torch::optim::Adam& opt) {
+void foreach_adam_step(torch::optim::Adam& opt, const torch::Tensor& skip) {
   torch::NoGradGuard no_grad;
   for (auto& group : opt.param_groups()) {
     const auto& o = static_cast<const torch::optim::AdamOptions&>(group.options());
@@ -149,13 +149,27 @@ void foreach_adam_step(torch::optim::Adam& opt) {
     const double beta1 = std::get<0>(o.betas()), beta2 = std::get<1>(o.betas());
     const double bias1 = 1 - std::pow(beta1, static_cast<double>(step));
     const double bias2 = 1 - std::pow(beta2, static_cast<double>(step));
-    at::_foreach_mul_(avgs, beta1);
-    at::_foreach_add_(avgs, grads, 1 - beta1);
-    at::_foreach_mul_(sqs, beta2);
-    at::_foreach_addcmul_(sqs, grads, grads, 1 - beta2);
+    if (skip.defined()) {
+      // A no-op where skip is 1, without reading it back: zero gradients (by selection, as
+      // NaN x 0 is NaN), betas of 1 (the moments stay), infinite denominators (the weights
+      // stay). Where skip is 0 each factor is exactly 1 or beta, so the arithmetic is Adam's.
+      const auto bad = skip.to(torch::kBool);
+      for (auto& g : grads) g.masked_fill_(bad, 0.0);
+      const auto f32 = skip.options().dtype(torch::kFloat32);
+      at::_foreach_mul_(avgs, torch::where(bad, torch::ones({}, f32), torch::full({}, beta1, f32)));
+      at::_foreach_add_(avgs, grads, 1 - beta1);
+      at::_foreach_mul_(sqs, torch::where(bad, torch::ones({}, f32), torch::full({}, beta2, f32)));
+      at::_foreach_addcmul_(sqs, grads, grads, 1 - beta2);
+    } else {
+      at::_foreach_mul_(avgs, beta1);
+      at::_foreach_add_(avgs, grads, 1 - beta1);
+      at::_foreach_mul_(sqs, beta2);
+      at::_foreach_addcmul_(sqs, grads, grads, 1 - beta2);
+    }
     auto denoms = at::_foreach_sqrt(sqs);
     at::_foreach_div_(denoms, std::sqrt(bias2));
     at::_foreach_add_(denoms, o.eps());
+    if (skip.defined()) at::_foreach_div_(denoms, (1.0 - skip).to(torch::kFloat32));
     at::_foreach_addcdiv_(params, avgs, denoms, -o.lr() / bias1);
   }
 }
@@ -207,6 +221,11 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
                      std::to_string(world));
   }
   local_envs_ = cfg_.num_envs / world;
+  if ((static_cast<int64_t>(cfg_.rollout_steps) * local_envs_) % cfg_.minibatches != 0) {
+    throw ValueError("minibatches = " + std::to_string(cfg_.minibatches) + " must divide each rank's rollout_steps x " +
+                     "num_envs / WORLD_SIZE = " + std::to_string(cfg_.rollout_steps) + " x " +
+                     std::to_string(local_envs_));
+  }
   if (env_cfg_.episode_length % cfg_.rollout_steps != 0) {
     throw ValueError("rollout_steps = " + std::to_string(cfg_.rollout_steps) + " must divide episode_length = " +
                      std::to_string(env_cfg_.episode_length) + " (updates align with episode boundaries)");
@@ -232,8 +251,17 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
   optimizer_ = std::make_unique<torch::optim::Adam>(net_->parameters(), torch::optim::AdamOptions(cfg_.lr).eps(1e-5));
   gen_ = at::globalContext().defaultGenerator(device_);
   value_norm_.init(device_);
-  const int free_cells = env_->pool().free_count[0];
-  reward_scale_ = cfg_.reward_scale > 0 ? cfg_.reward_scale : 1.0 / free_cells;
+  // reward_scale: 0 is 1 / free cells, one number for every env: refused for a pool whose
+  // maps differ in free cells (a random pool), where it would be map 0's for all.
+  const auto& free_cells = env_->pool().free_count;
+  const auto [fewest, most] = std::minmax_element(free_cells.begin(), free_cells.end());
+  if (cfg_.reward_scale == 0 && *fewest != *most) {
+    throw ValueError("reward_scale = 0 (1 / free cells) needs maps of one free-cell count; map = " + env_cfg_.map +
+                     " gives a pool of " + std::to_string(free_cells.size()) + " maps with " +
+                     std::to_string(*fewest) + " to " + std::to_string(*most) +
+                     " free cells: set reward_scale (e.g. 1 / the mean free-cell count)");
+  }
+  reward_scale_ = cfg_.reward_scale > 0 ? cfg_.reward_scale : 1.0 / free_cells.front();
   const int64_t per_update = static_cast<int64_t>(cfg_.num_envs) * cfg_.rollout_steps;
   total_updates_ = std::max<int64_t>(1, (cfg_.total_env_steps + per_update - 1) / per_update);
 
@@ -475,21 +503,24 @@ void Trainer::learn_minibatch(const torch::Tensor& idx) {
     for (auto& gr : grads) gr.div_(dist_->world_size());
   }
   // Clipping as torch::nn::utils::clip_grad_norm_, but without reading the norm back:
-  // a non-finite norm zeroes this minibatch's gradient (nothing non-finite reaches the
-  // weights or Adam's moments) and is reported after the update. One multi-tensor kernel
-  // for the per-parameter norms, one for the scaling.
+  // from the first minibatch of this update with a non-finite norm on, Adam's step is a
+  // no-op on the device (weights, moments and step counts unchanged; learn() corrects the
+  // host step counts) and the update stops after it. One multi-tensor kernel for the
+  // per-parameter norms, one for the scaling.
   const auto norm = torch::stack(at::_foreach_norm(grads, 2)).norm(2);
   const auto finite = torch::isfinite(norm);
-  const auto coef = torch::where(finite, (cfg_.max_grad_norm / (norm + 1e-6)).clamp_max(1.0), torch::zeros_like(norm));
+  const auto ok = finite & (first_bad_ < 0);
+  const auto coef = torch::where(ok, (cfg_.max_grad_norm / (norm + 1e-6)).clamp_max(1.0), torch::zeros_like(norm));
   at::_foreach_mul_(grads, coef);
+  const auto skip = torch::logical_not(ok).to(torch::kFloat32);
   if (cfg_.adam == "fused") {
-    fused_adam_step(torch::logical_not(finite).to(torch::kFloat32));
+    fused_adam_step(skip);
   } else {
-    foreach_adam_step(*optimizer_);
+    foreach_adam_step(*optimizer_, skip);
   }
   const auto row = torch::stack({loss.policy.detach(), loss.value.detach(), loss.entropy.detach(), loss.approx_kl,
                                  loss.clipfrac, norm.detach()}).to(torch::kFloat64);
-  stats_.add_(torch::where(finite, row, torch::zeros_like(row)));
+  stats_.add_(torch::where(ok, row, torch::zeros_like(row)));
   first_bad_.copy_(torch::where(torch::logical_not(finite) & (first_bad_ < 0), slot_, first_bad_));
   slot_.add_(1.0);
 }
@@ -588,10 +619,18 @@ void Trainer::learn(UpdateLog& log) {
   const auto host = torch::cat({stats_, first_bad_.unsqueeze(0)}).cpu();
   const auto* h = host.data_ptr<double>();
   if (h[6] >= 0) {
+    // Minibatch `bad` and every later one stepped nothing on the device; their host step
+    // counts are taken back, so Adam's state is the one minibatch `bad` found.
     const int bad = static_cast<int>(h[6]);
+    for (auto& p : optimizer_->param_groups().at(0).params()) {
+      if (!optimizer_->state().count(p.unsafeGetTensorImpl())) continue;
+      auto& st = adam_state(*optimizer_, p);
+      st.step(st.step() - (count - bad));
+    }
     throw std::runtime_error("non-finite gradient norm at epoch " + std::to_string(bad / cfg_.minibatches) +
                              ", minibatch " + std::to_string(bad % cfg_.minibatches) +
-                             " (its gradient was dropped): update stopped; the last good checkpoint is kept");
+                             ": update stopped there (that minibatch and later ones changed nothing); the last good "
+                             "checkpoint is kept");
   }
   std::vector<torch::Tensor> sums = {torch::tensor({h[0], h[1], h[2], h[3], h[4], log.explained_variance}, torch::kFloat64)};
   if (dist_) {  // logged diagnostics: the mean over ranks
@@ -727,9 +766,58 @@ void Trainer::save_checkpoint(const std::string& path) {
   if (std::rename(tmp.c_str(), path.c_str()) != 0) throw std::runtime_error("cannot rename " + tmp + " to " + path);
 }
 
+namespace {
+
+// "key: value" lines (EnvConfig::to_yaml, TrainConfig::to_yaml) as a map.
+std::map<std::string, std::string> yaml_lines(const std::string& text) {
+  std::map<std::string, std::string> out;
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto colon = line.find(": ");
+    if (colon != std::string::npos) out[line.substr(0, colon)] = line.substr(colon + 2);
+  }
+  return out;
+}
+
+[[noreturn]] void refuse_checkpoint(const std::string& path, const std::string& what, const std::string& saved,
+                                    const std::string& run) {
+  throw ValueError("checkpoint " + path + " is of another run: " + what + " = " + saved + " in the checkpoint, " + run +
+                   " in this run");
+}
+
+}  // namespace
+
 void Trainer::load_checkpoint(const std::string& path) {
   torch::serialize::InputArchive archive, model, optim;
   archive.load_from(path, device_);
+  // The run must be the checkpoint's: the same env config, team shape and env count.
+  {
+    c10::IValue env_yaml, train_yaml;
+    archive.read("env_config", env_yaml);
+    archive.read("train_config", train_yaml);
+    const auto saved_env = yaml_lines(env_yaml.toStringRef()), run_env = yaml_lines(env_cfg_.to_yaml());
+    for (const auto& [key, value] : run_env) {
+      const auto it = saved_env.find(key);
+      if (it != saved_env.end() && it->second != value) refuse_checkpoint(path, "env config key " + key, it->second, value);
+    }
+    torch::Tensor shape;
+    archive.read("shape", shape);
+    shape = shape.cpu();
+    const auto& s = net_->shape();
+    const int64_t run_shape[] = {s.num_agents, s.window, s.height, s.width, s.episode_length, int(s.shared_actor)};
+    const char* names[] = {"num_agents", "window", "height", "width", "episode_length", "shared_actor"};
+    for (int i = 0; i < 6; ++i) {
+      if (shape[i].item<int64_t>() != run_shape[i]) {
+        refuse_checkpoint(path, std::string("network ") + names[i], std::to_string(shape[i].item<int64_t>()),
+                          std::to_string(run_shape[i]));
+      }
+    }
+    const auto saved_envs = yaml_lines(train_yaml.toStringRef())["num_envs"];
+    if (saved_envs != std::to_string(cfg_.num_envs)) {
+      refuse_checkpoint(path, "num_envs", saved_envs, std::to_string(cfg_.num_envs));
+    }
+  }
   archive.read("model", model);
   net_->load(model);
   archive.read("optimizer", optim);

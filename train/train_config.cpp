@@ -1,5 +1,8 @@
 #include "train/train_config.h"
 
+#include <algorithm>
+
+#include "vecenv/config.h"
 #include "vecenv/config_keys.h"
 #include "vecenv/errors.h"
 
@@ -76,9 +79,20 @@ void TrainConfig::validate(const std::string& source) const {
   check_range("entropy_coef", entropy_coef, 0.0, 100.0, source);
   check_range("entropy_coef_final", entropy_coef_final, 0.0, 100.0, source);
   check_range("value_coef", value_coef, 0.0, 100.0, source);
-  check_range("max_grad_norm", max_grad_norm, 0.0, 1e6, source);
+  // Gradients are clipped to this norm; 0 would zero every gradient.
+  if (!(max_grad_norm > 0 && max_grad_norm <= 1e6)) {
+    config::bad_value("max_grad_norm", config::text(max_grad_norm), "a value in (0, 1e+06]", source);
+  }
   check_range("epochs", epochs, 1, 1000, source);
-  check_range("minibatches", minibatches, 1, num_envs * rollout_steps, source);
+  // Every sample of a rollout is in exactly one minibatch of an epoch.
+  const int64_t batch = static_cast<int64_t>(num_envs) * rollout_steps;
+  check_range("minibatches", minibatches, 1, static_cast<double>(batch), source);
+  if (batch % minibatches != 0) {
+    throw ValueError("minibatches = " + std::to_string(minibatches) + config::where(source) +
+                     ": must divide rollout_steps x num_envs = " + std::to_string(rollout_steps) + " x " +
+                     std::to_string(num_envs) + " = " + std::to_string(batch) +
+                     " (the remainder would be left out of every epoch)");
+  }
   check_range("num_threads", num_threads, 0, 4096, source);
   check_range("checkpoint_every_episodes", checkpoint_every_episodes, 0, 1 << 30, source);
   check_range("eval_episodes", eval_episodes, 0, 1 << 20, source);
@@ -92,7 +106,19 @@ void TrainConfig::validate(const std::string& source) const {
 }
 
 TrainConfig TrainConfig::from_yaml_string(const std::string& text, const std::string& source) {
-  return config::from_yaml_section<TrainConfig>(text, source, "train", /*top_level_fallback=*/false);
+  // The whole document is checked: a train key where env keys go is an error too.
+  const auto env_keys = EnvConfig::keys();
+  const auto sections = config::yaml_sections(text, source, env_keys);
+  for (const auto& kv : sections.env) {
+    if (std::find(env_keys.begin(), env_keys.end(), kv.first) == env_keys.end()) {
+      throw ValueError("unknown env config key '" + kv.first + "'" + config::where(source) +
+                       ": env keys stand at the top level or under env:, train keys under train:");
+    }
+  }
+  TrainConfig cfg;
+  for (const auto& [key, value] : sections.train) cfg.set(key, value, source);
+  cfg.validate(source);
+  return cfg;
 }
 
 TrainConfig TrainConfig::from_yaml_file(const std::string& path) {
@@ -100,5 +126,38 @@ TrainConfig TrainConfig::from_yaml_file(const std::string& path) {
 }
 
 std::string TrainConfig::to_yaml(const std::string& indent) const { return config::to_yaml(key_specs(), *this, indent); }
+
+SplitOverrides split_overrides(const std::vector<std::string>& overrides, const std::string& command) {
+  SplitOverrides out;
+  const auto env_keys = EnvConfig::keys();
+  std::vector<std::string> train_keys;
+  for (const auto& k : key_specs()) train_keys.push_back(k.name);
+  auto has = [](const std::vector<std::string>& keys, const std::string& key) {
+    return std::find(keys.begin(), keys.end(), key) != keys.end();
+  };
+  auto list = [](const std::vector<std::string>& keys) {
+    std::string s;
+    for (const auto& k : keys) s += (s.empty() ? "" : ", ") + k;
+    return s;
+  };
+  const std::string source = "--set of galopp " + command;
+  const bool trains = command == "train";
+  for (const auto& kv : overrides) {
+    std::string key, value;
+    config::split_override(kv, source, &key, &value);
+    if (has(env_keys, key)) {
+      out.env.push_back(kv);
+    } else if (has(train_keys, key) && trains) {
+      out.train.push_back(kv);
+    } else if (has(train_keys, key)) {
+      throw ValueError("--set " + kv + ": '" + key + "' is a train key, which galopp " + command +
+                       " does not use (only galopp train does); env keys: " + list(env_keys));
+    } else {
+      throw ValueError("--set " + kv + ": unknown key '" + key + "' for galopp " + command + "; env keys: " +
+                       list(env_keys) + (trains ? "; train keys: " + list(train_keys) : ""));
+    }
+  }
+  return out;
+}
 
 }  // namespace galopp

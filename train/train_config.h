@@ -70,11 +70,21 @@ struct TrainConfig {
   void set(const std::string& key, const std::string& value, const std::string& source);
   void apply_overrides(const std::vector<std::string>& overrides, const std::string& source);
   void validate(const std::string& source) const;
-  // Reads the `train:` section of a YAML document (absent section: defaults).
+  // Reads the `train:` section of a YAML document (absent section: defaults); the rest of
+  // the document is checked as EnvConfig reads it (unknown sections and keys are errors).
   static TrainConfig from_yaml_string(const std::string& text, const std::string& source);
   static TrainConfig from_yaml_file(const std::string& path);
   // "key: value" lines, each prefixed by indent.
   std::string to_yaml(const std::string& indent = "") const;
 };
+
+// The CLI's --set overrides of one command (train, eval, bench, soak), split into env keys
+// and train keys. Every command reads the env keys; only `train` reads the train keys. An
+// unknown key, or a train key given to a command that does not train, is a ValueError
+// naming the key and the command.
+struct SplitOverrides {
+  std::vector<std::string> env, train;
+};
+SplitOverrides split_overrides(const std::vector<std::string>& overrides, const std::string& command);
 
 }  // namespace galopp
