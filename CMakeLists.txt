@@ -100,6 +100,26 @@ endif()
 add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/distributed.cpp)
 target_link_libraries(galopp_train PUBLIC galopp_vecenv)
 
+# hw: the Crazyflie side (issue 18), on top of vecenv/train. galopp_hw_link has no torch
+# (CRTP codec, arena geometry, transports, the Crazyflie client): galopp-cfsim needs only it.
+# The Crazyradio transport is built only when libusb-1.0 is found; nothing requires it.
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+option(GALOPP_LIBUSB "Build the Crazyradio transport when libusb-1.0 is found" ON)
+find_package(PkgConfig QUIET)
+if(GALOPP_LIBUSB AND PkgConfig_FOUND)
+  pkg_check_modules(LIBUSB QUIET IMPORTED_TARGET libusb-1.0)
+endif()
+add_library(galopp_hw_link STATIC hw/crtp.cpp hw/arena.cpp hw/transport.cpp hw/crazyflie.cpp)
+target_include_directories(galopp_hw_link PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(galopp_hw_link PUBLIC Eigen3::Eigen Threads::Threads)
+if(LIBUSB_FOUND)
+  target_compile_definitions(galopp_hw_link PRIVATE GALOPP_HAVE_LIBUSB)
+  target_link_libraries(galopp_hw_link PRIVATE PkgConfig::LIBUSB)
+  message(STATUS "galopp: Crazyradio transport on (libusb-1.0 ${LIBUSB_VERSION})")
+else()
+  message(STATUS "galopp: Crazyradio transport off (libusb-1.0 not found)")
+endif()
+
 # ---- apps ---------------------------------------------------------------------------------
 add_executable(galopp apps/galopp.cpp)
 target_link_libraries(galopp PRIVATE galopp_train)
@@ -107,6 +127,7 @@ if(CLI11_FOUND)
   target_link_libraries(galopp PRIVATE CLI11::CLI11)
 endif()
 target_compile_definitions(galopp PRIVATE GALOPP_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+
 
 # ---- Python ------------------------------------------------------------------------------
 # galopp._galopp against the same LibTorch, with torch's own pybind11 and libtorch_python.

@@ -25,3 +25,9 @@ target_link_libraries(test_distributed PRIVATE galopp_train GTest::gtest_main)
 target_compile_definitions(test_distributed PRIVATE GALOPP_CLI_PATH="$<TARGET_FILE:galopp>")
 add_dependencies(test_distributed galopp)
 gtest_discover_tests(test_distributed DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
+
+# Crazyflie side: CRTP codec, arena, transports (no torch), and the executor end to end
+# against galopp-cfsim.
+add_executable(test_hw test_hw_crtp.cpp test_hw_arena.cpp test_hw_transport.cpp)
+target_link_libraries(test_hw PRIVATE galopp_hw_link GTest::gtest_main)
+gtest_discover_tests(test_hw DISCOVERY_TIMEOUT 60)
