@@ -128,6 +128,12 @@ if(CLI11_FOUND)
 endif()
 target_compile_definitions(galopp PRIVATE GALOPP_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 
+# galopp-cfsim: simulated Crazyflies over UDP CRTP; galopp-fly: the executor.
+add_executable(galopp-cfsim apps/galopp_cfsim.cpp)
+target_link_libraries(galopp-cfsim PRIVATE galopp_hw_link)
+if(CLI11_FOUND)
+  target_link_libraries(galopp-cfsim PRIVATE CLI11::CLI11)
+endif()
 
 # ---- Python ------------------------------------------------------------------------------
 # galopp._galopp against the same LibTorch, with torch's own pybind11 and libtorch_python.
