@@ -119,6 +119,8 @@ if(LIBUSB_FOUND)
 else()
   message(STATUS "galopp: Crazyradio transport off (libusb-1.0 not found)")
 endif()
+add_library(galopp_hw STATIC hw/executor.cpp)
+target_link_libraries(galopp_hw PUBLIC galopp_hw_link galopp_train)
 
 # ---- apps ---------------------------------------------------------------------------------
 add_executable(galopp apps/galopp.cpp)
@@ -131,8 +133,11 @@ target_compile_definitions(galopp PRIVATE GALOPP_SOURCE_DIR="${CMAKE_CURRENT_SOU
 # galopp-cfsim: simulated Crazyflies over UDP CRTP; galopp-fly: the executor.
 add_executable(galopp-cfsim apps/galopp_cfsim.cpp)
 target_link_libraries(galopp-cfsim PRIVATE galopp_hw_link)
+add_executable(galopp-fly apps/galopp_fly.cpp)
+target_link_libraries(galopp-fly PRIVATE galopp_hw)
 if(CLI11_FOUND)
   target_link_libraries(galopp-cfsim PRIVATE CLI11::CLI11)
+  target_link_libraries(galopp-fly PRIVATE CLI11::CLI11)
 endif()
 
 # ---- Python ------------------------------------------------------------------------------

@@ -70,6 +70,12 @@ bool Arena::inside_geofence(const Eigen::Vector3d& p) const {
   return p.allFinite() && (p.array() >= fence_lo_.array()).all() && (p.array() <= fence_hi_.array()).all();
 }
 
+double Arena::outside_geofence_m(const Eigen::Vector3d& p) const {
+  if (!p.allFinite()) return INFINITY;
+  const Eigen::Vector3d below = (fence_lo_ - p).cwiseMax(0.0), above = (p - fence_hi_).cwiseMax(0.0);
+  return (below + above).norm();
+}
+
 double Arena::separation(const Eigen::Vector3d& a, const Eigen::Vector3d& b) const {
   const Eigen::Vector3d d = a - b;
   const Eigen::Vector3d scaled(d.x() / cfg_.separation_xy_m, d.y() / cfg_.separation_xy_m, d.z() / cfg_.separation_z_m);

@@ -45,6 +45,7 @@ struct Cell {
 
 class Arena {
  public:
+  Arena() : Arena(ArenaConfig{}) {}
   explicit Arena(const ArenaConfig& cfg);
   const ArenaConfig& config() const { return cfg_; }
 
@@ -63,6 +64,8 @@ class Arena {
   bool inside_grid(const Cell& c) const { return c.r >= 0 && c.r < cfg_.rows && c.c >= 0 && c.c < cfg_.cols; }
   // Inside the geofence box (floor side open down to z = 0 minus the margin).
   bool inside_geofence(const Eigen::Vector3d& p) const;
+  // How far outside the geofence box a position is (0 inside; infinity for NaN).
+  double outside_geofence_m(const Eigen::Vector3d& p) const;
   // Ellipsoidal separation metric: < 1 is a conflict.
   double separation(const Eigen::Vector3d& a, const Eigen::Vector3d& b) const;
   // Drones i moving a[i] -> b[i] on a common time law s(t) in [0, 1] (every go_to of a
