@@ -362,7 +362,9 @@ class Simulator {
         return;
       case kHlStop:
         event(d, "stop", f);
+        if (d.mode == Mode::kFlying && d.pos.z() == 0) event(d, "landed");  // else when it hits the floor
         d.mode = Mode::kLanded;  // motors off
+        d.landing = false;
         return;
       case kHlGoTo:
       case kHlGoTo2: {

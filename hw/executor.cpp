@@ -42,6 +42,10 @@ void SafetyLimits::validate(const Arena& arena, const std::string& where) const 
   if (!(arrival_tolerance_m > 0 && arrival_tolerance_m < half_cell))
     throw ValueError(fmt::format("{}: arrival_tolerance_m = {}, expected in (0, {:.4f}) (half a cell: arrived must mean in the cell)",
                                  where, arrival_tolerance_m, half_cell));
+  if (command_copies < 1 || command_copies > 5)
+    throw ValueError(fmt::format("{}: command_copies = {}, expected 1..5", where, command_copies));
+  if (max_rejected_readings < 1)
+    throw ValueError(fmt::format("{}: max_rejected_readings = {}, expected >= 1", where, max_rejected_readings));
   if (resend_tries < 0 || battery_readings < 1)
     throw ValueError(fmt::format("{}: resend_tries = {} (>= 0), battery_readings = {} (>= 1)", where, resend_tries, battery_readings));
   if (!(min_battery_v >= 0 && min_battery_v < 4.2))
@@ -72,6 +76,7 @@ Executor::Executor(const EnvConfig& env_cfg, PolicyFn policy, ExecutorOptions op
   accepted_s_.assign(n, -1);
   seen_packets_.assign(n, 0);
   low_battery_.assign(n, 0);
+  rejected_run_.assign(n, 0);
   flying_.assign(n, false);
 }
 
@@ -112,10 +117,12 @@ void Executor::accept_readings() {
       ok = (p - accepted_[i]).norm() <= allowed;
     }
     if (!ok) {
+      ++rejected_run_[i];
       if (result_.rejected_readings++ % 25 == 0)
         note(fmt::format("drone {}: reading {} rejected (NaN or a jump from {})", i, vec(p), vec(accepted_[i])));
       continue;
     }
+    rejected_run_[i] = 0;
     accepted_[i] = p;
     accepted_s_[i] = t;
     low_battery_[i] = s.vbat_v < lim.min_battery_v ? low_battery_[i] + 1 : 0;
@@ -131,6 +138,9 @@ void Executor::check() {
     if (t - accepted_s_[i] > lim.watchdog_s)
       throw Abort(fmt::format("watchdog: drone {} ({}) has had no valid position for {:.2f} s (> {} s)", i, drones_[i]->uri(),
                               t - accepted_s_[i], lim.watchdog_s));
+    if (rejected_run_[i] >= lim.max_rejected_readings)
+      throw Abort(fmt::format("readings: drone {} reported {}, a jump from {} ({} readings in a row rejected)", i,
+                              vec(drones_[i]->state().position), vec(accepted_[i]), rejected_run_[i]));
     if (low_battery_[i] >= lim.battery_readings)
       throw Abort(fmt::format("battery: drone {} at {:.2f} V, under {} V for {} readings", i, drones_[i]->state().vbat_v,
                               lim.min_battery_v, low_battery_[i]));
@@ -163,7 +173,7 @@ void Executor::send_go_to(int i, const Eigen::Vector3d& target, double duration_
     ++result_.go_to_refused;
     throw Abort(fmt::format("geofence: drone {}'s target {} is outside the fence; the go_to was not sent", i, vec(target)));
   }
-  drones_[i]->go_to(target, duration_s);
+  for (int k = 0; k < opt_.limits.command_copies; ++k) drones_[i]->go_to(target, duration_s);
   ++result_.go_to_sent;
 }
 
@@ -229,7 +239,8 @@ void Executor::land_all(bool emergency) {
   aborting_ = emergency;
   const int n = static_cast<int>(drones_.size());
   const auto& lim = opt_.limits;
-  const int repeats = emergency ? 3 : 1;  // blind redundancy: no reply confirms a command
+  // Blind redundancy: no reply confirms a command.
+  const int repeats = emergency ? std::max(3, lim.command_copies) : lim.command_copies;
   auto silent = [&](int i) { return now_s() - accepted_s_[i] > lim.watchdog_s; };
   // 1. Home, each at its own layer.
   std::vector<Eigen::Vector3d> targets(n);
@@ -256,8 +267,13 @@ void Executor::land_all(bool emergency) {
     });
     if (silent(i)) {
       result_.silent_drones.push_back(i);
-      note(fmt::format("drone {} is silent: land sent blind", i));
-    } else if (!down) {
+      note(fmt::format("drone {} is silent: land sent blind (no stop: it may still be in the air)", i));
+    } else if (down) {
+      // On the ground: let the planner finish, then cut the motors (the high-level land
+      // leaves them idling).
+      wait(0.3, [] { return false; });
+      for (int r = 0; r < repeats + 1; ++r) drones_[i]->stop();
+    } else {
       drones_[i]->land(opt_.arena.origin_m.z(), lim.land_duration_s);
       note(fmt::format("drone {} not down after {:.1f} s at z = {:.3f}", i, lim.land_duration_s + lim.arrival_timeout_s,
                        accepted_[i].z()));
@@ -381,7 +397,7 @@ FlightResult Executor::run() {
     std::vector<Eigen::Vector3d> up(n);
     for (int i = 0; i < n; ++i) {
       up[i] = Eigen::Vector3d(home_[i].x(), home_[i].y(), opt_.arena.origin_m.z() + arena_.height_m(i));
-      drones_[i]->takeoff(up[i].z(), lim.takeoff_duration_s);
+      for (int k = 0; k < lim.command_copies; ++k) drones_[i]->takeoff(up[i].z(), lim.takeoff_duration_s);
       flying_[i] = true;
     }
     note("take-off");
@@ -393,7 +409,8 @@ FlightResult Executor::run() {
     for (int attempt = 0; !wait(lim.takeoff_duration_s + lim.arrival_timeout_s, all_up); ++attempt) {
       if (attempt >= lim.resend_tries) throw Abort("take-off: not every drone reached its layer");
       for (int i = 0; i < n; ++i)
-        if (std::abs(accepted_[i].z() - up[i].z()) > lim.arrival_tolerance_m) drones_[i]->takeoff(up[i].z(), lim.takeoff_duration_s);
+        if (std::abs(accepted_[i].z() - up[i].z()) > lim.arrival_tolerance_m)
+          for (int k = 0; k < lim.command_copies; ++k) drones_[i]->takeoff(up[i].z(), lim.takeoff_duration_s);
     }
     // Leg 0 to the simulator's spawn cells, then every steps_per_waypoint-th cell.
     std::vector<Cell> predicted = cells();

@@ -14,7 +14,8 @@
 //                 their closest approach (Arena::min_separation_on_moves), else abort
 //   speed limit   a leg lasts max(min_leg_duration_s, longest move / max_speed_m_s)
 //   readings      NaN or a jump (farther from the last accepted reading than max_jump_m +
-//                 max_plausible_speed_m_s * dt) is rejected, not used
+//                 max_plausible_speed_m_s * min(dt, 0.1 s)) is rejected, not used; a
+//                 run of max_rejected_readings rejections aborts (a jump that persists)
 //   watchdog      a drone without an accepted reading for watchdog_s aborts (link silent,
 //                 drone silent, or readings rejected)
 //   battery       battery_readings consecutive readings under min_battery_v abort
@@ -44,8 +45,12 @@ struct SafetyLimits {
   double arrival_timeout_s = 2.0;      // beyond a leg's duration, before a resend
   int resend_tries = 3;
   double watchdog_s = 0.5;
-  double max_jump_m = 0.3;
-  double max_plausible_speed_m_s = 3.0;
+  double max_jump_m = 0.2;
+  double max_plausible_speed_m_s = 1.5;  // with max_jump_m: at most 0.35 m between readings
+  // Every high-level command is sent this many times back to back: none is acknowledged,
+  // and a repeated go_to / land only replans the same goal a few ms later.
+  int command_copies = 2;
+  int max_rejected_readings = 5;  // consecutive rejections of one drone: a jump that persists
   double min_battery_v = 3.3;
   int battery_readings = 10;
   double fence_slack_m = 0.15;         // measured positions may overshoot the fence this much
@@ -133,7 +138,7 @@ class Executor {
   std::vector<Eigen::Vector3d> home_, accepted_;
   std::vector<double> accepted_s_;
   std::vector<int64_t> seen_packets_;
-  std::vector<int> low_battery_;
+  std::vector<int> low_battery_, rejected_run_;
   std::vector<bool> flying_;
   FlightResult result_;
   double t0_ = 0;
