@@ -26,13 +26,15 @@ target_compile_definitions(test_distributed PRIVATE GALOPP_CLI_PATH="$<TARGET_FI
 add_dependencies(test_distributed galopp)
 gtest_discover_tests(test_distributed DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
 
-# Crazyflie side: CRTP codec, arena, transports (no torch), and the executor end to end
-# against galopp-cfsim.
-add_executable(test_hw test_hw_crtp.cpp test_hw_arena.cpp test_hw_transport.cpp)
-target_link_libraries(test_hw PRIVATE galopp_hw_link GTest::gtest_main)
-gtest_discover_tests(test_hw DISCOVERY_TIMEOUT 60)
-add_executable(test_hw_fly test_hw_fly.cpp)
-target_link_libraries(test_hw_fly PRIVATE galopp_hw GTest::gtest_main)
-target_compile_definitions(test_hw_fly PRIVATE GALOPP_CFSIM_PATH="$<TARGET_FILE:galopp-cfsim>")
-add_dependencies(test_hw_fly galopp-cfsim)
-gtest_discover_tests(test_hw_fly DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 180 LABELS hw_e2e)
+if(TARGET galopp_hw)
+  # Crazyflie side: CRTP codec, arena, transports (no torch), and the executor end to end
+  # against galopp-cfsim.
+  add_executable(test_hw test_hw_crtp.cpp test_hw_arena.cpp test_hw_transport.cpp)
+  target_link_libraries(test_hw PRIVATE galopp_hw_link GTest::gtest_main)
+  gtest_discover_tests(test_hw DISCOVERY_TIMEOUT 60)
+  add_executable(test_hw_fly test_hw_fly.cpp)
+  target_link_libraries(test_hw_fly PRIVATE galopp_hw GTest::gtest_main)
+  target_compile_definitions(test_hw_fly PRIVATE GALOPP_CFSIM_PATH="$<TARGET_FILE:galopp-cfsim>")
+  add_dependencies(test_hw_fly galopp-cfsim)
+  gtest_discover_tests(test_hw_fly DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 180 LABELS hw_e2e)
+endif()
