@@ -97,7 +97,10 @@ if(GALOPP_WITH_CUDA)
 endif()
 
 # train: networks, MAPPO, checkpoints.
-add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/eval_marks.cpp train/distributed.cpp)
+# mappo.cpp is the algorithm; the machinery it calls is in the files beside it.
+add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/cuda_graphs.cpp
+                                train/optimizers.cpp train/device.cpp train/profiling.cpp train/checkpoint.cpp
+                                train/run_log.cpp train/learned_policy.cpp train/eval_marks.cpp train/distributed.cpp)
 target_link_libraries(galopp_train PUBLIC galopp_vecenv)
 
 # hw: the Crazyflie side (issue 18), on top of vecenv/train. galopp_hw_link has no torch

@@ -10,6 +10,8 @@
 #include <fstream>
 #include <iostream>
 
+#include "train/checkpoint.h"
+#include "train/learned_policy.h"
 #include "train/mappo.h"
 #include "vecenv/progress.h"
 #include "vecenv/backend.h"

@@ -14,7 +14,8 @@
 #include <sstream>
 
 #include "hw/executor.h"
-#include "train/mappo.h"
+#include "train/checkpoint.h"
+#include "train/learned_policy.h"
 #include "vecenv/errors.h"
 
 namespace {

@@ -5,6 +5,8 @@
 
 #include <sstream>
 
+#include "train/checkpoint.h"
+#include "train/learned_policy.h"
 #include "train/mappo.h"
 #include "vecenv/errors.h"
 #include "vecenv/evaluate.h"

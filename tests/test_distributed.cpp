@@ -7,6 +7,7 @@
 #include <string>
 
 #include "tests/test_util.h"
+#include "train/checkpoint.h"
 #include "train/mappo.h"
 #include "vecenv/files.h"
 

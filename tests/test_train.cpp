@@ -8,6 +8,8 @@
 
 
 #include "tests/test_util.h"
+#include "train/checkpoint.h"
+#include "train/learned_policy.h"
 #include "train/mappo.h"
 #include "vecenv/errors.h"
 #include "vecenv/files.h"

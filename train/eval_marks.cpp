@@ -5,7 +5,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "train/mappo.h"
+#include "train/learned_policy.h"
 #include "vecenv/files.h"
 
 namespace galopp {
@@ -48,9 +48,7 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
       }
     }
   }
-  const std::string tmp = path_ + ".tmp";
-  std::ofstream(tmp, std::ios::trunc) << kept;
-  if (std::rename(tmp.c_str(), path_.c_str()) != 0) throw std::runtime_error("cannot rename " + tmp + " to " + path_);
+  atomic_write_text(path_, kept);
   if (!have_reference) append(galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), opt_), 0, 0.0);
 }
 

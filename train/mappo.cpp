@@ -1,19 +1,22 @@
+// MAPPO for GALOPP, top to bottom:
+//   1. set-up: the env shard, the network, Adam, the rollout buffers;
+//   2. the rollout: K steps of every env (policy, sampled actions, env step) into buffers;
+//   3. returns and advantages: GAE with truncation bootstrapping;
+//   4. the PPO objective, and the value normalizer;
+//   5. the learning phase: epochs x minibatches of the clipped objective, clipping, Adam;
+//   6. the update and the run loop: logs, checkpoints, evaluations at marks.
+// The machinery it calls lives beside it (train/mappo.h names the files).
 #include "train/mappo.h"
-#include "train/eval_marks.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
-#include <sstream>
-
-#include <ATen/autocast_mode.h>
-#include <torch/csrc/autograd/profiler_kineto.h>
-
-#include <algorithm>
-#include <map>
 #include <optional>
 
+#include "train/device.h"
+#include "train/eval_marks.h"
+#include "train/profiling.h"
 #include "vecenv/errors.h"
 #include "vecenv/files.h"
 #include "vecenv/progress.h"
@@ -21,188 +24,9 @@
 namespace galopp {
 
 // ---------------------------------------------------------------------------------------
-// Returns and advantages
-// ---------------------------------------------------------------------------------------
-torch::Tensor compute_gae(const torch::Tensor& rewards, const torch::Tensor& values, const torch::Tensor& dones,
-                          const torch::Tensor& final_values, const torch::Tensor& last_value, double gamma,
-                          double lambda) {
-  const int64_t K = rewards.size(0);
-  auto adv = torch::empty_like(rewards);
-  auto running = torch::zeros_like(last_value);
-  for (int64_t k = K - 1; k >= 0; --k) {
-    const auto next_value = k == K - 1 ? last_value : values[k + 1];
-    const auto alive = 1.0 - dones[k];
-    // Truncation: bootstrap from the finished episode's last observation, cut the trace.
-    const auto bootstrap = alive * next_value + dones[k] * final_values[k];
-    const auto delta = rewards[k] + gamma * bootstrap - values[k];
-    running = delta + gamma * lambda * alive * running;
-    adv[k] = running;
-  }
-  return adv;
-}
-
-// ---------------------------------------------------------------------------------------
-// The PPO objective
-// ---------------------------------------------------------------------------------------
-PpoLoss ppo_loss(const torch::Tensor& logp, const torch::Tensor& old_logp, const torch::Tensor& advantages,
-                 const torch::Tensor& values, const torch::Tensor& old_values, const torch::Tensor& targets,
-                 const torch::Tensor& entropy, const TrainConfig& cfg, const torch::Tensor& entropy_coef) {
-  PpoLoss out;
-  const auto log_ratio = logp - old_logp;
-  const auto ratio = log_ratio.exp();
-  const auto adv = advantages.unsqueeze(1);  // the team advantage, for every agent
-  const auto surr1 = ratio * adv;
-  const auto surr2 = ratio.clamp(1.0 - cfg.clip, 1.0 + cfg.clip) * adv;
-  out.policy = -torch::min(surr1, surr2).mean();  // mean over agents and samples
-  auto vloss = (values - targets).pow(2);
-  if (cfg.value_clip > 0) {
-    const auto clipped = old_values + (values - old_values).clamp(-cfg.value_clip, cfg.value_clip);
-    vloss = torch::max(vloss, (clipped - targets).pow(2));
-  }
-  out.value = 0.5 * vloss.mean();
-  out.entropy = entropy.mean();
-  out.total = entropy_coef.defined() ? out.policy + cfg.value_coef * out.value - entropy_coef * out.entropy
-                                      : out.policy + cfg.value_coef * out.value - cfg.entropy_coef * out.entropy;
-  {
-    torch::NoGradGuard no_grad;
-    out.approx_kl = ((ratio - 1.0) - log_ratio).mean();
-    out.clipfrac = ((ratio - 1.0).abs() > cfg.clip).to(torch::kFloat32).mean();
-  }
-  return out;
-}
-
-// ---------------------------------------------------------------------------------------
-// Value normalization
-// ---------------------------------------------------------------------------------------
-void ValueNorm::init(const torch::Device& device) {
-  const auto opt = torch::dtype(torch::kFloat64).device(device);
-  mean = torch::zeros({}, opt);
-  var = torch::ones({}, opt);
-  count = torch::full({}, 1e-4, opt);
-}
-
-void ValueNorm::update(const torch::Tensor& x, Collective* dist) {
-  const auto xd = x.to(torch::kFloat64);
-  double n = static_cast<double>(xd.numel());
-  torch::Tensor batch_mean = xd.mean(), batch_var = xd.var(/*unbiased=*/false);
-  if (dist && dist->world_size() > 1) {
-    std::vector<torch::Tensor> m = {xd.sum(), xd.pow(2).sum(), torch::tensor(n, xd.options())};
-    dist->all_reduce_sum(m);
-    n = m[2].item<double>();
-    batch_mean = m[0] / n;
-    batch_var = m[1] / n - batch_mean.pow(2);
-  }
-  const auto total = count + n;
-  const auto delta = batch_mean - mean;
-  // In place: the rollout's CUDA graphs read these tensors at fixed addresses.
-  const auto new_mean = mean + delta * n / total;
-  const auto new_var = (var * count + batch_var * n + delta.pow(2) * count * n / total) / total;
-  mean.copy_(new_mean);
-  var.copy_(new_var);
-  count.copy_(total);
-}
-
-torch::Tensor ValueNorm::normalize(const torch::Tensor& x) const {
-  return ((x.to(torch::kFloat64) - mean) / (var + 1e-8).sqrt()).to(x.scalar_type());
-}
-
-torch::Tensor ValueNorm::denormalize(const torch::Tensor& x) const {
-  return (x.to(torch::kFloat64) * (var + 1e-8).sqrt() + mean).to(x.scalar_type());
-}
-
-// ---------------------------------------------------------------------------------------
-// Adam with multi-tensor kernels
-// ---------------------------------------------------------------------------------------
-torch::optim::AdamParamState& adam_state(torch::optim::Adam& opt, const torch::Tensor& p) {
-  auto& slot = opt.state()[p.unsafeGetTensorImpl()];
-  if (!slot) {  // as torch::optim::Adam initializes its state
-    auto fresh = std::make_unique<torch::optim::AdamParamState>();
-    fresh->step(0);
-    fresh->exp_avg(torch::zeros_like(p, torch::MemoryFormat::Preserve));
-    fresh->exp_avg_sq(torch::zeros_like(p, torch::MemoryFormat::Preserve));
-    slot = std::move(fresh);
-  }
-  return static_cast<torch::optim::AdamParamState&>(*slot);
-}
-
-void foreach_adam_step(torch::optim::Adam& opt, const torch::Tensor& skip) {
-  torch::NoGradGuard no_grad;
-  for (auto& group : opt.param_groups()) {
-    const auto& o = static_cast<const torch::optim::AdamOptions&>(group.options());
-    if (o.weight_decay() != 0 || o.amsgrad()) {
-      throw std::logic_error("foreach_adam_step: weight decay and amsgrad are not implemented");
-    }
-    std::vector<torch::Tensor> params, grads, avgs, sqs;
-    int64_t step = 0;
-    for (auto& p : group.params()) {
-      if (!p.grad().defined()) continue;
-      auto& st = adam_state(opt, p);
-      st.step(st.step() + 1);
-      if (step != 0 && st.step() != step) throw std::logic_error("foreach_adam_step: parameters at different steps");
-      step = st.step();
-      params.push_back(p);
-      grads.push_back(p.grad());
-      avgs.push_back(st.exp_avg());
-      sqs.push_back(st.exp_avg_sq());
-    }
-    if (params.empty()) continue;
-    const double beta1 = std::get<0>(o.betas()), beta2 = std::get<1>(o.betas());
-    const double bias1 = 1 - std::pow(beta1, static_cast<double>(step));
-    const double bias2 = 1 - std::pow(beta2, static_cast<double>(step));
-    if (skip.defined()) {
-      // A no-op where skip is 1, without reading it back: zero gradients (by selection, as
-      // NaN x 0 is NaN), betas of 1 (the moments stay), infinite denominators (the weights
-      // stay). Where skip is 0 each factor is exactly 1 or beta, so the arithmetic is Adam's.
-      const auto bad = skip.to(torch::kBool);
-      for (auto& g : grads) g.masked_fill_(bad, 0.0);
-      const auto f32 = skip.options().dtype(torch::kFloat32);
-      at::_foreach_mul_(avgs, torch::where(bad, torch::ones({}, f32), torch::full({}, beta1, f32)));
-      at::_foreach_add_(avgs, grads, 1 - beta1);
-      at::_foreach_mul_(sqs, torch::where(bad, torch::ones({}, f32), torch::full({}, beta2, f32)));
-      at::_foreach_addcmul_(sqs, grads, grads, 1 - beta2);
-    } else {
-      at::_foreach_mul_(avgs, beta1);
-      at::_foreach_add_(avgs, grads, 1 - beta1);
-      at::_foreach_mul_(sqs, beta2);
-      at::_foreach_addcmul_(sqs, grads, grads, 1 - beta2);
-    }
-    auto denoms = at::_foreach_sqrt(sqs);
-    at::_foreach_div_(denoms, std::sqrt(bias2));
-    at::_foreach_add_(denoms, o.eps());
-    if (skip.defined()) at::_foreach_div_(denoms, (1.0 - skip).to(torch::kFloat32));
-    at::_foreach_addcdiv_(params, avgs, denoms, -o.lr() / bias1);
-  }
-}
-
-// ---------------------------------------------------------------------------------------
-// Trainer
+// 1. Set-up
 // ---------------------------------------------------------------------------------------
 namespace {
-
-torch::Device resolve_device(const std::string& name) {
-  if (name == "cpu") return torch::kCPU;
-  const bool cuda = torch::cuda::is_available();
-  if (name == "cuda" && !cuda) throw ValueError("train device = cuda, but torch sees no CUDA device");
-  return cuda ? torch::Device(torch::kCUDA, 0) : torch::Device(torch::kCPU);
-}
-
-// bf16 autocast of the network's forward passes on CUDA (precision: bf16); the outputs are
-// cast back to float32 before any loss or sampling.
-struct AutocastScope {
-  bool on;
-  explicit AutocastScope(bool enable) : on(enable) {
-    if (!on) return;
-    at::autocast::set_autocast_dtype(at::kCUDA, at::kBFloat16);
-    at::autocast::set_autocast_enabled(at::kCUDA, true);
-  }
-  ~AutocastScope() {
-    if (!on) return;
-    at::autocast::set_autocast_enabled(at::kCUDA, false);
-    at::autocast::clear_cache();
-  }
-  AutocastScope(const AutocastScope&) = delete;
-  AutocastScope& operator=(const AutocastScope&) = delete;
-};
 
 void check_finite(const torch::Tensor& t, const std::string& what) {
   if (!torch::isfinite(t).all().item<bool>()) {
@@ -310,23 +134,6 @@ torch::Tensor Trainer::sample_actions(const torch::Tensor& logits) {
   return (logits + env_->policy_noise()).argmax(-1);
 }
 
-namespace {
-
-// Wall time of phases; with `exact`, the device is synchronized at each boundary.
-struct PhaseClock {
-  bool exact, cuda;
-  std::chrono::steady_clock::time_point last = std::chrono::steady_clock::now();
-  double lap() {
-    if (exact && cuda) torch::cuda::synchronize();
-    const auto now = std::chrono::steady_clock::now();
-    const double s = std::chrono::duration<double>(now - last).count();
-    last = now;
-    return s;
-  }
-};
-
-}  // namespace
-
 PolicyOutput Trainer::policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj) {
   AutocastScope autocast(bf16_);
   const auto out = net_->forward(obs, state, adj);
@@ -338,6 +145,9 @@ torch::Tensor Trainer::critic_forward(const torch::Tensor& obs, const torch::Ten
   return net_->critic_value(net_->embed(obs, state)).to(torch::kFloat32);
 }
 
+// ---------------------------------------------------------------------------------------
+// 2. The rollout
+// ---------------------------------------------------------------------------------------
 // One rollout step in two phases with fixed addresses (rollout buffers at k, the env's
 // buffers, the network's parameters, the value normalizer), so each can be a CUDA graph.
 void Trainer::rollout_inference(int k) {
@@ -359,45 +169,9 @@ void Trainer::rollout_env_step(int k) {
 }
 
 bool Trainer::use_graphs() const {
-#ifdef GALOPP_WITH_CUDA
   // Not under bf16 autocast: its weight-cast cache does not belong in a graph.
-  return cfg_.cuda_graph != "off" && device_.is_cuda() && !bf16_;
-#else
-  return false;
-#endif
+  return CudaGraphs::available() && cfg_.cuda_graph != "off" && device_.is_cuda() && !bf16_;
 }
-
-#ifdef GALOPP_WITH_CUDA
-namespace {
-// fn's kernels captured as a graph on a side stream (replayed later on the current one),
-// allocating from pool; nothing is left capturing when fn throws.
-std::unique_ptr<at::cuda::CUDAGraph> capture_graph(at::cuda::MempoolId_t pool, const std::function<void()>& fn) {
-  auto graph = std::make_unique<at::cuda::CUDAGraph>();
-  c10::cuda::CUDAStreamGuard guard(c10::cuda::getStreamFromPool());
-  graph->capture_begin(pool);
-  try {
-    fn();
-  } catch (...) {
-    graph->capture_end();
-    throw;
-  }
-  graph->capture_end();
-  return graph;
-}
-}  // namespace
-
-void Trainer::capture_rollout_step(int k) {
-  // Replayed in capture order every update, so all graphs can share one memory pool.
-  if (k == 0) graph_pool_ = at::cuda::graph_pool_handle();
-  rollout_graphs_.push_back(capture_graph(graph_pool_, [&] { rollout_inference(k); }));
-  rollout_graphs_.push_back(capture_graph(graph_pool_, [&] { rollout_env_step(k); }));
-}
-
-void Trainer::replay_rollout_graph(int i) { rollout_graphs_.at(i)->replay(); }
-#else
-void Trainer::capture_rollout_step(int) {}
-void Trainer::replay_rollout_graph(int) {}
-#endif
 
 void Trainer::collect_rollout(UpdateLog& log) {
   torch::NoGradGuard no_grad;
@@ -422,10 +196,13 @@ void Trainer::collect_rollout(UpdateLog& log) {
       rollout_env_step(k);
       log.env_s += clock.lap();
     } else {
-      if (capture) capture_rollout_step(k);
-      replay_rollout_graph(2 * k);
+      if (capture) {  // replayed in capture order every update, so they share one pool
+        rollout_graphs_.capture([&] { rollout_inference(k); });
+        rollout_graphs_.capture([&] { rollout_env_step(k); });
+      }
+      rollout_graphs_.replay(2 * k);
       log.inference_s += clock.lap();
-      replay_rollout_graph(2 * k + 1);
+      rollout_graphs_.replay(2 * k + 1);
       log.env_s += clock.lap();
     }
     if (++episode_step_ == T) {  // every env finishes now: episodes run in lock step
@@ -455,6 +232,96 @@ void Trainer::collect_rollout(UpdateLog& log) {
   }
 }
 
+// ---------------------------------------------------------------------------------------
+// 3. Returns and advantages
+// ---------------------------------------------------------------------------------------
+torch::Tensor compute_gae(const torch::Tensor& rewards, const torch::Tensor& values, const torch::Tensor& dones,
+                          const torch::Tensor& final_values, const torch::Tensor& last_value, double gamma,
+                          double lambda) {
+  const int64_t K = rewards.size(0);
+  auto adv = torch::empty_like(rewards);
+  auto running = torch::zeros_like(last_value);
+  for (int64_t k = K - 1; k >= 0; --k) {
+    const auto next_value = k == K - 1 ? last_value : values[k + 1];
+    const auto alive = 1.0 - dones[k];
+    // Truncation: bootstrap from the finished episode's last observation, cut the trace.
+    const auto bootstrap = alive * next_value + dones[k] * final_values[k];
+    const auto delta = rewards[k] + gamma * bootstrap - values[k];
+    running = delta + gamma * lambda * alive * running;
+    adv[k] = running;
+  }
+  return adv;
+}
+
+// ---------------------------------------------------------------------------------------
+// 4. The PPO objective and the value normalizer
+// ---------------------------------------------------------------------------------------
+PpoLoss ppo_loss(const torch::Tensor& logp, const torch::Tensor& old_logp, const torch::Tensor& advantages,
+                 const torch::Tensor& values, const torch::Tensor& old_values, const torch::Tensor& targets,
+                 const torch::Tensor& entropy, const TrainConfig& cfg, const torch::Tensor& entropy_coef) {
+  PpoLoss out;
+  const auto log_ratio = logp - old_logp;
+  const auto ratio = log_ratio.exp();
+  const auto adv = advantages.unsqueeze(1);  // the team advantage, for every agent
+  const auto surr1 = ratio * adv;
+  const auto surr2 = ratio.clamp(1.0 - cfg.clip, 1.0 + cfg.clip) * adv;
+  out.policy = -torch::min(surr1, surr2).mean();  // mean over agents and samples
+  auto vloss = (values - targets).pow(2);
+  if (cfg.value_clip > 0) {
+    const auto clipped = old_values + (values - old_values).clamp(-cfg.value_clip, cfg.value_clip);
+    vloss = torch::max(vloss, (clipped - targets).pow(2));
+  }
+  out.value = 0.5 * vloss.mean();
+  out.entropy = entropy.mean();
+  out.total = entropy_coef.defined() ? out.policy + cfg.value_coef * out.value - entropy_coef * out.entropy
+                                      : out.policy + cfg.value_coef * out.value - cfg.entropy_coef * out.entropy;
+  {
+    torch::NoGradGuard no_grad;
+    out.approx_kl = ((ratio - 1.0) - log_ratio).mean();
+    out.clipfrac = ((ratio - 1.0).abs() > cfg.clip).to(torch::kFloat32).mean();
+  }
+  return out;
+}
+
+void ValueNorm::init(const torch::Device& device) {
+  const auto opt = torch::dtype(torch::kFloat64).device(device);
+  mean = torch::zeros({}, opt);
+  var = torch::ones({}, opt);
+  count = torch::full({}, 1e-4, opt);
+}
+
+void ValueNorm::update(const torch::Tensor& x, Collective* dist) {
+  const auto xd = x.to(torch::kFloat64);
+  double n = static_cast<double>(xd.numel());
+  torch::Tensor batch_mean = xd.mean(), batch_var = xd.var(/*unbiased=*/false);
+  if (dist && dist->world_size() > 1) {
+    std::vector<torch::Tensor> m = {xd.sum(), xd.pow(2).sum(), torch::tensor(n, xd.options())};
+    dist->all_reduce_sum(m);
+    n = m[2].item<double>();
+    batch_mean = m[0] / n;
+    batch_var = m[1] / n - batch_mean.pow(2);
+  }
+  const auto total = count + n;
+  const auto delta = batch_mean - mean;
+  // In place: the rollout's CUDA graphs read these tensors at fixed addresses.
+  const auto new_mean = mean + delta * n / total;
+  const auto new_var = (var * count + batch_var * n + delta.pow(2) * count * n / total) / total;
+  mean.copy_(new_mean);
+  var.copy_(new_var);
+  count.copy_(total);
+}
+
+torch::Tensor ValueNorm::normalize(const torch::Tensor& x) const {
+  return ((x.to(torch::kFloat64) - mean) / (var + 1e-8).sqrt()).to(x.scalar_type());
+}
+
+torch::Tensor ValueNorm::denormalize(const torch::Tensor& x) const {
+  return (x.to(torch::kFloat64) * (var + 1e-8).sqrt() + mean).to(x.scalar_type());
+}
+
+// ---------------------------------------------------------------------------------------
+// 5. The learning phase
+// ---------------------------------------------------------------------------------------
 // One minibatch of the PPO update: forward, losses, backward, clipping, Adam, and the
 // sums of the logged losses (stats_) and the first minibatch with a non-finite gradient
 // norm (first_bad_), all on the device. Every tensor it reads has a fixed address (the
@@ -514,7 +381,7 @@ void Trainer::learn_minibatch(const torch::Tensor& idx) {
   at::_foreach_mul_(grads, coef);
   const auto skip = torch::logical_not(ok).to(torch::kFloat32);
   if (cfg_.adam == "fused") {
-    fused_adam_step(skip);
+    fused_adam_.step(*optimizer_, lr_t_, skip);
   } else {
     foreach_adam_step(*optimizer_, skip);
   }
@@ -525,55 +392,7 @@ void Trainer::learn_minibatch(const torch::Tensor& idx) {
   slot_.add_(1.0);
 }
 
-// Adam as torch::optim::Adam(fused) does it: one kernel for all parameters, the learning
-// rate and the step counts read from device tensors (so a graph replays it unchanged), the
-// step skipped where found_inf is 1. The moments live in optimizer_'s state (checkpoints
-// unchanged); its host step counts advance in advance_adam_steps().
-void Trainer::fused_adam_step(const torch::Tensor& found_inf) {
-  torch::NoGradGuard no_grad;
-  auto& group = optimizer_->param_groups().at(0);
-  const auto& o = static_cast<const torch::optim::AdamOptions&>(group.options());
-  std::vector<torch::Tensor> params, grads, avgs, sqs;
-  for (auto& p : group.params()) {
-    auto& st = adam_state(*optimizer_, p);
-    params.push_back(p);
-    grads.push_back(p.grad().defined() ? p.grad() : torch::zeros_like(p));
-    avgs.push_back(st.exp_avg());
-    sqs.push_back(st.exp_avg_sq());
-  }
-  if (adam_steps_.empty()) {  // from the host counts (a resumed run continues them)
-    for (auto& p : group.params()) {
-      adam_steps_.push_back(
-          torch::full({}, static_cast<float>(adam_state(*optimizer_, p).step()), p.options().dtype(torch::kFloat32)));
-    }
-  }
-  at::_foreach_add_(adam_steps_, 1.0);
-  at::_fused_adam_(params, grads, avgs, sqs, {}, adam_steps_, lr_t_, std::get<0>(o.betas()), std::get<1>(o.betas()),
-                   0.0, o.eps(), false, false, std::nullopt, found_inf);
-  at::_foreach_sub_(adam_steps_, std::vector<torch::Tensor>(adam_steps_.size(), found_inf));
-}
-
-void Trainer::advance_adam_steps() {
-  for (auto& p : optimizer_->param_groups().at(0).params()) {
-    auto& st = adam_state(*optimizer_, p);
-    st.step(st.step() + 1);
-  }
-}
-
 bool Trainer::use_learn_graph() const { return use_graphs() && cfg_.cuda_graph == "all" && !dist_; }
-
-#ifdef GALOPP_WITH_CUDA
-void Trainer::capture_learn_minibatch() {
-  // The graph's backward allocates the gradients in its own pool (zero_grad sets them to
-  // none first), and every replay overwrites them.
-  learn_pool_ = at::cuda::graph_pool_handle();
-  learn_graph_ = capture_graph(learn_pool_, [&] { learn_minibatch(mb_idx_); });
-}
-void Trainer::replay_learn_graph() { learn_graph_->replay(); }
-#else
-void Trainer::capture_learn_minibatch() {}
-void Trainer::replay_learn_graph() {}
-#endif
 
 void Trainer::learn(UpdateLog& log) {
   net_->train();
@@ -607,12 +426,14 @@ void Trainer::learn(UpdateLog& log) {
       const auto idx = perm.narrow(0, m * mb, mb);
       if (graph) {
         mb_idx_.copy_(idx);
-        if (!learn_graph_) capture_learn_minibatch();
-        replay_learn_graph();
+        // The graph's backward allocates the gradients in its own pool (zero_grad sets them
+        // to none first), and every replay overwrites them.
+        if (learn_graph_.empty()) learn_graph_.capture([&] { learn_minibatch(mb_idx_); });
+        learn_graph_.replay(0);
       } else {
         learn_minibatch(idx);
       }
-      if (cfg_.adam == "fused") advance_adam_steps();
+      if (cfg_.adam == "fused") FusedAdam::advance_host_steps(*optimizer_);
     }
   }
   // One read-back per update: the loss sums and the first minibatch with a non-finite norm.
@@ -622,11 +443,7 @@ void Trainer::learn(UpdateLog& log) {
     // Minibatch `bad` and every later one stepped nothing on the device; their host step
     // counts are taken back, so Adam's state is the one minibatch `bad` found.
     const int bad = static_cast<int>(h[6]);
-    for (auto& p : optimizer_->param_groups().at(0).params()) {
-      if (!optimizer_->state().count(p.unsafeGetTensorImpl())) continue;
-      auto& st = adam_state(*optimizer_, p);
-      st.step(st.step() - (count - bad));
-    }
+    take_back_adam_steps(*optimizer_, count - bad);
     throw std::runtime_error("non-finite gradient norm at epoch " + std::to_string(bad / cfg_.minibatches) +
                              ", minibatch " + std::to_string(bad % cfg_.minibatches) +
                              ": update stopped there (that minibatch and later ones changed nothing); the last good "
@@ -647,69 +464,9 @@ void Trainer::learn(UpdateLog& log) {
   log.grad_norm = h[5] / count;  // after the all-reduce: the same on every rank
 }
 
-// One update under the torch (Kineto) profiler: a chrome trace and a table of where the
-// time went, by CUDA kernel (device time; no nesting) and by CPU op (inclusive times, so
-// nested ops count in their parents too).
-UpdateLog Trainer::traced_update() {
-  namespace prof = torch::autograd::profiler;
-  using torch::profiler::impl::ActivityType;
-  const torch::profiler::impl::ProfilerConfig config(torch::profiler::impl::ProfilerState::KINETO);
-  std::set<ActivityType> activities = {ActivityType::CPU};
-  if (device_.is_cuda()) activities.insert(ActivityType::CUDA);
-  prof::prepareProfiler(config, activities);
-  prof::enableProfiler(config, activities);
-  const auto start = std::chrono::steady_clock::now();
-  UpdateLog log;
-  try {
-    log = update();
-  } catch (...) {
-    prof::disableProfiler();
-    throw;
-  }
-  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  auto result = prof::disableProfiler();
-  if (!is_main_process()) return log;
-  const std::string stem = cfg_.run_dir + "/trace_update_" + std::to_string(updates_);
-  result->save(stem + ".json");
-  struct Total {
-    double ns = 0;
-    int64_t count = 0;
-  };
-  std::map<std::string, Total> gpu, cpu;
-  double gpu_ns = 0;
-  for (const auto& e : result->events()) {
-    const bool on_gpu = e.deviceType() == c10::DeviceType::CUDA;
-    auto& t = (on_gpu ? gpu : cpu)[e.name()];
-    t.ns += static_cast<double>(e.durationNs());
-    ++t.count;
-    if (on_gpu) gpu_ns += static_cast<double>(e.durationNs());
-  }
-  auto table = [](const std::map<std::string, Total>& m, const char* title, double total_ns) {
-    std::vector<std::pair<std::string, Total>> rows(m.begin(), m.end());
-    std::sort(rows.begin(), rows.end(), [](const auto& a, const auto& b) { return a.second.ns > b.second.ns; });
-    std::ostringstream os;
-    os << title << "\n| ms | % | calls | us/call | name |\n|---|---|---|---|---|\n";
-    for (size_t i = 0; i < rows.size() && i < 40; ++i) {
-      const auto& [name, t] = rows[i];
-      char line[96];
-      std::snprintf(line, sizeof line, "| %.2f | %.1f | %lld | %.1f | ", t.ns / 1e6, total_ns > 0 ? 100.0 * t.ns / total_ns : 0.0,
-                    static_cast<long long>(t.count), t.ns / 1e3 / std::max<int64_t>(1, t.count));
-      os << line << name.substr(0, 120) << " |\n";
-    }
-    return os.str();
-  };
-  std::ofstream out(cfg_.run_dir + "/kernels_update_" + std::to_string(updates_) + ".txt");
-  char head[256];
-  std::snprintf(head, sizeof head,
-                "update %lld traced: wall %.3f s (env %.3f, inference %.3f, learn %.3f); CUDA kernel time %.3f s "
-                "in %zu distinct kernels\n\n",
-                static_cast<long long>(updates_), wall, log.env_s, log.inference_s, log.learn_s, gpu_ns / 1e9, gpu.size());
-  out << head;
-  if (!gpu.empty()) out << table(gpu, "## CUDA kernels (device time)", gpu_ns) << "\n";
-  out << table(cpu, "## CPU ops (inclusive time, nested ops counted in their parents)", wall * 1e9);
-  return log;
-}
-
+// ---------------------------------------------------------------------------------------
+// 6. The update and the run loop
+// ---------------------------------------------------------------------------------------
 UpdateLog Trainer::update() {
   const auto start = std::chrono::steady_clock::now();
   UpdateLog log;
@@ -729,183 +486,9 @@ UpdateLog Trainer::update() {
   return log;
 }
 
-// ---------------------------------------------------------------------------------------
-// Checkpoints: model, optimizer, value normalizer, RNG state, counters and the envs'
-// episode counters; written to a temp file and renamed (atomic on POSIX). Taken at episode
-// boundaries, where an env's state is a function of (seed, env, episode) alone.
-// ---------------------------------------------------------------------------------------
-namespace {
-// What load_policy needs to rebuild the network: [N, g, H, W, T, shared_actor, actor_concat].
-torch::Tensor shape_tensor(const NetShape& s) {
-  return torch::tensor({int64_t(s.num_agents), int64_t(s.window), int64_t(s.height), int64_t(s.width),
-                        int64_t(s.episode_length), int64_t(s.shared_actor), int64_t(s.actor_concat)}, torch::kInt64);
+UpdateLog Trainer::traced_update() {
+  return galopp::traced_update([&] { return update(); }, cfg_.run_dir, device_.is_cuda(), is_main_process());
 }
-}  // namespace
-
-void Trainer::save_checkpoint(const std::string& path) {
-  if (episode_step_ != 0) throw std::logic_error("checkpoints are taken at episode boundaries");
-  torch::serialize::OutputArchive archive, model, optim;
-  net_->save(model);
-  optimizer_->save(optim);
-  archive.write("model", model);
-  archive.write("optimizer", optim);
-  archive.write("value_mean", value_norm_.mean);
-  archive.write("value_var", value_norm_.var);
-  archive.write("value_count", value_norm_.count);
-  archive.write("counters", torch::tensor({env_steps_, updates_}, torch::kInt64));
-  archive.write("rng_state", gen_.get_state());
-  // Envs run in lock step, so one episode counter describes every env of every rank; a
-  // resume may use another number of ranks.
-  archive.write("env_episode", env_->buffer(Buffer::kEpisode).max().cpu());
-  archive.write("env_episodes_done", env_->buffer(Buffer::kEpisodesDone).max().cpu());
-  archive.write("env_config", c10::IValue(env_cfg_.to_yaml()));
-  archive.write("train_config", c10::IValue(cfg_.to_yaml()));
-  archive.write("shape", shape_tensor(net_->shape()));
-  const std::string tmp = path + ".tmp";
-  archive.save_to(tmp);
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw std::runtime_error("cannot rename " + tmp + " to " + path);
-}
-
-namespace {
-
-// "key: value" lines (EnvConfig::to_yaml, TrainConfig::to_yaml) as a map.
-std::map<std::string, std::string> yaml_lines(const std::string& text) {
-  std::map<std::string, std::string> out;
-  std::istringstream in(text);
-  std::string line;
-  while (std::getline(in, line)) {
-    const auto colon = line.find(": ");
-    if (colon != std::string::npos) out[line.substr(0, colon)] = line.substr(colon + 2);
-  }
-  return out;
-}
-
-[[noreturn]] void refuse_checkpoint(const std::string& path, const std::string& what, const std::string& saved,
-                                    const std::string& run) {
-  throw ValueError("checkpoint " + path + " is of another run: " + what + " = " + saved + " in the checkpoint, " + run +
-                   " in this run");
-}
-
-}  // namespace
-
-void Trainer::load_checkpoint(const std::string& path) {
-  torch::serialize::InputArchive archive, model, optim;
-  archive.load_from(path, device_);
-  // The run must be the checkpoint's: the same env config, team shape and env count.
-  {
-    c10::IValue env_yaml, train_yaml;
-    archive.read("env_config", env_yaml);
-    archive.read("train_config", train_yaml);
-    const auto saved_env = yaml_lines(env_yaml.toStringRef()), run_env = yaml_lines(env_cfg_.to_yaml());
-    for (const auto& [key, value] : run_env) {
-      const auto it = saved_env.find(key);
-      if (it != saved_env.end() && it->second != value) refuse_checkpoint(path, "env config key " + key, it->second, value);
-    }
-    torch::Tensor shape;
-    archive.read("shape", shape);
-    shape = shape.cpu();
-    const auto& s = net_->shape();
-    const int64_t run_shape[] = {s.num_agents, s.window, s.height, s.width, s.episode_length, int(s.shared_actor)};
-    const char* names[] = {"num_agents", "window", "height", "width", "episode_length", "shared_actor"};
-    for (int i = 0; i < 6; ++i) {
-      if (shape[i].item<int64_t>() != run_shape[i]) {
-        refuse_checkpoint(path, std::string("network ") + names[i], std::to_string(shape[i].item<int64_t>()),
-                          std::to_string(run_shape[i]));
-      }
-    }
-    const auto saved_envs = yaml_lines(train_yaml.toStringRef())["num_envs"];
-    if (saved_envs != std::to_string(cfg_.num_envs)) {
-      refuse_checkpoint(path, "num_envs", saved_envs, std::to_string(cfg_.num_envs));
-    }
-  }
-  archive.read("model", model);
-  net_->load(model);
-  archive.read("optimizer", optim);
-  optimizer_->load(optim);
-  torch::Tensor mean, var, count;
-  archive.read("value_mean", mean);
-  archive.read("value_var", var);
-  archive.read("value_count", count);
-  value_norm_.mean.copy_(mean);
-  value_norm_.var.copy_(var);
-  value_norm_.count.copy_(count);
-  rollout_graphs_.clear();  // captured against the state before the load
-  adam_steps_.clear();
-  learn_graph_.reset();
-  torch::Tensor counters, rng, episode, episodes_done;
-  archive.read("counters", counters);
-  archive.read("rng_state", rng);
-  archive.read("env_episode", episode);
-  archive.read("env_episodes_done", episodes_done);
-  counters = counters.cpu();
-  env_steps_ = counters[0].item<int64_t>();
-  updates_ = counters[1].item<int64_t>();
-  gen_.set_state(rng.cpu());
-  env_->buffer(Buffer::kEpisode).fill_(episode.item<int64_t>());
-  env_->buffer(Buffer::kEpisodesDone).fill_(episodes_done.item<int64_t>());
-  env_->restart_episodes();
-  episode_step_ = 0;
-}
-
-void Trainer::export_policy(const std::string& path) {
-  torch::serialize::OutputArchive archive, model;
-  net_->save(model);
-  archive.write("model", model);
-  archive.write("shape", shape_tensor(net_->shape()));
-  archive.write("env_config", c10::IValue(env_cfg_.to_yaml()));
-  const std::string tmp = path + ".tmp";
-  archive.save_to(tmp);
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw std::runtime_error("cannot rename " + tmp + " to " + path);
-}
-
-GalopNet load_policy(const std::string& path, const torch::Device& device) {
-  if (!file_exists(path)) throw ValueError("policy file '" + path + "' does not exist");
-  torch::serialize::InputArchive archive, model;
-  archive.load_from(path, device);
-  torch::Tensor shape;
-  archive.read("shape", shape);
-  shape = shape.cpu();
-  NetShape s;
-  s.num_agents = static_cast<int>(shape[0].item<int64_t>());
-  s.window = static_cast<int>(shape[1].item<int64_t>());
-  s.height = static_cast<int>(shape[2].item<int64_t>());
-  s.width = static_cast<int>(shape[3].item<int64_t>());
-  s.episode_length = static_cast<int>(shape[4].item<int64_t>());
-  s.shared_actor = shape[5].item<int64_t>() != 0;
-  s.actor_concat = shape.numel() > 6 && shape[6].item<int64_t>() != 0;  // absent in older files
-  GalopNet net(s);
-  archive.read("model", model);
-  net->load(model);
-  net->to(device);
-  net->eval();
-  return net;
-}
-
-PolicyFn learned_policy(GalopNet net, bool sampled) {
-  return [net, sampled](VecEnv& env) mutable {
-    torch::NoGradGuard no_grad;
-    if (net->shape().num_agents != env.num_agents() || net->shape().window != env.dims().window) {
-      throw ValueError("policy was trained for N = " + std::to_string(net->shape().num_agents) + ", g = " +
-                       std::to_string(net->shape().window) + "; the env has N = " + std::to_string(env.num_agents()) +
-                       ", g = " + std::to_string(env.dims().window));
-    }
-    const auto logits = net->actor_logits(net->embed(env.obs(), env.state()), env.adjacency());
-    if (!sampled) {
-      env.actions().copy_(logits.argmax(-1));
-      return;
-    }
-    env.actions().copy_((logits + env.policy_noise()).argmax(-1));
-  };
-}
-
-// ---------------------------------------------------------------------------------------
-// The training loop: progress, logs, checkpoints
-// ---------------------------------------------------------------------------------------
-namespace {
-const std::string kProgressHeader =
-    "update,env_steps,sps,episodes,episode_return,disconnection_pct,policy_loss,value_loss,entropy,approx_kl,"
-    "clipfrac,explained_variance,grad_norm,lr,env_s,inference_s,learn_s\n";
-}  // namespace
 
 bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, double time_limit_s) {
   const auto started = std::chrono::steady_clock::now();
@@ -917,35 +500,7 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
                  static_cast<long long>(env_steps_), static_cast<long long>(updates_));
   }
   const bool main = is_main_process();  // rank 0 writes logs, checkpoints and the policy
-  if (main) std::ofstream(cfg_.run_dir + "/config.yaml") << "env:\n" << env_cfg_.to_yaml("  ") << "train:\n" << cfg_.to_yaml("  ");
-  const bool fresh_log = !(resume && file_exists(cfg_.run_dir + "/progress.csv"));
-  if (!fresh_log && main) {
-    // Drop log rows of updates after the checkpoint (written before an interruption). The
-    // CSV header is written anew: a run killed before its first flush leaves an empty
-    // file. The trimmed log replaces the old one by rename, so a kill here tears nothing.
-    auto keep = [&](const std::string& path, bool csv_file) {
-      std::ifstream in(path);
-      std::string line, kept = csv_file ? kProgressHeader : "";
-      while (std::getline(in, line)) {
-        if (csv_file && line.rfind("update,", 0) == 0) continue;  // the header
-        int64_t u = -1;
-        try {
-          u = csv_file ? std::stoll(line.substr(0, line.find(','))) : nlohmann::json::parse(line).at("update").get<int64_t>();
-        } catch (const std::exception&) {
-          continue;  // a torn last line
-        }
-        if (u <= updates_) kept += line + "\n";
-      }
-      const std::string tmp = path + ".tmp";
-      std::ofstream(tmp, std::ios::trunc) << kept;
-      if (std::rename(tmp.c_str(), path.c_str()) != 0) throw std::runtime_error("cannot rename " + tmp + " to " + path);
-    };
-    keep(cfg_.run_dir + "/progress.csv", true);
-    keep(cfg_.run_dir + "/metrics.jsonl", false);
-  }
-  std::ofstream csv(main ? cfg_.run_dir + "/progress.csv" : "/dev/null", fresh_log ? std::ios::trunc : std::ios::app);
-  std::ofstream jsonl(main ? cfg_.run_dir + "/metrics.jsonl" : "/dev/null", fresh_log ? std::ios::trunc : std::ios::app);
-  if (fresh_log) csv << kProgressHeader;
+  RunLog run_log(env_cfg_, cfg_, main, resume, updates_);
   Progress bar("train", cfg_.total_env_steps, "env-steps", progress && main);
   const int64_t steps_per_episode = static_cast<int64_t>(cfg_.num_envs) * env_cfg_.episode_length;
   double last_return = std::nan("");
@@ -962,23 +517,7 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
   while (env_steps_ < stop) {
     const UpdateLog l = cfg_.trace_update == updates_ + 1 ? traced_update() : update();
     if (l.episodes > 0) last_return = l.episode_return;
-    csv << l.update << "," << l.env_steps << "," << l.sps << "," << l.episodes << ","
-        << (l.episodes ? std::to_string(l.episode_return) : "") << "," << (l.episodes ? std::to_string(l.disconnection_pct) : "")
-        << "," << l.policy_loss << "," << l.value_loss << "," << l.entropy << "," << l.approx_kl << "," << l.clipfrac
-        << "," << l.explained_variance << "," << l.grad_norm << "," << l.lr << "," << l.env_s << "," << l.inference_s
-        << "," << l.learn_s << "\n";
-    csv.flush();
-    nlohmann::json j = {{"update", l.update}, {"env_steps", l.env_steps}, {"sps", l.sps},
-                        {"policy_loss", l.policy_loss}, {"value_loss", l.value_loss}, {"entropy", l.entropy},
-                        {"approx_kl", l.approx_kl}, {"clipfrac", l.clipfrac},
-                        {"explained_variance", l.explained_variance}, {"grad_norm", l.grad_norm}, {"lr", l.lr},
-                        {"env_s", l.env_s}, {"inference_s", l.inference_s}, {"learn_s", l.learn_s}};
-    if (l.episodes) {
-      j["episode_return"] = l.episode_return;
-      j["disconnection_pct"] = l.disconnection_pct;
-    }
-    jsonl << j.dump() << "\n";
-    jsonl.flush();
+    run_log.append(l);
     char extra[160];
     std::snprintf(extra, sizeof extra, "| upd %lld | sps %.0f | return %.4g | ent %.3f | kl %.4f", static_cast<long long>(l.update),
                   l.sps, last_return, l.entropy, l.approx_kl);

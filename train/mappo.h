@@ -1,23 +1,24 @@
-// MAPPO for GALOPP, read top to bottom: rollout from VecEnv's tensors (same device, no
-// host round trip per step), GAE with truncation bootstrapping from final_* observations,
-// clipped surrogate averaged over agents and minibatches, value clipping and normalization,
-// entropy bonus, gradient clipping, Adam with a learning-rate schedule.
+// MAPPO for GALOPP (train/mappo.cpp reads top to bottom): rollout from VecEnv's tensors
+// (same device, no host round trip per step), GAE with truncation bootstrapping from final_*
+// observations, clipped surrogate averaged over agents and minibatches, value clipping and
+// normalization, entropy bonus, gradient clipping, Adam with a learning-rate schedule.
+// The machinery beside it: train/cuda_graphs.h, train/optimizers.h, train/profiling.h,
+// train/checkpoint.h (checkpoint I/O), train/run_log.h (progress.csv, metrics.jsonl),
+// train/learned_policy.h (a trained network as an evaluation policy).
 #pragma once
 
 #include <torch/torch.h>
-#ifdef GALOPP_WITH_CUDA
-#include <ATen/cuda/CUDAGraph.h>
-#include <c10/cuda/CUDAGuard.h>
-#endif
 
-#include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
+#include "train/cuda_graphs.h"
 #include "train/distributed.h"
 #include "train/networks.h"
+#include "train/optimizers.h"
+#include "train/run_log.h"
 #include "train/train_config.h"
-#include "vecenv/evaluate.h"
 #include "vecenv/vec_env.h"
 
 namespace galopp {
@@ -54,25 +55,6 @@ struct ValueNorm {
   torch::Tensor denormalize(const torch::Tensor& x) const;
 };
 
-struct UpdateLog {
-  int64_t update = 0, env_steps = 0;
-  double sps = 0, episode_return = 0, disconnection_pct = 0;
-  double policy_loss = 0, value_loss = 0, entropy = 0, approx_kl = 0, clipfrac = 0, explained_variance = 0;
-  double grad_norm = 0, lr = 0;
-  double env_s = 0, inference_s = 0, learn_s = 0;  // phase times (exact with profile: true)
-  int episodes = 0;  // episodes that finished during this update
-};
-
-// torch::optim::Adam's update (no weight decay, no amsgrad) for all its parameters at once
-// with ATen's multi-tensor (_foreach) kernels, on the optimizer's own state (so its
-// checkpoints are unchanged): a few launches instead of eight per parameter. Same
-// arithmetic as Adam::step() (tested equal on the CPU). skip (optional, a 0-dim float
-// tensor on the device): where it is 1 the step changes no weight or moment (the host step
-// counts still advance: the caller takes them back), with no read-back.
-void foreach_adam_step(torch::optim::Adam& opt, const torch::Tensor& skip = {});
-// A parameter's Adam state, created as torch::optim::Adam creates it when absent.
-torch::optim::AdamParamState& adam_state(torch::optim::Adam& opt, const torch::Tensor& p);
-
 class Trainer {
  public:
   // dist: the data-parallel collective (nullptr: one process). cfg.num_envs is the total
@@ -91,6 +73,7 @@ class Trainer {
   // update() under the torch profiler (train: trace_update), writing its trace and tables.
   UpdateLog traced_update();
 
+  // Checkpoint I/O (train/checkpoint.cpp).
   void save_checkpoint(const std::string& path);
   void load_checkpoint(const std::string& path);
   // The policy alone (network shape and weights), for evaluation, the executor and Python.
@@ -120,16 +103,9 @@ class Trainer {
   void rollout_inference(int k);
   void rollout_env_step(int k);
   bool use_graphs() const;
-  void capture_rollout_step(int k);
-  void replay_rollout_graph(int i);
-  // The learning phase: one minibatch (graph-capturable), the fused Adam step, and the
-  // minibatch as a CUDA graph (cuda_graph: all).
+  // One minibatch of the learning phase (graph-capturable; cuda_graph: all captures it).
   void learn_minibatch(const torch::Tensor& idx);
-  void fused_adam_step(const torch::Tensor& found_inf);
-  void advance_adam_steps();
   bool use_learn_graph() const;
-  void capture_learn_minibatch();
-  void replay_learn_graph();
 
   EnvConfig env_cfg_;
   TrainConfig cfg_;
@@ -139,6 +115,7 @@ class Trainer {
   std::unique_ptr<VecEnv> env_;
   GalopNet net_{nullptr};
   std::unique_ptr<torch::optim::Adam> optimizer_;
+  FusedAdam fused_adam_;  // adam: fused
   at::Generator gen_;
   ValueNorm value_norm_;
   double reward_scale_ = 1.0;
@@ -150,24 +127,10 @@ class Trainer {
   torch::Tensor obs_, state_, adj_, actions_, logp_, values_, raw_values_, rewards_, dones_, final_values_;
   torch::Tensor advantages_, returns_, targets_;
   // Learning-phase state at fixed addresses: minibatch indices, learning rate, loss sums,
-  // first non-finite minibatch, minibatch counter, Adam's step counts (adam: fused).
+  // first non-finite minibatch, minibatch counter.
   torch::Tensor mb_idx_, lr_t_, entropy_coef_t_, stats_, first_bad_, slot_;
-  std::vector<torch::Tensor> adam_steps_;
-#ifdef GALOPP_WITH_CUDA
-  std::unique_ptr<at::cuda::CUDAGraph> learn_graph_;
-  at::cuda::MempoolId_t learn_pool_{0, 0};
-  std::vector<std::unique_ptr<at::cuda::CUDAGraph>> rollout_graphs_;  // [2 K]: inference, env step
-  at::cuda::MempoolId_t graph_pool_{0, 0};
-#else
-  std::vector<int> rollout_graphs_;
-  std::unique_ptr<int> learn_graph_;
-#endif
+  CudaGraphs learn_graph_;     // cuda_graph: all: [1] the minibatch
+  CudaGraphs rollout_graphs_;  // [2 K]: step k's inference, then its env step
 };
-
-// Loads an exported policy (or a checkpoint) and returns it with its shape.
-GalopNet load_policy(const std::string& path, const torch::Device& device);
-// Evaluation policy: the most probable action (argmax, the paper's) or sampled with the
-// env's policy noise (so the same seed gives the same sampled episodes).
-PolicyFn learned_policy(GalopNet net, bool sampled);
 
 }  // namespace galopp

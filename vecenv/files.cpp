@@ -5,7 +5,9 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
+#include <fstream>
 #include <stdexcept>
 
 namespace galopp {
@@ -47,6 +49,22 @@ void remove_tree(const std::string& path) {
 std::string parent_directory(const std::string& path) {
   const auto slash = path.rfind('/');
   return slash == std::string::npos ? "" : path.substr(0, slash);
+}
+
+void atomic_write(const std::string& path, const std::function<void(const std::string& tmp_path)>& write) {
+  const std::string tmp = path + ".tmp";
+  write(tmp);
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    throw std::runtime_error("cannot rename " + tmp + " to " + path + ": " + std::strerror(errno));
+  }
+}
+
+void atomic_write_text(const std::string& path, const std::string& text) {
+  atomic_write(path, [&](const std::string& tmp) {
+    std::ofstream out(tmp, std::ios::trunc);
+    out << text;
+    if (!out.flush()) throw std::runtime_error("cannot write '" + tmp + "'");
+  });
 }
 
 }  // namespace galopp

@@ -1,0 +1,155 @@
+#include "train/checkpoint.h"
+
+#include <map>
+#include <sstream>
+
+#include "train/mappo.h"
+#include "vecenv/errors.h"
+#include "vecenv/files.h"
+
+namespace galopp {
+
+namespace {
+// What load_policy needs to rebuild the network: [N, g, H, W, T, shared_actor, actor_concat].
+torch::Tensor shape_tensor(const NetShape& s) {
+  return torch::tensor({int64_t(s.num_agents), int64_t(s.window), int64_t(s.height), int64_t(s.width),
+                        int64_t(s.episode_length), int64_t(s.shared_actor), int64_t(s.actor_concat)}, torch::kInt64);
+}
+}  // namespace
+
+void Trainer::save_checkpoint(const std::string& path) {
+  if (episode_step_ != 0) throw std::logic_error("checkpoints are taken at episode boundaries");
+  torch::serialize::OutputArchive archive, model, optim;
+  net_->save(model);
+  optimizer_->save(optim);
+  archive.write("model", model);
+  archive.write("optimizer", optim);
+  archive.write("value_mean", value_norm_.mean);
+  archive.write("value_var", value_norm_.var);
+  archive.write("value_count", value_norm_.count);
+  archive.write("counters", torch::tensor({env_steps_, updates_}, torch::kInt64));
+  archive.write("rng_state", gen_.get_state());
+  // Envs run in lock step, so one episode counter describes every env of every rank; a
+  // resume may use another number of ranks.
+  archive.write("env_episode", env_->buffer(Buffer::kEpisode).max().cpu());
+  archive.write("env_episodes_done", env_->buffer(Buffer::kEpisodesDone).max().cpu());
+  archive.write("env_config", c10::IValue(env_cfg_.to_yaml()));
+  archive.write("train_config", c10::IValue(cfg_.to_yaml()));
+  archive.write("shape", shape_tensor(net_->shape()));
+  atomic_write(path, [&](const std::string& tmp) { archive.save_to(tmp); });
+}
+
+namespace {
+
+// "key: value" lines (EnvConfig::to_yaml, TrainConfig::to_yaml) as a map.
+std::map<std::string, std::string> yaml_lines(const std::string& text) {
+  std::map<std::string, std::string> out;
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto colon = line.find(": ");
+    if (colon != std::string::npos) out[line.substr(0, colon)] = line.substr(colon + 2);
+  }
+  return out;
+}
+
+[[noreturn]] void refuse_checkpoint(const std::string& path, const std::string& what, const std::string& saved,
+                                    const std::string& run) {
+  throw ValueError("checkpoint " + path + " is of another run: " + what + " = " + saved + " in the checkpoint, " + run +
+                   " in this run");
+}
+
+}  // namespace
+
+void Trainer::load_checkpoint(const std::string& path) {
+  torch::serialize::InputArchive archive, model, optim;
+  archive.load_from(path, device_);
+  // The run must be the checkpoint's: the same env config, team shape and env count.
+  {
+    c10::IValue env_yaml, train_yaml;
+    archive.read("env_config", env_yaml);
+    archive.read("train_config", train_yaml);
+    const auto saved_env = yaml_lines(env_yaml.toStringRef()), run_env = yaml_lines(env_cfg_.to_yaml());
+    for (const auto& [key, value] : run_env) {
+      const auto it = saved_env.find(key);
+      if (it != saved_env.end() && it->second != value) refuse_checkpoint(path, "env config key " + key, it->second, value);
+    }
+    torch::Tensor shape;
+    archive.read("shape", shape);
+    shape = shape.cpu();
+    const auto& s = net_->shape();
+    const int64_t run_shape[] = {s.num_agents, s.window, s.height, s.width, s.episode_length, int(s.shared_actor)};
+    const char* names[] = {"num_agents", "window", "height", "width", "episode_length", "shared_actor"};
+    for (int i = 0; i < 6; ++i) {
+      if (shape[i].item<int64_t>() != run_shape[i]) {
+        refuse_checkpoint(path, std::string("network ") + names[i], std::to_string(shape[i].item<int64_t>()),
+                          std::to_string(run_shape[i]));
+      }
+    }
+    const auto saved_envs = yaml_lines(train_yaml.toStringRef())["num_envs"];
+    if (saved_envs != std::to_string(cfg_.num_envs)) {
+      refuse_checkpoint(path, "num_envs", saved_envs, std::to_string(cfg_.num_envs));
+    }
+  }
+  archive.read("model", model);
+  net_->load(model);
+  archive.read("optimizer", optim);
+  optimizer_->load(optim);
+  torch::Tensor mean, var, count;
+  archive.read("value_mean", mean);
+  archive.read("value_var", var);
+  archive.read("value_count", count);
+  value_norm_.mean.copy_(mean);
+  value_norm_.var.copy_(var);
+  value_norm_.count.copy_(count);
+  rollout_graphs_.clear();  // captured against the state before the load
+  fused_adam_.reset();
+  learn_graph_.clear();
+  torch::Tensor counters, rng, episode, episodes_done;
+  archive.read("counters", counters);
+  archive.read("rng_state", rng);
+  archive.read("env_episode", episode);
+  archive.read("env_episodes_done", episodes_done);
+  counters = counters.cpu();
+  env_steps_ = counters[0].item<int64_t>();
+  updates_ = counters[1].item<int64_t>();
+  gen_.set_state(rng.cpu());
+  env_->buffer(Buffer::kEpisode).fill_(episode.item<int64_t>());
+  env_->buffer(Buffer::kEpisodesDone).fill_(episodes_done.item<int64_t>());
+  env_->restart_episodes();
+  episode_step_ = 0;
+}
+
+void Trainer::export_policy(const std::string& path) {
+  torch::serialize::OutputArchive archive, model;
+  net_->save(model);
+  archive.write("model", model);
+  archive.write("shape", shape_tensor(net_->shape()));
+  archive.write("env_config", c10::IValue(env_cfg_.to_yaml()));
+  atomic_write(path, [&](const std::string& tmp) { archive.save_to(tmp); });
+}
+
+GalopNet load_policy(const std::string& path, const torch::Device& device) {
+  if (!file_exists(path)) throw ValueError("policy file '" + path + "' does not exist");
+  torch::serialize::InputArchive archive, model;
+  archive.load_from(path, device);
+  torch::Tensor shape;
+  archive.read("shape", shape);
+  shape = shape.cpu();
+  NetShape s;
+  s.num_agents = static_cast<int>(shape[0].item<int64_t>());
+  s.window = static_cast<int>(shape[1].item<int64_t>());
+  s.height = static_cast<int>(shape[2].item<int64_t>());
+  s.width = static_cast<int>(shape[3].item<int64_t>());
+  s.episode_length = static_cast<int>(shape[4].item<int64_t>());
+  s.shared_actor = shape[5].item<int64_t>() != 0;
+  s.actor_concat = shape.numel() > 6 && shape[6].item<int64_t>() != 0;  // absent in older files
+  GalopNet net(s);
+  archive.read("model", model);
+  net->load(model);
+  net->to(device);
+  net->eval();
+  return net;
+}
+
+}  // namespace galopp

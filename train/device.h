@@ -1,0 +1,27 @@
+// The trainer's device and the bf16 autocast of its network (precision: bf16).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <string>
+
+namespace galopp {
+
+// The train key device: cpu, cuda (an error without a CUDA device) or auto (cuda when
+// torch sees one).
+torch::Device resolve_device(const std::string& name);
+
+// bf16 autocast of the network's forward passes on CUDA while in scope (enable: precision
+// bf16); the caller casts the outputs back to float32 before any loss or sampling.
+class AutocastScope {
+ public:
+  explicit AutocastScope(bool enable);
+  ~AutocastScope();
+  AutocastScope(const AutocastScope&) = delete;
+  AutocastScope& operator=(const AutocastScope&) = delete;
+
+ private:
+  bool on_;
+};
+
+}  // namespace galopp

@@ -1,0 +1,24 @@
+#include "train/learned_policy.h"
+
+#include "vecenv/errors.h"
+
+namespace galopp {
+
+PolicyFn learned_policy(GalopNet net, bool sampled) {
+  return [net, sampled](VecEnv& env) mutable {
+    torch::NoGradGuard no_grad;
+    if (net->shape().num_agents != env.num_agents() || net->shape().window != env.dims().window) {
+      throw ValueError("policy was trained for N = " + std::to_string(net->shape().num_agents) + ", g = " +
+                       std::to_string(net->shape().window) + "; the env has N = " + std::to_string(env.num_agents()) +
+                       ", g = " + std::to_string(env.dims().window));
+    }
+    const auto logits = net->actor_logits(net->embed(env.obs(), env.state()), env.adjacency());
+    if (!sampled) {
+      env.actions().copy_(logits.argmax(-1));
+      return;
+    }
+    env.actions().copy_((logits + env.policy_noise()).argmax(-1));
+  };
+}
+
+}  // namespace galopp

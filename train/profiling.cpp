@@ -1,0 +1,82 @@
+#include "train/profiling.h"
+
+#include <torch/csrc/autograd/profiler_kineto.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <vector>
+
+namespace galopp {
+
+namespace {
+
+struct Total {
+  double ns = 0;
+  int64_t count = 0;
+};
+
+// The 40 largest entries of m as a markdown table (% of total_ns).
+std::string time_table(const std::map<std::string, Total>& m, const char* title, double total_ns) {
+  std::vector<std::pair<std::string, Total>> rows(m.begin(), m.end());
+  std::sort(rows.begin(), rows.end(), [](const auto& a, const auto& b) { return a.second.ns > b.second.ns; });
+  std::ostringstream os;
+  os << title << "\n| ms | % | calls | us/call | name |\n|---|---|---|---|---|\n";
+  for (size_t i = 0; i < rows.size() && i < 40; ++i) {
+    const auto& [name, t] = rows[i];
+    char line[96];
+    std::snprintf(line, sizeof line, "| %.2f | %.1f | %lld | %.1f | ", t.ns / 1e6, total_ns > 0 ? 100.0 * t.ns / total_ns : 0.0,
+                  static_cast<long long>(t.count), t.ns / 1e3 / std::max<int64_t>(1, t.count));
+    os << line << name.substr(0, 120) << " |\n";
+  }
+  return os.str();
+}
+
+}  // namespace
+
+UpdateLog traced_update(const std::function<UpdateLog()>& update, const std::string& run_dir, bool cuda, bool write) {
+  namespace prof = torch::autograd::profiler;
+  using torch::profiler::impl::ActivityType;
+  const torch::profiler::impl::ProfilerConfig config(torch::profiler::impl::ProfilerState::KINETO);
+  std::set<ActivityType> activities = {ActivityType::CPU};
+  if (cuda) activities.insert(ActivityType::CUDA);
+  prof::prepareProfiler(config, activities);
+  prof::enableProfiler(config, activities);
+  const auto start = std::chrono::steady_clock::now();
+  UpdateLog log;
+  try {
+    log = update();
+  } catch (...) {
+    prof::disableProfiler();
+    throw;
+  }
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  auto result = prof::disableProfiler();
+  if (!write) return log;
+  const std::string stem = run_dir + "/trace_update_" + std::to_string(log.update);
+  result->save(stem + ".json");
+  std::map<std::string, Total> gpu, cpu;
+  double gpu_ns = 0;
+  for (const auto& e : result->events()) {
+    const bool on_gpu = e.deviceType() == c10::DeviceType::CUDA;
+    auto& t = (on_gpu ? gpu : cpu)[e.name()];
+    t.ns += static_cast<double>(e.durationNs());
+    ++t.count;
+    if (on_gpu) gpu_ns += static_cast<double>(e.durationNs());
+  }
+  std::ofstream out(run_dir + "/kernels_update_" + std::to_string(log.update) + ".txt");
+  char head[256];
+  std::snprintf(head, sizeof head,
+                "update %lld traced: wall %.3f s (env %.3f, inference %.3f, learn %.3f); CUDA kernel time %.3f s "
+                "in %zu distinct kernels\n\n",
+                static_cast<long long>(log.update), wall, log.env_s, log.inference_s, log.learn_s, gpu_ns / 1e9, gpu.size());
+  out << head;
+  if (!gpu.empty()) out << time_table(gpu, "## CUDA kernels (device time)", gpu_ns) << "\n";
+  out << time_table(cpu, "## CPU ops (inclusive time, nested ops counted in their parents)", wall * 1e9);
+  return log;
+}
+
+}  // namespace galopp
