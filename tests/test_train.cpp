@@ -572,16 +572,6 @@ std::pair<std::vector<double>, std::vector<torch::Tensor>> four_updates(const st
   return {returns, parameters_of(t)};
 }
 
-// conv_layout: nhwc stores the observations channels-last and gathers minibatches in that
-// order: the same training within float rounding (a wrong permutation would transpose
-// the images and change it completely).
-TEST(Trainer, ChannelsLastObservationsTrackNchw) {
-  torch::set_num_threads(1);
-  const auto a = four_updates("layout", "conv_layout", "nchw"), b = four_updates("layout", "conv_layout", "nhwc");
-  EXPECT_EQ(a.first, b.first);  // the first episodes' returns (sampled with the same noise)
-  EXPECT_LT(max_difference(a.second, b.second), 1e-4) << "after 4 updates";
-}
-
 // conv: dense trains like torch's convolutions within float rounding.
 TEST(Trainer, DenseConvolutionsTrackDirect) {
   torch::set_num_threads(1);

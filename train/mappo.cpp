@@ -91,11 +91,7 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
 
   const int64_t K = cfg_.rollout_steps, E = local_envs_, N = d.num_agents, g = d.window;
   auto f32 = torch::dtype(torch::kFloat32).device(device_);
-  // conv_layout: nhwc keeps the two channels innermost in memory (obs_ is then a permuted
-  // view of [K, E, N, g, g, 2]), the layout cuDNN's fast convolutions use, so the one
-  // transpose happens when a rollout step is stored, not in every minibatch.
-  obs_ = cfg_.conv_layout == "nhwc" ? torch::zeros({K, E, N, g, g, 2}, f32).permute({0, 1, 2, 5, 3, 4})
-                                    : torch::zeros({K, E, N, 2, g, g}, f32);
+  obs_ = torch::zeros({K, E, N, 2, g, g}, f32);
   state_ = torch::zeros({K, E, N, kStateDim}, f32);
   adj_ = torch::zeros({K, E, N, N}, torch::dtype(torch::kUInt8).device(device_));
   actions_ = torch::zeros({K, E, N}, torch::dtype(torch::kInt64).device(device_));
@@ -329,12 +325,7 @@ torch::Tensor ValueNorm::denormalize(const torch::Tensor& x) const {
 void Trainer::learn_minibatch(const torch::Tensor& idx) {
   const EnvDims& d = env_->dims();
   const int64_t n = static_cast<int64_t>(cfg_.rollout_steps) * local_envs_, N = d.num_agents;
-  // The minibatch's observations [mb, N, 2, g, g] in the storage layout (nhwc: gathered in
-  // memory order, then viewed).
-  const auto obs_rows = obs_.flatten(0, 1);
-  const auto obs_mb = cfg_.conv_layout == "nhwc"
-                          ? obs_rows.permute({0, 1, 3, 4, 2}).index_select(0, idx).permute({0, 1, 4, 2, 3})
-                          : obs_rows.index_select(0, idx);
+  const auto obs_mb = obs_.flatten(0, 1).index_select(0, idx);  // [mb, N, 2, g, g]
   const auto state = state_.view({n, N, kStateDim}), adj = adj_.view({n, N, N});
   const auto act = actions_.view({n, N}), old_logp = logp_.view({n, N});
   const auto old_values = raw_values_.view({n}), targets = targets_.view({n}), adv_all = advantages_.view({n});

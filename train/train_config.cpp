@@ -35,7 +35,6 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_CHOICE(C, actor_input, "gcn", "concat"),
       GALOPP_KEY_CHOICE(C, precision, "fp32", "tf32", "bf16"),
       GALOPP_KEY_BOOL(C, cudnn_benchmark),
-      GALOPP_KEY_CHOICE(C, conv_layout, "nchw", "nhwc"),
       GALOPP_KEY_CHOICE(C, conv, "auto", "direct", "dense"),
       GALOPP_KEY_CHOICE(C, gcn_mix, "auto", "bmm", "broadcast"),
       GALOPP_KEY_CHOICE(C, cuda_graph, "off", "rollout", "all"),

@@ -41,8 +41,6 @@ struct TrainConfig {
                                        // step) or all (also the learning minibatch; needs adam: fused)
   std::string adam = "foreach";        // foreach (multi-tensor, equal to torch::optim::Adam to the bit) or
                                        // fused (one kernel, lr and steps on the device; graph-capturable)
-  std::string conv_layout = "nchw";    // memory layout of the stored observations: nchw, or nhwc (channels
-                                       // last, cuDNN's native layout; same results within float rounding)
   std::string conv = "auto";           // direct (torch's convolution: cuDNN on CUDA), dense (each layer as
                                        // one GEMM with a matrix built from its kernel; same function and
                                        // parameters, see DenseConv in train/networks.h) or auto: dense
