@@ -106,7 +106,8 @@ __global__ void __launch_bounds__(Threads, MinBlocks) step_kernel(EnvDims d, Env
 using StepKernel = void (*)(EnvDims, EnvPtrs, int32_t*);
 
 // The step kernels to choose from (GALOPP_CUDA_STEP=name picks one; the first is the
-// default, the fastest measured: docs/PERF.md).
+// default, the fastest measured: docs/PERF.md). The fallback below needs a global-memory
+// kernel with the default's threads and register cap.
 struct StepVariant {
   const char* name;
   StepKernel kernel;
@@ -115,14 +116,8 @@ struct StepVariant {
   int min_blocks;
 };
 const StepVariant kStepVariants[] = {
-    {"staged128b10", step_kernel<128, 10, true>, 128, true, 10},  // 21.1M env-steps/s, H100, E = 65536
-    {"staged128", step_kernel<128, 1, true>, 128, true, 1},       // 17.7M
-    {"staged128b12", step_kernel<128, 12, true>, 128, true, 12},
-    {"staged256", step_kernel<256, 1, true>, 256, true, 1},       // 13.5M
-    {"staged64b20", step_kernel<64, 20, true>, 64, true, 20},
-    {"global128", step_kernel<128, 1, false>, 128, false, 1},     // 17.9M
-    {"global128b10", step_kernel<128, 10, false>, 128, false, 10}, // 20.2M
-    {"global64", step_kernel<64, 1, false>, 64, false, 1},
+    {"staged128b10", step_kernel<128, 10, true>, 128, true, 10},
+    {"global128b10", step_kernel<128, 10, false>, 128, false, 10},
 };
 
 // Mapping: thread per (env, agent) for RS and GS.
