@@ -91,7 +91,9 @@ if(GALOPP_WITH_CUDA)
   target_link_libraries(galopp_cuda PUBLIC galopp_kernels)
   target_compile_options(galopp_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -lineinfo>)
   set_target_properties(galopp_cuda PROPERTIES CUDA_SEPARABLE_COMPILATION OFF)
-  target_sources(galopp_vecenv PRIVATE vecenv/cuda_stream.cpp)
+  # The Backend over the kernels' entry points (kernels/cuda/launch.h) is vecenv's: the
+  # kernels know nothing of the layer above.
+  target_sources(galopp_vecenv PRIVATE vecenv/cuda_stream.cpp vecenv/cuda_backend.cpp)
   target_compile_definitions(galopp_vecenv PUBLIC GALOPP_WITH_CUDA)
   target_link_libraries(galopp_vecenv PUBLIC galopp_cuda)
 endif()

@@ -29,7 +29,8 @@ class Backend {
 };
 
 std::unique_ptr<Backend> make_cpu_backend(int num_threads);
-// Defined in kernels/cuda/ when the CUDA backend is built; error_word is device memory
+// Defined in vecenv/cuda_backend.cpp, over the CUDA kernels' entry points
+// (kernels/cuda/launch.h), when the CUDA backend is built; error_word is device memory
 // [4] int32: flag, env, agent, value.
 // The step kernel is chosen by name from cuda_step_variants() (environment variable
 // GALOPP_CUDA_STEP; default the first); every variant gives the same results.

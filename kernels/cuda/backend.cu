@@ -1,15 +1,15 @@
-// CUDA backend: the shared rules of kernels/env_core.h run by one thread block per
-// environment. Everything runs on the caller's stream: no allocation, no host-device copy,
-// no synchronisation, so a step (and a loop of baseline + step) can be captured in a graph.
+// The CUDA kernels: the shared rules of kernels/env_core.h run by one thread block per
+// environment, behind the entry points of kernels/cuda/launch.h. Everything runs on the
+// caller's stream: no allocation, no host-device copy, no synchronisation, so a step (and a
+// loop of baseline + step) can be captured in a graph.
 #include <cub/block/block_reduce.cuh>
 #include <cuda_runtime.h>
 
-#include <cstdlib>
 #include <stdexcept>
 #include <string>
 
 #include "kernels/baselines.h"
-#include "vecenv/backend.h"
+#include "kernels/cuda/launch.h"
 
 namespace galopp {
 namespace {
@@ -105,9 +105,9 @@ __global__ void __launch_bounds__(Threads, MinBlocks) step_kernel(EnvDims d, Env
 
 using StepKernel = void (*)(EnvDims, EnvPtrs, int32_t*);
 
-// The step kernels to choose from (GALOPP_CUDA_STEP=name picks one; the first is the
-// default, the fastest measured: docs/PERF.md). The fallback below needs a global-memory
-// kernel with the default's threads and register cap.
+// The step kernels to choose from (by name; the first is the default, the fastest measured:
+// docs/PERF.md). The fallback below needs a global-memory kernel with the default's threads
+// and register cap.
 struct StepVariant {
   const char* name;
   StepKernel kernel;
@@ -149,91 +149,85 @@ void check_launch(const char* what) {
   if (err != cudaSuccess) throw std::runtime_error(std::string(what) + ": " + cudaGetErrorString(err));
 }
 
-class CudaBackend final : public Backend {
- public:
-  explicit CudaBackend(int32_t* error_word) : error_word_(error_word) {
-    const char* want = std::getenv("GALOPP_CUDA_STEP");
-    const std::string name = want && *want ? want : kStepVariants[0].name;
-    for (const auto& v : kStepVariants) {
-      if (name == v.name) variant_ = &v;
-    }
-    if (!variant_) {
-      std::string names;
-      for (const auto& v : kStepVariants) names += std::string(names.empty() ? "" : ", ") + v.name;
-      throw std::invalid_argument("GALOPP_CUDA_STEP=" + name + ": expected one of " + names);
-    }
-    int device = 0;
-    cudaGetDevice(&device);
-    cudaDeviceGetAttribute(&max_dynamic_smem_, cudaDevAttrMaxSharedMemoryPerBlockOptin, device);
-    // Leave room for the static shared memory (scratch, reduction storage).
-    max_dynamic_smem_ -= 4096;
-    for (const auto& v : kStepVariants) {
-      if (v.staged) cudaFuncSetAttribute(v.kernel, cudaFuncAttributeMaxDynamicSharedMemorySize, max_dynamic_smem_);
-    }
-    check_launch("step kernel attributes");
-  }
+// Bytes of one env's observation images [N, C] (float) staged in shared memory.
+int64_t image_bytes(const EnvDims& d) {
+  return static_cast<int64_t>(d.num_agents) * d.cells() * static_cast<int64_t>(sizeof(float));
+}
 
-  // The variant that steps envs of these dimensions: a staged one falls back to global
-  // memory when the images do not fit in shared memory.
-  const StepVariant& step_variant(const EnvDims& d) const {
-    if (!variant_->staged || image_bytes(d) <= max_dynamic_smem_) return *variant_;
-    for (const auto& v : kStepVariants) {
-      if (!v.staged && v.threads == variant_->threads && v.min_blocks == variant_->min_blocks) return v;
-    }
-    for (const auto& v : kStepVariants) {
-      if (!v.staged) return v;
-    }
-    return *variant_;
-  }
-  static int64_t image_bytes(const EnvDims& d) {
-    return static_cast<int64_t>(d.num_agents) * d.cells() * static_cast<int64_t>(sizeof(float));
-  }
+// The variant that steps envs of these dimensions: a staged one falls back to global memory
+// when the images do not fit in shared memory.
 
-  void reset(const EnvDims& d, const EnvPtrs& p, void* stream) override {
-    reset_kernel<<<d.num_envs, kThreads, 0, static_cast<cudaStream_t>(stream)>>>(d, p);
-    check_launch("reset_kernel");
+const StepVariant& step_variant(const CudaStepKernel& k, const EnvDims& d) {
+  const StepVariant& chosen = kStepVariants[k.index];
+  if (!chosen.staged || image_bytes(d) <= k.max_dynamic_smem) return chosen;
+  for (const auto& v : kStepVariants) {
+    if (!v.staged && v.threads == chosen.threads && v.min_blocks == chosen.min_blocks) return v;
   }
-
-  void step(const EnvDims& d, const EnvPtrs& p, void* stream) override {
-    const StepVariant& v = step_variant(d);
-    const size_t smem = v.staged ? static_cast<size_t>(image_bytes(d)) : 0;
-    v.kernel<<<d.num_envs, v.threads, smem, static_cast<cudaStream_t>(stream)>>>(d, p, error_word_);
-    check_launch("step_kernel");
+  for (const auto& v : kStepVariants) {
+    if (!v.staged) return v;
   }
-
-  void baseline(Baseline kind, const EnvDims& d, const EnvPtrs& p, int32_t* out, void* stream) override {
-    const auto s = static_cast<cudaStream_t>(stream);
-    if (kind == kBaselineRSEC) {
-      env_baseline_kernel<<<(d.num_envs + 127) / 128, 128, 0, s>>>(kind, d, p, out);
-    } else {
-      const int64_t n = static_cast<int64_t>(d.num_envs) * d.num_agents;
-      agent_baseline_kernel<<<static_cast<unsigned>((n + 127) / 128), 128, 0, s>>>(kind, d, p, out);
-    }
-    check_launch("baseline kernel");
-  }
-
-  void policy_noise(const EnvDims& d, const EnvPtrs& p, float* out, void* stream) override {
-    const int64_t n = static_cast<int64_t>(d.num_envs) * d.num_agents * kNumActions;
-    policy_noise_kernel<<<static_cast<unsigned>((n + 255) / 256), 256, 0, static_cast<cudaStream_t>(stream)>>>(d, p, out);
-    check_launch("policy_noise_kernel");
-  }
-
- private:
-  int32_t* error_word_;
-  const StepVariant* variant_ = nullptr;
-  int max_dynamic_smem_ = 0;
-};
+  return chosen;
+}
 
 }  // namespace
 
-std::vector<std::string> cuda_step_variants() {
+std::vector<std::string> cuda_step_kernel_names() {
   std::vector<std::string> names;
   for (const auto& v : kStepVariants) names.push_back(v.name);
   return names;
 }
 
-std::unique_ptr<Backend> make_cuda_backend(int32_t* error_word) {
-  return std::make_unique<CudaBackend>(error_word);
+CudaStepKernel choose_cuda_step_kernel(const std::string& name) {
+  CudaStepKernel k;
+  k.index = -1;
+  for (int i = 0; i < static_cast<int>(sizeof kStepVariants / sizeof kStepVariants[0]); ++i) {
+    if (name == kStepVariants[i].name) k.index = i;
+  }
+  if (k.index < 0) {
+    std::string names;
+    for (const auto& v : kStepVariants) names += std::string(names.empty() ? "" : ", ") + v.name;
+    throw std::invalid_argument("step kernel '" + name + "': expected one of " + names);
+  }
+  int device = 0;
+  cudaGetDevice(&device);
+  cudaDeviceGetAttribute(&k.max_dynamic_smem, cudaDevAttrMaxSharedMemoryPerBlockOptin, device);
+  // Leave room for the static shared memory (scratch, reduction storage).
+  k.max_dynamic_smem -= 4096;
+  for (const auto& v : kStepVariants) {
+    if (v.staged) cudaFuncSetAttribute(v.kernel, cudaFuncAttributeMaxDynamicSharedMemorySize, k.max_dynamic_smem);
+  }
+  check_launch("step kernel attributes");
+  return k;
+}
+
+void launch_reset(const EnvDims& d, const EnvPtrs& p, void* stream) {
+  reset_kernel<<<d.num_envs, kThreads, 0, static_cast<cudaStream_t>(stream)>>>(d, p);
+  check_launch("reset_kernel");
+}
+
+void launch_step(const CudaStepKernel& kernel, const EnvDims& d, const EnvPtrs& p, int32_t* error_word,
+                 void* stream) {
+  const StepVariant& v = step_variant(kernel, d);
+  const size_t smem = v.staged ? static_cast<size_t>(image_bytes(d)) : 0;
+  v.kernel<<<d.num_envs, v.threads, smem, static_cast<cudaStream_t>(stream)>>>(d, p, error_word);
+  check_launch("step_kernel");
+}
+
+void launch_baseline(Baseline kind, const EnvDims& d, const EnvPtrs& p, int32_t* out, void* stream) {
+  const auto s = static_cast<cudaStream_t>(stream);
+  if (kind == kBaselineRSEC) {
+    env_baseline_kernel<<<(d.num_envs + 127) / 128, 128, 0, s>>>(kind, d, p, out);
+  } else {
+    const int64_t n = static_cast<int64_t>(d.num_envs) * d.num_agents;
+    agent_baseline_kernel<<<static_cast<unsigned>((n + 127) / 128), 128, 0, s>>>(kind, d, p, out);
+  }
+  check_launch("baseline kernel");
+}
+
+void launch_policy_noise(const EnvDims& d, const EnvPtrs& p, float* out, void* stream) {
+  const int64_t n = static_cast<int64_t>(d.num_envs) * d.num_agents * kNumActions;
+  policy_noise_kernel<<<static_cast<unsigned>((n + 255) / 256), 256, 0, static_cast<cudaStream_t>(stream)>>>(d, p, out);
+  check_launch("policy_noise_kernel");
 }
 
 }  // namespace galopp
