@@ -93,7 +93,7 @@ py::dict log_dict(const UpdateLog& l) {
 }
 
 struct Policy {
-  GalopNet net{nullptr};
+  GaloppNet net{nullptr};
   torch::Device device = torch::kCPU;
 };
 

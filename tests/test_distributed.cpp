@@ -25,7 +25,7 @@ int train(const std::string& run_dir, const std::string& extra) {
 }
 
 double max_difference(const std::string& a_path, const std::string& b_path, double* scale) {
-  GalopNet a = load_policy(a_path, torch::kCPU), b = load_policy(b_path, torch::kCPU);
+  GaloppNet a = load_policy(a_path, torch::kCPU), b = load_policy(b_path, torch::kCPU);
   const auto pa = a->named_parameters(), pb = b->named_parameters();
   double diff = 0;
   *scale = 0;

@@ -83,17 +83,17 @@ TEST(PPO, LossMatchesAHandComputation) {
 TEST(Graph, NormalizedAdjacencyOnSmallGraphs) {
   // Isolated agents: A_hat = I.
   auto iso = torch::zeros({1, 3, 3}, torch::kUInt8);
-  EXPECT_TRUE(torch::allclose(GalopNetImpl::normalized_adjacency(iso)[0], torch::eye(3)));
+  EXPECT_TRUE(torch::allclose(GaloppNetImpl::normalized_adjacency(iso)[0], torch::eye(3)));
   // Chain 0-1-2: degrees with self loops 2, 3, 2.
   auto chain = torch::tensor({0, 1, 0, 1, 0, 1, 0, 1, 0}, torch::kUInt8).view({1, 3, 3});
-  auto c = GalopNetImpl::normalized_adjacency(chain)[0];
+  auto c = GaloppNetImpl::normalized_adjacency(chain)[0];
   EXPECT_NEAR(c[0][0].item<float>(), 0.5, 1e-6);
   EXPECT_NEAR(c[1][1].item<float>(), 1.0 / 3, 1e-6);
   EXPECT_NEAR(c[0][1].item<float>(), 1.0 / std::sqrt(6.0), 1e-6);
   EXPECT_NEAR(c[0][2].item<float>(), 0.0, 1e-7);
   // Full graph of 4: every entry 1/4.
   auto full = (torch::ones({1, 4, 4}) - torch::eye(4)).to(torch::kUInt8);
-  EXPECT_TRUE(torch::allclose(GalopNetImpl::normalized_adjacency(full)[0], torch::full({4, 4}, 0.25)));
+  EXPECT_TRUE(torch::allclose(GaloppNetImpl::normalized_adjacency(full)[0], torch::full({4, 4}, 0.25)));
 }
 
 TEST(Network, ShapesForEveryWindowAndTeamSize) {
@@ -101,7 +101,7 @@ TEST(Network, ShapesForEveryWindowAndTeamSize) {
     for (int n = 2; n <= 5; ++n) {
       for (bool shared : {false, true}) {
         NetShape s{n, 2 * l + 1, 30, 30, 1000, shared};
-        GalopNet net(s);
+        GaloppNet net(s);
         EXPECT_EQ(net->embedding_size(), 38) << "l=" << l;
         auto obs = torch::rand({3, n, 2, 2 * l + 1, 2 * l + 1});
         auto out = net->forward(obs, torch::rand({3, n, 6}) * 10, torch::zeros({3, n, n}, torch::kUInt8));
@@ -110,13 +110,13 @@ TEST(Network, ShapesForEveryWindowAndTeamSize) {
       }
     }
   }
-  EXPECT_THROW(GalopNet(NetShape{2, 7, 30, 30, 1000, false}), ValueError);
+  EXPECT_THROW(GaloppNet(NetShape{2, 7, 30, 30, 1000, false}), ValueError);
 }
 
 // Two networks that differ only in how they compute (shape b), with a's parameters copied
 // into b.
-std::pair<GalopNet, GalopNet> twin_nets(const NetShape& a, const NetShape& b) {
-  GalopNet first(a), second(b);
+std::pair<GaloppNet, GaloppNet> twin_nets(const NetShape& a, const NetShape& b) {
+  GaloppNet first(a), second(b);
   torch::NoGradGuard no_grad;
   const auto from = first->parameters(), to = second->parameters();
   for (size_t i = 0; i < from.size(); ++i) to[i].copy_(from[i]);
@@ -126,7 +126,7 @@ std::pair<GalopNet, GalopNet> twin_nets(const NetShape& a, const NetShape& b) {
 // outputs a of net x and b of net y agree within 1e-5, and so do the gradients of a
 // weighted sum of them in every parameter of x that has one (its name starting with
 // prefix).
-void expect_same_function(const GalopNet& x, const torch::Tensor& a, const GalopNet& y, const torch::Tensor& b,
+void expect_same_function(const GaloppNet& x, const torch::Tensor& a, const GaloppNet& y, const torch::Tensor& b,
                           const std::string& prefix, const std::string& label) {
   ASSERT_EQ(a.sizes(), b.sizes()) << label;
   EXPECT_LT((a - b).abs().max().item<double>(), 1e-5) << label;
@@ -181,7 +181,7 @@ TEST(Network, BroadcastGraphMixEqualsBmm) {
 
 TEST(Network, EveryParameterReceivesGradientAndActorsAreIndividual) {
   for (bool shared : {false, true}) {
-    GalopNet net(NetShape{3, 15, 30, 30, 1000, shared});
+    GaloppNet net(NetShape{3, 15, 30, 30, 1000, shared});
     auto adj = torch::tensor({0, 1, 0, 1, 0, 0, 0, 0, 0}, torch::kUInt8).view({1, 3, 3}).repeat({4, 1, 1});
     auto out = net->forward(torch::rand({4, 3, 2, 15, 15}), torch::rand({4, 3, 6}), adj);
     (out.logits.pow(2).sum() + out.value.pow(2).sum()).backward();
@@ -191,7 +191,7 @@ TEST(Network, EveryParameterReceivesGradientAndActorsAreIndividual) {
     }
   }
   // Per-agent actors: the same input row gives different logits for different agents.
-  GalopNet net(NetShape{2, 15, 30, 30, 1000, false});
+  GaloppNet net(NetShape{2, 15, 30, 30, 1000, false});
   auto obs = torch::rand({1, 1, 2, 15, 15}).repeat({1, 2, 1, 1, 1});
   auto st = torch::rand({1, 1, 6}).repeat({1, 2, 1});
   auto out = net->forward(obs, st, torch::zeros({1, 2, 2}, torch::kUInt8));
@@ -283,7 +283,7 @@ TEST(Trainer, CheckpointRoundTripAndExactResume) {
   const auto c = parameters_of(loaded);
   for (size_t k = 0; k < a.size(); ++k) EXPECT_TRUE(torch::equal(a[k], c[k])) << "parameter " << k;
   // The exported policy loads with its shape.
-  GalopNet p = load_policy(dir_a + "/policy.pt", torch::kCPU);
+  GaloppNet p = load_policy(dir_a + "/policy.pt", torch::kCPU);
   EXPECT_EQ(p->shape().num_agents, 2);
   EXPECT_EQ(p->shape().window, 11);
   EXPECT_FALSE(file_exists(dir_a + "/checkpoint.pt.tmp"));
@@ -406,7 +406,7 @@ TEST(Trainer, NonFiniteMinibatchChangesNeitherWeightsNorAdamState) {
 TEST(Optimizer, ForeachAdamEqualsTorchAdam) {
   torch::manual_seed(3);
   NetShape shape{4, 15, 30, 30, 1000, false};
-  GalopNet a(shape), b(shape);
+  GaloppNet a(shape), b(shape);
   {
     torch::NoGradGuard no_grad;
     auto pa = a->parameters(), pb = b->parameters();
@@ -592,8 +592,8 @@ TEST(Network, ConcatActorInputReadsEmbeddingAndGraphVector) {
   NetShape plain{3, 15, 30, 30, 1000, false};
   NetShape concat = plain;
   concat.actor_concat = true;
-  GalopNet a(plain), b(concat);
-  const auto params_of = [](GalopNet& n) {
+  GaloppNet a(plain), b(concat);
+  const auto params_of = [](GaloppNet& n) {
     std::map<std::string, std::vector<int64_t>> m;
     for (const auto& p : n->named_parameters()) m[p.key()] = p.value().sizes().vec();
     return m;
@@ -608,7 +608,7 @@ TEST(Network, ConcatActorInputReadsEmbeddingAndGraphVector) {
   EXPECT_EQ(logits.sizes().vec(), (std::vector<int64_t>{2, 3, 5}));
   // By hand: [emb, gcn(A_hat emb)] through agent 0's layers.
   const auto h = torch::cat({emb, b->named_modules()["gcn"]->as<torch::nn::Linear>()->forward(
-                                     torch::bmm(GalopNetImpl::normalized_adjacency(adj), emb))}, -1);
+                                     torch::bmm(GaloppNetImpl::normalized_adjacency(adj), emb))}, -1);
   auto w = b->named_parameters();
   auto x = torch::relu(torch::matmul(h.select(1, 0), w["agent1.weight"][0]) + w["agent1.bias"][0]);
   x = torch::relu(torch::matmul(x, w["agent2.weight"][0]) + w["agent2.bias"][0]);
@@ -625,7 +625,7 @@ TEST(Trainer, ConcatPolicyExportsAndLoads) {
   Trainer t(tiny_env(), cfg);
   t.update();
   t.export_policy(dir + "/policy.pt");
-  GalopNet loaded = load_policy(dir + "/policy.pt", torch::kCPU);
+  GaloppNet loaded = load_policy(dir + "/policy.pt", torch::kCPU);
   EXPECT_TRUE(loaded->shape().actor_concat);
   auto obs = torch::rand({2, 2, 2, 11, 11}), st = torch::rand({2, 2, 6});
   auto adj = torch::ones({2, 2, 2}, torch::kUInt8);

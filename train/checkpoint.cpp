@@ -129,7 +129,7 @@ void Trainer::export_policy(const std::string& path) {
   atomic_write(path, [&](const std::string& tmp) { archive.save_to(tmp); });
 }
 
-GalopNet load_policy(const std::string& path, const torch::Device& device) {
+GaloppNet load_policy(const std::string& path, const torch::Device& device) {
   if (!file_exists(path)) throw ValueError("policy file '" + path + "' does not exist");
   torch::serialize::InputArchive archive, model;
   archive.load_from(path, device);
@@ -144,7 +144,7 @@ GalopNet load_policy(const std::string& path, const torch::Device& device) {
   s.episode_length = static_cast<int>(shape[4].item<int64_t>());
   s.shared_actor = shape[5].item<int64_t>() != 0;
   s.actor_concat = shape.numel() > 6 && shape[6].item<int64_t>() != 0;  // absent in older files
-  GalopNet net(s);
+  GaloppNet net(s);
   archive.read("model", model);
   net->load(model);
   net->to(device);

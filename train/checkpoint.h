@@ -17,6 +17,6 @@
 namespace galopp {
 
 // Loads an exported policy (or a checkpoint) and returns it with its shape, in eval mode.
-GalopNet load_policy(const std::string& path, const torch::Device& device);
+GaloppNet load_policy(const std::string& path, const torch::Device& device);
 
 }  // namespace galopp

@@ -57,7 +57,7 @@ bool EvalMarks::due(int64_t env_steps) const {
   return env_steps / every_ > last_mark_ / every_ || env_steps >= total_;
 }
 
-void EvalMarks::evaluate(GalopNet net, int64_t env_steps, double train_seconds) {
+void EvalMarks::evaluate(GaloppNet net, int64_t env_steps, double train_seconds) {
   append(galopp::evaluate(env_cfg_, "galopp", learned_policy(net, false), opt_), env_steps, train_seconds);
   append(galopp::evaluate(env_cfg_, "galopp-sampled", learned_policy(net, true), opt_), env_steps, train_seconds);
   last_mark_ = env_steps;

@@ -22,7 +22,7 @@ class EvalMarks {
   // Whether a mark is due after env_steps (every eval_every env-steps, and at the end).
   bool due(int64_t env_steps) const;
   // Evaluates net (argmax and sampled) at env_steps and appends their rows.
-  void evaluate(GalopNet net, int64_t env_steps, double train_seconds);
+  void evaluate(GaloppNet net, int64_t env_steps, double train_seconds);
   // The training seconds of the last kept mark (a resumed run continues the count).
   double resumed_train_seconds() const { return resumed_seconds_; }
 

@@ -4,7 +4,7 @@
 
 namespace galopp {
 
-PolicyFn learned_policy(GalopNet net, bool sampled) {
+PolicyFn learned_policy(GaloppNet net, bool sampled) {
   return [net, sampled](VecEnv& env) mutable {
     torch::NoGradGuard no_grad;
     if (net->shape().num_agents != env.num_agents() || net->shape().window != env.dims().window) {

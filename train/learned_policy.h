@@ -8,6 +8,6 @@ namespace galopp {
 
 // The most probable action (argmax, the paper's) or one sampled with the env's policy
 // noise (so the same seed gives the same sampled episodes).
-PolicyFn learned_policy(GalopNet net, bool sampled);
+PolicyFn learned_policy(GaloppNet net, bool sampled);
 
 }  // namespace galopp

@@ -79,7 +79,7 @@ class Trainer {
   // The policy alone (network shape and weights), for evaluation, the executor and Python.
   void export_policy(const std::string& path);
 
-  GalopNet& net() { return net_; }
+  GaloppNet& net() { return net_; }
   torch::optim::Adam& optimizer() { return *optimizer_; }
   VecEnv& env() { return *env_; }
   int64_t env_steps() const { return env_steps_; }
@@ -113,7 +113,7 @@ class Trainer {
   int local_envs_ = 0;
   torch::Device device_;
   std::unique_ptr<VecEnv> env_;
-  GalopNet net_{nullptr};
+  GaloppNet net_{nullptr};
   std::unique_ptr<torch::optim::Adam> optimizer_;
   FusedAdam fused_adam_;  // adam: fused
   at::Generator gen_;

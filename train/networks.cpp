@@ -25,7 +25,7 @@ torch::Tensor AgentLinearImpl::forward(const torch::Tensor& x) {
 
 DenseConv::DenseConv(const nn::Conv2d& conv, int64_t in_h, int64_t in_w) : in_pixels(in_h * in_w) {
   // The paper's layers are square with explicit padding; read them from the module so the
-  // layer table stays written once (the Conv2dOptions in GalopNetImpl's constructor).
+  // layer table stays written once (the Conv2dOptions in GaloppNetImpl's constructor).
   const auto& o = conv->options;
   const int64_t kernel = o.kernel_size()->at(0), stride = o.stride()->at(0);
   const int64_t padding = std::get<torch::ExpandingArray<2>>(o.padding())->at(0);
@@ -58,7 +58,7 @@ torch::Tensor DenseConv::forward(const torch::Tensor& x, const torch::Tensor& we
   return torch::linear(x, matrix(weight), b);
 }
 
-GalopNetImpl::GalopNetImpl(const NetShape& shape) : shape_(shape) {
+GaloppNetImpl::GaloppNetImpl(const NetShape& shape) : shape_(shape) {
   // conv1 (k8, s4, p1) must leave at least 2 x 2 for conv2's 4 x 4 kernel over padding 1.
   if (shape.window < 10) {
     throw ValueError("the paper's ConvNet needs a window g >= 10 (sensing_range >= 5); got g = " +
@@ -94,7 +94,7 @@ GalopNetImpl::GalopNetImpl(const NetShape& shape) : shape_(shape) {
   critic3 = register_module("critic3", nn::Linear(256, 1));
 }
 
-torch::Tensor GalopNetImpl::normalize_state(const torch::Tensor& state) const {
+torch::Tensor GaloppNetImpl::normalize_state(const torch::Tensor& state) const {
   const double cov_scale = 1.0 / std::log1p(0.5 * shape_.episode_length);
   auto mu_r = state.select(-1, 0).unsqueeze(-1) / std::max(1, shape_.height - 1);
   auto mu_c = state.select(-1, 1).unsqueeze(-1) / std::max(1, shape_.width - 1);
@@ -103,7 +103,7 @@ torch::Tensor GalopNetImpl::normalize_state(const torch::Tensor& state) const {
   return torch::cat({mu_r, mu_c, cov}, -1);
 }
 
-torch::Tensor GalopNetImpl::embed(const torch::Tensor& obs, const torch::Tensor& state) {
+torch::Tensor GaloppNetImpl::embed(const torch::Tensor& obs, const torch::Tensor& state) {
   const auto B = obs.size(0), N = obs.size(1);
   torch::Tensor x;
   if (shape_.dense_conv) {
@@ -123,14 +123,14 @@ torch::Tensor GalopNetImpl::embed(const torch::Tensor& obs, const torch::Tensor&
   return torch::cat({x.reshape({B, N, -1}), normalize_state(state)}, -1);
 }
 
-torch::Tensor GalopNetImpl::normalized_adjacency(const torch::Tensor& adjacency) {
+torch::Tensor GaloppNetImpl::normalized_adjacency(const torch::Tensor& adjacency) {
   const auto N = adjacency.size(-1);
   auto a = adjacency.to(torch::kFloat32) + torch::eye(N, adjacency.options().dtype(torch::kFloat32));
   auto inv_sqrt_deg = a.sum(-1).rsqrt();  // degree >= 1 thanks to the self loop
   return inv_sqrt_deg.unsqueeze(-1) * a * inv_sqrt_deg.unsqueeze(-2);
 }
 
-torch::Tensor GalopNetImpl::actor_logits(const torch::Tensor& emb, const torch::Tensor& adjacency) {
+torch::Tensor GaloppNetImpl::actor_logits(const torch::Tensor& emb, const torch::Tensor& adjacency) {
   const auto a = normalized_adjacency(adjacency);  // [B, N, N]; emb [B, N, F]
   auto h = gcn(shape_.broadcast_mix ? (a.unsqueeze(-1) * emb.unsqueeze(-3)).sum(-2) : torch::bmm(a, emb));
   if (shape_.actor_concat) h = torch::cat({emb, h}, -1);
@@ -144,13 +144,13 @@ torch::Tensor GalopNetImpl::actor_logits(const torch::Tensor& emb, const torch::
   return agent3(h);
 }
 
-torch::Tensor GalopNetImpl::critic_value(const torch::Tensor& emb) {
+torch::Tensor GaloppNetImpl::critic_value(const torch::Tensor& emb) {
   auto h = torch::relu(critic1(emb.mean(1)));
   h = torch::relu(critic2(h));
   return critic3(h).squeeze(-1);
 }
 
-PolicyOutput GalopNetImpl::forward(const torch::Tensor& obs, const torch::Tensor& state,
+PolicyOutput GaloppNetImpl::forward(const torch::Tensor& obs, const torch::Tensor& state,
                                    const torch::Tensor& adjacency) {
   const auto emb = embed(obs, state);
   return {actor_logits(emb, adjacency), critic_value(emb)};

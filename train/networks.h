@@ -64,9 +64,9 @@ struct PolicyOutput {
   torch::Tensor value;   // [B] (normalized units when the trainer normalizes values)
 };
 
-class GalopNetImpl : public torch::nn::Module {
+class GaloppNetImpl : public torch::nn::Module {
  public:
-  explicit GalopNetImpl(const NetShape& shape);
+  explicit GaloppNetImpl(const NetShape& shape);
 
   // [B, N, 2, g, g] float, [B, N, 6] raw state -> [B, N, feat + 6]
   torch::Tensor embed(const torch::Tensor& obs, const torch::Tensor& state);
@@ -95,6 +95,6 @@ class GalopNetImpl : public torch::nn::Module {
   AgentLinear agent1{nullptr}, agent2{nullptr}, agent3{nullptr};        // per-agent actors
   torch::nn::Linear critic1{nullptr}, critic2{nullptr}, critic3{nullptr};
 };
-TORCH_MODULE(GalopNet);
+TORCH_MODULE(GaloppNet);
 
 }  // namespace galopp

@@ -1,7 +1,7 @@
 """galopp: multi-agent persistent monitoring with localization constraints (GALOPP).
 
 The C++ library does the work; this package re-exports it and adds thin front ends:
-``galopp.gym_env.GalopVectorEnv`` (gymnasium) and ``galopp.pettingzoo_env.GalopParallelEnv``.
+``galopp.gym_env.GaloppVectorEnv`` (gymnasium) and ``galopp.pettingzoo_env.GaloppParallelEnv``.
 Import torch first: tensors cross between C++ and Python without copies.
 """
 import os as _os

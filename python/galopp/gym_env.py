@@ -1,7 +1,7 @@
 """gymnasium front ends for galopp.
 
-``GalopEnv``: one environment, the team as one agent (a gymnasium.Env; passes
-``gymnasium.utils.env_checker.check_env``). ``GalopVectorEnv``: E environments as a
+``GaloppEnv``: one environment, the team as one agent (a gymnasium.Env; passes
+``gymnasium.utils.env_checker.check_env``). ``GaloppVectorEnv``: E environments as a
 gymnasium VectorEnv stepping the C++ batch in one call (auto-reset, as galopp does).
 
 Observation (per env): dict of ``obs`` float32 [N, 2, g, g] (local map, mini-map; -1 for
@@ -41,7 +41,7 @@ def _single_spaces(n, g):
     return obs_space, spaces.MultiDiscrete([5] * n)
 
 
-class GalopEnv(gym.Env):
+class GaloppEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, config=None, render_mode=None, num_threads=1, **overrides):
@@ -89,7 +89,7 @@ class GalopEnv(gym.Env):
         return None
 
 
-class GalopVectorEnv(gym.vector.VectorEnv):
+class GaloppVectorEnv(gym.vector.VectorEnv):
     """E environments stepped by galopp in one call (device "cpu" or "cuda"); returns numpy
     arrays (copies).
 

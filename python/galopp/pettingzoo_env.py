@@ -18,7 +18,7 @@ from pettingzoo import ParallelEnv
 from . import _galopp
 
 
-class GalopParallelEnv(ParallelEnv):
+class GaloppParallelEnv(ParallelEnv):
     metadata = {"render_modes": ["rgb_array"], "name": "galopp_v0", "is_parallelizable": True}
 
     def __init__(self, config=None, render_mode=None, **overrides):

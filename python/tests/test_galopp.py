@@ -144,9 +144,9 @@ def test_render_is_an_rgb_image(device):
 def test_pettingzoo_parallel_api():
     from pettingzoo.test import parallel_api_test
 
-    from galopp.pettingzoo_env import GalopParallelEnv
+    from galopp.pettingzoo_env import GaloppParallelEnv
 
-    env = GalopParallelEnv(map="small_room", num_agents=3, num_anchors=1, sensing_range=5, episode_length=40)
+    env = GaloppParallelEnv(map="small_room", num_agents=3, num_anchors=1, sensing_range=5, episode_length=40)
     assert env.possible_agents == ["anchor_0", "auxiliary_0", "auxiliary_1"]
     parallel_api_test(env, num_cycles=120)
 
@@ -155,10 +155,10 @@ def test_pettingzoo_parallel_api():
 def test_gymnasium_env_checker_and_vector_env(device):
     from gymnasium.utils.env_checker import check_env
 
-    from galopp.gym_env import GalopEnv, GalopVectorEnv
+    from galopp.gym_env import GaloppEnv, GaloppVectorEnv
 
-    check_env(GalopEnv(map="small_room", num_agents=2, num_anchors=1, sensing_range=5, episode_length=25))
-    venv = GalopVectorEnv(4, map="small_room", num_agents=2, num_anchors=1, sensing_range=5, episode_length=10,
+    check_env(GaloppEnv(map="small_room", num_agents=2, num_anchors=1, sensing_range=5, episode_length=25))
+    venv = GaloppVectorEnv(4, map="small_room", num_agents=2, num_anchors=1, sensing_range=5, episode_length=10,
                           device=device)
     obs, _ = venv.reset(seed=1)
     assert obs["obs"].shape == (4, 2, 2, 11, 11)
