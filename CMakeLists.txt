@@ -68,7 +68,7 @@ add_library(galopp_kernels INTERFACE)
 target_include_directories(galopp_kernels INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 
 # core: config, maps, CPU backend. No torch here (fast to build, fuzzable).
-add_library(galopp_core STATIC vecenv/config.cpp vecenv/config_keys.cpp vecenv/maps.cpp vecenv/thread_pool.cpp vecenv/progress.cpp vecenv/files.cpp
+add_library(galopp_core STATIC vecenv/config.cpp vecenv/config_keys.cpp vecenv/maps.cpp vecenv/thread_pool.cpp vecenv/files.cpp
                                vecenv/cpu_backend.cpp)
 target_link_libraries(galopp_core PUBLIC galopp_kernels ${GALOPP_YAML} Threads::Threads)
 target_compile_definitions(galopp_core PRIVATE GALOPP_SOURCE_MAPS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/maps")
@@ -80,10 +80,12 @@ if(OpenCV_FOUND)
 endif()
 
 # vecenv: the batched environment over torch tensors, evaluation.
-add_library(galopp_vecenv STATIC vecenv/vec_env.cpp vecenv/evaluate.cpp vecenv/render.cpp)
+add_library(galopp_vecenv STATIC vecenv/vec_env.cpp vecenv/evaluate.cpp vecenv/render.cpp vecenv/progress.cpp)
 target_link_libraries(galopp_vecenv PUBLIC galopp_core ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
 # LibTorch ships its own {fmt} headers (v12) ahead of the system's on the include path; use
-# them header-only so that no other {fmt} library is linked beside torch.
+# them header-only so that no other {fmt} library is linked beside torch. Text is formatted
+# with fmt from here up (the progress bar is here for that reason); the torch-free
+# libraries galopp_core and galopp_hw_link have no fmt.
 target_compile_definitions(galopp_vecenv PUBLIC FMT_HEADER_ONLY)
 
 if(GALOPP_WITH_CUDA)

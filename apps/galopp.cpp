@@ -1,5 +1,6 @@
 // galopp: one command line for evaluation, benchmarks and (with the trainer) training.
 #include <CLI/CLI.hpp>
+#include <fmt/chrono.h>
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -47,9 +48,7 @@ std::string git_commit() {
 
 std::string today() {
   const std::time_t now = std::time(nullptr);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%d", std::gmtime(&now));
-  return buf;
+  return fmt::format("{:%Y-%m-%d}", *std::gmtime(&now));
 }
 
 std::string card_name(const torch::Device& device) {

@@ -8,10 +8,11 @@
 // The machinery it calls lives beside it (train/mappo.h names the files).
 #include "train/mappo.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
 #include <optional>
 
 #include "train/device.h"
@@ -487,8 +488,7 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
   const std::string ckpt = cfg_.run_dir + "/checkpoint.pt";
   if (resume && file_exists(ckpt)) {
     load_checkpoint(ckpt);
-    std::fprintf(stderr, "resumed from %s at %lld env-steps (update %lld)\n", ckpt.c_str(),
-                 static_cast<long long>(env_steps_), static_cast<long long>(updates_));
+    fmt::print(stderr, "resumed from {} at {} env-steps (update {})\n", ckpt, env_steps_, updates_);
   }
   const bool main = is_main_process();  // rank 0 writes logs, checkpoints and the policy
   RunLog run_log(env_cfg_, cfg_, main, resume, updates_);
@@ -509,10 +509,8 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
     const UpdateLog l = cfg_.trace_update == updates_ + 1 ? traced_update() : update();
     if (l.episodes > 0) last_return = l.episode_return;
     run_log.append(l);
-    char extra[160];
-    std::snprintf(extra, sizeof extra, "| upd %lld | sps %.0f | return %.4g | ent %.3f | kl %.4f", static_cast<long long>(l.update),
-                  l.sps, last_return, l.entropy, l.approx_kl);
-    bar.update(env_steps_, extra);
+    bar.update(env_steps_, fmt::format("| upd {} | sps {:.0f} | return {:.4g} | ent {:.3f} | kl {:.4f}", l.update, l.sps,
+                                       last_return, l.entropy, l.approx_kl));
     const bool boundary = episode_step_ == 0;
     const int64_t episodes = env_steps_ / steps_per_episode;
     if (main && boundary && cfg_.checkpoint_every_episodes > 0 && episodes % cfg_.checkpoint_every_episodes == 0) {
@@ -531,8 +529,8 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
   }
   bar.finish();
   if (timed_out && main) {
-    std::fprintf(stderr, "train: time limit of %.0f s reached at %lld of %lld env-steps\n", time_limit_s,
-                 static_cast<long long>(env_steps_), static_cast<long long>(cfg_.total_env_steps));
+    fmt::print(stderr, "train: time limit of {:.0f} s reached at {} of {} env-steps\n", time_limit_s, env_steps_,
+               cfg_.total_env_steps);
   }
   if (main && episode_step_ == 0) save_checkpoint(ckpt);
   if (main && (timed_out || env_steps_ >= cfg_.total_env_steps)) export_policy(cfg_.run_dir + "/policy.pt");

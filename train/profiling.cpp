@@ -1,13 +1,12 @@
 #include "train/profiling.h"
 
+#include <fmt/format.h>
 #include <torch/csrc/autograd/profiler_kineto.h>
 
 #include <algorithm>
-#include <cstdio>
 #include <fstream>
 #include <map>
 #include <set>
-#include <sstream>
 #include <vector>
 
 namespace galopp {
@@ -23,16 +22,13 @@ struct Total {
 std::string time_table(const std::map<std::string, Total>& m, const char* title, double total_ns) {
   std::vector<std::pair<std::string, Total>> rows(m.begin(), m.end());
   std::sort(rows.begin(), rows.end(), [](const auto& a, const auto& b) { return a.second.ns > b.second.ns; });
-  std::ostringstream os;
-  os << title << "\n| ms | % | calls | us/call | name |\n|---|---|---|---|---|\n";
+  std::string out = fmt::format("{}\n| ms | % | calls | us/call | name |\n|---|---|---|---|---|\n", title);
   for (size_t i = 0; i < rows.size() && i < 40; ++i) {
     const auto& [name, t] = rows[i];
-    char line[96];
-    std::snprintf(line, sizeof line, "| %.2f | %.1f | %lld | %.1f | ", t.ns / 1e6, total_ns > 0 ? 100.0 * t.ns / total_ns : 0.0,
-                  static_cast<long long>(t.count), t.ns / 1e3 / std::max<int64_t>(1, t.count));
-    os << line << name.substr(0, 120) << " |\n";
+    out += fmt::format("| {:.2f} | {:.1f} | {} | {:.1f} | {} |\n", t.ns / 1e6, total_ns > 0 ? 100.0 * t.ns / total_ns : 0.0,
+                       t.count, t.ns / 1e3 / std::max<int64_t>(1, t.count), name.substr(0, 120));
   }
-  return os.str();
+  return out;
 }
 
 }  // namespace
@@ -68,12 +64,10 @@ UpdateLog traced_update(const std::function<UpdateLog()>& update, const std::str
     if (on_gpu) gpu_ns += static_cast<double>(e.durationNs());
   }
   std::ofstream out(run_dir + "/kernels_update_" + std::to_string(log.update) + ".txt");
-  char head[256];
-  std::snprintf(head, sizeof head,
-                "update %lld traced: wall %.3f s (env %.3f, inference %.3f, learn %.3f); CUDA kernel time %.3f s "
-                "in %zu distinct kernels\n\n",
-                static_cast<long long>(log.update), wall, log.env_s, log.inference_s, log.learn_s, gpu_ns / 1e9, gpu.size());
-  out << head;
+  out << fmt::format(
+      "update {} traced: wall {:.3f} s (env {:.3f}, inference {:.3f}, learn {:.3f}); CUDA kernel time {:.3f} s "
+      "in {} distinct kernels\n\n",
+      log.update, wall, log.env_s, log.inference_s, log.learn_s, gpu_ns / 1e9, gpu.size());
   if (!gpu.empty()) out << time_table(gpu, "## CUDA kernels (device time)", gpu_ns) << "\n";
   out << time_table(cpu, "## CPU ops (inclusive time, nested ops counted in their parents)", wall * 1e9);
   return log;
