@@ -1,12 +1,12 @@
 // galopp: one command line for evaluation, benchmarks and (with the trainer) training.
-#include <CLI/CLI.hpp>
 #include <fmt/chrono.h>
 #include <fmt/format.h>
+#include <CLI/CLI.hpp>
 
 #include <algorithm>
-#include <cstdlib>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <fstream>
 #include <iostream>
@@ -14,11 +14,11 @@
 #include "train/checkpoint.h"
 #include "train/learned_policy.h"
 #include "train/mappo.h"
-#include "vecenv/progress.h"
 #include "vecenv/backend.h"
 #include "vecenv/errors.h"
-#include "vecenv/files.h"
 #include "vecenv/evaluate.h"
+#include "vecenv/files.h"
+#include "vecenv/progress.h"
 
 #ifdef GALOPP_WITH_CUDA
 #include <cuda_runtime.h>
@@ -42,7 +42,8 @@ std::string run_capture(const std::string& cmd) {
 std::string git_commit() {
   if (const char* c = std::getenv("GALOPP_COMMIT")) return c;
   const std::string c = run_capture(std::string("git -C ") + GALOPP_SOURCE_DIR + " rev-parse --short HEAD 2>/dev/null");
-  const std::string dirty = run_capture(std::string("git -C ") + GALOPP_SOURCE_DIR + " status --porcelain -uno 2>/dev/null | head -1");
+  const std::string dirty =
+      run_capture(std::string("git -C ") + GALOPP_SOURCE_DIR + " status --porcelain -uno 2>/dev/null | head -1");
   return c.empty() ? "unknown" : c + (dirty.empty() ? "" : "-dirty");
 }
 
@@ -83,8 +84,9 @@ struct ConfigArgs {
   void add(CLI::App* app) {
     command = app->get_name();
     app->add_option("--config", path, "YAML config file (env keys at the top level or under env:)");
-    app->add_option("--set", overrides, command == "train" ? "Config override key=value (env or train key; repeatable)"
-                                                           : "Config override key=value (env key; repeatable)");
+    app->add_option("--set", overrides,
+                    command == "train" ? "Config override key=value (env or train key; repeatable)"
+                                       : "Config override key=value (env key; repeatable)");
   }
   EnvConfig load() const {
     EnvConfig cfg = path.empty() ? EnvConfig{} : EnvConfig::from_yaml_file(path);
@@ -118,15 +120,15 @@ int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policie
              const std::string& json_path, const std::string& checkpoint) {
   const EnvConfig cfg = cfg_args.load();
   std::vector<EvalMetrics> rows;
-  nlohmann::json out = {{"config", cfg.to_yaml()}, {"seed", opt.seed}, {"episodes", opt.episodes},
-                        {"device", opt.device.str()}, {"date", today()}, {"commit", git_commit()}};
+  nlohmann::json out = {{"config", cfg.to_yaml()},    {"seed", opt.seed}, {"episodes", opt.episodes},
+                        {"device", opt.device.str()}, {"date", today()},  {"commit", git_commit()}};
   for (const auto& name : policies) {
     rows.push_back(evaluate(cfg, name, make_policy(name, checkpoint, opt.device), opt));
     out["results"].push_back(to_json(rows.back()));
   }
-  std::cout << fmt::format("map {} | N = {}, K = {} | l = {}, rho = {} | T = {} | {} episodes, seed {}\n",
-                           cfg.map, cfg.num_agents, cfg.num_anchors, cfg.sensing_range, cfg.comm_range,
-                           cfg.episode_length, opt.episodes, opt.seed);
+  std::cout << fmt::format("map {} | N = {}, K = {} | l = {}, rho = {} | T = {} | {} episodes, seed {}\n", cfg.map,
+                           cfg.num_agents, cfg.num_anchors, cfg.sensing_range, cfg.comm_range, cfg.episode_length,
+                           opt.episodes, opt.seed);
   std::cout << metrics_table(rows);
   write_json(json_path, out);
   return 0;
@@ -139,8 +141,9 @@ int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_aft
   auto dist = collective_from_environment();
   Trainer trainer(env_cfg, cfg, dist);
   if (!trainer.is_main_process()) quiet = true;
-  if (!quiet) std::cerr << fmt::format("train: {} envs x {} steps per update on {}, {} env-steps, run dir {}\n", cfg.num_envs,
-                           cfg.rollout_steps, trainer.device().str(), cfg.total_env_steps, cfg.run_dir);
+  if (!quiet)
+    std::cerr << fmt::format("train: {} envs x {} steps per update on {}, {} env-steps, run dir {}\n", cfg.num_envs,
+                             cfg.rollout_steps, trainer.device().str(), cfg.total_env_steps, cfg.run_dir);
   const auto start = std::chrono::steady_clock::now();
   const bool timed_out = trainer.train(resume, !quiet, stop_after, time_limit);
   if (!timed_out && trainer.env_steps() < cfg.total_env_steps) return 0;  // stopped early (--stop-after)
@@ -155,8 +158,9 @@ int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_aft
   opt.progress = !quiet;
   const std::string policy_path = cfg.run_dir + "/policy.pt";
   std::vector<EvalMetrics> rows;
-  nlohmann::json out = {{"env_config", env_cfg.to_yaml()}, {"train_config", cfg.to_yaml()}, {"date", today()},
-                        {"commit", git_commit()}, {"train_seconds", seconds}, {"env_steps", trainer.env_steps()}};
+  nlohmann::json out = {
+      {"env_config", env_cfg.to_yaml()}, {"train_config", cfg.to_yaml()}, {"date", today()},
+      {"commit", git_commit()},          {"train_seconds", seconds},      {"env_steps", trainer.env_steps()}};
   for (const std::string name : {"galopp", "galopp-sampled", "rs", "rsec", "gs"}) {
     rows.push_back(evaluate(env_cfg, name, make_policy(name, policy_path, opt.device), opt));
     out["results"].push_back(to_json(rows.back()));
@@ -217,11 +221,18 @@ int cmd_soak(const ConfigArgs& cfg_args, const torch::Device& device, int E, int
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   bar.finish();
-  nlohmann::json out = {{"card", card_name(device)}, {"date", today()}, {"commit", git_commit()},
-                        {"num_envs", E}, {"env_steps", steps * E}, {"seconds", seconds},
-                        {"env_steps_per_s", steps * E / seconds}, {"invariant_checks", checks},
-                        {"sampled_envs_per_check", sample}, {"invariant_violations", violations},
-                        {"device_free_bytes_after_first_check", free_after_first}, {"device_free_bytes_min", min_free},
+  nlohmann::json out = {{"card", card_name(device)},
+                        {"date", today()},
+                        {"commit", git_commit()},
+                        {"num_envs", E},
+                        {"env_steps", steps * E},
+                        {"seconds", seconds},
+                        {"env_steps_per_s", steps * E / seconds},
+                        {"invariant_checks", checks},
+                        {"sampled_envs_per_check", sample},
+                        {"invariant_violations", violations},
+                        {"device_free_bytes_after_first_check", free_after_first},
+                        {"device_free_bytes_min", min_free},
                         {"device_free_bytes_max", max_free}};
   std::cout << out.dump(2) << "\n";
   write_json(json_path, out);
@@ -262,8 +273,11 @@ int cmd_bench(const ConfigArgs& cfg_args, const std::vector<int>& env_counts, co
               const torch::Device& device, double seconds, const std::string& out_dir) {
   const EnvConfig cfg = cfg_args.load();
   const bool cuda = device.is_cuda();
-  nlohmann::json out = {{"card", card_name(device)}, {"date", today()}, {"commit", git_commit()},
-                        {"device", device.str()}, {"config", cfg.to_yaml()}};
+  nlohmann::json out = {{"card", card_name(device)},
+                        {"date", today()},
+                        {"commit", git_commit()},
+                        {"device", device.str()},
+                        {"config", cfg.to_yaml()}};
   const double copy_bw = cuda ? copy_bandwidth(device) : 0.0;
   if (cuda) {
     out["copy_bandwidth_bytes_per_s"] = copy_bw;
@@ -280,8 +294,8 @@ int cmd_bench(const ConfigArgs& cfg_args, const std::vector<int>& env_counts, co
     for (int th : cuda ? std::vector<int>{1} : thread_counts) {
       VecEnv env(cfg, E, /*seed=*/1, device, th);
       bytes = step_bytes(env.dims());
-      const auto actions = torch::randint(0, kNumActions, {E, cfg.num_agents},
-                                          torch::dtype(torch::kInt32).device(device));
+      const auto actions =
+          torch::randint(0, kNumActions, {E, cfg.num_agents}, torch::dtype(torch::kInt32).device(device));
       auto sync = [&] {
 #ifdef GALOPP_WITH_CUDA
         if (cuda) cudaDeviceSynchronize();
@@ -306,24 +320,32 @@ int cmd_bench(const ConfigArgs& cfg_args, const std::vector<int>& env_counts, co
       table += cuda ? fmt::format(" {:>8.0f} | {:>6.1f}% | {:>9} |\n", achieved / 1e9, 100.0 * achieved / copy_bw,
                                   env.memory_bytes() / E)
                     : "\n";
-      out["results"].push_back({{"num_envs", E}, {"threads", th}, {"env_steps_per_s", sps},
-                                {"agent_steps_per_s", sps * cfg.num_agents}, {"steps", steps},
-                                {"seconds", elapsed}, {"memory_bytes_per_env", env.memory_bytes() / E},
-                                {"step_bytes_per_env", bytes}, {"achieved_bytes_per_s", achieved}});
+      out["results"].push_back({{"num_envs", E},
+                                {"threads", th},
+                                {"env_steps_per_s", sps},
+                                {"agent_steps_per_s", sps * cfg.num_agents},
+                                {"steps", steps},
+                                {"seconds", elapsed},
+                                {"memory_bytes_per_env", env.memory_bytes() / E},
+                                {"step_bytes_per_env", bytes},
+                                {"achieved_bytes_per_s", achieved}});
     }
   }
   std::cout << "card: " << out["card"].get<std::string>() << " | commit " << out["commit"].get<std::string>() << " | "
             << out["date"].get<std::string>() << "\n";
   if (cuda) {
-    std::cout << fmt::format("D2D copy bandwidth {:.0f} GB/s (read + write); bytes one env-step must move: {:.0f}; "
-                             "step kernel {}\n", copy_bw / 1e9, bytes, out["step_kernel"].get<std::string>());
+    std::cout << fmt::format(
+        "D2D copy bandwidth {:.0f} GB/s (read + write); bytes one env-step must move: {:.0f}; "
+        "step kernel {}\n",
+        copy_bw / 1e9, bytes, out["step_kernel"].get<std::string>());
   }
   std::cout << table;
   std::string card = out["card"].get<std::string>();
   for (auto& ch : card) {
     if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
   }
-  write_json(out_dir + "/env_step_" + (cuda ? "cuda" : "cpu") + "_" + today() + "_" + card.substr(0, 40) + ".json", out);
+  write_json(out_dir + "/env_step_" + (cuda ? "cuda" : "cpu") + "_" + today() + "_" + card.substr(0, 40) + ".json",
+             out);
   return 0;
 }
 
@@ -342,7 +364,8 @@ int main(int argc, char** argv) {
   std::vector<std::string> policies = {"rs", "rsec", "gs"};
   EvalOptions eval_opt;
   std::string eval_device = "cpu", eval_json, eval_checkpoint;
-  eval->add_option("--policy", policies, "Policies: rs, rsec, gs, galopp, galopp-sampled (repeatable)")->capture_default_str();
+  eval->add_option("--policy", policies, "Policies: rs, rsec, gs, galopp, galopp-sampled (repeatable)")
+      ->capture_default_str();
   eval->add_option("--episodes", eval_opt.episodes, "Evaluation episodes n")->capture_default_str();
   eval->add_option("--seed", eval_opt.seed, "Env seed (same for every policy)")->capture_default_str();
   eval->add_option("--threads", eval_opt.num_threads, "CPU threads (0: all cores)")->capture_default_str();
@@ -352,7 +375,8 @@ int main(int argc, char** argv) {
   bool quiet = false;
   eval->add_flag("--quiet", quiet, "No progress line");
 
-  eval->add_option("--checkpoint", eval_checkpoint, "Policy for 'galopp' / 'galopp-sampled' (policy.pt or checkpoint.pt)");
+  eval->add_option("--checkpoint", eval_checkpoint,
+                   "Policy for 'galopp' / 'galopp-sampled' (policy.pt or checkpoint.pt)");
 
   // train
   auto* train = app.add_subcommand("train", "Train GALOPP with MAPPO");
@@ -362,9 +386,10 @@ int main(int argc, char** argv) {
   int nproc = 0;
   int64_t stop_after = 0;
   double time_limit = 0;
-  train->add_option("--time-limit", time_limit,
-                    "Seconds of training: stop at the first episode boundary after it, export the policy and "
-                    "evaluate it (the learning-rate schedule still spans total_env_steps)")
+  train
+      ->add_option("--time-limit", time_limit,
+                   "Seconds of training: stop at the first episode boundary after it, export the policy and "
+                   "evaluate it (the learning-rate schedule still spans total_env_steps)")
       ->check(CLI::NonNegativeNumber);
   train->add_option("--stop-after", stop_after,
                     "Stop (with a checkpoint at the next episode boundary) once this many env-steps are done; "
@@ -418,7 +443,8 @@ int main(int argc, char** argv) {
       for (const auto& name : cuda_step_variants()) std::cout << name << "\n";
       return 0;
     }
-    if (*bench) return cmd_bench(bench_cfg, bench_envs, bench_threads, parse_device(bench_device), bench_seconds, bench_out);
+    if (*bench)
+      return cmd_bench(bench_cfg, bench_envs, bench_threads, parse_device(bench_device), bench_seconds, bench_out);
   } catch (const std::exception& ex) {
     std::cerr << "galopp: error: " << ex.what() << "\n";
     return 2;

@@ -17,13 +17,13 @@
 // Faults for the executor's tests: --drop (each packet in either direction), --stall (a
 // drone stops answering), --jump (a drone's position estimate jumps), all timed from the
 // drone's first takeoff command.
-#include <CLI/CLI.hpp>
-#include <Eigen/Core>
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
+#include <CLI/CLI.hpp>
+#include <Eigen/Core>
 
 #include <csignal>
 #include <cstdio>
@@ -79,7 +79,7 @@ struct Options {
   double noise_m = 0.002;
   double battery_drain_v_s = 0.002;
   uint64_t seed = 1;
-  std::string start;         // "x,y;x,y;..." in metres
+  std::string start;               // "x,y;x,y;..." in metres
   std::vector<std::string> stall;  // "drone:t"
   std::vector<std::string> jump;   // "drone:t:dx,dy,dz"
   std::string command_log;
@@ -178,7 +178,8 @@ class Simulator {
       int i;
       double t;
       if (std::sscanf(s.c_str(), "%d:%lf", &i, &t) != 2 || i < 0 || i >= opt_.drones)
-        throw std::invalid_argument("--stall '" + s + "': expected drone:seconds with drone in 0.." + std::to_string(opt_.drones - 1));
+        throw std::invalid_argument("--stall '" + s + "': expected drone:seconds with drone in 0.." +
+                                    std::to_string(opt_.drones - 1));
       drones_[i].stall_after_s = t;
     }
     for (const auto& s : opt_.jump) {
@@ -195,7 +196,8 @@ class Simulator {
       for (int i = 0; std::getline(ss, item, ';'); ++i) {
         double x, y;
         if (i >= opt_.drones || std::sscanf(item.c_str(), "%lf,%lf", &x, &y) != 2)
-          throw std::invalid_argument("--start '" + opt_.start + "': expected x,y;x,y;... for at most " + std::to_string(opt_.drones) + " drones");
+          throw std::invalid_argument("--start '" + opt_.start + "': expected x,y;x,y;... for at most " +
+                                      std::to_string(opt_.drones) + " drones");
         drones_[i].pos = Eigen::Vector3d(x, y, 0);
       }
     }
@@ -221,21 +223,29 @@ class Simulator {
   void dispatch(Drone& d, const Packet& p) {
     switch (p.port) {
       case kPortLink:
-        if (p.channel == 0) send(d, p);                         // echo
-        else if (p.channel == 1) send(d, link_source_reply());  // source
-        else if (p.channel == 3) send(d, null_packet());        // answer a poll / a scan
+        if (p.channel == 0)
+          send(d, p);  // echo
+        else if (p.channel == 1)
+          send(d, link_source_reply());  // source
+        else if (p.channel == 3)
+          send(d, null_packet());  // answer a poll / a scan
         return;
-      case kPortPlatform: return platform(d, p);
-      case kPortLog: return log_port(d, p);
-      case kPortParam: return param_port(d, p);
+      case kPortPlatform:
+        return platform(d, p);
+      case kPortLog:
+        return log_port(d, p);
+      case kPortParam:
+        return param_port(d, p);
       case kPortMem:
         if (p.channel == 0 && !p.data.empty() && p.data[0] == kMemInfoCount) send(d, mem_count_reply(0));
         return;
-      case kPortHighLevel: return high_level(d, p);
+      case kPortHighLevel:
+        return high_level(d, p);
       case kPortLocalization:
         if (decode_external_position(p)) ++d.external_positions;
         return;
-      default: return;  // commander setpoints, console: ignored
+      default:
+        return;  // commander setpoints, console: ignored
     }
   }
 
@@ -244,7 +254,8 @@ class Simulator {
     if (p.channel == 1) {
       if (p.data[0] == kVersionGetProtocol) send(d, protocol_version_reply(static_cast<uint8_t>(opt_.protocol)));
       if (p.data[0] == kVersionGetFirmware) send(d, version_string_reply(kVersionGetFirmware, "galopp-cfsim"));
-      if (p.data[0] == kVersionGetDeviceType) send(d, version_string_reply(kVersionGetDeviceType, "CF2.1 (galopp-cfsim)"));
+      if (p.data[0] == kVersionGetDeviceType)
+        send(d, version_string_reply(kVersionGetDeviceType, "CF2.1 (galopp-cfsim)"));
     } else if (p.channel == 0 && p.data[0] == 1 && p.data.size() >= 2) {
       send(d, Packet{kPortPlatform, 0, {1, 1, static_cast<uint8_t>(p.data[1] != 0)}});  // arm: success
     }
@@ -326,8 +337,10 @@ class Simulator {
       return;
     }
     if (p.channel == 2 && p.data.size() >= 3) d.params[id] = p.data[2];
-    if (p.channel == 1) send(d, param_read_reply(id, kOk, {d.params[id]}));
-    else send(d, param_write_reply(id, {d.params[id]}));
+    if (p.channel == 1)
+      send(d, param_read_reply(id, kOk, {d.params[id]}));
+    else
+      send(d, param_write_reply(id, {d.params[id]}));
   }
 
   void plan(Drone& d, const Eigen::Vector3d& goal, double duration) {
@@ -341,8 +354,8 @@ class Simulator {
     const auto h = decode_high_level(p);
     if (!h) return;
     char f[160];
-    std::snprintf(f, sizeof f, ", \"command\": %d, \"x\": %.4f, \"y\": %.4f, \"z\": %.4f, \"duration\": %.3f", h->command,
-                  h->x, h->y, h->z, h->duration_s);
+    std::snprintf(f, sizeof f, ", \"command\": %d, \"x\": %.4f, \"y\": %.4f, \"z\": %.4f, \"duration\": %.3f",
+                  h->command, h->x, h->y, h->z, h->duration_s);
     switch (h->command) {
       case kHlTakeoff:
       case kHlTakeoff2:
@@ -363,7 +376,7 @@ class Simulator {
       case kHlStop:
         event(d, "stop", f);
         if (d.mode == Mode::kFlying && d.pos.z() == 0) event(d, "landed");  // else when it hits the floor
-        d.mode = Mode::kLanded;  // motors off
+        d.mode = Mode::kLanded;                                             // motors off
         d.landing = false;
         return;
       case kHlGoTo:
@@ -422,12 +435,22 @@ class Simulator {
     Eigen::Vector3d est = d.pos;
     if (d.jump_after_s >= 0 && d.first_takeoff_s >= 0 && t - d.first_takeoff_s >= d.jump_after_s) est += d.jump;
     switch (var) {
-      case 0: case 1: case 2: return est[var] + (opt_.noise_m > 0 ? noise(rng_) : 0);
-      case 3: case 4: case 5: return d.vel[var - 3];
-      case 6: return d.vbat;
-      case 7: return d.mode == Mode::kFlying ? 0 : 1;
-      case 8: return std::clamp((d.vbat - 3.0) / 1.2 * 100, 0.0, 100.0);
-      default: return 0;
+      case 0:
+      case 1:
+      case 2:
+        return est[var] + (opt_.noise_m > 0 ? noise(rng_) : 0);
+      case 3:
+      case 4:
+      case 5:
+        return d.vel[var - 3];
+      case 6:
+        return d.vbat;
+      case 7:
+        return d.mode == Mode::kFlying ? 0 : 1;
+      case 8:
+        return std::clamp((d.vbat - 3.0) / 1.2 * 100, 0.0, 100.0);
+      default:
+        return 0;
     }
   }
 
@@ -446,15 +469,18 @@ int main(int argc, char** argv) {
   CLI::App app{"galopp-cfsim: simulated Crazyflies over UDP CRTP (drone i on port base + i)"};
   app.add_option("--drones", o.drones, "Number of simulated drones")->check(CLI::Range(1, 10));
   app.add_option("--port", o.base_port, "UDP port of drone 0 (the Python client scans 19850..19859)");
-  app.add_option("--protocol", o.protocol, "CRTP protocol version reported (>= 8: go_to v2)")->check(CLI::Range(1, 255));
+  app.add_option("--protocol", o.protocol, "CRTP protocol version reported (>= 8: go_to v2)")
+      ->check(CLI::Range(1, 255));
   app.add_option("--drop", o.drop, "Probability of dropping each packet, in and out")->check(CLI::Range(0.0, 0.9));
   app.add_option("--max-speed", o.max_speed_m_s, "Flight model's speed bound, m/s")->check(CLI::PositiveNumber);
   app.add_option("--noise", o.noise_m, "Std of the position estimate's noise, m")->check(CLI::Range(0.0, 0.1));
-  app.add_option("--battery-drain", o.battery_drain_v_s, "Battery voltage drop in flight, V/s")->check(CLI::Range(0.0, 1.0));
+  app.add_option("--battery-drain", o.battery_drain_v_s, "Battery voltage drop in flight, V/s")
+      ->check(CLI::Range(0.0, 1.0));
   app.add_option("--seed", o.seed, "Random seed (drops, noise)");
   app.add_option("--start", o.start, "Start positions 'x,y;x,y;...' in metres (default x = 0.5 + 0.6 i, y = 0.4)");
   app.add_option("--stall", o.stall, "'drone:seconds': the drone stops answering that long after its first takeoff");
-  app.add_option("--jump", o.jump, "'drone:seconds:dx,dy,dz': its position estimate jumps that long after its first takeoff");
+  app.add_option("--jump", o.jump,
+                 "'drone:seconds:dx,dy,dz': its position estimate jumps that long after its first takeoff");
   app.add_option("--command-log", o.command_log, "Write every high-level command and landing as JSON lines");
   CLI11_PARSE(app, argc, argv);
   std::signal(SIGINT, galopp::hw::on_signal);

@@ -5,8 +5,8 @@
 //   galopp-fly --checkpoint runs/x/policy.pt --uris udp://127.0.0.1:19850,udp://127.0.0.1:19851,...
 //   galopp-fly --policy gs --set num_agents=3 --set num_anchors=1 --uris radio://0/80/2M/E7E7E7E701,...
 //   galopp-fly ... --dry-run          # print the targets, connect to nothing
-#include <CLI/CLI.hpp>
 #include <fmt/format.h>
+#include <CLI/CLI.hpp>
 
 #include <atomic>
 #include <csignal>
@@ -98,12 +98,13 @@ int main(int argc, char** argv) {
     std::signal(SIGINT, on_sigint);
     Executor exec(cfg, policy, opt);
     const FlightResult r = exec.run();
-    std::cerr << fmt::format("fly: {} | {} grid steps, {} legs, {} flown cells != predicted | {} go_to sent, {} refused{}\n",
-                             r.completed ? "completed" : "ABORTED: " + r.abort_reason, r.grid_steps, r.legs.size(),
-                             r.mismatches, r.go_to_sent, r.go_to_refused,
-                             r.abort_s >= 0 ? fmt::format(" | landed {:.2f} s after the abort (bound {:.2f} s)",
-                                                          r.landed_s - r.abort_s, r.landing_bound_s)
-                                            : "");
+    std::cerr << fmt::format(
+        "fly: {} | {} grid steps, {} legs, {} flown cells != predicted | {} go_to sent, {} refused{}\n",
+        r.completed ? "completed" : "ABORTED: " + r.abort_reason, r.grid_steps, r.legs.size(), r.mismatches,
+        r.go_to_sent, r.go_to_refused,
+        r.abort_s >= 0 ? fmt::format(" | landed {:.2f} s after the abort (bound {:.2f} s)", r.landed_s - r.abort_s,
+                                     r.landing_bound_s)
+                       : "");
     return r.completed ? 0 : 3;
   } catch (const LinkError& e) {
     std::cerr << "fly: link: " << e.what() << "\n";

@@ -113,24 +113,28 @@ PYBIND11_MODULE(_galopp, m) {
 
   py::class_<EnvConfig>(m, "EnvConfig", "Environment configuration (SPEC.md); keyword arguments set keys")
       .def(py::init([](py::kwargs kw) {
-             EnvConfig c;
-             set_all(c, kw, "EnvConfig(...)");
-             return c;
-           }))
-      .def_static("from_dict", [](const py::dict& d) {
         EnvConfig c;
-        set_all(c, d, "EnvConfig.from_dict");
+        set_all(c, kw, "EnvConfig(...)");
         return c;
-      })
+      }))
+      .def_static("from_dict",
+                  [](const py::dict& d) {
+                    EnvConfig c;
+                    set_all(c, d, "EnvConfig.from_dict");
+                    return c;
+                  })
       .def_static("from_yaml", &EnvConfig::from_yaml_file, py::arg("path"))
-      .def("set", [](EnvConfig& c, const std::string& k, const py::object& v) {
-        c.set(k, to_text(v), "EnvConfig.set");
-        c.validate("EnvConfig.set");
-      })
+      .def("set",
+           [](EnvConfig& c, const std::string& k, const py::object& v) {
+             c.set(k, to_text(v), "EnvConfig.set");
+             c.validate("EnvConfig.set");
+           })
       .def("to_dict", [](const EnvConfig& c) { return yaml_lines_to_dict(c.to_yaml()); })
       .def("to_yaml", &EnvConfig::to_yaml)
       .def_static("keys", &EnvConfig::keys)
-      .def("__repr__", [](const EnvConfig& c) { return "EnvConfig(" + py::repr(yaml_lines_to_dict(c.to_yaml())).cast<std::string>() + ")"; });
+      .def("__repr__", [](const EnvConfig& c) {
+        return "EnvConfig(" + py::repr(yaml_lines_to_dict(c.to_yaml())).cast<std::string>() + ")";
+      });
 
   py::class_<VecEnv>(m, "VecEnv", "E environments stepped in one call; buffers are torch tensors shared with C++")
       .def(py::init([](const EnvConfig& cfg, int num_envs, const std::string& device, uint64_t seed, int num_threads) {
@@ -138,42 +142,58 @@ PYBIND11_MODULE(_galopp, m) {
            }),
            py::arg("config"), py::arg("num_envs"), py::arg("device") = "cpu", py::arg("seed") = 0,
            py::arg("num_threads") = 0)
-      .def("reset", [](VecEnv& env) {
-        {
-          py::gil_scoped_release release;
-          env.reset();
-        }
-        return buffers_of(env);
-      }, "Reset every env; returns the dict of exported buffers")
-      .def("step", [](VecEnv& env, const torch::Tensor& actions) {
-        {
-          py::gil_scoped_release release;
-          env.step(actions);
-        }
-        return buffers_of(env);
-      }, py::arg("actions"), "Step with int32 actions [E, N] on the env's device (read in place)")
-      .def("step_inplace", [](VecEnv& env) {
-        py::gil_scoped_release release;
-        env.step();
-      }, "Step with the env's own action buffer, returning nothing (lowest overhead)")
-      .def("baseline_actions", [](VecEnv& env, const std::string& name) {
-        {
-          py::gil_scoped_release release;
-          env.baseline_actions(parse_baseline(name));
-        }
-        return env.actions();
-      }, py::arg("policy"), "Fill the action buffer with rs, rsec or gs actions; returns it")
+      .def(
+          "reset",
+          [](VecEnv& env) {
+            {
+              py::gil_scoped_release release;
+              env.reset();
+            }
+            return buffers_of(env);
+          },
+          "Reset every env; returns the dict of exported buffers")
+      .def(
+          "step",
+          [](VecEnv& env, const torch::Tensor& actions) {
+            {
+              py::gil_scoped_release release;
+              env.step(actions);
+            }
+            return buffers_of(env);
+          },
+          py::arg("actions"), "Step with int32 actions [E, N] on the env's device (read in place)")
+      .def(
+          "step_inplace",
+          [](VecEnv& env) {
+            py::gil_scoped_release release;
+            env.step();
+          },
+          "Step with the env's own action buffer, returning nothing (lowest overhead)")
+      .def(
+          "baseline_actions",
+          [](VecEnv& env, const std::string& name) {
+            {
+              py::gil_scoped_release release;
+              env.baseline_actions(parse_baseline(name));
+            }
+            return env.actions();
+          },
+          py::arg("policy"), "Fill the action buffer with rs, rsec or gs actions; returns it")
       .def("check_errors", &VecEnv::check_errors)
       .def("restart_episodes", &VecEnv::restart_episodes)
       .def("buffers", &buffers_of)
-      .def("buffer", [](const VecEnv& env, const std::string& name) {
-        for (int b = 0; b < static_cast<int>(Buffer::kCount); ++b) {
-          if (name == buffer_name(static_cast<Buffer>(b))) return env.buffer(static_cast<Buffer>(b));
-        }
-        throw ValueError("no buffer named '" + name + "'");
-      }, py::arg("name"))
-      .def("render", [](const VecEnv& env, int e, int scale) { return render_env(env, e, scale); },
-           py::arg("env_index") = 0, py::arg("scale") = 16, "RGB uint8 image [H*scale, W*scale, 3] as a CPU tensor")
+      .def(
+          "buffer",
+          [](const VecEnv& env, const std::string& name) {
+            for (int b = 0; b < static_cast<int>(Buffer::kCount); ++b) {
+              if (name == buffer_name(static_cast<Buffer>(b))) return env.buffer(static_cast<Buffer>(b));
+            }
+            throw ValueError("no buffer named '" + name + "'");
+          },
+          py::arg("name"))
+      .def(
+          "render", [](const VecEnv& env, int e, int scale) { return render_env(env, e, scale); },
+          py::arg("env_index") = 0, py::arg("scale") = 16, "RGB uint8 image [H*scale, W*scale, 3] as a CPU tensor")
       .def_property_readonly("obs", &VecEnv::obs)
       .def_property_readonly("state", &VecEnv::state)
       .def_property_readonly("adjacency", &VecEnv::adjacency)
@@ -191,50 +211,62 @@ PYBIND11_MODULE(_galopp, m) {
       .def_property_readonly("config", &VecEnv::config);
 
   py::class_<Policy>(m, "Policy", "A trained GALOPP policy")
-      .def("act", [](Policy& p, VecEnv& env, bool sampled) {
-        learned_policy(p.net, sampled)(env);
-        return env.actions();
-      }, py::arg("env"), py::arg("sampled") = false,
-         "Fill env's action buffer (most probable action, or sampled); returns it")
-      .def("state_dict", [](const Policy& p) {
-        py::dict d;
-        for (const auto& kv : p.net->named_parameters()) d[py::str(kv.key())] = kv.value().detach();
-        return d;
-      }, "Parameters by name (tensors shared with the network)")
+      .def(
+          "act",
+          [](Policy& p, VecEnv& env, bool sampled) {
+            learned_policy(p.net, sampled)(env);
+            return env.actions();
+          },
+          py::arg("env"), py::arg("sampled") = false,
+          "Fill env's action buffer (most probable action, or sampled); returns it")
+      .def(
+          "state_dict",
+          [](const Policy& p) {
+            py::dict d;
+            for (const auto& kv : p.net->named_parameters()) d[py::str(kv.key())] = kv.value().detach();
+            return d;
+          },
+          "Parameters by name (tensors shared with the network)")
       .def_property_readonly("num_agents", [](const Policy& p) { return p.net->shape().num_agents; })
       .def_property_readonly("window", [](const Policy& p) { return p.net->shape().window; });
 
-  m.def("load_policy", [](const std::string& path, const std::string& device) {
-    Policy p;
-    p.device = parse_device(device);
-    p.net = load_policy(path, p.device);
-    return p;
-  }, py::arg("path"), py::arg("device") = "cpu");
+  m.def(
+      "load_policy",
+      [](const std::string& path, const std::string& device) {
+        Policy p;
+        p.device = parse_device(device);
+        p.net = load_policy(path, p.device);
+        return p;
+      },
+      py::arg("path"), py::arg("device") = "cpu");
 
-  m.def("evaluate", [](const EnvConfig& cfg, const py::object& policy, int episodes, uint64_t seed,
-                       const std::string& device, int num_threads, bool sampled) {
-    EvalOptions opt;
-    opt.episodes = episodes;
-    opt.seed = seed;
-    opt.device = parse_device(device);
-    opt.num_threads = num_threads;
-    opt.progress = false;
-    PolicyFn fn;
-    std::string name;
-    if (py::isinstance<py::str>(policy)) {
-      name = policy.cast<std::string>();
-      fn = baseline_policy(parse_baseline(name));
-    } else {
-      name = sampled ? "galopp-sampled" : "galopp";
-      fn = learned_policy(policy.cast<Policy&>().net, sampled);
-    }
-    py::gil_scoped_release release;
-    const auto metrics = evaluate(cfg, name, fn, opt);
-    py::gil_scoped_acquire acquire;
-    return metrics_dict(metrics);
-  }, py::arg("config"), py::arg("policy"), py::arg("episodes") = 100, py::arg("seed") = 0, py::arg("device") = "cpu",
-     py::arg("num_threads") = 0, py::arg("sampled") = false,
-     "The paper's protocol for a baseline name (rs, rsec, gs) or a Policy");
+  m.def(
+      "evaluate",
+      [](const EnvConfig& cfg, const py::object& policy, int episodes, uint64_t seed, const std::string& device,
+         int num_threads, bool sampled) {
+        EvalOptions opt;
+        opt.episodes = episodes;
+        opt.seed = seed;
+        opt.device = parse_device(device);
+        opt.num_threads = num_threads;
+        opt.progress = false;
+        PolicyFn fn;
+        std::string name;
+        if (py::isinstance<py::str>(policy)) {
+          name = policy.cast<std::string>();
+          fn = baseline_policy(parse_baseline(name));
+        } else {
+          name = sampled ? "galopp-sampled" : "galopp";
+          fn = learned_policy(policy.cast<Policy&>().net, sampled);
+        }
+        py::gil_scoped_release release;
+        const auto metrics = evaluate(cfg, name, fn, opt);
+        py::gil_scoped_acquire acquire;
+        return metrics_dict(metrics);
+      },
+      py::arg("config"), py::arg("policy"), py::arg("episodes") = 100, py::arg("seed") = 0, py::arg("device") = "cpu",
+      py::arg("num_threads") = 0, py::arg("sampled") = false,
+      "The paper's protocol for a baseline name (rs, rsec, gs) or a Policy");
 
   py::class_<Trainer>(m, "Trainer", "MAPPO trainer (docs/TRAINING.md); train keys as a dict")
       .def(py::init([](const EnvConfig& env_cfg, const py::dict& train) {
@@ -243,28 +275,36 @@ PYBIND11_MODULE(_galopp, m) {
              return std::make_unique<Trainer>(env_cfg, t);
            }),
            py::arg("env_config"), py::arg("train") = py::dict())
-      .def("update", [](Trainer& t) {
-        UpdateLog l;
-        {
-          py::gil_scoped_release release;
-          l = t.update();
-        }
-        return log_dict(l);
-      }, "One rollout and learning phase; returns the logged diagnostics")
-      .def("train", [](Trainer& t, bool resume, bool progress) {
-        py::gil_scoped_release release;
-        t.train(resume, progress);
-      }, py::arg("resume") = false, py::arg("progress") = false)
+      .def(
+          "update",
+          [](Trainer& t) {
+            UpdateLog l;
+            {
+              py::gil_scoped_release release;
+              l = t.update();
+            }
+            return log_dict(l);
+          },
+          "One rollout and learning phase; returns the logged diagnostics")
+      .def(
+          "train",
+          [](Trainer& t, bool resume, bool progress) {
+            py::gil_scoped_release release;
+            t.train(resume, progress);
+          },
+          py::arg("resume") = false, py::arg("progress") = false)
       .def("save", &Trainer::save_checkpoint, py::arg("path"))
       .def("load", &Trainer::load_checkpoint, py::arg("path"))
       .def("export_policy", &Trainer::export_policy, py::arg("path"))
-      .def("policy", [](Trainer& t) {
-        Policy p;
-        p.net = t.net();
-        p.device = t.device();
-        return p;
-      })
-      .def_property_readonly("env", [](Trainer& t) -> VecEnv& { return t.env(); }, py::return_value_policy::reference_internal)
+      .def("policy",
+           [](Trainer& t) {
+             Policy p;
+             p.net = t.net();
+             p.device = t.device();
+             return p;
+           })
+      .def_property_readonly(
+          "env", [](Trainer& t) -> VecEnv& { return t.env(); }, py::return_value_policy::reference_internal)
       .def_property_readonly("env_steps", &Trainer::env_steps)
       .def_property_readonly("updates", &Trainer::updates);
 }

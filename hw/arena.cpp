@@ -22,10 +22,13 @@ std::string num(double v) {
 }  // namespace
 
 void ArenaConfig::validate(int num_drones, const std::string& where) const {
-  for (auto [name, v] : {std::pair<const char*, double>{"size_x_m", size_x_m}, {"size_y_m", size_y_m}, {"size_z_m", size_z_m}})
-    require(std::isfinite(v) && v > 0 && v <= 100, where, std::string(name) + " = " + num(v) + ", expected in (0, 100] m");
+  for (auto [name, v] :
+       {std::pair<const char*, double>{"size_x_m", size_x_m}, {"size_y_m", size_y_m}, {"size_z_m", size_z_m}})
+    require(std::isfinite(v) && v > 0 && v <= 100, where,
+            std::string(name) + " = " + num(v) + ", expected in (0, 100] m");
   require(origin_m.allFinite(), where, "origin_m must be finite");
-  require(rows >= 1 && cols >= 1, where, "grid " + std::to_string(rows) + " x " + std::to_string(cols) + ", expected >= 1 x 1");
+  require(rows >= 1 && cols >= 1, where,
+          "grid " + std::to_string(rows) + " x " + std::to_string(cols) + ", expected >= 1 x 1");
   require(std::isfinite(geofence_margin_m) && geofence_margin_m >= 0 &&
               2 * geofence_margin_m < std::min(size_x_m, size_y_m),
           where, "geofence_margin_m = " + num(geofence_margin_m) + ", expected >= 0 and under half the arena's width");
@@ -35,7 +38,8 @@ void ArenaConfig::validate(int num_drones, const std::string& where) const {
           "separation_z_m = " + num(separation_z_m) + ", expected > 0");
   require(std::isfinite(flight_height_m) && flight_height_m >= 0.2, where,
           "flight_height_m = " + num(flight_height_m) + ", expected >= 0.2 m (out of the ground effect)");
-  require(std::isfinite(layer_step_m) && layer_step_m >= 0, where, "layer_step_m = " + num(layer_step_m) + ", expected >= 0");
+  require(std::isfinite(layer_step_m) && layer_step_m >= 0, where,
+          "layer_step_m = " + num(layer_step_m) + ", expected >= 0");
   const double top = flight_height_m + std::max(0, num_drones - 1) * layer_step_m;
   require(top <= size_z_m - geofence_margin_m, where,
           "the top layer (drone " + std::to_string(num_drones - 1) + ") flies at " + num(top) +
@@ -51,7 +55,8 @@ Arena::Arena(const ArenaConfig& cfg) : cfg_(cfg) {
 }
 
 Eigen::Vector3d Arena::cell_to_world(const Cell& cell, int drone) const {
-  return cfg_.origin_m + Eigen::Vector3d((cell.c + 0.5) * cell_x_m(), cfg_.size_y_m - (cell.r + 0.5) * cell_y_m(), height_m(drone));
+  return cfg_.origin_m +
+         Eigen::Vector3d((cell.c + 0.5) * cell_x_m(), cfg_.size_y_m - (cell.r + 0.5) * cell_y_m(), height_m(drone));
 }
 
 Cell Arena::snap(const Eigen::Vector3d& p) const {

@@ -71,8 +71,8 @@ class Arena {
   // Drones i moving a[i] -> b[i] on a common time law s(t) in [0, 1] (every go_to of a
   // round has the same duration, so the firmware's planner moves all on the same s):
   // the minimum over s of the separation metric between two of them, in closed form.
-  double min_separation_on_moves(const Eigen::Vector3d& a0, const Eigen::Vector3d& b0,
-                                 const Eigen::Vector3d& a1, const Eigen::Vector3d& b1) const;
+  double min_separation_on_moves(const Eigen::Vector3d& a0, const Eigen::Vector3d& b0, const Eigen::Vector3d& a1,
+                                 const Eigen::Vector3d& b1) const;
 
  private:
   ArenaConfig cfg_;

@@ -4,9 +4,7 @@
 
 namespace galopp::hw {
 
-double now_s() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
+double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 Crazyflie::Crazyflie(std::unique_ptr<Transport> transport, ClientOptions options)
     : transport_(std::move(transport)), options_(options) {}
@@ -31,26 +29,37 @@ crtp::Packet Crazyflie::request(const crtp::Packet& req, const std::function<boo
 void Crazyflie::connect() {
   using namespace crtp;
   // 1. Protocol version (platform port): decides the go_to and TOC command versions.
-  const Packet v = request(protocol_version_request(), [](const Packet& p) { return decode_protocol_version(p).has_value(); },
-                           "protocol version query");
+  const Packet v = request(
+      protocol_version_request(), [](const Packet& p) { return decode_protocol_version(p).has_value(); },
+      "protocol version query");
   protocol_version_ = *decode_protocol_version(v);
   if (protocol_version_ < kTocV2MinProtocol)
-    throw LinkError(uri() + ": CRTP protocol version " + std::to_string(protocol_version_) + "; the executor needs >= " +
-                    std::to_string(kTocV2MinProtocol) + " (v2 log TOC); update the Crazyflie's firmware");
+    throw LinkError(uri() + ": CRTP protocol version " + std::to_string(protocol_version_) +
+                    "; the executor needs >= " + std::to_string(kTocV2MinProtocol) +
+                    " (v2 log TOC); update the Crazyflie's firmware");
 
   // 2. Log reset, as every client does first: blocks survive a lost link on the drone.
-  request(log_reset(), [](const Packet& p) { auto r = decode_log_control_reply(p); return r && r->command == kLogReset; },
-          "log reset");
+  request(
+      log_reset(),
+      [](const Packet& p) {
+        auto r = decode_log_control_reply(p);
+        return r && r->command == kLogReset;
+      },
+      "log reset");
 
   // 3. Log TOC (v2), item by item.
-  const Packet info_p = request(toc_info_request(kPortLog), [](const Packet& p) { return decode_toc_info(p, kPortLog).has_value(); },
-                                "log TOC info");
+  const Packet info_p = request(
+      toc_info_request(kPortLog), [](const Packet& p) { return decode_toc_info(p, kPortLog).has_value(); },
+      "log TOC info");
   const TocInfo info = *decode_toc_info(info_p, kPortLog);
   log_toc_.clear();
   for (uint16_t i = 0; i < info.count; ++i) {
     const Packet item_p = request(
         toc_item_request(kPortLog, i),
-        [i](const Packet& p) { auto it = decode_toc_item(p, kPortLog); return it && it->index == i; },
+        [i](const Packet& p) {
+          auto it = decode_toc_item(p, kPortLog);
+          return it && it->index == i;
+        },
         "log TOC item " + std::to_string(i));
     log_toc_.push_back(*decode_toc_item(item_p, kPortLog));
   }
@@ -70,15 +79,20 @@ void Crazyflie::connect() {
   const uint8_t id = options_.log_block_id;
   const Packet created = request(
       log_create_block_v2(id, vars),
-      [id](const Packet& p) { auto r = decode_log_control_reply(p); return r && r->command == kLogCreateBlockV2 && r->block_id == id; },
+      [id](const Packet& p) {
+        auto r = decode_log_control_reply(p);
+        return r && r->command == kLogCreateBlockV2 && r->block_id == id;
+      },
       "log block creation");
   const uint8_t result = decode_log_control_reply(created)->result;
   // EEXIST: our first create went through and its reply was lost; the block is ours.
-  if (result != kOk && result != kEEXIST)
-    throw LinkError(uri() + ": log block creation failed: " + error_name(result));
+  if (result != kOk && result != kEEXIST) throw LinkError(uri() + ": log block creation failed: " + error_name(result));
   const Packet started = request(
       log_start_block(id, options_.log_period_10ms),
-      [id](const Packet& p) { auto r = decode_log_control_reply(p); return r && r->command == kLogStartBlock && r->block_id == id; },
+      [id](const Packet& p) {
+        auto r = decode_log_control_reply(p);
+        return r && r->command == kLogStartBlock && r->block_id == id;
+      },
       "log block start");
   if (decode_log_control_reply(started)->result != kOk)
     throw LinkError(uri() + ": log block start failed: " + error_name(decode_log_control_reply(started)->result));

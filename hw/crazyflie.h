@@ -37,8 +37,8 @@ struct ClientOptions {
 struct DroneState {
   Eigen::Vector3d position = Eigen::Vector3d::Constant(NAN);  // latest stateEstimate, m
   double vbat_v = NAN;
-  double last_rx_s = -1;        // any packet
-  double last_log_s = -1;       // the position stream
+  double last_rx_s = -1;   // any packet
+  double last_log_s = -1;  // the position stream
   uint32_t log_timestamp_ms = 0;
   int64_t log_packets = 0;
 };

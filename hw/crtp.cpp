@@ -101,13 +101,20 @@ std::optional<Packet> Packet::decode(const uint8_t* bytes, size_t size) {
 
 std::string error_name(uint8_t code) {
   switch (code) {
-    case kOk: return "ok";
-    case kENOENT: return "ENOENT (no such entry)";
-    case kE2BIG: return "E2BIG (block too large)";
-    case kENOMEM: return "ENOMEM (no room for another block or operation)";
-    case kEEXIST: return "EEXIST (block already exists)";
-    case kEINVAL: return "EINVAL (invalid argument)";
-    default: return "error " + std::to_string(code);
+    case kOk:
+      return "ok";
+    case kENOENT:
+      return "ENOENT (no such entry)";
+    case kE2BIG:
+      return "E2BIG (block too large)";
+    case kENOMEM:
+      return "ENOMEM (no room for another block or operation)";
+    case kEEXIST:
+      return "EEXIST (block already exists)";
+    case kEINVAL:
+      return "EINVAL (invalid argument)";
+    default:
+      return "error " + std::to_string(code);
   }
 }
 
@@ -143,7 +150,8 @@ Packet version_string_reply(uint8_t command, const std::string& text) {
 
 // ---- high-level commander ----------------------------------------------------------------
 Packet takeoff(float height_m, float duration_s, uint8_t group_mask, float yaw_rad, bool use_current_yaw) {
-  return make(kPortHighLevel, 0, hl_takeoff_land(kHlTakeoff2, height_m, duration_s, group_mask, yaw_rad, use_current_yaw));
+  return make(kPortHighLevel, 0,
+              hl_takeoff_land(kHlTakeoff2, height_m, duration_s, group_mask, yaw_rad, use_current_yaw));
 }
 Packet land(float height_m, float duration_s, uint8_t group_mask, float yaw_rad, bool use_current_yaw) {
   return make(kPortHighLevel, 0, hl_takeoff_land(kHlLand2, height_m, duration_s, group_mask, yaw_rad, use_current_yaw));
@@ -270,10 +278,19 @@ std::optional<TocItem> decode_toc_item(const Packet& p, uint8_t port) {
 // ---- log ------------------------------------------------------------------------------------
 int log_type_size(uint8_t type) {
   switch (type) {
-    case kLogUint8: case kLogInt8: return 1;
-    case kLogUint16: case kLogInt16: case kLogFP16: return 2;
-    case kLogUint32: case kLogInt32: case kLogFloat: return 4;
-    default: return 0;
+    case kLogUint8:
+    case kLogInt8:
+      return 1;
+    case kLogUint16:
+    case kLogInt16:
+    case kLogFP16:
+      return 2;
+    case kLogUint32:
+    case kLogInt32:
+    case kLogFloat:
+      return 4;
+    default:
+      return 0;
   }
 }
 
@@ -288,7 +305,9 @@ Packet log_create_block_v2(uint8_t block_id, const std::vector<LogVariable>& var
                      " variables do not fit one create packet (at most 9)");
   return make(kPortLog, 1, d);
 }
-Packet log_start_block(uint8_t block_id, uint8_t period_10ms) { return make(kPortLog, 1, {kLogStartBlock, block_id, period_10ms}); }
+Packet log_start_block(uint8_t block_id, uint8_t period_10ms) {
+  return make(kPortLog, 1, {kLogStartBlock, block_id, period_10ms});
+}
 Packet log_stop_block(uint8_t block_id) { return make(kPortLog, 1, {kLogStopBlock, block_id}); }
 Packet log_delete_block(uint8_t block_id) { return make(kPortLog, 1, {kLogDeleteBlock, block_id}); }
 Packet log_reset() { return make(kPortLog, 1, {kLogReset}); }
@@ -322,14 +341,30 @@ std::optional<std::vector<double>> decode_log_values(const std::vector<uint8_t>&
     if (size == 0 || i + size > values.size()) return std::nullopt;
     const uint8_t* b = values.data() + i;
     switch (t) {
-      case kLogUint8: out.push_back(b[0]); break;
-      case kLogInt8: out.push_back(static_cast<int8_t>(b[0])); break;
-      case kLogUint16: out.push_back(get_u16(b)); break;
-      case kLogInt16: out.push_back(static_cast<int16_t>(get_u16(b))); break;
-      case kLogUint32: out.push_back(get_u32(b)); break;
-      case kLogInt32: out.push_back(static_cast<int32_t>(get_u32(b))); break;
-      case kLogFloat: out.push_back(get_f32(b)); break;
-      case kLogFP16: out.push_back(half_to_float(get_u16(b))); break;
+      case kLogUint8:
+        out.push_back(b[0]);
+        break;
+      case kLogInt8:
+        out.push_back(static_cast<int8_t>(b[0]));
+        break;
+      case kLogUint16:
+        out.push_back(get_u16(b));
+        break;
+      case kLogInt16:
+        out.push_back(static_cast<int16_t>(get_u16(b)));
+        break;
+      case kLogUint32:
+        out.push_back(get_u32(b));
+        break;
+      case kLogInt32:
+        out.push_back(static_cast<int32_t>(get_u32(b)));
+        break;
+      case kLogFloat:
+        out.push_back(get_f32(b));
+        break;
+      case kLogFP16:
+        out.push_back(half_to_float(get_u16(b)));
+        break;
     }
     i += size;
   }
@@ -339,12 +374,26 @@ std::optional<std::vector<double>> decode_log_values(const std::vector<uint8_t>&
 
 void append_log_value(std::vector<uint8_t>& out, uint8_t type, double value) {
   switch (type) {
-    case kLogUint8: case kLogInt8: out.push_back(static_cast<uint8_t>(static_cast<int64_t>(value))); break;
-    case kLogUint16: case kLogInt16: put_u16(out, static_cast<uint16_t>(static_cast<int64_t>(value))); break;
-    case kLogUint32: case kLogInt32: put_u32(out, static_cast<uint32_t>(static_cast<int64_t>(value))); break;
-    case kLogFloat: put_f32(out, static_cast<float>(value)); break;
-    case kLogFP16: put_u16(out, float_to_half(static_cast<float>(value))); break;
-    default: throw ValueError("log value: unknown log type " + std::to_string(type) + " (expected 1..8)");
+    case kLogUint8:
+    case kLogInt8:
+      out.push_back(static_cast<uint8_t>(static_cast<int64_t>(value)));
+      break;
+    case kLogUint16:
+    case kLogInt16:
+      put_u16(out, static_cast<uint16_t>(static_cast<int64_t>(value)));
+      break;
+    case kLogUint32:
+    case kLogInt32:
+      put_u32(out, static_cast<uint32_t>(static_cast<int64_t>(value)));
+      break;
+    case kLogFloat:
+      put_f32(out, static_cast<float>(value));
+      break;
+    case kLogFP16:
+      put_u16(out, float_to_half(static_cast<float>(value)));
+      break;
+    default:
+      throw ValueError("log value: unknown log type " + std::to_string(type) + " (expected 1..8)");
   }
 }
 
@@ -362,10 +411,18 @@ std::optional<std::array<float, 3>> decode_external_position(const Packet& p) {
 // ---- param --------------------------------------------------------------------------------
 int param_type_size(uint8_t type) {
   switch (type & 0x0F) {
-    case kParamInt8: case kParamUint8: return 1;
-    case kParamInt16: case kParamUint16: return 2;
-    case kParamInt32: case kParamUint32: case kParamFloat: return 4;
-    default: return 0;
+    case kParamInt8:
+    case kParamUint8:
+      return 1;
+    case kParamInt16:
+    case kParamUint16:
+      return 2;
+    case kParamInt32:
+    case kParamUint32:
+    case kParamFloat:
+      return 4;
+    default:
+      return 0;
   }
 }
 Packet param_read_request(uint16_t id) {

@@ -39,8 +39,8 @@ enum Port : uint8_t {
 };
 
 struct Packet {
-  uint8_t port = 0;     // 0..15
-  uint8_t channel = 0;  // 0..3
+  uint8_t port = 0;           // 0..15
+  uint8_t channel = 0;        // 0..3
   std::vector<uint8_t> data;  // payload, at most kMaxPayload bytes
 
   uint8_t header() const { return static_cast<uint8_t>((port & 0x0F) << 4 | 0x0C | (channel & 0x03)); }
@@ -60,16 +60,16 @@ constexpr uint8_t kOk = 0, kENOENT = 2, kE2BIG = 7, kENOMEM = 12, kEEXIST = 17, 
 std::string error_name(uint8_t code);  // "ENOENT (no such entry)", "error 99" when unknown
 
 // ---- link port 15 ---------------------------------------------------------------------
-Packet null_packet();                                   // 15:3, no payload
-Packet echo(const std::vector<uint8_t>& payload);        // 15:0, sent back unaltered
-Packet link_source_request();                            // 15:1 [0]
-Packet link_source_reply();                              // 15:1 "Bitcraze Crazyflie" + zeros
-bool is_link_source_reply(const Packet& p);              // protocol version >= 1 firmware
+Packet null_packet();                              // 15:3, no payload
+Packet echo(const std::vector<uint8_t>& payload);  // 15:0, sent back unaltered
+Packet link_source_request();                      // 15:1 [0]
+Packet link_source_reply();                        // 15:1 "Bitcraze Crazyflie" + zeros
+bool is_link_source_reply(const Packet& p);        // protocol version >= 1 firmware
 
 // ---- platform port 13, version channel 1 ----------------------------------------------
 constexpr uint8_t kVersionGetProtocol = 0, kVersionGetFirmware = 1, kVersionGetDeviceType = 2;
-Packet protocol_version_request();                       // 13:1 [0]
-Packet protocol_version_reply(uint8_t version);          // 13:1 [0, version]
+Packet protocol_version_request();               // 13:1 [0]
+Packet protocol_version_reply(uint8_t version);  // 13:1 [0, version]
 std::optional<int> decode_protocol_version(const Packet& p);
 Packet version_string_reply(uint8_t command, const std::string& text);  // firmware / device type
 
@@ -140,13 +140,25 @@ std::optional<TocItem> decode_toc_item(const Packet& p, uint8_t port);
 
 // ---- log port 5: control channel 1, data channel 2 ---------------------------------------
 enum LogType : uint8_t {
-  kLogUint8 = 1, kLogUint16 = 2, kLogUint32 = 3, kLogInt8 = 4, kLogInt16 = 5, kLogInt32 = 6, kLogFloat = 7,
+  kLogUint8 = 1,
+  kLogUint16 = 2,
+  kLogUint32 = 3,
+  kLogInt8 = 4,
+  kLogInt16 = 5,
+  kLogInt32 = 6,
+  kLogFloat = 7,
   kLogFP16 = 8,
 };
 int log_type_size(uint8_t type);  // bytes; 0 for an unknown type
 enum LogControl : uint8_t {
-  kLogCreateBlock = 0, kLogAppendBlock = 1, kLogDeleteBlock = 2, kLogStartBlock = 3, kLogStopBlock = 4,
-  kLogReset = 5, kLogCreateBlockV2 = 6, kLogAppendBlockV2 = 7,
+  kLogCreateBlock = 0,
+  kLogAppendBlock = 1,
+  kLogDeleteBlock = 2,
+  kLogStartBlock = 3,
+  kLogStopBlock = 4,
+  kLogReset = 5,
+  kLogCreateBlockV2 = 6,
+  kLogAppendBlockV2 = 7,
 };
 constexpr int kLogMaxPayload = 26;  // after block id and the 3-byte timestamp
 
@@ -185,20 +197,25 @@ std::optional<std::array<float, 3>> decode_external_position(const Packet& p);
 
 // ---- param port 2: read channel 1, write channel 2 (v2: 16-bit ids) ----------------------
 enum ParamType : uint8_t {  // low nibble of the TOC type byte; 0x40 read-only, 0x10 extended
-  kParamInt8 = 0x00, kParamInt16 = 0x01, kParamInt32 = 0x02, kParamFloat = 0x06, kParamUint8 = 0x08,
-  kParamUint16 = 0x09, kParamUint32 = 0x0A,
+  kParamInt8 = 0x00,
+  kParamInt16 = 0x01,
+  kParamInt32 = 0x02,
+  kParamFloat = 0x06,
+  kParamUint8 = 0x08,
+  kParamUint16 = 0x09,
+  kParamUint32 = 0x0A,
 };
 constexpr uint8_t kParamReadOnly = 0x40;
 int param_type_size(uint8_t type);
-Packet param_read_request(uint16_t id);                                           // 2:1 [id u16]
+Packet param_read_request(uint16_t id);                                                   // 2:1 [id u16]
 Packet param_read_reply(uint16_t id, uint8_t result, const std::vector<uint8_t>& value);  // [id, result, value]
-Packet param_write_request(uint16_t id, const std::vector<uint8_t>& value);       // 2:2 [id, value]
-Packet param_write_reply(uint16_t id, const std::vector<uint8_t>& value);         // echoes the value
+Packet param_write_request(uint16_t id, const std::vector<uint8_t>& value);               // 2:2 [id, value]
+Packet param_write_reply(uint16_t id, const std::vector<uint8_t>& value);                 // echoes the value
 
 // ---- memory port 4, info channel 0 --------------------------------------------------------
 constexpr uint8_t kMemInfoCount = 1, kMemInfoDetails = 2;
-Packet mem_count_request();               // [1]
-Packet mem_count_reply(uint8_t count);    // [1, count]
+Packet mem_count_request();             // [1]
+Packet mem_count_reply(uint8_t count);  // [1, count]
 std::optional<int> decode_mem_count(const Packet& p);
 
 // Little-endian packing helpers (exposed for tests and galopp-cfsim).

@@ -37,20 +37,24 @@ void SafetyLimits::validate(const Arena& arena, const std::string& where) const 
   positive(max_jump_m, "max_jump_m");
   positive(max_plausible_speed_m_s, "max_plausible_speed_m_s");
   positive(landed_height_m, "landed_height_m");
-  if (max_speed_m_s > 2.0) throw ValueError(fmt::format("{}: max_speed_m_s = {}, expected <= 2 m/s indoors", where, max_speed_m_s));
+  if (max_speed_m_s > 2.0)
+    throw ValueError(fmt::format("{}: max_speed_m_s = {}, expected <= 2 m/s indoors", where, max_speed_m_s));
   const double half_cell = 0.5 * std::min(arena.cell_x_m(), arena.cell_y_m());
   if (!(arrival_tolerance_m > 0 && arrival_tolerance_m < half_cell))
-    throw ValueError(fmt::format("{}: arrival_tolerance_m = {}, expected in (0, {:.4f}) (half a cell: arrived must mean in the cell)",
-                                 where, arrival_tolerance_m, half_cell));
+    throw ValueError(fmt::format(
+        "{}: arrival_tolerance_m = {}, expected in (0, {:.4f}) (half a cell: arrived must mean in the cell)", where,
+        arrival_tolerance_m, half_cell));
   if (command_copies < 1 || command_copies > 5)
     throw ValueError(fmt::format("{}: command_copies = {}, expected 1..5", where, command_copies));
   if (max_rejected_readings < 1)
     throw ValueError(fmt::format("{}: max_rejected_readings = {}, expected >= 1", where, max_rejected_readings));
   if (resend_tries < 0 || battery_readings < 1)
-    throw ValueError(fmt::format("{}: resend_tries = {} (>= 0), battery_readings = {} (>= 1)", where, resend_tries, battery_readings));
+    throw ValueError(fmt::format("{}: resend_tries = {} (>= 0), battery_readings = {} (>= 1)", where, resend_tries,
+                                 battery_readings));
   if (!(min_battery_v >= 0 && min_battery_v < 4.2))
     throw ValueError(fmt::format("{}: min_battery_v = {}, expected in [0, 4.2) V", where, min_battery_v));
-  if (!(fence_slack_m >= 0)) throw ValueError(fmt::format("{}: fence_slack_m = {}, expected >= 0", where, fence_slack_m));
+  if (!(fence_slack_m >= 0))
+    throw ValueError(fmt::format("{}: fence_slack_m = {}, expected >= 0", where, fence_slack_m));
 }
 
 Executor::Executor(const EnvConfig& env_cfg, PolicyFn policy, ExecutorOptions options)
@@ -136,14 +140,14 @@ void Executor::check() {
   const double t = now_s();
   for (size_t i = 0; i < drones_.size(); ++i) {
     if (t - accepted_s_[i] > lim.watchdog_s)
-      throw Abort(fmt::format("watchdog: drone {} ({}) has had no valid position for {:.2f} s (> {} s)", i, drones_[i]->uri(),
-                              t - accepted_s_[i], lim.watchdog_s));
+      throw Abort(fmt::format("watchdog: drone {} ({}) has had no valid position for {:.2f} s (> {} s)", i,
+                              drones_[i]->uri(), t - accepted_s_[i], lim.watchdog_s));
     if (rejected_run_[i] >= lim.max_rejected_readings)
       throw Abort(fmt::format("readings: drone {} reported {}, a jump from {} ({} readings in a row rejected)", i,
                               vec(drones_[i]->state().position), vec(accepted_[i]), rejected_run_[i]));
     if (low_battery_[i] >= lim.battery_readings)
-      throw Abort(fmt::format("battery: drone {} at {:.2f} V, under {} V for {} readings", i, drones_[i]->state().vbat_v,
-                              lim.min_battery_v, low_battery_[i]));
+      throw Abort(fmt::format("battery: drone {} at {:.2f} V, under {} V for {} readings", i,
+                              drones_[i]->state().vbat_v, lim.min_battery_v, low_battery_[i]));
     if (flying_[i] && arena_.outside_geofence_m(accepted_[i]) > lim.fence_slack_m)
       throw Abort(fmt::format("geofence: drone {} measured at {}, {:.2f} m outside the fence", i, vec(accepted_[i]),
                               arena_.outside_geofence_m(accepted_[i])));
@@ -171,7 +175,8 @@ bool Executor::arrived(int i, const Eigen::Vector3d& target) const {
 void Executor::send_go_to(int i, const Eigen::Vector3d& target, double duration_s) {
   if (!arena_.inside_geofence(target)) {
     ++result_.go_to_refused;
-    throw Abort(fmt::format("geofence: drone {}'s target {} is outside the fence; the go_to was not sent", i, vec(target)));
+    throw Abort(
+        fmt::format("geofence: drone {}'s target {} is outside the fence; the go_to was not sent", i, vec(target)));
   }
   for (int k = 0; k < opt_.limits.command_copies; ++k) drones_[i]->go_to(target, duration_s);
   ++result_.go_to_sent;
@@ -194,7 +199,8 @@ double Executor::fly_leg(const std::vector<Eigen::Vector3d>& targets) {
     for (int j = i + 1; j < n; ++j) {
       const double sep = arena_.min_separation_on_moves(from[i], targets[i], from[j], targets[j]);
       if (sep < 1)
-        throw Abort(fmt::format("separation: drones {} and {} would come to {:.2f} of the separation ellipsoid on this leg", i, j, sep));
+        throw Abort(fmt::format(
+            "separation: drones {} and {} would come to {:.2f} of the separation ellipsoid on this leg", i, j, sep));
     }
   for (int i = 0; i < n; ++i) send_go_to(i, targets[i], duration);
   auto all_there = [&] {
@@ -211,16 +217,16 @@ double Executor::fly_leg(const std::vector<Eigen::Vector3d>& targets) {
         if (j != i && arena_.min_separation_on_moves(accepted_[i], targets[i], accepted_[j], accepted_[j]) < 1)
           throw Abort(fmt::format("separation: resending drone {}'s go_to would pass too close to drone {}", i, j));
       const double d = std::max(lim.min_leg_duration_s, (targets[i] - accepted_[i]).norm() / lim.max_speed_m_s);
-      note(fmt::format("drone {} not at {} (at {}): go_to resent ({}/{})", i, vec(targets[i]), vec(accepted_[i]), attempt,
-                       lim.resend_tries));
+      note(fmt::format("drone {} not at {} (at {}): go_to resent ({}/{})", i, vec(targets[i]), vec(accepted_[i]),
+                       attempt, lim.resend_tries));
       send_go_to(i, targets[i], d);
     }
     if (wait(lim.min_leg_duration_s + lim.arrival_timeout_s, all_there)) return duration;
   }
   for (int i = 0; i < n; ++i)
     if (!arrived(i, targets[i]))
-      throw Abort(fmt::format("tracking: drone {} did not reach {} (at {}) after {} resends", i, vec(targets[i]), vec(accepted_[i]),
-                              lim.resend_tries));
+      throw Abort(fmt::format("tracking: drone {} did not reach {} (at {}) after {} resends", i, vec(targets[i]),
+                              vec(accepted_[i]), lim.resend_tries));
   return duration;
 }
 
@@ -230,8 +236,8 @@ void Executor::connect_all() {
     drones_.push_back(std::make_unique<Crazyflie>(open_transport(opt_.uris[i]), opt_.client));
     drones_.back()->connect();
     accepted_s_[i] = now_s();  // the watchdog counts from the connection
-    note(fmt::format("drone {} connected: {} (protocol {}, {} log variables)", i, opt_.uris[i], drones_.back()->protocol_version(),
-                     drones_.back()->log_toc().size()));
+    note(fmt::format("drone {} connected: {} (protocol {}, {} log variables)", i, opt_.uris[i],
+                     drones_.back()->protocol_version(), drones_.back()->log_toc().size()));
   }
 }
 
@@ -287,8 +293,9 @@ void Executor::log_leg(const LegRecord& r) {
   result_.legs.push_back(r);
   if (!csv_) return;
   for (size_t i = 0; i < r.predicted.size(); ++i) {
-    *csv_ << fmt::format("{:.3f},{},{},{},{},{},{},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{},{},{:.3f},{:.3f}\n", r.t_s, r.leg,
-                         r.grid_step, i, static_cast<int>(i) < env_cfg_.num_anchors ? "anchor" : "auxiliary", r.predicted[i].r,
+    *csv_ << fmt::format("{:.3f},{},{},{},{},{},{},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{},{},{:.3f},{:.3f}\n",
+                         r.t_s, r.leg, r.grid_step, i,
+                         static_cast<int>(i) < env_cfg_.num_anchors ? "anchor" : "auxiliary", r.predicted[i].r,
                          r.predicted[i].c, r.target[i].x(), r.target[i].y(), r.target[i].z(), r.measured[i].x(),
                          r.measured[i].y(), r.measured[i].z(), r.flown[i].r, r.flown[i].c, r.vbat[i], r.duration_s);
   }
@@ -304,16 +311,30 @@ void Executor::write_summary() {
       pred.push_back({l.predicted[i].r, l.predicted[i].c});
       flown.push_back({l.flown[i].r, l.flown[i].c});
     }
-    legs.push_back({{"leg", l.leg}, {"grid_step", l.grid_step}, {"duration_s", l.duration_s}, {"predicted", pred}, {"flown", flown}});
+    legs.push_back({{"leg", l.leg},
+                    {"grid_step", l.grid_step},
+                    {"duration_s", l.duration_s},
+                    {"predicted", pred},
+                    {"flown", flown}});
   }
-  const nlohmann::json j = {{"completed", result_.completed}, {"abort_reason", result_.abort_reason},
-                            {"grid_steps", result_.grid_steps}, {"mismatches", result_.mismatches},
-                            {"abort_s", result_.abort_s}, {"landed_s", result_.landed_s},
-                            {"landing_bound_s", result_.landing_bound_s}, {"silent_drones", result_.silent_drones},
-                            {"rejected_readings", result_.rejected_readings}, {"go_to_sent", result_.go_to_sent},
-                            {"go_to_refused", result_.go_to_refused}, {"uris", opt_.uris}, {"map", env_cfg_.map},
-                            {"num_agents", env_cfg_.num_agents}, {"num_anchors", env_cfg_.num_anchors},
-                            {"steps", opt_.steps}, {"seed", opt_.seed}, {"legs", legs}};
+  const nlohmann::json j = {{"completed", result_.completed},
+                            {"abort_reason", result_.abort_reason},
+                            {"grid_steps", result_.grid_steps},
+                            {"mismatches", result_.mismatches},
+                            {"abort_s", result_.abort_s},
+                            {"landed_s", result_.landed_s},
+                            {"landing_bound_s", result_.landing_bound_s},
+                            {"silent_drones", result_.silent_drones},
+                            {"rejected_readings", result_.rejected_readings},
+                            {"go_to_sent", result_.go_to_sent},
+                            {"go_to_refused", result_.go_to_refused},
+                            {"uris", opt_.uris},
+                            {"map", env_cfg_.map},
+                            {"num_agents", env_cfg_.num_agents},
+                            {"num_anchors", env_cfg_.num_anchors},
+                            {"steps", opt_.steps},
+                            {"seed", opt_.seed},
+                            {"legs", legs}};
   if (!parent_directory(opt_.summary).empty()) make_directories(parent_directory(opt_.summary));
   std::ofstream(opt_.summary) << j.dump(1) << "\n";
 }
@@ -337,8 +358,9 @@ FlightResult Executor::dry_run() {
       const bool inside = arena_.inside_geofence(t[i]);
       result_.go_to_refused += !inside;
       std::cout << fmt::format("{},{},{},{},{},{},{:.3f},{:.3f},{:.3f},{:.2f},{}\n", leg, step, i,
-                               i < env_cfg_.num_anchors ? "anchor" : "auxiliary", cells_now[i].r, cells_now[i].c, t[i].x(),
-                               t[i].y(), t[i].z(), duration, inside ? "inside" : "OUTSIDE: would not be sent");
+                               i < env_cfg_.num_anchors ? "anchor" : "auxiliary", cells_now[i].r, cells_now[i].c,
+                               t[i].x(), t[i].y(), t[i].z(), duration,
+                               inside ? "inside" : "OUTSIDE: would not be sent");
     }
     return t;
   };
@@ -380,7 +402,8 @@ FlightResult Executor::run() {
       home_[i] = accepted_[i];
       const Eigen::Vector3d above = home_[i] + Eigen::Vector3d(0, 0, arena_.height_m(i));
       if (!arena_.inside_geofence(above))
-        throw Abort(fmt::format("geofence: drone {} stands at {}, outside the fence: not taking off", i, vec(home_[i])));
+        throw Abort(
+            fmt::format("geofence: drone {} stands at {}, outside the fence: not taking off", i, vec(home_[i])));
     }
   } catch (const Abort& e) {
     result_.abort_reason = e.what();

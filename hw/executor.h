@@ -38,11 +38,11 @@
 namespace galopp::hw {
 
 struct SafetyLimits {
-  double max_speed_m_s = 0.5;          // the speed limit of every go_to
+  double max_speed_m_s = 0.5;  // the speed limit of every go_to
   double min_leg_duration_s = 1.0;
   double takeoff_duration_s = 2.0, land_duration_s = 2.0;
-  double arrival_tolerance_m = 0.04;   // < half a cell: arrived means in the target cell
-  double arrival_timeout_s = 2.0;      // beyond a leg's duration, before a resend
+  double arrival_tolerance_m = 0.04;  // < half a cell: arrived means in the target cell
+  double arrival_timeout_s = 2.0;     // beyond a leg's duration, before a resend
   int resend_tries = 3;
   double watchdog_s = 0.5;
   double max_jump_m = 0.2;
@@ -53,7 +53,7 @@ struct SafetyLimits {
   int max_rejected_readings = 5;  // consecutive rejections of one drone: a jump that persists
   double min_battery_v = 3.3;
   int battery_readings = 10;
-  double fence_slack_m = 0.15;         // measured positions may overshoot the fence this much
+  double fence_slack_m = 0.15;  // measured positions may overshoot the fence this much
   double landed_height_m = 0.05;
 
   void validate(const Arena& arena, const std::string& where) const;
@@ -63,10 +63,10 @@ struct ExecutorOptions {
   std::vector<std::string> uris;  // one per agent, agent i = drone i
   int steps = 100;                // grid steps to fly, < the episode length
   int steps_per_waypoint = 10;
-  uint64_t seed = 0;              // the simulator's env seed (spawn, baselines' draws)
-  bool dry_run = false;           // print the targets, connect to nothing
-  std::string flight_log;         // CSV, one row per drone per leg
-  std::string summary;            // JSON
+  uint64_t seed = 0;       // the simulator's env seed (spawn, baselines' draws)
+  bool dry_run = false;    // print the targets, connect to nothing
+  std::string flight_log;  // CSV, one row per drone per leg
+  std::string summary;     // JSON
   ArenaConfig arena;
   SafetyLimits limits;
   ClientOptions client;
@@ -77,20 +77,20 @@ struct ExecutorOptions {
 struct LegRecord {
   int leg = 0, grid_step = 0;
   double duration_s = 0, t_s = 0;
-  std::vector<Cell> predicted, flown;     // per drone
+  std::vector<Cell> predicted, flown;  // per drone
   std::vector<Eigen::Vector3d> target, measured;
   std::vector<double> vbat;
 };
 
 struct FlightResult {
-  bool completed = false;       // flew every step and landed normally
-  std::string abort_reason;     // empty when completed
-  int grid_steps = 0;           // simulator steps whose legs were flown
-  int mismatches = 0;           // legs x drones where the flown cell != the predicted one
+  bool completed = false;    // flew every step and landed normally
+  std::string abort_reason;  // empty when completed
+  int grid_steps = 0;        // simulator steps whose legs were flown
+  int mismatches = 0;        // legs x drones where the flown cell != the predicted one
   std::vector<LegRecord> legs;
-  double abort_s = -1;          // since the start of the flight
-  double landed_s = -1;         // every answering drone on the ground
-  double landing_bound_s = 0;   // the stated bound on landed_s - abort_s
+  double abort_s = -1;         // since the start of the flight
+  double landed_s = -1;        // every answering drone on the ground
+  double landing_bound_s = 0;  // the stated bound on landed_s - abort_s
   std::vector<int> silent_drones;
   int64_t rejected_readings = 0;
   int go_to_sent = 0, go_to_refused = 0;

@@ -76,7 +76,8 @@ RadioUri parse_uri(const std::string& uri) {
   static const std::regex re(R"(radio://(\d+)/(\d+)/(250K|1M|2M)(?:/([0-9A-Fa-f]{10}))?)");
   std::smatch m;
   if (!std::regex_match(uri, m, re))
-    throw ValueError("'" + uri + "': expected radio://<dongle>/<channel 0..125>/<250K|1M|2M>[/<address, 10 hex digits>]");
+    throw ValueError("'" + uri +
+                     "': expected radio://<dongle>/<channel 0..125>/<250K|1M|2M>[/<address, 10 hex digits>]");
   RadioUri out;
   out.device = std::stoi(m[1]);
   out.channel = std::stoi(m[2]);
@@ -169,7 +170,8 @@ class Crazyradio {
     }
     libusb_free_device_list(list, 1);
     if (!handle_)
-      throw std::runtime_error("Crazyradio " + std::to_string(index) + " not found (USB 1915:7777; see docs/HARDWARE.md for udev rules)");
+      throw std::runtime_error("Crazyradio " + std::to_string(index) +
+                               " not found (USB 1915:7777; see docs/HARDWARE.md for udev rules)");
     libusb_set_configuration(handle_, 1);
     if (libusb_claim_interface(handle_, 0) != 0) throw std::runtime_error("Crazyradio: cannot claim its USB interface");
     vendor(radio::kAckEnable, 1, {});
@@ -180,7 +182,8 @@ class Crazyradio {
   }
   void tune(const radio::RadioUri& u) {
     if (u.channel != channel_) vendor(radio::kSetRadioChannel, static_cast<uint16_t>(channel_ = u.channel), {});
-    if (static_cast<int>(u.rate) != rate_) vendor(radio::kSetDataRate, static_cast<uint16_t>(rate_ = static_cast<int>(u.rate)), {});
+    if (static_cast<int>(u.rate) != rate_)
+      vendor(radio::kSetDataRate, static_cast<uint16_t>(rate_ = static_cast<int>(u.rate)), {});
     if (u.address != address_) {
       address_ = u.address;
       vendor(radio::kSetRadioAddress, 0, std::vector<uint8_t>(address_.begin(), address_.end()));
@@ -198,7 +201,8 @@ class Crazyradio {
 // receive() sends the queued packets (or null packets) until a downlink packet comes.
 class RadioTransport : public Transport {
  public:
-  explicit RadioTransport(const std::string& uri) : uri_(uri), cfg_(radio::parse_uri(uri)), radio_(Crazyradio::open(cfg_.device)) {
+  explicit RadioTransport(const std::string& uri)
+      : uri_(uri), cfg_(radio::parse_uri(uri)), radio_(Crazyradio::open(cfg_.device)) {
     for (int i = 0; i < 10 && !safelink_on_; ++i) {
       auto ack = radio_->exchange(cfg_, radio::safelink_enable_request());
       safelink_on_ = ack && ack->acked && ack->payload == radio::safelink_enable_request();
@@ -242,7 +246,8 @@ std::unique_ptr<Transport> open_transport(const std::string& uri) {
     return std::make_unique<RadioTransport>(uri);
 #else
     radio::parse_uri(uri);  // a malformed URI is still reported as such
-    throw ValueError("'" + uri + "': this build has no Crazyradio support (libusb-1.0 was not found at configure time)");
+    throw ValueError("'" + uri +
+                     "': this build has no Crazyradio support (libusb-1.0 was not found at configure time)");
 #endif
   }
   throw ValueError("'" + uri + "': expected udp://host:port or radio://dongle/channel/rate[/address]");

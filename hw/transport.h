@@ -61,8 +61,8 @@ constexpr uint8_t kEndpointOut = 0x01, kEndpointIn = 0x81;
 enum class DataRate : uint8_t { k250K = 0, k1M = 1, k2M = 2 };
 
 struct RadioUri {
-  int device = 0;         // dongle index
-  int channel = 80;       // 0..125 (2400 + channel MHz)
+  int device = 0;    // dongle index
+  int channel = 80;  // 0..125 (2400 + channel MHz)
   DataRate rate = DataRate::k2M;
   std::array<uint8_t, 5> address{0xE7, 0xE7, 0xE7, 0xE7, 0xE7};  // most significant byte first
 };

@@ -15,12 +15,12 @@ enum SpawnMode : int32_t { kSpawnConnected = 0, kSpawnUniform = 1 };
 
 // Per-episode statistics (SPEC 13), [E, kNumStats] float64.
 enum Stat : int32_t {
-  kStatReturn = 0,         // sum of rewards
-  kStatDisconnected = 1,   // running: unlocalized auxiliary-steps; final: percentage
-  kStatMeanStaleness = 2,  // running: sum over steps of mean -R over free cells; final: mean
-  kStatFreshFraction = 3,  // running: sum over steps of fraction R == 0; final: mean
-  kStatWorstStaleness = 4, // max over steps and cells of -R
-  kStatLength = 5,         // steps in the episode
+  kStatReturn = 0,          // sum of rewards
+  kStatDisconnected = 1,    // running: unlocalized auxiliary-steps; final: percentage
+  kStatMeanStaleness = 2,   // running: sum over steps of mean -R over free cells; final: mean
+  kStatFreshFraction = 3,   // running: sum over steps of fraction R == 0; final: mean
+  kStatWorstStaleness = 4,  // max over steps and cells of -R
+  kStatLength = 5,          // steps in the episode
   kNumStats = 6,
 };
 
@@ -30,59 +30,55 @@ struct EnvDims {
   int32_t num_agents = 0;   // N
   int32_t num_anchors = 0;  // K: agents 0..K-1
   int32_t height = 0, width = 0;
-  int32_t sensing_range = 0;  // l
-  int32_t window = 0;         // g = 2l + 1
-  int32_t rho2 = 0;           // rho^2, compared with squared cell distances
-  int32_t episode_length = 0; // T
-  int32_t pool_size = 0;      // P
+  int32_t sensing_range = 0;   // l
+  int32_t window = 0;          // g = 2l + 1
+  int32_t rho2 = 0;            // rho^2, compared with squared cell distances
+  int32_t episode_length = 0;  // T
+  int32_t pool_size = 0;       // P
   int32_t max_taps_r = 0, max_taps_c = 0;
   int32_t map_sharing = kDecentralized;
   int32_t spawn = kSpawnConnected;
   int32_t line_of_sight = 1;
-  int32_t env_offset = 0;     // global index of env 0 (data-parallel shards): random streams
-                              // are addressed by the global index
+  int32_t env_offset = 0;  // global index of env 0 (data-parallel shards): random streams
+                           // are addressed by the global index
   float rmax = 400.0f;
   uint64_t seed = 0;
 
   GALOPP_HD int cells() const { return height * width; }
   GALOPP_HD int obs_size() const { return 2 * window * window; }
-  GALOPP_HD uint32_t agent_mask() const {
-    return num_agents >= 32 ? 0xFFFFFFFFu : ((1u << num_agents) - 1u);
-  }
-  GALOPP_HD uint32_t anchor_mask() const {
-    return num_anchors >= 32 ? 0xFFFFFFFFu : ((1u << num_anchors) - 1u);
-  }
+  GALOPP_HD uint32_t agent_mask() const { return num_agents >= 32 ? 0xFFFFFFFFu : ((1u << num_agents) - 1u); }
+  GALOPP_HD uint32_t anchor_mask() const { return num_anchors >= 32 ? 0xFFFFFFFFu : ((1u << num_anchors) - 1u); }
 };
 
 // Raw pointers to every buffer. Shapes are written next to each; E = num_envs, N = agents,
 // P = pool size, C = H * W cells, g = window.
 struct EnvPtrs {
   // Map pool, read only.
-  const uint8_t* pool_obstacles = nullptr;  // [P, H, W] 1 = obstacle
-  const float* pool_decay = nullptr;        // [P, H, W] Delta > 0 on free cells
-  const int32_t* pool_free_cells = nullptr; // [P, C] row-major indices of free cells, padded
-  const int32_t* pool_free_count = nullptr; // [P]
-  const uint32_t* pool_fov = nullptr;       // [P, C, fov_words(g)] FOV table (rules.h)
-  const AreaTap* taps_r = nullptr;          // [g, max_taps_r] mini-map rows
-  const AreaTap* taps_c = nullptr;          // [g, max_taps_c] mini-map columns
+  const uint8_t* pool_obstacles = nullptr;   // [P, H, W] 1 = obstacle
+  const float* pool_decay = nullptr;         // [P, H, W] Delta > 0 on free cells
+  const int32_t* pool_free_cells = nullptr;  // [P, C] row-major indices of free cells, padded
+  const int32_t* pool_free_count = nullptr;  // [P]
+  const uint32_t* pool_fov = nullptr;        // [P, C, fov_words(g)] FOV table (rules.h)
+  const AreaTap* taps_r = nullptr;           // [g, max_taps_r] mini-map rows
+  const AreaTap* taps_c = nullptr;           // [g, max_taps_c] mini-map columns
   // Input.
   const int32_t* actions = nullptr;  // [E, N]
   // Internal state.
-  float* penalty = nullptr;      // [E, H, W] ground truth R
-  float* agent_maps = nullptr;   // [E, N, H, W] M_i
-  int32_t* map_id = nullptr;     // [E] pool index of the current episode's map
-  int32_t* episode = nullptr;    // [E] episode counter (random stream address)
-  double* running = nullptr;     // [E, kNumStats] statistics of the running episode
+  float* penalty = nullptr;     // [E, H, W] ground truth R
+  float* agent_maps = nullptr;  // [E, N, H, W] M_i
+  int32_t* map_id = nullptr;    // [E] pool index of the current episode's map
+  int32_t* episode = nullptr;   // [E] episode counter (random stream address)
+  double* running = nullptr;    // [E, kNumStats] statistics of the running episode
   // Exported every step.
-  float* obs = nullptr;           // [E, N, 2, g, g]
-  float* state = nullptr;         // [E, N, 6] Kalman mean and covariance (the filter's storage)
-  uint8_t* adjacency = nullptr;   // [E, N, N]
-  uint8_t* localized = nullptr;   // [E, N]
-  uint8_t* is_anchor = nullptr;   // [E, N]
-  int32_t* position = nullptr;    // [E, N, 2]
-  float* reward = nullptr;        // [E]
-  uint8_t* done = nullptr;        // [E]
-  int32_t* t = nullptr;           // [E]
+  float* obs = nullptr;          // [E, N, 2, g, g]
+  float* state = nullptr;        // [E, N, 6] Kalman mean and covariance (the filter's storage)
+  uint8_t* adjacency = nullptr;  // [E, N, N]
+  uint8_t* localized = nullptr;  // [E, N]
+  uint8_t* is_anchor = nullptr;  // [E, N]
+  int32_t* position = nullptr;   // [E, N, 2]
+  float* reward = nullptr;       // [E]
+  uint8_t* done = nullptr;       // [E]
+  int32_t* t = nullptr;          // [E]
   // Kept when an episode finishes (valid where done == 1).
   float* final_obs = nullptr;          // [E, N, 2, g, g]
   float* final_state = nullptr;        // [E, N, 6]
@@ -95,13 +91,13 @@ struct EnvPtrs {
 // Scratch of one environment for one step: shared memory on the GPU, the stack on the CPU.
 struct EnvScratch {
   int32_t old_pos[2 * kMaxAgents];
-  uint32_t adj[kMaxAgents];   // adjacency rows (bitmasks)
-  int32_t taken[kMaxAgents];  // spawning: free-list indices taken so far, sorted
-  uint32_t comp[kMaxAgents];  // bitmask of each agent's connected component
-  uint32_t localized;         // bitmask
-  uint32_t leaders;           // agents that are the lowest index of their component
+  uint32_t adj[kMaxAgents];         // adjacency rows (bitmasks)
+  int32_t taken[kMaxAgents];        // spawning: free-list indices taken so far, sorted
+  uint32_t comp[kMaxAgents];        // bitmask of each agent's connected component
+  uint32_t localized;               // bitmask
+  uint32_t leaders;                 // agents that are the lowest index of their component
   const uint32_t* fov[kMaxAgents];  // each agent's row of the FOV table
-  int32_t bad_action;         // -1, or the first agent with an invalid action
+  int32_t bad_action;               // -1, or the first agent with an invalid action
   int32_t done;
   double reward;
   double fresh_cells;
@@ -146,21 +142,15 @@ struct EnvView {
     const int words = fov_words(d.window);
     return p.pool_fov + (static_cast<int64_t>(p.map_id[e]) * d.cells() + r * d.width + c) * words;
   }
-  GALOPP_HD const float* decay() const {
-    return p.pool_decay + static_cast<int64_t>(p.map_id[e]) * d.cells();
-  }
+  GALOPP_HD const float* decay() const { return p.pool_decay + static_cast<int64_t>(p.map_id[e]) * d.cells(); }
   GALOPP_HD float* penalty() const { return p.penalty + static_cast<int64_t>(e) * d.cells(); }
   GALOPP_HD float* agent_map(int i) const {
     return p.agent_maps + (static_cast<int64_t>(e) * d.num_agents + i) * d.cells();
   }
   GALOPP_HD int32_t* pos() const { return p.position + static_cast<int64_t>(e) * d.num_agents * 2; }
   GALOPP_HD float* state() const { return p.state + static_cast<int64_t>(e) * d.num_agents * kStateDim; }
-  GALOPP_HD const int32_t* actions() const {
-    return p.actions + static_cast<int64_t>(e) * d.num_agents;
-  }
-  GALOPP_HD uint8_t* adjacency() const {
-    return p.adjacency + static_cast<int64_t>(e) * d.num_agents * d.num_agents;
-  }
+  GALOPP_HD const int32_t* actions() const { return p.actions + static_cast<int64_t>(e) * d.num_agents; }
+  GALOPP_HD uint8_t* adjacency() const { return p.adjacency + static_cast<int64_t>(e) * d.num_agents * d.num_agents; }
   GALOPP_HD uint8_t* localized() const { return p.localized + static_cast<int64_t>(e) * d.num_agents; }
   GALOPP_HD double* running() const { return p.running + static_cast<int64_t>(e) * kNumStats; }
   // Steps taken in the running episode. After an auto-reset t and done still describe the
@@ -176,16 +166,14 @@ struct EnvView {
 // ---------------------------------------------------------------------------------------
 // Observations (SPEC 8) into obs [N, 2, g, g] and nothing else.
 // ---------------------------------------------------------------------------------------
-GALOPP_HD float map_image_value(const EnvView& v, const uint8_t* obst, const float* m, int r,
-                                int c) {
+GALOPP_HD float map_image_value(const EnvView& v, const uint8_t* obst, const float* m, int r, int c) {
   return obst[r * v.d.width + c] ? kBlockedValue : staleness(m[r * v.d.width + c], v.d.rmax);
 }
 
 // One pixel of one agent's observation: row = (agent * 2 + channel) * g + y, column x. The
 // image values come from `img` [N, C] when the step staged them (GPU shared memory), else
 // from the agent maps and obstacles; both give the same floats.
-GALOPP_HD void observation_item(const EnvView& v, const uint8_t* obst, const float* img, float* obs, int row,
-                                int x) {
+GALOPP_HD void observation_item(const EnvView& v, const uint8_t* obst, const float* img, float* obs, int row, int x) {
   const EnvDims& d = v.d;
   const int g = d.window;
   const int agent = row / (2 * g), channel = (row / g) % 2, y = row % g;
@@ -250,8 +238,7 @@ GALOPP_HD void spawn_agents(const EnvView& v, EnvScratch& s) {
   const int e = v.e;
   int map = 0;
   if (d.pool_size > 1) {
-    map = static_cast<int>(uniform_index(
-        v.bits(0, 0, kPurposeMapPick).x, d.pool_size));
+    map = static_cast<int>(uniform_index(v.bits(0, 0, kPurposeMapPick).x, d.pool_size));
   }
   v.p.map_id[e] = map;
   const int32_t* free_cells = v.p.pool_free_cells + static_cast<int64_t>(map) * d.cells();
@@ -265,8 +252,7 @@ GALOPP_HD void spawn_agents(const EnvView& v, EnvScratch& s) {
     int chosen = -1;
     for (int a = 0; a < attempts && chosen < 0; ++a) {
       const uint32_t bits = v.bits(a, i, kPurposeSpawn).x;
-      const int j = pick_untaken(static_cast<int>(uniform_index(bits, num_free - num_taken)),
-                                 taken, num_taken);
+      const int j = pick_untaken(static_cast<int>(uniform_index(bits, num_free - num_taken)), taken, num_taken);
       const int cell = free_cells[j];
       bool ok = !constrained;
       for (int k = 0; k < i && !ok; ++k) {
@@ -355,9 +341,8 @@ GALOPP_HD void reset_env(const Par& par, const EnvView& v, EnvScratch& s, bool e
 
 // Phases 4-6 for one cell: decay, FOV reset, merge within components, reward partials.
 // With img [N, C], also stages each agent's observation image value of the cell.
-GALOPP_HD void update_cell(const EnvView& v, const EnvScratch& s, const uint8_t* obst,
-                           const float* decay, float* img, int r, int c, double* reward, double* fresh,
-                           float* min_penalty) {
+GALOPP_HD void update_cell(const EnvView& v, const EnvScratch& s, const uint8_t* obst, const float* decay, float* img,
+                           int r, int c, double* reward, double* fresh, float* min_penalty) {
   const EnvDims& d = v.d;
   const int cell = r * d.width + c;
   const int N = d.num_agents;
@@ -371,8 +356,7 @@ GALOPP_HD void update_cell(const EnvView& v, const EnvScratch& s, const uint8_t*
   const int32_t* pos = v.pos();
   uint32_t seen = 0;
   for (int i = 0; i < N; ++i) {
-    if (((s.localized >> i) & 1u) &&
-        fov_test(s.fov[i], d.sensing_range, r - pos[2 * i], c - pos[2 * i + 1])) {
+    if (((s.localized >> i) & 1u) && fov_test(s.fov[i], d.sensing_range, r - pos[2 * i], c - pos[2 * i + 1])) {
       seen |= 1u << i;
     }
   }
@@ -432,8 +416,7 @@ GALOPP_HD bool step_env(const Par& par, const EnvView& v, EnvScratch& s) {
   par.loop(N, [&](int i) {
     s.old_pos[2 * i] = pos[2 * i];
     s.old_pos[2 * i + 1] = pos[2 * i + 1];
-    moved_cell(obst, d.height, d.width, act[i], pos[2 * i], pos[2 * i + 1], &pos[2 * i],
-               &pos[2 * i + 1]);
+    moved_cell(obst, d.height, d.width, act[i], pos[2 * i], pos[2 * i + 1], &pos[2 * i], &pos[2 * i + 1]);
   });
   par.sync();
 
@@ -463,8 +446,7 @@ GALOPP_HD bool step_env(const Par& par, const EnvView& v, EnvScratch& s) {
     box_muller(bits.z, bits.w, &z0, &z1);
     const float sp = sqrtf(kProcessVar), sm = sqrtf(kMeasureVar);
     kalman_step(st, st + 2, pos[2 * i] - s.old_pos[2 * i], pos[2 * i + 1] - s.old_pos[2 * i + 1],
-                (s.localized >> i) & 1u, pos[2 * i], pos[2 * i + 1], sp * e0, sp * e1, sm * z0,
-                sm * z1);
+                (s.localized >> i) & 1u, pos[2 * i], pos[2 * i + 1], sp * e0, sp * e1, sm * z0, sm * z1);
   });
 
   // --- 4-6. ground truth, agent maps, merge, reward ---
@@ -472,9 +454,8 @@ GALOPP_HD bool step_env(const Par& par, const EnvView& v, EnvScratch& s) {
     const float* decay = v.decay();
     double reward = 0.0, fresh = 0.0;
     float min_penalty = 0.0f;
-    par.loop2(d.height, d.width, [&](int r, int c) {
-      update_cell(v, s, obst, decay, img, r, c, &reward, &fresh, &min_penalty);
-    });
+    par.loop2(d.height, d.width,
+              [&](int r, int c) { update_cell(v, s, obst, decay, img, r, c, &reward, &fresh, &min_penalty); });
     if constexpr (Par::kSerialReduce) {
       s.reward = reward;
       s.fresh_cells = fresh;
@@ -499,8 +480,7 @@ GALOPP_HD bool step_env(const Par& par, const EnvView& v, EnvScratch& s) {
     run[kStatDisconnected] += popcount32(~s.localized & ~d.anchor_mask() & d.agent_mask());
     run[kStatMeanStaleness] += -s.reward / free_count;
     run[kStatFreshFraction] += s.fresh_cells / free_count;
-    run[kStatWorstStaleness] =
-        run[kStatWorstStaleness] > -s.min_penalty ? run[kStatWorstStaleness] : -s.min_penalty;
+    run[kStatWorstStaleness] = run[kStatWorstStaleness] > -s.min_penalty ? run[kStatWorstStaleness] : -s.min_penalty;
     run[kStatLength] = tn;
     if (s.done) {
       double* fin = v.p.episode_stats + static_cast<int64_t>(e) * kNumStats;
@@ -524,12 +504,9 @@ GALOPP_HD bool step_env(const Par& par, const EnvView& v, EnvScratch& s) {
     return true;
   }
   write_observations(par, v, v.p.final_obs + obs_off, img);
-  par.loop(N * kStateDim, [&](int k) {
-    v.p.final_state[static_cast<int64_t>(v.e) * N * kStateDim + k] = v.state()[k];
-  });
-  par.loop(N * N, [&](int k) {
-    v.p.final_adjacency[static_cast<int64_t>(v.e) * N * N + k] = v.adjacency()[k];
-  });
+  par.loop(N * kStateDim,
+           [&](int k) { v.p.final_state[static_cast<int64_t>(v.e) * N * kStateDim + k] = v.state()[k]; });
+  par.loop(N * N, [&](int k) { v.p.final_adjacency[static_cast<int64_t>(v.e) * N * N + k] = v.adjacency()[k]; });
   par.loop(N, [&](int k) { v.p.final_localized[static_cast<int64_t>(v.e) * N + k] = v.localized()[k]; });
   par.sync();
   if (par.leader()) v.p.episode[v.e] += 1;

@@ -26,14 +26,14 @@ constexpr int kStateDim = 6;    // SPEC 8: mu_r, mu_c, S00, S01, S10, S11.
 // (env, episode, step, agent, purpose). No state: the same address gives the same bits.
 // ---------------------------------------------------------------------------------------
 enum Purpose : uint32_t {
-  kPurposeSpawn = 1,      // step = draw number
-  kPurposeMapPick = 2,    // agent 0, step 0
-  kPurposeKalman = 3,     // x, y: process noise; z, w: measurement noise
-  kPurposeRS = 4,         // baseline RS
-  kPurposeRSEC = 5,       // baseline RSEC (step = t, one draw per agent and try)
-  kPurposeGS = 6,         // baseline GS tie break
-  kPurposeMapGen = 7,     // host map generator: env = pool index, episode = attempt
-  kPurposePolicy = 8,     // learned policy sampling
+  kPurposeSpawn = 1,    // step = draw number
+  kPurposeMapPick = 2,  // agent 0, step 0
+  kPurposeKalman = 3,   // x, y: process noise; z, w: measurement noise
+  kPurposeRS = 4,       // baseline RS
+  kPurposeRSEC = 5,     // baseline RSEC (step = t, one draw per agent and try)
+  kPurposeGS = 6,       // baseline GS tie break
+  kPurposeMapGen = 7,   // host map generator: env = pool index, episode = attempt
+  kPurposePolicy = 8,   // learned policy sampling
 };
 
 struct U4 {
@@ -59,10 +59,10 @@ GALOPP_HD U4 philox4x32_10(U4 ctr, uint32_t k0, uint32_t k1) {
   return ctr;
 }
 
-GALOPP_HD U4 random_bits(uint64_t seed, uint32_t env, uint32_t episode, uint32_t step,
-                         uint32_t agent, uint32_t purpose) {
-  return philox4x32_10(U4{env, episode, step, (agent << 8) | (purpose & 0xFFu)},
-                       static_cast<uint32_t>(seed), static_cast<uint32_t>(seed >> 32));
+GALOPP_HD U4 random_bits(uint64_t seed, uint32_t env, uint32_t episode, uint32_t step, uint32_t agent,
+                         uint32_t purpose) {
+  return philox4x32_10(U4{env, episode, step, (agent << 8) | (purpose & 0xFFu)}, static_cast<uint32_t>(seed),
+                       static_cast<uint32_t>(seed >> 32));
 }
 
 // Uniform integer in [0, n) by multiply-shift (exact integer arithmetic on every backend).
@@ -71,9 +71,7 @@ GALOPP_HD uint32_t uniform_index(uint32_t bits, uint32_t n) {
 }
 
 // Uniform float in (0, 1): 24 bits, centred so that log() never sees 0.
-GALOPP_HD float uniform_open01(uint32_t bits) {
-  return (static_cast<float>(bits >> 8) + 0.5f) * (1.0f / 16777216.0f);
-}
+GALOPP_HD float uniform_open01(uint32_t bits) { return (static_cast<float>(bits >> 8) + 0.5f) * (1.0f / 16777216.0f); }
 
 // Two standard normals by Box-Muller.
 GALOPP_HD void box_muller(uint32_t a, uint32_t b, float* n0, float* n1) {
@@ -115,8 +113,7 @@ GALOPP_HD bool is_free(const uint8_t* obstacles, int H, int W, int r, int c) {
 }
 
 // The cell an agent at (r, c) reaches with `action`: blocked moves stay.
-GALOPP_HD void moved_cell(const uint8_t* obstacles, int H, int W, int action, int r, int c,
-                          int* nr, int* nc) {
+GALOPP_HD void moved_cell(const uint8_t* obstacles, int H, int W, int action, int r, int c, int* nr, int* nc) {
   int dr, dc;
   action_delta(action, &dr, &dc);
   if (is_free(obstacles, H, W, r + dr, c + dc)) {
@@ -179,8 +176,8 @@ GALOPP_HD uint32_t localized_mask(const int32_t* pos, int N, uint32_t anchor_mas
 constexpr float kProcessVar = 0.5f;
 constexpr float kMeasureVar = 1e-4f;
 
-GALOPP_HD void kalman_step(float* mu, float* S, int ur, int uc, bool localized, int true_r,
-                           int true_c, float eps_r, float eps_c, float delta_r, float delta_c) {
+GALOPP_HD void kalman_step(float* mu, float* S, int ur, int uc, bool localized, int true_r, int true_c, float eps_r,
+                           float eps_c, float delta_r, float delta_c) {
   const float mb0 = mu[0] + static_cast<float>(ur) + eps_r;
   const float mb1 = mu[1] + static_cast<float>(uc) + eps_c;
   const float b00 = S[0] + kProcessVar, b01 = S[1], b10 = S[2], b11 = S[3] + kProcessVar;
@@ -196,8 +193,7 @@ GALOPP_HD void kalman_step(float* mu, float* S, int ur, int uc, bool localized, 
   // A = Sigma_bar + Q, Ainv = A^-1.
   const float a00 = b00 + kMeasureVar, a01 = b01, a10 = b10, a11 = b11 + kMeasureVar;
   const float inv_det = 1.0f / (a00 * a11 - a01 * a10);
-  const float i00 = a11 * inv_det, i01 = -a01 * inv_det, i10 = -a10 * inv_det,
-              i11 = a00 * inv_det;
+  const float i00 = a11 * inv_det, i01 = -a01 * inv_det, i10 = -a10 * inv_det, i11 = a00 * inv_det;
   // K = Sigma_bar Ainv.
   const float k00 = b00 * i00 + b01 * i10, k01 = b00 * i01 + b01 * i11;
   const float k10 = b10 * i00 + b11 * i10, k11 = b10 * i01 + b11 * i11;
@@ -237,8 +233,8 @@ GALOPP_HD bool visible(const uint8_t* obstacles, int W, int pr, int pc, int qr, 
   return true;
 }
 
-GALOPP_HD bool in_fov(const uint8_t* obstacles, int H, int W, int l, bool line_of_sight, int pr,
-                      int pc, int qr, int qc) {
+GALOPP_HD bool in_fov(const uint8_t* obstacles, int H, int W, int l, bool line_of_sight, int pr, int pc, int qr,
+                      int qc) {
   const int dr = qr - pr, dc = qc - pc;
   if (dr < -l || dr > l || dc < -l || dc > l) return false;
   if (!is_free(obstacles, H, W, qr, qc)) return false;
@@ -250,8 +246,8 @@ GALOPP_HD bool in_fov(const uint8_t* obstacles, int H, int W, int l, bool line_o
 // host from in_fov (so the rule stays in one place); steps and GS read bits from it.
 GALOPP_HD int fov_words(int window) { return (window * window + 31) / 32; }
 
-GALOPP_HD void fov_mask(const uint8_t* obstacles, int H, int W, int l, bool line_of_sight, int pr,
-                        int pc, uint32_t* mask) {
+GALOPP_HD void fov_mask(const uint8_t* obstacles, int H, int W, int l, bool line_of_sight, int pr, int pc,
+                        uint32_t* mask) {
   const int g = 2 * l + 1;
   for (int w = 0; w < fov_words(g); ++w) mask[w] = 0;
   for (int dr = -l; dr <= l; ++dr) {
@@ -321,8 +317,7 @@ inline int area_taps(int s, int d, int max_taps, AreaTap* taps) {
     }
     for (int sx = sx1; sx < sx2; ++sx) out[k++] = AreaTap{sx, static_cast<float>(1.0 / cell_width)};
     if (fsx2 - sx2 > 1e-3) {
-      out[k++] = AreaTap{sx2c, static_cast<float>(std::fmin(std::fmin(fsx2 - sx2, 1.0), cell_width) /
-                                                  cell_width)};
+      out[k++] = AreaTap{sx2c, static_cast<float>(std::fmin(std::fmin(fsx2 - sx2, 1.0), cell_width) / cell_width)};
     }
     used = k > used ? k : used;
   }
@@ -336,7 +331,8 @@ inline int area_tap_table(int s, int d, std::vector<AreaTap>* table) {
   const int used = area_taps(s, d, bound, wide.data());
   table->assign(static_cast<size_t>(d) * used, AreaTap{0, 0.0f});
   for (int i = 0; i < d; ++i) {
-    for (int k = 0; k < used; ++k) (*table)[static_cast<size_t>(i) * used + k] = wide[static_cast<size_t>(i) * bound + k];
+    for (int k = 0; k < used; ++k)
+      (*table)[static_cast<size_t>(i) * used + k] = wide[static_cast<size_t>(i) * bound + k];
   }
   return used;
 }

@@ -91,7 +91,8 @@ TEST(GS, PicksABestScoringMoveEveryStep) {
         for (int i = 0; i < 4; ++i) {
           double best = -1;
           std::vector<double> scores;
-          for (int a = 0; a < 5; ++a) scores.push_back(oracle_score(env, e, i, a)), best = std::max(best, scores.back());
+          for (int a = 0; a < 5; ++a)
+            scores.push_back(oracle_score(env, e, i, a)), best = std::max(best, scores.back());
           const int chosen = acts[e][i].item<int>();
           ASSERT_EQ(scores[chosen], best) << map << " step " << k << " env " << e << " agent " << i;
           ties += std::count(scores.begin(), scores.end(), best) > 1;

@@ -100,10 +100,14 @@ TEST(Config, OutOfRangeValuesNameValueAndRange) {
 }
 
 TEST(Config, MalformedYamlIsAnError) {
-  EXPECT_NE(error_of([] { EnvConfig::from_yaml_string("num_agents: [1, 2", "bad.yaml"); }).find("bad.yaml"), std::string::npos);
-  EXPECT_NE(error_of([] { EnvConfig::from_yaml_string("- 1\n- 2\n", "list.yaml"); }).find("mapping"), std::string::npos);
-  EXPECT_NE(error_of([] { EnvConfig::from_yaml_string("num_agents: {a: 1}\n", "nest.yaml"); }).find("scalar"), std::string::npos);
-  EXPECT_NE(error_of([] { EnvConfig::from_yaml_file("/nonexistent/galopp.yaml"); }).find("cannot be read"), std::string::npos);
+  EXPECT_NE(error_of([] { EnvConfig::from_yaml_string("num_agents: [1, 2", "bad.yaml"); }).find("bad.yaml"),
+            std::string::npos);
+  EXPECT_NE(error_of([] { EnvConfig::from_yaml_string("- 1\n- 2\n", "list.yaml"); }).find("mapping"),
+            std::string::npos);
+  EXPECT_NE(error_of([] { EnvConfig::from_yaml_string("num_agents: {a: 1}\n", "nest.yaml"); }).find("scalar"),
+            std::string::npos);
+  EXPECT_NE(error_of([] { EnvConfig::from_yaml_file("/nonexistent/galopp.yaml"); }).find("cannot be read"),
+            std::string::npos);
   EnvConfig c;
   EXPECT_NE(error_of([&] { c.apply_overrides({"novalue"}, "--set"); }).find("key=value"), std::string::npos);
 }

@@ -38,9 +38,18 @@ int diff_steps() { return env_int("GALOPP_DIFF_STEPS", 10000); }
 // Buffers with an agent dimension at index 1.
 bool has_agent_dim(Buffer b) {
   switch (b) {
-    case Buffer::kObs: case Buffer::kState: case Buffer::kAdjacency: case Buffer::kLocalized:
-    case Buffer::kIsAnchor: case Buffer::kPosition: case Buffer::kFinalObs: case Buffer::kFinalState:
-    case Buffer::kFinalAdjacency: case Buffer::kFinalLocalized: case Buffer::kActions: case Buffer::kAgentMaps:
+    case Buffer::kObs:
+    case Buffer::kState:
+    case Buffer::kAdjacency:
+    case Buffer::kLocalized:
+    case Buffer::kIsAnchor:
+    case Buffer::kPosition:
+    case Buffer::kFinalObs:
+    case Buffer::kFinalState:
+    case Buffer::kFinalAdjacency:
+    case Buffer::kFinalLocalized:
+    case Buffer::kActions:
+    case Buffer::kAgentMaps:
       return true;
     default:
       return false;
@@ -73,7 +82,7 @@ std::string compare(Buffer b, const torch::Tensor& cpu, const torch::Tensor& gpu
 
 std::string compare_all(const VecEnv& cpu, const VecEnv& gpu, bool cheap_only) {
   static const Buffer cheap[] = {Buffer::kPosition, Buffer::kAdjacency, Buffer::kLocalized, Buffer::kReward,
-                                 Buffer::kDone, Buffer::kT, Buffer::kMapId};
+                                 Buffer::kDone,     Buffer::kT,         Buffer::kMapId};
   if (cheap_only) {
     for (Buffer b : cheap) {
       const std::string d = compare(b, cpu.buffer(b), gpu.buffer(b).cpu());
@@ -136,10 +145,27 @@ std::vector<Variant> variants() {
     return c;
   };
   for (const char* p : {"random", "rs", "rsec", "gs"}) out.push_back({std::string("paper_") + p, EnvConfig{}, p});
-  out.push_back({"centralized_two_room", with([](EnvConfig& c) { c.map = "two_room"; c.map_sharing = "centralized"; }), "random"});
-  out.push_back({"no_los_four_room_gs", with([](EnvConfig& c) { c.map = "four_room"; c.line_of_sight = false; }), "gs"});
-  out.push_back({"l5_open_rsec", with([](EnvConfig& c) { c.sensing_range = 5; c.comm_range = 8; }), "rsec"});
-  out.push_back({"l6_four_room", with([](EnvConfig& c) { c.map = "four_room"; c.sensing_range = 6; c.comm_range = 6; }), "random"});
+  out.push_back({"centralized_two_room", with([](EnvConfig& c) {
+                   c.map = "two_room";
+                   c.map_sharing = "centralized";
+                 }),
+                 "random"});
+  out.push_back({"no_los_four_room_gs", with([](EnvConfig& c) {
+                   c.map = "four_room";
+                   c.line_of_sight = false;
+                 }),
+                 "gs"});
+  out.push_back({"l5_open_rsec", with([](EnvConfig& c) {
+                   c.sensing_range = 5;
+                   c.comm_range = 8;
+                 }),
+                 "rsec"});
+  out.push_back({"l6_four_room", with([](EnvConfig& c) {
+                   c.map = "four_room";
+                   c.sensing_range = 6;
+                   c.comm_range = 6;
+                 }),
+                 "random"});
   const char* maps[] = {"open_room", "two_room", "four_room"};
   int k = 0;
   for (int n = 2; n <= 5; ++n) {
@@ -157,14 +183,29 @@ std::vector<Variant> variants() {
     }
   }
   out.push_back({"random_maps_uniform_rs", with([](EnvConfig& c) {
-                   c.map = "random"; c.pool_size = 64; c.spawn = "uniform"; c.comm_range = 6; c.episode_length = 200;
-                 }), "rs"});
+                   c.map = "random";
+                   c.pool_size = 64;
+                   c.spawn = "uniform";
+                   c.comm_range = 6;
+                   c.episode_length = 200;
+                 }),
+                 "rs"});
   out.push_back({"random_maps_dense_gs", with([](EnvConfig& c) {
-                   c.map = "random"; c.pool_size = 32; c.obstacle_density = 0.35; c.episode_length = 250;
-                 }), "gs"});
+                   c.map = "random";
+                   c.pool_size = 32;
+                   c.obstacle_density = 0.35;
+                   c.episode_length = 250;
+                 }),
+                 "gs"});
   out.push_back({"random_maps_rsec_l5", with([](EnvConfig& c) {
-                   c.map = "random"; c.pool_size = 16; c.sensing_range = 5; c.comm_range = 5; c.num_agents = 5; c.num_anchors = 2;
-                 }), "rsec"});
+                   c.map = "random";
+                   c.pool_size = 16;
+                   c.sensing_range = 5;
+                   c.comm_range = 5;
+                   c.num_agents = 5;
+                   c.num_anchors = 2;
+                 }),
+                 "rsec"});
   return out;
 }
 
@@ -199,14 +240,20 @@ TEST(Cuda, EveryStepKernelVariantAgreesWithTheCpu) {
       }
     }
   }
-  if (before) setenv("GALOPP_CUDA_STEP", saved.c_str(), 1); else unsetenv("GALOPP_CUDA_STEP");
+  if (before)
+    setenv("GALOPP_CUDA_STEP", saved.c_str(), 1);
+  else
+    unsetenv("GALOPP_CUDA_STEP");
   EXPECT_THROW(
       {
         setenv("GALOPP_CUDA_STEP", "no_such_kernel", 1);
         VecEnv bad(EnvConfig{}, 1, 0, torch::kCUDA);
       },
       std::invalid_argument);
-  if (before) setenv("GALOPP_CUDA_STEP", saved.c_str(), 1); else unsetenv("GALOPP_CUDA_STEP");
+  if (before)
+    setenv("GALOPP_CUDA_STEP", saved.c_str(), 1);
+  else
+    unsetenv("GALOPP_CUDA_STEP");
 }
 
 // A staged kernel whose images [N, C] exceed shared memory (6 agents x 100 x 100 cells x 4 B
@@ -239,9 +286,9 @@ TEST(Cuda, InvalidActionIsRaisedAtTheNextCheckAndItsEnvIsNotStepped) {
   } catch (const ValueError& e) {
     EXPECT_NE(std::string(e.what()).find("action 7 of env 2, agent 1"), std::string::npos) << e.what();
   }
-  EXPECT_TRUE(torch::equal(env.buffer(Buffer::kPenalty)[2], before[2]));   // env 2 untouched
-  EXPECT_FALSE(torch::equal(env.buffer(Buffer::kPenalty)[0], before[0]));  // others stepped
-  EXPECT_NO_THROW(env.check_errors());  // cleared
+  EXPECT_TRUE(torch::equal(env.buffer(Buffer::kPenalty)[2], before[2]));    // env 2 untouched
+  EXPECT_FALSE(torch::equal(env.buffer(Buffer::kPenalty)[0], before[0]));   // others stepped
+  EXPECT_NO_THROW(env.check_errors());                                      // cleared
   EXPECT_THROW(env.step(torch::zeros({4, 4}, torch::kInt32)), ValueError);  // host tensor
 }
 

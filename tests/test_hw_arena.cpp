@@ -61,7 +61,7 @@ TEST(Arena, Geofence) {
   EXPECT_FALSE(a.inside_geofence({1.0, 1.0, 1.98}));
   EXPECT_FALSE(a.inside_geofence({NAN, 1.0, 1.0}));
   EXPECT_EQ(a.outside_geofence_m({1.0, 1.0, 1.0}), 0.0);
-  EXPECT_NEAR(a.outside_geofence_m({-0.97, 1.0, 1.0}), 1.0, 1e-12);         // 1 m beyond x = 0.03
+  EXPECT_NEAR(a.outside_geofence_m({-0.97, 1.0, 1.0}), 1.0, 1e-12);              // 1 m beyond x = 0.03
   EXPECT_NEAR(a.outside_geofence_m({3.47 + 0.3, 2.97 + 0.4, 1.0}), 0.5, 1e-12);  // a corner: 3-4-5
   EXPECT_TRUE(std::isinf(a.outside_geofence_m({NAN, 0, 0})));
   // Every cell centre of every layer of 3 drones is inside with the default margin.

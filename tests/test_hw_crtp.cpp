@@ -68,20 +68,20 @@ TEST(Crtp, HighLevelTakeoffLandStop) {
 
 TEST(Crtp, HighLevelGoToVersionChoice) {
   // Protocol 7: GO_TO (4) {mask, relative, x, y, z, yaw, duration} = 23 bytes.
-  const Bytes v1{0x8C, 0x04, 0x00, 0x00,                    //
-                 0x00, 0x00, 0x80, 0x3F,                    // x 1.0
-                 0x00, 0x00, 0x00, 0x3F,                    // y 0.5
-                 0x00, 0x00, 0xC0, 0x3F,                    // z 1.5
-                 0x00, 0x00, 0x00, 0x00,                    // yaw 0
-                 0x00, 0x00, 0x00, 0x40};                   // duration 2.0
+  const Bytes v1{0x8C, 0x04, 0x00, 0x00,   //
+                 0x00, 0x00, 0x80, 0x3F,   // x 1.0
+                 0x00, 0x00, 0x00, 0x3F,   // y 0.5
+                 0x00, 0x00, 0xC0, 0x3F,   // z 1.5
+                 0x00, 0x00, 0x00, 0x00,   // yaw 0
+                 0x00, 0x00, 0x00, 0x40};  // duration 2.0
   EXPECT_EQ(go_to(7, 1.0f, 0.5f, 1.5f, 0.0f, 2.0f).encode(), v1);
   // Protocol 8 and later: GO_TO_2 (12) adds `linear` after `relative` = 24 bytes.
-  const Bytes v2{0x8C, 0x0C, 0x00, 0x01, 0x01,              // mask 0, relative 1, linear 1
-                 0x00, 0x00, 0x80, 0xBF,                    // x -1.0
-                 0x00, 0x00, 0x80, 0x3E,                    // y 0.25
-                 0x00, 0x00, 0x80, 0x3F,                    // z 1.0
-                 0x00, 0x00, 0x00, 0x3F,                    // yaw 0.5
-                 0x00, 0x00, 0x40, 0x40};                   // duration 3.0
+  const Bytes v2{0x8C, 0x0C, 0x00, 0x01, 0x01,  // mask 0, relative 1, linear 1
+                 0x00, 0x00, 0x80, 0xBF,        // x -1.0
+                 0x00, 0x00, 0x80, 0x3E,        // y 0.25
+                 0x00, 0x00, 0x80, 0x3F,        // z 1.0
+                 0x00, 0x00, 0x00, 0x3F,        // yaw 0.5
+                 0x00, 0x00, 0x40, 0x40};       // duration 3.0
   EXPECT_EQ(go_to(8, -1.0f, 0.25f, 1.0f, 0.5f, 3.0f, true, true).encode(), v2);
   EXPECT_EQ(go_to(10, 0, 0, 0, 0, 1).data[0], kHlGoTo2);
   EXPECT_THROW(go_to(7, 0, 0, 0, 0, 1, false, true), ValueError);  // linear before protocol 8
@@ -103,7 +103,8 @@ TEST(Crtp, HighLevelDecodeRoundTrip) {
   EXPECT_FLOAT_EQ(t->z, 0.6f);
   EXPECT_TRUE(t->use_current_yaw);
   // Deprecated TAKEOFF (1) {mask, height, duration} is still understood by the simulator.
-  const auto old = decode_high_level(*Packet::decode(Bytes{0x8C, 0x01, 0x00, 0x00, 0x00, 0x80, 0x3F, 0x00, 0x00, 0x00, 0x40}));
+  const auto old =
+      decode_high_level(*Packet::decode(Bytes{0x8C, 0x01, 0x00, 0x00, 0x00, 0x80, 0x3F, 0x00, 0x00, 0x00, 0x40}));
   ASSERT_TRUE(old);
   EXPECT_FLOAT_EQ(old->z, 1.0f);
   EXPECT_FLOAT_EQ(old->duration_s, 2.0f);
@@ -126,7 +127,8 @@ TEST(Crtp, LogTocV2) {
   EXPECT_EQ(d->max_packets, 16);
   EXPECT_EQ(d->max_ops, 128);
   // Param TOC info carries no max_packets / max_ops.
-  EXPECT_EQ(toc_info_reply(kPortParam, TocInfo{2, 1, 0, 0}).encode(), Bytes({0x2C, 0x03, 0x02, 0x00, 0x01, 0x00, 0x00, 0x00}));
+  EXPECT_EQ(toc_info_reply(kPortParam, TocInfo{2, 1, 0, 0}).encode(),
+            Bytes({0x2C, 0x03, 0x02, 0x00, 0x01, 0x00, 0x00, 0x00}));
 
   const Packet item = toc_item_reply(kPortLog, TocItem{3, kLogFloat, "pm", "vbat"});
   EXPECT_EQ(item.encode(), Bytes({0x5C, 0x02, 0x03, 0x00, 0x07, 'p', 'm', 0, 'v', 'b', 'a', 't', 0}));

@@ -29,7 +29,8 @@ struct CfSim {
   std::string log_path;
   CfSim(int port, const std::string& name, std::vector<std::string> extra) {
     log_path = (std::filesystem::temp_directory_path() / ("galopp_cfsim_" + name + ".jsonl")).string();
-    std::vector<std::string> args{GALOPP_CFSIM_PATH, "--drones", "3", "--port", std::to_string(port), "--command-log", log_path};
+    std::vector<std::string> args{GALOPP_CFSIM_PATH,    "--drones",      "3",     "--port",
+                                  std::to_string(port), "--command-log", log_path};
     args.insert(args.end(), extra.begin(), extra.end());
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
@@ -131,8 +132,8 @@ void fly_and_check_prediction(int port, const std::string& name, std::vector<std
     EXPECT_EQ(r.legs[k].grid_step, static_cast<int>(10 * k));
     for (int i = 0; i < 3; ++i) {
       EXPECT_EQ(r.legs[k].predicted[i], expected[k][i]) << "leg " << k << " drone " << i;
-      EXPECT_EQ(r.legs[k].flown[i], expected[k][i])
-          << "leg " << k << " drone " << i << ": flew to (" << r.legs[k].flown[i].r << ", " << r.legs[k].flown[i].c << ")";
+      EXPECT_EQ(r.legs[k].flown[i], expected[k][i]) << "leg " << k << " drone " << i << ": flew to ("
+                                                    << r.legs[k].flown[i].r << ", " << r.legs[k].flown[i].c << ")";
     }
   }
   EXPECT_EQ(r.mismatches, 0);
@@ -173,7 +174,8 @@ TEST(Fly, StalledDroneLandsEveryoneWithinTheBound) {
     ASSERT_GT(t, fault) << d;
     EXPECT_LE(t - fault, o.limits.watchdog_s + r.landing_bound_s) << "drone " << d;
   }
-  std::cerr << "stall: landed " << r.landed_s - r.abort_s << " s after the abort (bound " << r.landing_bound_s << " s)\n";
+  std::cerr << "stall: landed " << r.landed_s - r.abort_s << " s after the abort (bound " << r.landing_bound_s
+            << " s)\n";
 }
 
 TEST(Fly, PositionJumpIsRejectedAndLandsEveryone) {

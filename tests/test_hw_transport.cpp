@@ -85,7 +85,7 @@ TEST(RadioFraming, ParseUri) {
 TEST(RadioFraming, SafelinkCounters) {
   radio::Safelink s;
   const Bytes go = crtp::go_to(10, 1, 1, 1, 0, 2).encode();  // header 0x8C: link bits 11
-  EXPECT_EQ(s.frame(go)[0], 0x80);                            // up 0, down 0
+  EXPECT_EQ(s.frame(go)[0], 0x80);                           // up 0, down 0
   EXPECT_TRUE(std::equal(go.begin() + 1, go.end(), s.frame(go).begin() + 1));
   // Acked, empty ack payload: only the uplink counter flips.
   s.on_ack(true, {});

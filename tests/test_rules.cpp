@@ -14,7 +14,8 @@ namespace {
 struct Grid {
   int H, W;
   std::vector<uint8_t> o;
-  explicit Grid(const std::vector<std::string>& rows) : H(static_cast<int>(rows.size())), W(static_cast<int>(rows[0].size())) {
+  explicit Grid(const std::vector<std::string>& rows)
+      : H(static_cast<int>(rows.size())), W(static_cast<int>(rows[0].size())) {
     for (const auto& r : rows) {
       for (char ch : r) o.push_back(ch == '#');
     }
@@ -76,47 +77,51 @@ TEST(Philox, BoxMullerGivesStandardNormals) {
 }
 
 TEST(Moves, FreeMovesAndBlockedMovesStay) {
-  Grid g({"...",
-          ".#.",
-          "..."});
+  Grid g({"...", ".#.", "..."});
   int r, c;
   moved_cell(g.o.data(), g.H, g.W, 0, 0, 0, &r, &c);  // stay
-  EXPECT_EQ(r, 0); EXPECT_EQ(c, 0);
+  EXPECT_EQ(r, 0);
+  EXPECT_EQ(c, 0);
   moved_cell(g.o.data(), g.H, g.W, 1, 0, 0, &r, &c);  // up: off the grid
-  EXPECT_EQ(r, 0); EXPECT_EQ(c, 0);
+  EXPECT_EQ(r, 0);
+  EXPECT_EQ(c, 0);
   moved_cell(g.o.data(), g.H, g.W, 3, 0, 0, &r, &c);  // left: off the grid
-  EXPECT_EQ(r, 0); EXPECT_EQ(c, 0);
+  EXPECT_EQ(r, 0);
+  EXPECT_EQ(c, 0);
   moved_cell(g.o.data(), g.H, g.W, 2, 0, 0, &r, &c);  // down
-  EXPECT_EQ(r, 1); EXPECT_EQ(c, 0);
+  EXPECT_EQ(r, 1);
+  EXPECT_EQ(c, 0);
   moved_cell(g.o.data(), g.H, g.W, 4, 0, 0, &r, &c);  // right
-  EXPECT_EQ(r, 0); EXPECT_EQ(c, 1);
+  EXPECT_EQ(r, 0);
+  EXPECT_EQ(c, 1);
   moved_cell(g.o.data(), g.H, g.W, 4, 1, 0, &r, &c);  // right into the obstacle
-  EXPECT_EQ(r, 1); EXPECT_EQ(c, 0);
+  EXPECT_EQ(r, 1);
+  EXPECT_EQ(c, 0);
   moved_cell(g.o.data(), g.H, g.W, 2, 0, 1, &r, &c);  // down into the obstacle
-  EXPECT_EQ(r, 0); EXPECT_EQ(c, 1);
+  EXPECT_EQ(r, 0);
+  EXPECT_EQ(c, 1);
   moved_cell(g.o.data(), g.H, g.W, 2, 2, 2, &r, &c);  // down off the bottom
-  EXPECT_EQ(r, 2); EXPECT_EQ(c, 2);
+  EXPECT_EQ(r, 2);
+  EXPECT_EQ(c, 2);
   moved_cell(g.o.data(), g.H, g.W, 4, 2, 2, &r, &c);  // right off the side
-  EXPECT_EQ(r, 2); EXPECT_EQ(c, 2);
+  EXPECT_EQ(r, 2);
+  EXPECT_EQ(c, 2);
   EXPECT_FALSE(is_valid_action(-1));
   EXPECT_FALSE(is_valid_action(5));
   EXPECT_TRUE(is_valid_action(4));
 }
 
 TEST(Visibility, BlockedBehindAnObstacle) {
-  Grid g({".....",
-          "..#..",
-          "....."});
+  Grid g({".....", "..#..", "....."});
   EXPECT_FALSE(visible(g.o.data(), g.W, 1, 0, 1, 4));  // straight through (1,2)
   EXPECT_TRUE(visible(g.o.data(), g.W, 1, 0, 1, 1));
-  EXPECT_TRUE(visible(g.o.data(), g.W, 0, 0, 0, 4));   // along the free top row
-  EXPECT_TRUE(visible(g.o.data(), g.W, 1, 0, 1, 2));  // the obstacle cell itself is "visible"...
+  EXPECT_TRUE(visible(g.o.data(), g.W, 0, 0, 0, 4));                // along the free top row
+  EXPECT_TRUE(visible(g.o.data(), g.W, 1, 0, 1, 2));                // the obstacle cell itself is "visible"...
   EXPECT_FALSE(in_fov(g.o.data(), g.H, g.W, 7, true, 1, 0, 1, 2));  // ...but never in the FOV
 }
 
 TEST(Visibility, PassesBetweenObstaclesTouchingAtACorner) {
-  Grid g({"#.",
-          ".#"});
+  Grid g({"#.", ".#"});
   // Walk (1,0) -> (0,1) steps diagonally between (0,0) and (1,1): visible (SPEC 5).
   EXPECT_TRUE(visible(g.o.data(), g.W, 1, 0, 0, 1));
   EXPECT_TRUE(visible(g.o.data(), g.W, 0, 1, 1, 0));
@@ -124,16 +129,13 @@ TEST(Visibility, PassesBetweenObstaclesTouchingAtACorner) {
 
 TEST(Visibility, IsNotSymmetric) {
   // (0,0) -> (1,2) first steps along the row to (0,1); (1,2) -> (0,0) first steps to (1,1).
-  Grid k({".#.",
-          "..."});
+  Grid k({".#.", "..."});
   EXPECT_FALSE(visible(k.o.data(), k.W, 0, 0, 1, 2));  // passes (0,1), an obstacle
   EXPECT_TRUE(visible(k.o.data(), k.W, 1, 2, 0, 0));   // passes (1,1), free
 }
 
 TEST(Visibility, FovClipsAtTheGridEdgeAndRange) {
-  Grid g({".....",
-          ".....",
-          "....."});
+  Grid g({".....", ".....", "....."});
   const int l = 1;
   int count = 0;
   for (int r = -2; r < 5; ++r) {
@@ -145,12 +147,7 @@ TEST(Visibility, FovClipsAtTheGridEdgeAndRange) {
 }
 
 TEST(Visibility, FovTableAgreesWithInFov) {
-  Grid g({"..........",
-          "...##.....",
-          "..#....#..",
-          "......#...",
-          ".#........",
-          "....#....."});
+  Grid g({"..........", "...##.....", "..#....#..", "......#...", ".#........", "....#....."});
   for (bool los : {true, false}) {
     for (int l : {1, 2, 3}) {
       std::vector<uint32_t> mask(fov_words(2 * l + 1));
@@ -159,7 +156,8 @@ TEST(Visibility, FovTableAgreesWithInFov) {
           fov_mask(g.o.data(), g.H, g.W, l, los, pr, pc, mask.data());
           for (int dr = -l - 1; dr <= l + 1; ++dr) {
             for (int dc = -l - 1; dc <= l + 1; ++dc) {
-              ASSERT_EQ(fov_test(mask.data(), l, dr, dc), in_fov(g.o.data(), g.H, g.W, l, los, pr, pc, pr + dr, pc + dc))
+              ASSERT_EQ(fov_test(mask.data(), l, dr, dc),
+                        in_fov(g.o.data(), g.H, g.W, l, los, pr, pc, pr + dr, pc + dc))
                   << "p=(" << pr << "," << pc << ") d=(" << dr << "," << dc << ") l=" << l << " los=" << los;
             }
           }
@@ -243,7 +241,8 @@ TEST(Penalty, DecayCapAndStaleness) {
 }
 
 TEST(InterArea, TapsSumToOneAndCoverTheSource) {
-  for (auto [s, d] : std::vector<std::pair<int, int>>{{30, 15}, {30, 11}, {30, 13}, {17, 7}, {23, 7}, {64, 15}, {48, 15}, {15, 15}}) {
+  for (auto [s, d] :
+       std::vector<std::pair<int, int>>{{30, 15}, {30, 11}, {30, 13}, {17, 7}, {23, 7}, {64, 15}, {48, 15}, {15, 15}}) {
     std::vector<AreaTap> taps;
     const int mt = area_tap_table(s, d, &taps);
     EXPECT_LE(mt, area_tap_bound(s, d));

@@ -1,11 +1,10 @@
 // Trainer: GAE, the PPO loss, graph normalization, network shapes and gradients,
 // checkpoints, determinism and exact resume, and a short run that must beat RS.
+#include <gtest/gtest.h>
 #include <fstream>
 #include <iterator>
 #include <map>
 #include <sstream>
-#include <gtest/gtest.h>
-
 
 #include "tests/test_util.h"
 #include "train/checkpoint.h"
@@ -35,7 +34,8 @@ TEST(GAE, MatchesANaiveLoopIncludingTruncation) {
         double a = 0, w = 1;
         for (int j = k; j < K; ++j) {
           const bool d = done[j][e].item<double>() > 0.5;
-          const double next = d ? fin[j][e].item<double>() : (j == K - 1 ? last[e].item<double>() : v[j + 1][e].item<double>());
+          const double next =
+              d ? fin[j][e].item<double>() : (j == K - 1 ? last[e].item<double>() : v[j + 1][e].item<double>());
           a += w * (r[j][e].item<double>() + gamma * next - v[j][e].item<double>());
           if (d) break;
           w *= gamma * lambda;
@@ -561,9 +561,8 @@ TEST(Trainer, FusedAdamTracksForeachAdam) {
 
 // Four tiny CPU updates with one setting changed: the first episodes' returns and the final
 // parameters.
-std::pair<std::vector<double>, std::vector<torch::Tensor>> four_updates(const std::string& name,
-                                                                       const std::string& key,
-                                                                       const std::string& value) {
+std::pair<std::vector<double>, std::vector<torch::Tensor>> four_updates(const std::string& name, const std::string& key,
+                                                                        const std::string& value) {
   TrainConfig cfg = tiny_train(temp_dir(name + "_" + value));
   cfg.set(key, value, "test");
   Trainer t(tiny_env(), cfg);
@@ -608,7 +607,8 @@ TEST(Network, ConcatActorInputReadsEmbeddingAndGraphVector) {
   EXPECT_EQ(logits.sizes().vec(), (std::vector<int64_t>{2, 3, 5}));
   // By hand: [emb, gcn(A_hat emb)] through agent 0's layers.
   const auto h = torch::cat({emb, b->named_modules()["gcn"]->as<torch::nn::Linear>()->forward(
-                                     torch::bmm(GaloppNetImpl::normalized_adjacency(adj), emb))}, -1);
+                                      torch::bmm(GaloppNetImpl::normalized_adjacency(adj), emb))},
+                            -1);
   auto w = b->named_parameters();
   auto x = torch::relu(torch::matmul(h.select(1, 0), w["agent1.weight"][0]) + w["agent1.bias"][0]);
   x = torch::relu(torch::matmul(x, w["agent2.weight"][0]) + w["agent2.bias"][0]);
@@ -884,11 +884,15 @@ TEST(Trainer, PolicyOfAnotherTeamOrWindowIsRefused) {
   opt.progress = false;
   EnvConfig team = tiny_env();
   team.num_agents = 3;
-  expect_all_in(error_of([&] { evaluate(team, "galopp", learned_policy(load_policy(dir + "/policy.pt", torch::kCPU), false), opt); }),
+  expect_all_in(error_of([&] {
+                  evaluate(team, "galopp", learned_policy(load_policy(dir + "/policy.pt", torch::kCPU), false), opt);
+                }),
                 {"N = 2", "N = 3"});
   EnvConfig window = tiny_env();
   window.sensing_range = 4;
-  expect_all_in(error_of([&] { evaluate(window, "galopp", learned_policy(load_policy(dir + "/policy.pt", torch::kCPU), false), opt); }),
+  expect_all_in(error_of([&] {
+                  evaluate(window, "galopp", learned_policy(load_policy(dir + "/policy.pt", torch::kCPU), false), opt);
+                }),
                 {"g = 11", "g = 9"});
 }
 

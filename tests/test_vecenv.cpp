@@ -139,8 +139,8 @@ TEST(Observations, LocalMapValuesAtTheEdgeAndBehindObstacles) {
   EXPECT_EQ(local[2][3].item<float>(), -1.0f);  // obstacle (0,1)
   const float seen = local[2][2].item<float>();
   EXPECT_EQ(seen, 0.0f);
-  EXPECT_FALSE(std::signbit(seen));  // a fresh cell is +0.0
-  EXPECT_EQ(local[3][2].item<float>(), 0.0f);             // (1,0) visible
+  EXPECT_FALSE(std::signbit(seen));                        // a fresh cell is +0.0
+  EXPECT_EQ(local[3][2].item<float>(), 0.0f);              // (1,0) visible
   EXPECT_FLOAT_EQ(local[2][4].item<float>(), 1.0f / 400);  // (0,2) hidden behind (0,1): decayed once
   // Mini-map: whole 8x8 map into 5x5, obstacles -1: values in [-1, 1].
   auto mini = env.obs()[0][0][1];
@@ -242,17 +242,18 @@ TEST(AutoReset, FinalBuffersHoldTheLastObservationRegularOnesTheNewEpisode) {
   auto stats = env.buffer(Buffer::kEpisodeStats);
   EXPECT_EQ(stats[0][kStatLength].item<double>(), 5.0);
   // Episode return is the sum of the 5 rewards (ref keeps the running sum).
-  EXPECT_DOUBLE_EQ(stats[1][kStatReturn].item<double>(), ref.buffer(Buffer::kRunningStats)[1][kStatReturn].item<double>());
+  EXPECT_DOUBLE_EQ(stats[1][kStatReturn].item<double>(),
+                   ref.buffer(Buffer::kRunningStats)[1][kStatReturn].item<double>());
   // The next step is step 1 of the new episode.
   env.baseline_actions(kBaselineRS, env.actions());
   fresh.step(env.actions());
   env.step();
   EXPECT_EQ(env.buffer(Buffer::kT).max().item<int>(), 1);
   EXPECT_EQ(env.done().sum().item<int>(), 0);
-  EXPECT_EQ(first_difference(
-                {env.obs(), env.state(), env.buffer(Buffer::kPenalty), env.buffer(Buffer::kAgentMaps)},
-                {fresh.obs(), fresh.state(), fresh.buffer(Buffer::kPenalty), fresh.buffer(Buffer::kAgentMaps)}),
-            "");
+  EXPECT_EQ(
+      first_difference({env.obs(), env.state(), env.buffer(Buffer::kPenalty), env.buffer(Buffer::kAgentMaps)},
+                       {fresh.obs(), fresh.state(), fresh.buffer(Buffer::kPenalty), fresh.buffer(Buffer::kAgentMaps)}),
+      "");
 }
 
 TEST(Spawn, DistinctCellsConnectedByDefaultUniformOnRequest) {

@@ -13,7 +13,8 @@ namespace {
 // What load_policy needs to rebuild the network: [N, g, H, W, T, shared_actor, actor_concat].
 torch::Tensor shape_tensor(const NetShape& s) {
   return torch::tensor({int64_t(s.num_agents), int64_t(s.window), int64_t(s.height), int64_t(s.width),
-                        int64_t(s.episode_length), int64_t(s.shared_actor), int64_t(s.actor_concat)}, torch::kInt64);
+                        int64_t(s.episode_length), int64_t(s.shared_actor), int64_t(s.actor_concat)},
+                       torch::kInt64);
 }
 }  // namespace
 
@@ -72,7 +73,8 @@ void Trainer::load_checkpoint(const std::string& path) {
     const auto saved_env = yaml_lines(env_yaml.toStringRef()), run_env = yaml_lines(env_cfg_.to_yaml());
     for (const auto& [key, value] : run_env) {
       const auto it = saved_env.find(key);
-      if (it != saved_env.end() && it->second != value) refuse_checkpoint(path, "env config key " + key, it->second, value);
+      if (it != saved_env.end() && it->second != value)
+        refuse_checkpoint(path, "env config key " + key, it->second, value);
     }
     torch::Tensor shape;
     archive.read("shape", shape);

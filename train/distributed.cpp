@@ -121,9 +121,12 @@ int launch_local(int nproc, int argc, char** argv) {
   const std::string port = std::to_string(store->getPort());
   std::vector<pid_t> children;
   for (int r = 0; r < nproc; ++r) {
-    std::vector<std::string> env_strings = {"RANK=" + std::to_string(r), "LOCAL_RANK=" + std::to_string(r),
-                                            "WORLD_SIZE=" + std::to_string(nproc), "MASTER_ADDR=127.0.0.1",
-                                            "MASTER_PORT=" + port, "GALOPP_LAUNCHER_STORE=1"};
+    std::vector<std::string> env_strings = {"RANK=" + std::to_string(r),
+                                            "LOCAL_RANK=" + std::to_string(r),
+                                            "WORLD_SIZE=" + std::to_string(nproc),
+                                            "MASTER_ADDR=127.0.0.1",
+                                            "MASTER_PORT=" + port,
+                                            "GALOPP_LAUNCHER_STORE=1"};
     for (char** e = environ; *e; ++e) {
       const std::string kv = *e;
       const std::string name = kv.substr(0, kv.find('='));

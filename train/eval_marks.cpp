@@ -11,7 +11,8 @@
 namespace galopp {
 
 namespace {
-const char* kHeader = "env_steps,train_seconds,policy,episodes,r_avg,r_std,worst_staleness_max,disconnection_pct,eval_seconds\n";
+const char* kHeader =
+    "env_steps,train_seconds,policy,episodes,r_avg,r_std,worst_staleness_max,disconnection_pct,eval_seconds\n";
 }  // namespace
 
 EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const torch::Device& device,
@@ -32,7 +33,9 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
       if (line.rfind("env_steps,", 0) == 0 || line.empty()) continue;
       std::istringstream fields(line);
       std::string steps, seconds, policy;
-      if (!std::getline(fields, steps, ',') || !std::getline(fields, seconds, ',') || !std::getline(fields, policy, ',')) continue;
+      if (!std::getline(fields, steps, ',') || !std::getline(fields, seconds, ',') ||
+          !std::getline(fields, policy, ','))
+        continue;
       int64_t s = 0;
       try {
         s = std::stoll(steps);
@@ -64,10 +67,9 @@ void EvalMarks::evaluate(GaloppNet net, int64_t env_steps, double train_seconds)
 }
 
 void EvalMarks::append(const EvalMetrics& m, int64_t env_steps, double train_seconds) {
-  std::ofstream(path_, std::ios::app) << fmt::format("{},{:.3f},{},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.3f}\n", env_steps,
-                                                     train_seconds, m.policy, m.episodes, m.episode_return.mean,
-                                                     m.episode_return.std, m.worst_staleness_max,
-                                                     m.disconnection_pct.mean, m.seconds);
+  std::ofstream(path_, std::ios::app) << fmt::format(
+      "{},{:.3f},{},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.3f}\n", env_steps, train_seconds, m.policy, m.episodes,
+      m.episode_return.mean, m.episode_return.std, m.worst_staleness_max, m.disconnection_pct.mean, m.seconds);
 }
 
 }  // namespace galopp

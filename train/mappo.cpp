@@ -42,8 +42,8 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
   cfg_.validate("Trainer");
   const int world = dist_ ? dist_->world_size() : 1, rank = dist_ ? dist_->rank() : 0;
   if (cfg_.num_envs % world != 0) {
-    throw ValueError("num_envs = " + std::to_string(cfg_.num_envs) + " must be a multiple of WORLD_SIZE = " +
-                     std::to_string(world));
+    throw ValueError("num_envs = " + std::to_string(cfg_.num_envs) +
+                     " must be a multiple of WORLD_SIZE = " + std::to_string(world));
   }
   local_envs_ = cfg_.num_envs / world;
   if ((static_cast<int64_t>(cfg_.rollout_steps) * local_envs_) % cfg_.minibatches != 0) {
@@ -63,7 +63,12 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
   }
   env_ = std::make_unique<VecEnv>(env_cfg_, local_envs_, cfg_.seed, device_, cfg_.num_threads, rank * local_envs_);
   const EnvDims& d = env_->dims();
-  NetShape shape{d.num_agents, d.window, d.height, d.width, d.episode_length, cfg_.shared_actor,
+  NetShape shape{d.num_agents,
+                 d.window,
+                 d.height,
+                 d.width,
+                 d.episode_length,
+                 cfg_.shared_actor,
                  cfg_.conv != "direct",  // auto: dense, measured faster on both backends
                  cfg_.gcn_mix == "broadcast" || (cfg_.gcn_mix == "auto" && !device_.is_cuda()),
                  cfg_.actor_input == "concat"};
@@ -82,8 +87,8 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
   const auto [fewest, most] = std::minmax_element(free_cells.begin(), free_cells.end());
   if (cfg_.reward_scale == 0 && *fewest != *most) {
     throw ValueError("reward_scale = 0 (1 / free cells) needs maps of one free-cell count; map = " + env_cfg_.map +
-                     " gives a pool of " + std::to_string(free_cells.size()) + " maps with " +
-                     std::to_string(*fewest) + " to " + std::to_string(*most) +
+                     " gives a pool of " + std::to_string(free_cells.size()) + " maps with " + std::to_string(*fewest) +
+                     " to " + std::to_string(*most) +
                      " free cells: set reward_scale (e.g. 1 / the mean free-cell count)");
   }
   reward_scale_ = cfg_.reward_scale > 0 ? cfg_.reward_scale : 1.0 / free_cells.front();
@@ -271,7 +276,7 @@ PpoLoss ppo_loss(const torch::Tensor& logp, const torch::Tensor& old_logp, const
   out.value = 0.5 * vloss.mean();
   out.entropy = entropy.mean();
   out.total = entropy_coef.defined() ? out.policy + cfg.value_coef * out.value - entropy_coef * out.entropy
-                                      : out.policy + cfg.value_coef * out.value - cfg.entropy_coef * out.entropy;
+                                     : out.policy + cfg.value_coef * out.value - cfg.entropy_coef * out.entropy;
   {
     torch::NoGradGuard no_grad;
     out.approx_kl = ((ratio - 1.0) - log_ratio).mean();
@@ -378,7 +383,8 @@ void Trainer::learn_minibatch(const torch::Tensor& idx) {
     foreach_adam_step(*optimizer_, skip);
   }
   const auto row = torch::stack({loss.policy.detach(), loss.value.detach(), loss.entropy.detach(), loss.approx_kl,
-                                 loss.clipfrac, norm.detach()}).to(torch::kFloat64);
+                                 loss.clipfrac, norm.detach()})
+                       .to(torch::kFloat64);
   stats_.add_(torch::where(ok, row, torch::zeros_like(row)));
   first_bad_.copy_(torch::where(torch::logical_not(finite) & (first_bad_ < 0), slot_, first_bad_));
   slot_.add_(1.0);
@@ -401,7 +407,8 @@ void Trainer::learn(UpdateLog& log) {
   targets_.copy_(cfg_.value_norm ? value_norm_.normalize(returns_) : returns_);
   {
     const auto var_ret = returns_.var();
-    log.explained_variance = var_ret.item<double>() > 0 ? 1.0 - ((returns_ - values_).var() / var_ret).item<double>() : 0.0;
+    log.explained_variance =
+        var_ret.item<double>() > 0 ? 1.0 - ((returns_ - values_).var() / var_ret).item<double>() : 0.0;
   }
   const int64_t n = static_cast<int64_t>(cfg_.rollout_steps) * local_envs_;
   const int64_t mb = n / cfg_.minibatches;
@@ -441,7 +448,8 @@ void Trainer::learn(UpdateLog& log) {
                              ": update stopped there (that minibatch and later ones changed nothing); the last good "
                              "checkpoint is kept");
   }
-  std::vector<torch::Tensor> sums = {torch::tensor({h[0], h[1], h[2], h[3], h[4], log.explained_variance}, torch::kFloat64)};
+  std::vector<torch::Tensor> sums = {
+      torch::tensor({h[0], h[1], h[2], h[3], h[4], log.explained_variance}, torch::kFloat64)};
   if (dist_) {  // logged diagnostics: the mean over ranks
     dist_->all_reduce_sum(sums);
     sums[0] /= dist_->world_size();
@@ -509,8 +517,8 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
     const UpdateLog l = cfg_.trace_update == updates_ + 1 ? traced_update() : update();
     if (l.episodes > 0) last_return = l.episode_return;
     run_log.append(l);
-    bar.update(env_steps_, fmt::format("| upd {} | sps {:.0f} | return {:.4g} | ent {:.3f} | kl {:.4f}", l.update, l.sps,
-                                       last_return, l.entropy, l.approx_kl));
+    bar.update(env_steps_, fmt::format("| upd {} | sps {:.0f} | return {:.4g} | ent {:.3f} | kl {:.4f}", l.update,
+                                       l.sps, last_return, l.entropy, l.approx_kl));
     const bool boundary = episode_step_ == 0;
     const int64_t episodes = env_steps_ / steps_per_episode;
     if (main && boundary && cfg_.checkpoint_every_episodes > 0 && episodes % cfg_.checkpoint_every_episodes == 0) {

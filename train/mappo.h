@@ -122,7 +122,7 @@ class Trainer {
   bool bf16_ = false;  // autocast the network to bf16 (precision: bf16 on CUDA)
   int64_t env_steps_ = 0, updates_ = 0, total_updates_ = 0;
   int64_t process_updates_ = 0;  // updates run by this process (the graphs' warm-up count)
-  int64_t episode_step_ = 0;  // steps into the current (lock-step) episode of every env
+  int64_t episode_step_ = 0;     // steps into the current (lock-step) episode of every env
   // Rollout storage [K, E, ...] on the device.
   torch::Tensor obs_, state_, adj_, actions_, logp_, values_, raw_values_, rewards_, dones_, final_values_;
   torch::Tensor advantages_, returns_, targets_;

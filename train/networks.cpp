@@ -52,8 +52,7 @@ torch::Tensor DenseConv::matrix(const torch::Tensor& weight) const {
   return m.view({co, ci, out_pixels, in_pixels}).permute({0, 2, 1, 3}).reshape({co * out_pixels, ci * in_pixels});
 }
 
-torch::Tensor DenseConv::forward(const torch::Tensor& x, const torch::Tensor& weight,
-                                 const torch::Tensor& bias) const {
+torch::Tensor DenseConv::forward(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) const {
   const auto b = out_h * out_w == 1 ? bias : bias.repeat_interleave(out_h * out_w);
   return torch::linear(x, matrix(weight), b);
 }
@@ -151,7 +150,7 @@ torch::Tensor GaloppNetImpl::critic_value(const torch::Tensor& emb) {
 }
 
 PolicyOutput GaloppNetImpl::forward(const torch::Tensor& obs, const torch::Tensor& state,
-                                   const torch::Tensor& adjacency) {
+                                    const torch::Tensor& adjacency) {
   const auto emb = embed(obs, state);
   return {actor_logits(emb, adjacency), critic_value(emb)};
 }

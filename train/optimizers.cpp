@@ -89,7 +89,8 @@ void FusedAdam::step(torch::optim::Adam& opt, const torch::Tensor& lr, const tor
   }
   if (steps_.empty()) {  // from the host counts (a resumed run continues them)
     for (auto& p : group.params()) {
-      steps_.push_back(torch::full({}, static_cast<float>(adam_state(opt, p).step()), p.options().dtype(torch::kFloat32)));
+      steps_.push_back(
+          torch::full({}, static_cast<float>(adam_state(opt, p).step()), p.options().dtype(torch::kFloat32)));
     }
   }
   at::_foreach_add_(steps_, 1.0);

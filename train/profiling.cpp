@@ -25,8 +25,9 @@ std::string time_table(const std::map<std::string, Total>& m, const char* title,
   std::string out = fmt::format("{}\n| ms | % | calls | us/call | name |\n|---|---|---|---|---|\n", title);
   for (size_t i = 0; i < rows.size() && i < 40; ++i) {
     const auto& [name, t] = rows[i];
-    out += fmt::format("| {:.2f} | {:.1f} | {} | {:.1f} | {} |\n", t.ns / 1e6, total_ns > 0 ? 100.0 * t.ns / total_ns : 0.0,
-                       t.count, t.ns / 1e3 / std::max<int64_t>(1, t.count), name.substr(0, 120));
+    out += fmt::format("| {:.2f} | {:.1f} | {} | {:.1f} | {} |\n", t.ns / 1e6,
+                       total_ns > 0 ? 100.0 * t.ns / total_ns : 0.0, t.count,
+                       t.ns / 1e3 / std::max<int64_t>(1, t.count), name.substr(0, 120));
   }
   return out;
 }

@@ -22,7 +22,8 @@ void trim_log(const std::string& path, bool csv_file, int64_t updates) {
     if (csv_file && line.rfind("update,", 0) == 0) continue;  // the header
     int64_t u = -1;
     try {
-      u = csv_file ? std::stoll(line.substr(0, line.find(','))) : nlohmann::json::parse(line).at("update").get<int64_t>();
+      u = csv_file ? std::stoll(line.substr(0, line.find(',')))
+                   : nlohmann::json::parse(line).at("update").get<int64_t>();
     } catch (const std::exception&) {
       continue;  // a torn last line
     }
@@ -35,7 +36,8 @@ void trim_log(const std::string& path, bool csv_file, int64_t updates) {
 
 RunLog::RunLog(const EnvConfig& env_cfg, const TrainConfig& cfg, bool write, bool resume, int64_t updates) {
   const std::string& dir = cfg.run_dir;
-  if (write) std::ofstream(dir + "/config.yaml") << "env:\n" << env_cfg.to_yaml("  ") << "train:\n" << cfg.to_yaml("  ");
+  if (write)
+    std::ofstream(dir + "/config.yaml") << "env:\n" << env_cfg.to_yaml("  ") << "train:\n" << cfg.to_yaml("  ");
   const bool fresh = !(resume && file_exists(dir + "/progress.csv"));
   if (!fresh && write) {
     trim_log(dir + "/progress.csv", true, updates);
@@ -54,11 +56,20 @@ void RunLog::append(const UpdateLog& l) {
        << l.entropy << "," << l.approx_kl << "," << l.clipfrac << "," << l.explained_variance << "," << l.grad_norm
        << "," << l.lr << "," << l.env_s << "," << l.inference_s << "," << l.learn_s << "\n";
   csv_.flush();
-  nlohmann::json j = {{"update", l.update}, {"env_steps", l.env_steps}, {"sps", l.sps},
-                      {"policy_loss", l.policy_loss}, {"value_loss", l.value_loss}, {"entropy", l.entropy},
-                      {"approx_kl", l.approx_kl}, {"clipfrac", l.clipfrac},
-                      {"explained_variance", l.explained_variance}, {"grad_norm", l.grad_norm}, {"lr", l.lr},
-                      {"env_s", l.env_s}, {"inference_s", l.inference_s}, {"learn_s", l.learn_s}};
+  nlohmann::json j = {{"update", l.update},
+                      {"env_steps", l.env_steps},
+                      {"sps", l.sps},
+                      {"policy_loss", l.policy_loss},
+                      {"value_loss", l.value_loss},
+                      {"entropy", l.entropy},
+                      {"approx_kl", l.approx_kl},
+                      {"clipfrac", l.clipfrac},
+                      {"explained_variance", l.explained_variance},
+                      {"grad_norm", l.grad_norm},
+                      {"lr", l.lr},
+                      {"env_s", l.env_s},
+                      {"inference_s", l.inference_s},
+                      {"learn_s", l.learn_s}};
   if (l.episodes) {
     j["episode_return"] = l.episode_return;
     j["disconnection_pct"] = l.disconnection_pct;

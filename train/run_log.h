@@ -19,7 +19,7 @@ struct UpdateLog {
   double policy_loss = 0, value_loss = 0, entropy = 0, approx_kl = 0, clipfrac = 0, explained_variance = 0;
   double grad_norm = 0, lr = 0;
   double env_s = 0, inference_s = 0, learn_s = 0;  // phase times (exact with profile: true)
-  int episodes = 0;  // episodes that finished during this update
+  int episodes = 0;                                // episodes that finished during this update
 };
 
 class RunLog {

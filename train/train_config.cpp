@@ -39,7 +39,10 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_CHOICE(C, gcn_mix, "auto", "bmm", "broadcast"),
       GALOPP_KEY_CHOICE(C, cuda_graph, "off", "rollout", "all"),
       GALOPP_KEY_CHOICE(C, adam, "foreach", "fused"),
-      {"seed", [](C& c, const std::string& v, const std::string& s) { c.seed = static_cast<uint64_t>(config::parse_int64("seed", v, s)); },
+      {"seed",
+       [](C& c, const std::string& v, const std::string& s) {
+         c.seed = static_cast<uint64_t>(config::parse_int64("seed", v, s));
+       },
        [](const C& c) { return std::to_string(c.seed); }},
       GALOPP_KEY_CHOICE(C, device, "auto", "cpu", "cuda"),
       GALOPP_KEY_INT(C, num_threads),
@@ -99,8 +102,8 @@ void TrainConfig::validate(const std::string& source) const {
   check_range("eval_mark_episodes", eval_mark_episodes, 0, 1 << 20, source);
   check_range("trace_update", trace_update, 0, 1 << 30, source);
   if (cuda_graph == "all" && adam != "fused") {
-    throw ValueError(source + ": cuda_graph: all captures the optimizer step too and needs adam: fused (got adam: " +
-                     adam + ")");
+    throw ValueError(
+        source + ": cuda_graph: all captures the optimizer step too and needs adam: fused (got adam: " + adam + ")");
   }
 }
 
@@ -124,7 +127,9 @@ TrainConfig TrainConfig::from_yaml_file(const std::string& path) {
   return from_yaml_string(config::read_text_file(path, "config file"), path);
 }
 
-std::string TrainConfig::to_yaml(const std::string& indent) const { return config::to_yaml(key_specs(), *this, indent); }
+std::string TrainConfig::to_yaml(const std::string& indent) const {
+  return config::to_yaml(key_specs(), *this, indent);
+}
 
 SplitOverrides split_overrides(const std::vector<std::string>& overrides, const std::string& command) {
   SplitOverrides out;
@@ -152,8 +157,8 @@ SplitOverrides split_overrides(const std::vector<std::string>& overrides, const 
       throw ValueError("--set " + kv + ": '" + key + "' is a train key, which galopp " + command +
                        " does not use (only galopp train does); env keys: " + list(env_keys));
     } else {
-      throw ValueError("--set " + kv + ": unknown key '" + key + "' for galopp " + command + "; env keys: " +
-                       list(env_keys) + (trains ? "; train keys: " + list(train_keys) : ""));
+      throw ValueError("--set " + kv + ": unknown key '" + key + "' for galopp " + command +
+                       "; env keys: " + list(env_keys) + (trains ? "; train keys: " + list(train_keys) : ""));
     }
   }
   return out;

@@ -15,10 +15,10 @@ struct TrainConfig {
   int rollout_steps = 100;             // K steps per env per update; must divide T
   // Returns and advantages.
   double gamma = 0.99;
-  double gae_lambda = 0.95;            // 1.0 gives the paper's G - V
-  double reward_scale = 0.0;           // reward multiplier; 0: 1 / (free cells), i.e. reward = -mean staleness
-  bool value_norm = true;              // critic learns normalized returns (running mean/std)
-  bool advantage_norm = true;          // per-minibatch advantage normalization
+  double gae_lambda = 0.95;    // 1.0 gives the paper's G - V
+  double reward_scale = 0.0;   // reward multiplier; 0: 1 / (free cells), i.e. reward = -mean staleness
+  bool value_norm = true;      // critic learns normalized returns (running mean/std)
+  bool advantage_norm = true;  // per-minibatch advantage normalization
   // PPO.
   double lr = 3e-4;
   std::string lr_schedule = "linear";  // linear decay to 0, or constant
@@ -52,8 +52,8 @@ struct TrainConfig {
   bool cudnn_benchmark = true;         // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
-  std::string device = "auto";         // auto (cuda when available), cpu, cuda
-  int num_threads = 0;                 // CPU env threads (0: all cores)
+  std::string device = "auto";  // auto (cuda when available), cpu, cuda
+  int num_threads = 0;          // CPU env threads (0: all cores)
   std::string run_dir = "runs/default";
   int checkpoint_every_episodes = 10;  // checkpoints at episode boundaries (every T steps)
   int eval_episodes = 100;             // episodes of the final evaluation

@@ -21,8 +21,7 @@ class Backend {
   // records the first in its error word.
   virtual void step(const EnvDims& d, const EnvPtrs& p, void* stream) = 0;
   // Baseline actions into out [E, N].
-  virtual void baseline(Baseline kind, const EnvDims& d, const EnvPtrs& p, int32_t* out,
-                        void* stream) = 0;
+  virtual void baseline(Baseline kind, const EnvDims& d, const EnvPtrs& p, int32_t* out, void* stream) = 0;
   // Gumbel noise for sampling a learned policy into out [E, N, 5] (kernels: policy_noise).
   virtual void policy_noise(const EnvDims& d, const EnvPtrs& p, float* out, void* stream) = 0;
   virtual int num_threads() const { return 1; }

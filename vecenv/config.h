@@ -11,25 +11,25 @@ namespace galopp {
 
 struct EnvConfig {
   // World and maps (SPEC 1, 9).
-  std::string map = "open_room";   // shipped map name, a map file (.txt/.pgm/.png), or "random"
-  int random_height = 30;          // size of random maps
+  std::string map = "open_room";  // shipped map name, a map file (.txt/.pgm/.png), or "random"
+  int random_height = 30;         // size of random maps
   int random_width = 30;
-  double obstacle_density = 0.2;   // target obstacle fraction of random maps, [0.05, 0.40]
-  int pool_size = 0;               // maps in the pool; 0: 1 for a fixed map, 1024 for random
+  double obstacle_density = 0.2;  // target obstacle fraction of random maps, [0.05, 0.40]
+  int pool_size = 0;              // maps in the pool; 0: 1 for a fixed map, 1024 for random
   // Team (SPEC 2).
-  int num_agents = 4;              // N, 2..32
-  int num_anchors = 2;             // K, 1..N: agents 0..K-1 are anchors
+  int num_agents = 4;   // N, 2..32
+  int num_anchors = 2;  // K, 1..N: agents 0..K-1 are anchors
   // Sensing and communication (SPEC 3, 5).
-  int sensing_range = 7;           // l: window g = 2l + 1
-  double comm_range = 20.0;        // rho, cells (Euclidean, through obstacles)
+  int sensing_range = 7;     // l: window g = 2l + 1
+  double comm_range = 20.0;  // rho, cells (Euclidean, through obstacles)
   bool line_of_sight = true;
   // Penalties (SPEC 6).
-  double decay = 1.0;              // Delta per step on every free cell, > 0
-  double rmax = 400.0;             // cap of staleness, > 0
+  double decay = 1.0;                         // Delta per step on every free cell, > 0
+  double rmax = 400.0;                        // cap of staleness, > 0
   std::string map_sharing = "decentralized";  // or "centralized"
   // Episodes (SPEC 7, 10).
-  int episode_length = 1000;       // T
-  std::string spawn = "connected"; // or "uniform"
+  int episode_length = 1000;        // T
+  std::string spawn = "connected";  // or "uniform"
 
   // Sets one key from its text form; `source` names where it came from (file, --set).
   void set(const std::string& key, const std::string& value, const std::string& source);

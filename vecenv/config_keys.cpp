@@ -70,7 +70,8 @@ std::string parse_choice(const std::string& key, const std::string& v, const std
 }
 
 void check_range(const std::string& key, double value, double lo, double hi, const std::string& source) {
-  if (!(value >= lo && value <= hi)) bad_value(key, text(value), "a value in [" + text(lo) + ", " + text(hi) + "]", source);
+  if (!(value >= lo && value <= hi))
+    bad_value(key, text(value), "a value in [" + text(lo) + ", " + text(hi) + "]", source);
 }
 
 namespace {
@@ -80,20 +81,23 @@ using Pairs = std::vector<std::pair<std::string, std::string>>;
 // The key: value pairs of one section's mapping (null: none).
 void read_section(const YAML::Node& node, const std::string& section, const std::string& source, Pairs* out) {
   if (node.IsNull()) return;
-  if (!node.IsMap()) throw ValueError("config " + source + ": section '" + section + "' must be a mapping of key: value");
+  if (!node.IsMap())
+    throw ValueError("config " + source + ": section '" + section + "' must be a mapping of key: value");
   for (const auto& kv : node) {
     if (!kv.first.IsScalar()) {
       throw ValueError("config " + source + ": section '" + section + "' has a key that is not a plain name");
     }
     const std::string key = kv.first.as<std::string>();
-    if (!kv.second.IsScalar()) throw ValueError("config key '" + key + "'" + where(source) + ": expected a scalar value");
+    if (!kv.second.IsScalar())
+      throw ValueError("config key '" + key + "'" + where(source) + ": expected a scalar value");
     out->emplace_back(key, kv.second.as<std::string>());
   }
 }
 
 }  // namespace
 
-YamlSections yaml_sections(const std::string& text_in, const std::string& source, const std::vector<std::string>& env_keys) {
+YamlSections yaml_sections(const std::string& text_in, const std::string& source,
+                           const std::vector<std::string>& env_keys) {
   YAML::Node root;
   try {
     root = YAML::Load(text_in);
@@ -134,7 +138,8 @@ YamlSections yaml_sections(const std::string& text_in, const std::string& source
 
 void split_override(const std::string& kv, const std::string& source, std::string* key, std::string* value) {
   const auto eq = kv.find('=');
-  if (eq == std::string::npos || eq == 0) throw ValueError("override '" + kv + "'" + where(source) + ": expected key=value");
+  if (eq == std::string::npos || eq == 0)
+    throw ValueError("override '" + kv + "'" + where(source) + ": expected key=value");
   *key = kv.substr(0, eq);
   *value = kv.substr(eq + 1);
 }

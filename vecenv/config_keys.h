@@ -4,8 +4,8 @@
 #pragma once
 
 #include <functional>
-#include <utility>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace galopp::config {
@@ -30,7 +30,8 @@ std::string where(const std::string& source);
 struct YamlSections {
   std::vector<std::pair<std::string, std::string>> env, train;
 };
-YamlSections yaml_sections(const std::string& text, const std::string& source, const std::vector<std::string>& env_keys);
+YamlSections yaml_sections(const std::string& text, const std::string& source,
+                           const std::vector<std::string>& env_keys);
 std::string read_text_file(const std::string& path, const std::string& what);
 
 template <class Config>
@@ -78,7 +79,9 @@ std::string to_yaml(const std::vector<Key<Config>>& keys, const Config& cfg, con
   return out;
 }
 
-// Rows for plain fields.
+// Rows for plain fields. (Not formatted: clang-format takes the stringified #name at the
+// start of a continued line for a directive.)
+// clang-format off
 #define GALOPP_KEY_INT(Cfg, name)                                                                              \
   galopp::config::Key<Cfg> {                                                                                   \
     #name, [](Cfg& c, const std::string& v, const std::string& s) { c.name = galopp::config::parse_int(#name, v, s); }, \
@@ -112,5 +115,6 @@ std::string to_yaml(const std::vector<Key<Config>>& keys, const Config& cfg, con
         },                                                                                                     \
         [](const Cfg& c) { return c.name; }                                                                   \
   }
+// clang-format on
 
 }  // namespace galopp::config

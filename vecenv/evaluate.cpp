@@ -35,8 +35,7 @@ EvalMetrics summarize(const std::string& name, const torch::Tensor& stats) {
   return m;
 }
 
-EvalMetrics evaluate(const EnvConfig& config, const std::string& name, const PolicyFn& policy,
-                     const EvalOptions& opt) {
+EvalMetrics evaluate(const EnvConfig& config, const std::string& name, const PolicyFn& policy, const EvalOptions& opt) {
   if (opt.episodes < 1) throw ValueError("evaluate: episodes = " + std::to_string(opt.episodes) + ", expected >= 1");
   const int envs = std::min(opt.episodes, std::max(1, opt.max_envs));
   const int rounds = (opt.episodes + envs - 1) / envs;
@@ -91,17 +90,18 @@ nlohmann::json to_json(const EvalMetrics& m) {
 }
 
 std::string metrics_table(const std::vector<EvalMetrics>& rows) {
-  std::string out = fmt::format("| {:<14} | {:>5} | {:>22} | {:>15} | {:>15} | {:>13} | {:>13} |\n", "policy",
-                                "n", "R_avg +- std", "disconn. %", "mean stale.", "fresh frac.", "worst stale.");
+  std::string out = fmt::format("| {:<14} | {:>5} | {:>22} | {:>15} | {:>15} | {:>13} | {:>13} |\n", "policy", "n",
+                                "R_avg +- std", "disconn. %", "mean stale.", "fresh frac.", "worst stale.");
   out += "|" + std::string(16, '-') + "|" + std::string(7, '-') + "|" + std::string(24, '-') + "|" +
-         std::string(17, '-') + "|" + std::string(17, '-') + "|" + std::string(15, '-') + "|" +
-         std::string(15, '-') + "|\n";
+         std::string(17, '-') + "|" + std::string(17, '-') + "|" + std::string(15, '-') + "|" + std::string(15, '-') +
+         "|\n";
   for (const auto& m : rows) {
-    out += fmt::format("| {:<14} | {:>5} | {:>12.0f} +- {:>6.0f} | {:>6.2f} +- {:>5.2f} | {:>6.2f} +- {:>5.2f} | {:>5.3f} +- {:.3f} | {:>13.1f} |\n",
-                       m.policy, m.episodes, m.episode_return.mean, m.episode_return.std,
-                       m.disconnection_pct.mean, m.disconnection_pct.std, m.mean_staleness.mean,
-                       m.mean_staleness.std, m.fresh_fraction.mean, m.fresh_fraction.std,
-                       m.worst_staleness_max);
+    out += fmt::format(
+        "| {:<14} | {:>5} | {:>12.0f} +- {:>6.0f} | {:>6.2f} +- {:>5.2f} | {:>6.2f} +- {:>5.2f} | {:>5.3f} +- {:.3f} | "
+        "{:>13.1f} |\n",
+        m.policy, m.episodes, m.episode_return.mean, m.episode_return.std, m.disconnection_pct.mean,
+        m.disconnection_pct.std, m.mean_staleness.mean, m.mean_staleness.std, m.fresh_fraction.mean,
+        m.fresh_fraction.std, m.worst_staleness_max);
   }
   return out;
 }

@@ -12,10 +12,10 @@
 namespace galopp {
 
 struct EvalOptions {
-  int episodes = 100;       // n
-  int max_envs = 1024;      // environments stepped together; more episodes run in rounds
-  uint64_t seed = 0;        // env seed: episode k of every policy starts the same way
-  int num_threads = 0;      // CPU threads (0: all cores)
+  int episodes = 100;   // n
+  int max_envs = 1024;  // environments stepped together; more episodes run in rounds
+  uint64_t seed = 0;    // env seed: episode k of every policy starts the same way
+  int num_threads = 0;  // CPU threads (0: all cores)
   torch::Device device = torch::kCPU;
   bool progress = true;
 };
@@ -27,12 +27,12 @@ struct MeanStd {
 struct EvalMetrics {
   std::string policy;
   int episodes = 0;
-  MeanStd episode_return;       // R_ep (negative; closer to 0 is better)
+  MeanStd episode_return;         // R_ep (negative; closer to 0 is better)
   double episode_return_min = 0;  // the worst episode's R_ep
-  MeanStd disconnection_pct;    // % of auxiliary-steps unlocalized
-  MeanStd mean_staleness;       // -R over free cells, averaged over the T steps
-  MeanStd fresh_fraction;       // fraction of free cells with R == 0, averaged over steps
-  MeanStd worst_staleness;      // per-episode max of -R
+  MeanStd disconnection_pct;      // % of auxiliary-steps unlocalized
+  MeanStd mean_staleness;         // -R over free cells, averaged over the T steps
+  MeanStd fresh_fraction;         // fraction of free cells with R == 0, averaged over steps
+  MeanStd worst_staleness;        // per-episode max of -R
   double worst_staleness_max = 0;
   double seconds = 0;
   double env_steps_per_s = 0;

@@ -68,16 +68,14 @@ GridMap parse_ascii_map(const std::string& text, const std::string& name) {
   if (map.width == 0) throw ValueError("map '" + name + "': line 1 is empty");
   for (int r = 0; r < map.height; ++r) {
     if (static_cast<int>(rows[r].size()) != map.width) {
-      throw ValueError("map '" + name + "': line " + std::to_string(r + 1) + " has " +
-                       std::to_string(rows[r].size()) + " characters, line 1 has " +
-                       std::to_string(map.width));
+      throw ValueError("map '" + name + "': line " + std::to_string(r + 1) + " has " + std::to_string(rows[r].size()) +
+                       " characters, line 1 has " + std::to_string(map.width));
     }
     for (int c = 0; c < map.width; ++c) {
       const char ch = rows[r][c];
       if (ch != '#' && ch != '.') {
-        throw ValueError("map '" + name + "': line " + std::to_string(r + 1) + " column " +
-                         std::to_string(c + 1) + " holds '" + std::string(1, ch) +
-                         "'; expected '#' (obstacle) or '.' (free)");
+        throw ValueError("map '" + name + "': line " + std::to_string(r + 1) + " column " + std::to_string(c + 1) +
+                         " holds '" + std::string(1, ch) + "'; expected '#' (obstacle) or '.' (free)");
       }
       map.obstacles.push_back(ch == '#');
     }
@@ -108,8 +106,8 @@ int pgm_int(const std::string& tok, const std::string& what, const std::string& 
   char* end = nullptr;
   const long v = std::strtol(tok.c_str(), &end, 10);
   if (*end != '\0' || v < lo || v > hi) {
-    throw ValueError("map '" + name + "': PGM " + what + " '" + tok + "' not in [" +
-                     std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    throw ValueError("map '" + name + "': PGM " + what + " '" + tok + "' not in [" + std::to_string(lo) + ", " +
+                     std::to_string(hi) + "]");
   }
   return static_cast<int>(v);
 }
@@ -157,9 +155,8 @@ GridMap parse_pgm_map(const std::string& b, const std::string& name) {
   ++pos;  // the single whitespace after maxval
   const size_t bytes_per = maxval > 255 ? 2 : 1;
   if (pos > b.size() || b.size() - pos < px.size() * bytes_per) {
-    throw ValueError("map '" + name + "': PGM data holds " +
-                     std::to_string(pos > b.size() ? 0 : b.size() - pos) + " bytes, expected " +
-                     std::to_string(px.size() * bytes_per));
+    throw ValueError("map '" + name + "': PGM data holds " + std::to_string(pos > b.size() ? 0 : b.size() - pos) +
+                     " bytes, expected " + std::to_string(px.size() * bytes_per));
   }
   for (size_t i = 0; i < px.size(); ++i) {
     const auto* d = reinterpret_cast<const unsigned char*>(b.data() + pos + i * bytes_per);
@@ -206,7 +203,8 @@ std::vector<std::string> shipped_maps() {
   if (DIR* dir = opendir(maps_dir().c_str())) {
     while (const dirent* e = readdir(dir)) {
       const std::string file = e->d_name;
-      if (file.size() > 4 && file.compare(file.size() - 4, 4, ".txt") == 0) names.push_back(file.substr(0, file.size() - 4));
+      if (file.size() > 4 && file.compare(file.size() - 4, 4, ".txt") == 0)
+        names.push_back(file.substr(0, file.size() - 4));
     }
     closedir(dir);
   }
@@ -221,8 +219,8 @@ GridMap resolve_map(const std::string& spec) {
     if (!probe) {
       std::string shipped;
       for (const auto& name : shipped_maps()) shipped += (shipped.empty() ? "" : ", ") + name;
-      throw ValueError("map '" + spec + "': no shipped map of that name in " + maps_dir() + " (shipped: " +
-                       (shipped.empty() ? "none" : shipped) + "; or give a file path, or 'random')");
+      throw ValueError("map '" + spec + "': no shipped map of that name in " + maps_dir() +
+                       " (shipped: " + (shipped.empty() ? "none" : shipped) + "; or give a file path, or 'random')");
     }
     GridMap m = load_map_file(path);
     m.name = spec;
@@ -240,8 +238,8 @@ void check_map(const GridMap& map, const EnvConfig& cfg) {
                      " free cells for num_agents = " + std::to_string(cfg.num_agents));
   }
   if (cfg.window() > map.height || cfg.window() > map.width) {
-    throw ValueError("sensing_range = " + std::to_string(cfg.sensing_range) + " gives window g = " +
-                     std::to_string(cfg.window()) + " larger than map '" + map.name + "' (" +
+    throw ValueError("sensing_range = " + std::to_string(cfg.sensing_range) +
+                     " gives window g = " + std::to_string(cfg.window()) + " larger than map '" + map.name + "' (" +
                      std::to_string(map.height) + " x " + std::to_string(map.width) +
                      "); need g <= height and g <= width");
   }
@@ -258,8 +256,8 @@ GridMap random_map(int height, int width, double density, uint64_t seed, int ind
     int filled = 0;
     uint32_t draw = 0;
     while (filled < density * height * width) {
-      const U4 b = random_bits(seed, static_cast<uint32_t>(index), static_cast<uint32_t>(attempt),
-                               draw++, 0, kPurposeMapGen);
+      const U4 b =
+          random_bits(seed, static_cast<uint32_t>(index), static_cast<uint32_t>(attempt), draw++, 0, kPurposeMapGen);
       const int h = 2 + static_cast<int>(uniform_index(b.x, 8));  // sides in [2, 9]
       const int w = 2 + static_cast<int>(uniform_index(b.y, 8));
       if (h > height || w > width) continue;
@@ -274,9 +272,9 @@ GridMap random_map(int height, int width, double density, uint64_t seed, int ind
     }
     if (map.free_space_connected()) return map;
   }
-  throw ValueError("random map: no 4-connected " + std::to_string(height) + " x " +
-                   std::to_string(width) + " map at obstacle_density = " + std::to_string(density) +
-                   " in " + std::to_string(kMaxAttempts) + " attempts");
+  throw ValueError("random map: no 4-connected " + std::to_string(height) + " x " + std::to_string(width) +
+                   " map at obstacle_density = " + std::to_string(density) + " in " + std::to_string(kMaxAttempts) +
+                   " attempts");
 }
 
 MapPool build_map_pool(const EnvConfig& cfg, uint64_t seed) {
@@ -308,8 +306,8 @@ MapPool build_map_pool(const EnvConfig& cfg, uint64_t seed) {
     const size_t base = pool.fov.size();
     pool.fov.resize(base + static_cast<size_t>(C) * words);
     for (int i = 0; i < C; ++i) {
-      fov_mask(m.obstacles.data(), pool.height, pool.width, cfg.sensing_range, cfg.line_of_sight,
-               i / pool.width, i % pool.width, pool.fov.data() + base + static_cast<size_t>(i) * words);
+      fov_mask(m.obstacles.data(), pool.height, pool.width, cfg.sensing_range, cfg.line_of_sight, i / pool.width,
+               i % pool.width, pool.fov.data() + base + static_cast<size_t>(i) * words);
     }
   }
   return pool;

@@ -40,12 +40,12 @@ GridMap random_map(int height, int width, double density, uint64_t seed, int ind
 // Pool of P maps of one size, as flat host arrays matching EnvPtrs' pool fields.
 struct MapPool {
   int size = 0, height = 0, width = 0;
-  std::vector<std::string> names;     // [P]
-  std::vector<uint8_t> obstacles;     // [P, H, W]
-  std::vector<float> decay;           // [P, H, W]
-  std::vector<int32_t> free_cells;    // [P, H*W], padded with -1
-  std::vector<int32_t> free_count;    // [P]
-  std::vector<uint32_t> fov;          // [P, H*W, fov_words(g)] FOV table (kernels/rules.h)
+  std::vector<std::string> names;   // [P]
+  std::vector<uint8_t> obstacles;   // [P, H, W]
+  std::vector<float> decay;         // [P, H, W]
+  std::vector<int32_t> free_cells;  // [P, H*W], padded with -1
+  std::vector<int32_t> free_count;  // [P]
+  std::vector<uint32_t> fov;        // [P, H*W, fov_words(g)] FOV table (kernels/rules.h)
 };
 
 MapPool build_map_pool(const EnvConfig& cfg, uint64_t seed);

@@ -15,8 +15,13 @@ std::string format_duration(double s) {
 }
 
 Progress::Progress(std::string label, int64_t total, std::string unit, bool enabled)
-    : label_(std::move(label)), unit_(std::move(unit)), total_(total), enabled_(enabled),
-      tty_(isatty(fileno(stderr)) != 0), start_(std::chrono::steady_clock::now()), last_draw_(start_) {}
+    : label_(std::move(label)),
+      unit_(std::move(unit)),
+      total_(total),
+      enabled_(enabled),
+      tty_(isatty(fileno(stderr)) != 0),
+      start_(std::chrono::steady_clock::now()),
+      last_draw_(start_) {}
 
 void Progress::update(int64_t done, const std::string& extra) {
   if (!enabled_) return;
@@ -39,8 +44,8 @@ void Progress::draw(int64_t done, const std::string& extra, bool last) {
   constexpr int kWidth = 24;
   std::string bar(kWidth, ' ');
   for (int i = 0; i < static_cast<int>(frac * kWidth + 1e-9) && i < kWidth; ++i) bar[i] = '#';
-  fmt::print(stderr, "{}{} [{}] {:3.0f}% {:.3g} {}/s elapsed {} ETA {} {}{}", tty_ ? "\r" : "", label_, bar, 100.0 * frac,
-             rate, unit_, format_duration(elapsed), last ? "0m00s" : format_duration(eta), extra,
+  fmt::print(stderr, "{}{} [{}] {:3.0f}% {:.3g} {}/s elapsed {} ETA {} {}{}", tty_ ? "\r" : "", label_, bar,
+             100.0 * frac, rate, unit_, format_duration(elapsed), last ? "0m00s" : format_duration(eta), extra,
              (last || !tty_) ? "\n" : "");
   std::fflush(stderr);
 }

@@ -23,7 +23,8 @@ class ThreadPool {
   template <class F>
   void parallel_for(int n, F&& f) {
     using Fn = std::remove_reference_t<F>;
-    run(n, [](void* ctx, int b, int e) { (*static_cast<Fn*>(ctx))(b, e); }, &f);
+    run(
+        n, [](void* ctx, int b, int e) { (*static_cast<Fn*>(ctx))(b, e); }, &f);
   }
 
  private:

@@ -45,28 +45,36 @@ constexpr BufferSpec kSpecs[] = {
     {Buffer::kEpisode, "episode", torch::kInt32},
     {Buffer::kRunningStats, "running_stats", torch::kFloat64},
 };
-static_assert(sizeof(kSpecs) / sizeof(kSpecs[0]) == static_cast<size_t>(Buffer::kCount),
-              "every buffer has a spec");
+static_assert(sizeof(kSpecs) / sizeof(kSpecs[0]) == static_cast<size_t>(Buffer::kCount), "every buffer has a spec");
 
 std::vector<int64_t> buffer_shape(Buffer b, const EnvDims& d) {
   const int64_t E = d.num_envs, N = d.num_agents, g = d.window;
   switch (b) {
     case Buffer::kObs:
-    case Buffer::kFinalObs: return {E, N, 2, g, g};
+    case Buffer::kFinalObs:
+      return {E, N, 2, g, g};
     case Buffer::kState:
-    case Buffer::kFinalState: return {E, N, kStateDim};
+    case Buffer::kFinalState:
+      return {E, N, kStateDim};
     case Buffer::kAdjacency:
-    case Buffer::kFinalAdjacency: return {E, N, N};
+    case Buffer::kFinalAdjacency:
+      return {E, N, N};
     case Buffer::kLocalized:
     case Buffer::kFinalLocalized:
     case Buffer::kIsAnchor:
-    case Buffer::kActions: return {E, N};
-    case Buffer::kPosition: return {E, N, 2};
+    case Buffer::kActions:
+      return {E, N};
+    case Buffer::kPosition:
+      return {E, N, 2};
     case Buffer::kEpisodeStats:
-    case Buffer::kRunningStats: return {E, kNumStats};
-    case Buffer::kPenalty: return {E, d.height, d.width};
-    case Buffer::kAgentMaps: return {E, N, d.height, d.width};
-    default: return {E};
+    case Buffer::kRunningStats:
+      return {E, kNumStats};
+    case Buffer::kPenalty:
+      return {E, d.height, d.width};
+    case Buffer::kAgentMaps:
+      return {E, N, d.height, d.width};
+    default:
+      return {E};
   }
 }
 
@@ -81,8 +89,8 @@ torch::Tensor upload(const std::vector<T>& host, torch::ScalarType dtype, torch:
 
 const char* buffer_name(Buffer b) { return kSpecs[static_cast<int>(b)].name; }
 
-VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Device device,
-               int num_threads, int env_offset)
+VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Device device, int num_threads,
+               int env_offset)
     : config_(config), device_(device) {
   if (env_offset < 0) throw ValueError("env_offset = " + std::to_string(env_offset) + ": expected >= 0");
   // The device first: nothing is allocated on a device that cannot be used.
@@ -146,8 +154,8 @@ VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Devi
     backend_ = make_cuda_backend(error_word_.data_ptr<int32_t>());
 #endif
   } else {
-    const int threads = num_threads > 0 ? num_threads
-                                        : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    const int threads =
+        num_threads > 0 ? num_threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     backend_ = make_cpu_backend(threads);
   }
   reset();
@@ -212,27 +220,24 @@ void VecEnv::restart_episodes() {
 void VecEnv::check_actions(const torch::Tensor& actions) const {
   if (!actions.defined()) throw TypeError("step: actions is an undefined tensor");
   if (actions.scalar_type() != torch::kInt32) {
-    throw TypeError(std::string("step: actions dtype is ") + c10::toString(actions.scalar_type()) +
-                    ", expected int32");
+    throw TypeError(std::string("step: actions dtype is ") + c10::toString(actions.scalar_type()) + ", expected int32");
   }
   if (actions.device() != device_) {
-    throw ValueError("step: actions are on " + actions.device().str() + ", the env is on " +
-                     device_.str());
+    throw ValueError("step: actions are on " + actions.device().str() + ", the env is on " + device_.str());
   }
   if (actions.dim() != 2 || actions.size(0) != dims_.num_envs || actions.size(1) != dims_.num_agents) {
     std::string shape;
     for (auto s : actions.sizes()) shape += (shape.empty() ? "" : ", ") + std::to_string(s);
-    throw ValueError("step: actions shape is [" + shape + "], expected [" +
-                     std::to_string(dims_.num_envs) + ", " + std::to_string(dims_.num_agents) + "]");
+    throw ValueError("step: actions shape is [" + shape + "], expected [" + std::to_string(dims_.num_envs) + ", " +
+                     std::to_string(dims_.num_agents) + "]");
   }
   if (!actions.is_contiguous()) throw ValueError("step: actions must be contiguous");
   if (device_.is_cpu()) {
     const int32_t* a = actions.data_ptr<int32_t>();
     for (int64_t k = 0; k < actions.numel(); ++k) {
       if (!is_valid_action(a[k])) {
-        throw ValueError("step: action " + std::to_string(a[k]) + " of env " +
-                         std::to_string(k / dims_.num_agents) + ", agent " +
-                         std::to_string(k % dims_.num_agents) +
+        throw ValueError("step: action " + std::to_string(a[k]) + " of env " + std::to_string(k / dims_.num_agents) +
+                         ", agent " + std::to_string(k % dims_.num_agents) +
                          " is out of range; expected 0..4 (stay, up, down, left, right)");
       }
     }
@@ -266,8 +271,8 @@ void VecEnv::check_errors() {
   const int32_t* w = word.data_ptr<int32_t>();
   if (w[0] != 0) {
     error_word_.zero_();
-    throw ValueError("step: action " + std::to_string(w[3]) + " of env " + std::to_string(w[1]) +
-                     ", agent " + std::to_string(w[2]) +
+    throw ValueError("step: action " + std::to_string(w[3]) + " of env " + std::to_string(w[1]) + ", agent " +
+                     std::to_string(w[2]) +
                      " is out of range; expected 0..4 (found on the device; envs with invalid "
                      "actions were not stepped)");
   }
@@ -276,7 +281,8 @@ void VecEnv::check_errors() {
 int64_t VecEnv::memory_bytes() const {
   int64_t bytes = 0;
   for (const auto& b : buffers_) bytes += b.numel() * b.element_size();
-  for (const auto* t : {&pool_obstacles_, &pool_decay_, &pool_free_cells_, &pool_free_count_, &pool_fov_, &taps_r_, &taps_c_}) {
+  for (const auto* t :
+       {&pool_obstacles_, &pool_decay_, &pool_free_cells_, &pool_free_count_, &pool_fov_, &taps_r_, &taps_c_}) {
     bytes += t->numel() * t->element_size();
   }
   return bytes;

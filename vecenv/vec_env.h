@@ -50,8 +50,8 @@ class VecEnv {
   // num_threads: CPU worker threads (0: all cores); ignored on CUDA.
   // env_offset: global index of env 0 when the batch is one shard of a larger one (the
   // random streams are addressed by global index, so shards reproduce the whole).
-  VecEnv(const EnvConfig& config, int num_envs, uint64_t seed,
-         torch::Device device = torch::kCPU, int num_threads = 0, int env_offset = 0);
+  VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Device device = torch::kCPU, int num_threads = 0,
+         int env_offset = 0);
   ~VecEnv();
 
   // Resets every environment to a new episode (episode counters advance after the first).

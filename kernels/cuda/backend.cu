@@ -2,8 +2,8 @@
 // environment, behind the entry points of kernels/cuda/launch.h. Everything runs on the
 // caller's stream: no allocation, no host-device copy, no synchronisation, so a step (and a
 // loop of baseline + step) can be captured in a graph.
-#include <cub/block/block_reduce.cuh>
 #include <cuda_runtime.h>
+#include <cub/block/block_reduce.cuh>
 
 #include <stdexcept>
 #include <string>
@@ -205,8 +205,7 @@ void launch_reset(const EnvDims& d, const EnvPtrs& p, void* stream) {
   check_launch("reset_kernel");
 }
 
-void launch_step(const CudaStepKernel& kernel, const EnvDims& d, const EnvPtrs& p, int32_t* error_word,
-                 void* stream) {
+void launch_step(const CudaStepKernel& kernel, const EnvDims& d, const EnvPtrs& p, int32_t* error_word, void* stream) {
   const StepVariant& v = step_variant(kernel, d);
   const size_t smem = v.staged ? static_cast<size_t>(image_bytes(d)) : 0;
   v.kernel<<<d.num_envs, v.threads, smem, static_cast<cudaStream_t>(stream)>>>(d, p, error_word);

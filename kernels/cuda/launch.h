@@ -30,8 +30,7 @@ void launch_reset(const EnvDims& d, const EnvPtrs& p, void* stream);
 // stepped; the first one found is recorded in error_word (device memory [4] int32: flag,
 // env, agent, value). A staged kernel runs its global-memory twin when the images do not
 // fit in shared memory.
-void launch_step(const CudaStepKernel& kernel, const EnvDims& d, const EnvPtrs& p, int32_t* error_word,
-                 void* stream);
+void launch_step(const CudaStepKernel& kernel, const EnvDims& d, const EnvPtrs& p, int32_t* error_word, void* stream);
 // Baseline actions into out [E, N].
 void launch_baseline(Baseline kind, const EnvDims& d, const EnvPtrs& p, int32_t* out, void* stream);
 // Gumbel noise for sampling a learned policy into out [E, N, 5].

@@ -7,7 +7,8 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   try {
-    const galopp::EnvConfig c = galopp::EnvConfig::from_yaml_string(std::string(reinterpret_cast<const char*>(data), size), "fuzz");
+    const galopp::EnvConfig c =
+        galopp::EnvConfig::from_yaml_string(std::string(reinterpret_cast<const char*>(data), size), "fuzz");
     (void)c.to_yaml();
   } catch (const galopp::ValueError&) {
   }
