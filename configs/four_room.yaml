@@ -1,5 +1,6 @@
 # The paper's four_room setting: 2 anchors + 2 auxiliaries, l = 7 (15 x 15), rho = 20, Delta = 1,
-# Rmax = 400, T = 1000, decentralized maps, connected spawn; budget 30,000 episodes x 1000 steps.
+# Rmax = 400, T = 1000, decentralized maps, connected spawn; budget 30,000 episodes x 1000 steps,
+# trained with the recipe of docs/results/learning_h100 (the train defaults, docs/TRAINING.md).
 env:
   map: four_room
   num_agents: 4
@@ -9,13 +10,18 @@ env:
   episode_length: 1000
 train:
   total_env_steps: 30000000
-  num_envs: 1024
-  rollout_steps: 100
-  epochs: 4
-  minibatches: 8
-  lr: 0.0003
+  num_envs: 4096
+  rollout_steps: 25
+  epochs: 8
+  minibatches: 4
+  lr: 0.002
+  entropy_coef: 0.01
+  entropy_schedule: linear
+  entropy_coef_final: 0.0
+  actor_input: concat
   gamma: 0.99
   gae_lambda: 0.95
-  entropy_coef: 0.01
+  eval_every: 2500000
+  eval_mark_episodes: 50
   run_dir: runs/four_room
   eval_episodes: 100

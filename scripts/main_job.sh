@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The README's main command: installs what is missing, builds, trains GALOPP on the default
-# config sized to the machine (with a CUDA GPU: the paper's open_room setting and budget,
-# configs/open_room.yaml; without one: the quick preset, configs/quick.yaml), evaluates it
+# config sized to the machine (with a CUDA GPU: the paper's open_room setting and budget with
+# the recipe that beats GS, configs/open_room.yaml; without one: the quick preset,
+# configs/quick.yaml), evaluates it
 # against RS, RSEC and GS on the same seeds, evaluates the baselines on the three reference
 # maps with the paper's protocol, and writes the report under docs/results/.
 #   scripts/main_job.sh [--baselines-only]
@@ -37,19 +38,30 @@ if [ "${1:-}" != --baselines-only ]; then
     echo
   } >> "$report"
   cp "$run_dir/eval.json" "$out/galopp_eval_${device}.json"
+  if [ -f "$run_dir/evals.csv" ]; then
+    python3 scripts/plot_marks.py "$run_dir" --out "$out/learning_curve_${device}" > /dev/null
+    {
+      echo "Learning curve: R_avg of the argmax and sampled policy at the evaluation marks during"
+      echo "training, GS on the same episodes dotted."
+      echo
+      echo "![learning curve](learning_curve_${device}.png)"
+      echo
+    } >> "$report"
+  fi
   rm -f "$out/.train_table.txt"
 fi
 {
   echo "## Baselines on the reference maps"
   echo
-  echo "Paper protocol: 100 episodes x 1000 steps, 2 anchors + 2 auxiliaries, l = 7, rho = 20,"
+  echo "Paper protocol: 100 episodes x 1000 steps, the paper's teams (open_room and four_room"
+  echo "2 anchors + 2 auxiliaries, two_room 1 + 2; configs/<map>.yaml), l = 7, rho = 20,"
   echo "decentralized maps, connected spawn, seed 0 (the same episodes for every policy)."
   echo "R_avg is the mean episode return (closer to 0 is better); std is the population std."
   echo
 } >> "$report"
 for map in open_room two_room four_room; do
   echo "main_job: evaluating baselines on $map ($device)"
-  "$BUILD/galopp" eval --device "$device" --episodes 100 --set map=$map \
+  "$BUILD/galopp" eval --device "$device" --episodes 100 --config configs/$map.yaml \
       --json "$out/baselines_${map}_${device}.json" > "$out/.table_$map.txt"
   { echo "### $map"; echo; cat "$out/.table_$map.txt"; echo; } >> "$report"
   rm -f "$out/.table_$map.txt"

@@ -1,4 +1,5 @@
-// TrainConfig: every MAPPO hyper-parameter with its documented default (docs/TRAINING.md).
+// TrainConfig: every MAPPO hyper-parameter with its documented default (docs/TRAINING.md). The
+// defaults are the recipe measured in docs/results/learning_h100 (cadence, lr, entropy, actor input).
 // Loaded from the `train:` section of a YAML file and from `key=value` overrides.
 #pragma once
 
@@ -11,8 +12,8 @@ namespace galopp {
 struct TrainConfig {
   // Budget and batch.
   int64_t total_env_steps = 30000000;  // paper: 30,000 episodes x 1000 steps
-  int num_envs = 1024;                 // E environments stepped together
-  int rollout_steps = 100;             // K steps per env per update; must divide T
+  int num_envs = 4096;                 // E environments stepped together
+  int rollout_steps = 25;              // K steps per env per update; must divide T
   // Returns and advantages.
   double gamma = 0.99;
   double gae_lambda = 0.95;            // 1.0 gives the paper's G - V
@@ -20,21 +21,21 @@ struct TrainConfig {
   bool value_norm = true;              // critic learns normalized returns (running mean/std)
   bool advantage_norm = true;          // per-minibatch advantage normalization
   // PPO.
-  double lr = 3e-4;
+  double lr = 2e-3;
   std::string lr_schedule = "linear";  // linear decay to 0, or constant
   double clip = 0.2;                   // surrogate clip epsilon
   double value_clip = 0.2;             // value clip (normalized units); 0 disables
   double entropy_coef = 0.01;
-  std::string entropy_schedule = "constant";  // constant, or linear from entropy_coef to entropy_coef_final
+  std::string entropy_schedule = "linear";    // constant, or linear from entropy_coef to entropy_coef_final
   double entropy_coef_final = 0.0;
   double value_coef = 0.5;
   double max_grad_norm = 0.5;
-  int epochs = 4;
+  int epochs = 8;
   int minibatches = 4;
   // Network.
   bool shared_actor = false;           // one actor for all agents instead of per-agent actors
-  std::string actor_input = "gcn";     // gcn (the paper's table: the actor reads the GCN output, 38 at l = 7)
-                                       // or concat ([embedding, GCN output], as the paper's text says)
+  std::string actor_input = "concat";  // concat ([embedding, GCN output], as the paper's text says) or gcn
+                                       // (the paper's table: the GCN output alone, 38 at l = 7)
   std::string precision = "tf32";      // CUDA matmuls: fp32, tf32 (tensor cores, fp32 storage) or
                                        // bf16 (autocast of the network; losses in fp32); CPU: fp32
   std::string cuda_graph = "rollout";  // CUDA graphs: off, rollout (each rollout step's inference and env

@@ -1,0 +1,73 @@
+"""scripts/sweep.py: a grid of tiny CPU runs, one row per run, resume, a failing run alone."""
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+BINARY = Path(os.environ.get("GALOPP_BINARY", ROOT / "build" / "galopp"))
+pytestmark = pytest.mark.skipif(not BINARY.exists(), reason=f"{BINARY} not built")
+
+TINY = ["--set", "total_env_steps=3200", "--set", "num_envs=32", "--set", "rollout_steps=50",
+        "--set", "eval_episodes=4", "--set", "eval_every=1600", "--set", "eval_mark_episodes=2",
+        "--set", "num_threads=1", "--set", "checkpoint_every_episodes=0"]
+
+
+def sweep(out, *args):
+    cmd = [sys.executable, str(ROOT / "scripts" / "sweep.py"), "--config", str(ROOT / "configs" / "quick.yaml"),
+           "--out", str(out), "--binary", str(BINARY), "--quiet", *TINY, *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+
+
+def rows(out):
+    return [json.loads(l) for l in (out / "results.jsonl").read_text().splitlines() if l.strip()]
+
+
+def test_grid_writes_every_row_and_resume_skips_finished_runs(tmp_path):
+    out = tmp_path / "sw"
+    r = sweep(out, "--grid", "epochs=1,2", "--grid", "minibatches=1,2", "--parallel", "2")
+    assert r.returncode == 0, r.stderr
+    got = rows(out)
+    assert sorted(x["variant"] for x in got) == ["epochs1_minibatches1", "epochs1_minibatches2",
+                                                 "epochs2_minibatches1", "epochs2_minibatches2"]
+    for x in got:
+        assert x["status"] == "ok"
+        assert x["env_steps"] == 3200
+        assert "epochs=" in x["overrides"] and "minibatches=" in x["overrides"]
+        for p in ("galopp", "galopp-sampled", "gs", "rs", "rsec"):
+            assert x[f"{p}_r_avg"] < 0
+        # The marks: GS once, then argmax and sampled at 1600 and 3200 env-steps.
+        with open(Path(x["run_dir"]) / "evals.csv") as f:
+            marks = list(csv.DictReader(f))
+        assert [(m["env_steps"], m["policy"]) for m in marks] == [
+            ("0", "gs"), ("1600", "galopp"), ("1600", "galopp-sampled"), ("3200", "galopp"), ("3200", "galopp-sampled")]
+        cfg = (Path(x["run_dir"]) / "config.yaml").read_text()
+        assert f"seed: {x['seed']}" in cfg
+    with open(out / "results.csv") as f:
+        assert len(list(csv.DictReader(f))) == 4
+    assert "epochs2_minibatches2" in (out / "summary.md").read_text()
+    # Resume: nothing is run again, the rows stay.
+    stamps = {x["variant"]: (Path(x["run_dir"]) / "eval.json").stat().st_mtime_ns for x in got}
+    r2 = sweep(out, "--grid", "epochs=1,2", "--grid", "minibatches=1,2", "--parallel", "2")
+    assert r2.returncode == 0, r2.stderr
+    assert len(rows(out)) == 4
+    for x in rows(out):
+        assert (Path(x["run_dir"]) / "eval.json").stat().st_mtime_ns == stamps[x["variant"]]
+
+
+def test_an_invalid_config_fails_alone_with_its_message(tmp_path):
+    out = tmp_path / "sw"
+    r = sweep(out, "--variant", "good=epochs=1", "--variant", "bad=epochs=0", "--seeds", "1,2", "--parallel", "2")
+    assert r.returncode == 1  # some run failed
+    got = {(x["variant"], x["seed"]): x for x in rows(out)}
+    assert set(got) == {("good", 1), ("good", 2), ("bad", 1), ("bad", 2)}
+    for seed in (1, 2):
+        assert got[("good", seed)]["status"] == "ok"
+        assert got[("bad", seed)]["status"] == "failed"
+        assert "epochs" in got[("bad", seed)]["error"] and "0" in got[("bad", seed)]["error"]
+    # Other seeds give other runs.
+    assert got[("good", 1)]["galopp-sampled_r_avg"] != got[("good", 2)]["galopp-sampled_r_avg"]

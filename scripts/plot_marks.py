@@ -1,0 +1,72 @@
+#!/usr/bin/env python3
+"""Curves of the evaluation marks (run_dir/evals.csv, train key eval_every) of one or more
+sweeps: R_avg of the argmax and the sampled policy against env-steps, one line per seed,
+GS's R_avg on the same episodes as a dashed line; one panel per sweep. PNG and SVG.
+
+    python3 scripts/plot_marks.py SWEEP_DIR|RUN_DIR [...] --out docs/results/x/curves [--variant NAME]
+"""
+import argparse
+import csv
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def load(run_dir: Path):
+    with open(run_dir / "evals.csv") as f:
+        rows = list(csv.DictReader(f))
+    gs = next(float(r["r_avg"]) for r in rows if r["policy"] == "gs")
+    curves = {}
+    for r in rows:
+        if r["policy"] != "gs":
+            curves.setdefault(r["policy"], []).append((int(r["env_steps"]) / 1e6, float(r["r_avg"]) / 1e6))
+    return gs / 1e6, curves
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("sweeps", nargs="+", type=Path)
+    p.add_argument("--out", required=True, help="output path without extension")
+    p.add_argument("--variant", default=None, help="only runs of this variant")
+    p.add_argument("--ymin", type=float, default=None, help="lower y limit in millions (marks far below are clipped)")
+    a = p.parse_args()
+    fig, axes = plt.subplots(1, len(a.sweeps), figsize=(5.2 * len(a.sweeps), 4.2), squeeze=False)
+    for ax, sweep in zip(axes[0], a.sweeps):
+        if (sweep / "evals.csv").exists():  # a single run dir
+            runs = [sweep]
+        else:
+            runs = sorted(d for d in (sweep / "runs").iterdir() if (d / "evals.csv").exists())
+        if a.variant:
+            runs = [d for d in runs if d.name.split("__s")[0] == a.variant]
+        if not runs:
+            raise SystemExit(f"plot_marks: no runs with evals.csv under {sweep}/runs")
+        gs = None
+        for i, run in enumerate(runs):
+            gs, curves = load(run)
+            color = f"C{i}"
+            seed = run.name.split("__s")[-1] if "__s" in run.name else "1"
+            for policy, style in (("galopp", "-o"), ("galopp-sampled", "--s")):
+                xs, ys = zip(*curves.get(policy, []))
+                label = f"seed {seed} {'argmax' if policy == 'galopp' else 'sampled'}"
+                ax.plot(xs, ys, style, color=color, ms=3, lw=1.2, label=label)
+        ax.axhline(gs, color="k", ls=":", lw=1.5, label=f"GS ({gs:.2f}M)")
+        ax.set_title(sweep.name)
+        ax.set_xlabel("training env-steps (millions)")
+        ax.set_ylabel("R_avg over evaluation episodes (millions; higher is better)")
+        lo = a.ymin if a.ymin is not None else 3.0 * gs
+        ax.set_ylim(lo, 0.5 * gs)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for ext in ("png", "svg"):
+        fig.savefig(out.with_suffix("." + ext), dpi=110)
+    print(f"wrote {out}.png and .svg")
+
+
+if __name__ == "__main__":
+    main()
