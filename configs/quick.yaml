@@ -1,4 +1,6 @@
-# Quick preset: a small map and a short run that a 2-core laptop trains in minutes.
+# Quick preset: a small map and a short run that a 2-core laptop trains in minutes, with the
+# recipe of docs/results/learning_h100 (8 epochs, lr 2e-3, entropy annealed to 0, actors reading
+# [embedding, GCN]); measured on 2 cores in docs/results/quick_cpu.
 env:
   map: small_room
   num_agents: 2
@@ -10,12 +12,17 @@ train:
   total_env_steps: 640000
   num_envs: 32
   rollout_steps: 50
-  epochs: 4
+  epochs: 8
   minibatches: 4
-  lr: 0.0005
+  lr: 0.002
   entropy_coef: 0.01
+  entropy_schedule: linear
+  entropy_coef_final: 0.0
+  actor_input: concat
   gamma: 0.99
   gae_lambda: 0.95
   run_dir: runs/quick
   eval_episodes: 100
+  eval_every: 64000
+  eval_mark_episodes: 50
   checkpoint_every_episodes: 5

@@ -192,6 +192,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parallel", type=int, default=1, help="runs at a time")
     ap.add_argument("--binary", default=str(ROOT / "build" / "galopp"))
     ap.add_argument("--time-limit", type=float, default=0, help="per-run --time-limit seconds (0: none)")
+    ap.add_argument("--threads-per-run", type=int, default=0,
+                    help="CPU threads of each run (OMP_NUM_THREADS and num_threads); 0: cores / parallel")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
     if not Path(a.binary).exists():
@@ -210,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     if not a.quiet:
         print(f"sweep: {len(variants)} variants x {len(seeds)} seeds; {len(done)} done, {len(todo)} to run, "
               f"{a.parallel} at a time", flush=True)
+    threads = a.threads_per_run or max(1, (os.cpu_count() or 1) // max(1, a.parallel))
     lock = threading.Lock()
     new_steps = 0
 
@@ -218,14 +221,17 @@ def main(argv: list[str] | None = None) -> int:
         name, sets, seed = job
         run_dir = out / "runs" / f"{name}__s{seed}"
         cmd = [a.binary, "train", "--config", a.config, "--quiet"]
-        for kv in a.set + sets + [f"seed={seed}", f"run_dir={run_dir}"]:
+        for kv in [f"num_threads={threads}"] + a.set + sets + [f"seed={seed}", f"run_dir={run_dir}"]:
             cmd += ["--set", kv]
         if a.time_limit > 0:
             cmd += ["--time-limit", str(a.time_limit)]
         run_dir.mkdir(parents=True, exist_ok=True)
+        # Each run's torch (OpenMP) pool sized to its share of the cores: oversubscribed
+        # OpenMP pools spin against each other (seen: a 2-core CPU sweep 100x slower).
+        env = dict(os.environ, OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads))
         t0 = time.time()
         with open(run_dir / "stdout.txt", "w") as so, open(run_dir / "stderr.txt", "w") as se:
-            rc = subprocess.call(cmd, stdout=so, stderr=se)
+            rc = subprocess.call(cmd, stdout=so, stderr=se, env=env)
         wall = time.time() - t0
         err = (run_dir / "stderr.txt").read_text()
         row = result_row(name, sets, seed, run_dir, rc, err, wall)

@@ -5,6 +5,7 @@
 #include <fstream>
 #include <string>
 
+#include "tests/test_errors.h"
 #include "vecenv/config.h"
 #include "vecenv/errors.h"
 #include "vecenv/maps.h"
@@ -12,22 +13,14 @@
 namespace galopp {
 namespace {
 
+using testing::error_of;
+
 std::string temp_file(const std::string& name, const std::string& content) {
   const std::string path = std::string(::testing::TempDir()) + "/" + name;
   std::ofstream(path, std::ios::binary) << content;
   return path;
 }
 
-// The error message of f(), or "" when it does not throw ValueError.
-template <class F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const ValueError& e) {
-    return e.what();
-  }
-  return "";
-}
 
 TEST(Config, PaperDefaults) {
   const EnvConfig c;

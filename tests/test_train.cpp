@@ -15,6 +15,7 @@
 namespace galopp {
 namespace {
 
+using testing::error_of;
 using testing::temp_dir;
 
 TEST(GAE, MatchesANaiveLoopIncludingTruncation) {
@@ -743,19 +744,6 @@ TEST(Trainer, ShortRunBeatsRandomSearch) {
       << "galopp " << learned.episode_return.mean << " vs rs " << rs.episode_return.mean;
 }
 
-// The message of f()'s ValueError; "" when it does not throw, "other: ..." for another
-// exception.
-template <class F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const ValueError& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    return std::string("other: ") + e.what();
-  }
-  return "";
-}
 
 void expect_all_in(const std::string& msg, const std::vector<std::string>& parts) {
   EXPECT_FALSE(msg.empty()) << "no ValueError";

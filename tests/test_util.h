@@ -3,11 +3,14 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <fstream>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "tests/test_errors.h"
 #include "vecenv/errors.h"
 #include "vecenv/files.h"
 #include "vecenv/vec_env.h"
@@ -22,8 +25,10 @@ inline std::string temp_dir(const std::string& name) {
   return d;
 }
 
+// The file name carries the process id: ctest runs each test in its own process, in
+// parallel, and two tests writing one path raced (seen: "map ... is empty").
 inline std::string write_map(const std::string& name, const std::vector<std::string>& rows) {
-  const std::string path = std::string(::testing::TempDir()) + "/" + name + ".txt";
+  const std::string path = std::string(::testing::TempDir()) + "/" + name + "_" + std::to_string(::getpid()) + ".txt";
   std::ofstream out(path);
   for (const auto& r : rows) out << r << "\n";
   return path;
