@@ -16,14 +16,21 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 
 def load(run_dir: Path):
+    """GS's R_avg and {policy: [(env-steps in millions, R_avg)]} in the units of unit()."""
     with open(run_dir / "evals.csv") as f:
         rows = list(csv.DictReader(f))
     gs = next(float(r["r_avg"]) for r in rows if r["policy"] == "gs")
+    scale = unit(gs)[0]
     curves = {}
     for r in rows:
         if r["policy"] != "gs":
-            curves.setdefault(r["policy"], []).append((int(r["env_steps"]) / 1e6, float(r["r_avg"]) / 1e6))
-    return gs / 1e6, curves
+            curves.setdefault(r["policy"], []).append((int(r["env_steps"]) / 1e6, float(r["r_avg"]) / scale))
+    return gs / scale, curves, unit(gs)
+
+
+def unit(gs: float):
+    """Returns plotted in millions (paper-size maps) or thousands (the quick preset)."""
+    return (1e6, "millions", "M") if abs(gs) >= 1e6 else (1e3, "thousands", "k")
 
 
 def main():
@@ -31,7 +38,7 @@ def main():
     p.add_argument("sweeps", nargs="+", type=Path)
     p.add_argument("--out", required=True, help="output path without extension")
     p.add_argument("--variant", default=None, help="only runs of this variant")
-    p.add_argument("--ymin", type=float, default=None, help="lower y limit in millions (marks far below are clipped)")
+    p.add_argument("--ymin", type=float, default=None, help="lower y limit in the plot's units (marks below are clipped)")
     a = p.parse_args()
     fig, axes = plt.subplots(1, len(a.sweeps), figsize=(5.2 * len(a.sweeps), 4.2), squeeze=False)
     for ax, sweep in zip(axes[0], a.sweeps):
@@ -45,17 +52,17 @@ def main():
             raise SystemExit(f"plot_marks: no runs with evals.csv under {sweep}/runs")
         gs = None
         for i, run in enumerate(runs):
-            gs, curves = load(run)
+            gs, curves, (_, unit_name, suffix) = load(run)
             color = f"C{i}"
             seed = run.name.split("__s")[-1] if "__s" in run.name else "1"
             for policy, style in (("galopp", "-o"), ("galopp-sampled", "--s")):
                 xs, ys = zip(*curves.get(policy, []))
                 label = f"seed {seed} {'argmax' if policy == 'galopp' else 'sampled'}"
                 ax.plot(xs, ys, style, color=color, ms=3, lw=1.2, label=label)
-        ax.axhline(gs, color="k", ls=":", lw=1.5, label=f"GS ({gs:.2f}M)")
+        ax.axhline(gs, color="k", ls=":", lw=1.5, label=f"GS ({gs:.2f}{suffix})")
         ax.set_title(sweep.name)
         ax.set_xlabel("training env-steps (millions)")
-        ax.set_ylabel("R_avg over evaluation episodes (millions; higher is better)")
+        ax.set_ylabel(f"R_avg at the marks ({unit_name}; higher is better)")
         lo = a.ymin if a.ymin is not None else 3.0 * gs
         ax.set_ylim(lo, 0.5 * gs)
         ax.grid(alpha=0.3)
