@@ -15,7 +15,8 @@ fails (an invalid config, a crash) gets a row with its error and the others go o
       --set eval_every=2500000 --parallel 4
 
 --variant NAME="k=v k=v" adds a named variant; --grid key=v1,v2 crosses every variant with each
-value (with no --variant, the grid alone). --set applies to every run.
+value (with no --variant, the grid alone). --set applies to every run. A run dir that holds a
+checkpoint.pt (a run cut short by a call's time limit) continues from it with --resume.
 """
 from __future__ import annotations
 
@@ -33,6 +34,11 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+POLICIES = ("galopp", "galopp-sampled", "rs", "rsec", "gs")
+# eval.json's per-episode metrics besides the return (SPEC section 13). Its worst_staleness
+# (the per-episode maximum, mean over episodes) becomes the row's {p}_worst_staleness_mean;
+# the row's {p}_worst_staleness is worst_staleness_max, the maximum over episodes.
+SECTION13 = ("disconnection_pct", "mean_staleness", "fresh_fraction", "worst_staleness")
 
 
 def parse_variants(variants: list[str], grids: list[str]) -> list[tuple[str, list[str]]]:
@@ -103,13 +109,20 @@ def result_row(name: str, sets: list[str], seed: int, run_dir: Path, rc: int, er
     res = {r["policy"]: r for r in ev["results"]}
     row["env_steps"] = ev["env_steps"]
     row["train_seconds"] = round(ev["train_seconds"], 2)
-    for p in ("galopp", "galopp-sampled", "rs", "rsec", "gs"):
+    for p in POLICIES:
         if p in res:
+            row[f"{p}_episodes"] = res[p]["episodes"]
             row[f"{p}_r_avg"] = res[p]["episode_return"]["mean"]
             row[f"{p}_r_std"] = res[p]["episode_return"]["std"]
             row[f"{p}_worst_staleness"] = res[p]["worst_staleness_max"]
             if "episode_return_min" in res[p]:
                 row[f"{p}_worst_return"] = res[p]["episode_return_min"]
+            # The other metrics of SPEC section 13, mean and (population) std over episodes.
+            for metric in SECTION13:
+                if metric in res[p]:
+                    name = "worst_staleness_mean" if metric == "worst_staleness" else metric
+                    row[f"{p}_{name}"] = res[p][metric]["mean"]
+                    row[f"{p}_{name}_std"] = res[p][metric]["std"]
     if "gs" in res:
         for p in ("galopp", "galopp-sampled"):
             if p in res:
@@ -129,7 +142,9 @@ CSV_FIELDS = ["variant", "seed", "status", "env_steps", "train_seconds", "wall_s
               "galopp_pass_gs_env_steps", "galopp_pass_gs_train_seconds",
               "galopp-sampled_pass_gs_env_steps", "galopp-sampled_pass_gs_train_seconds",
               "galopp_worst_return", "gs_worst_return", "galopp_worst_staleness", "gs_worst_staleness",
-              "rs_r_avg", "rsec_r_avg", "overrides", "error", "run_dir"]
+              "rs_r_avg", "rsec_r_avg",
+              *[f"{p}_{m}" for p in POLICIES for m in ("disconnection_pct", "mean_staleness", "fresh_fraction")],
+              "overrides", "error", "run_dir"]
 
 
 def fmt(v, spec=".0f") -> str:
@@ -181,6 +196,88 @@ def write_tables(out: Path, rows: list[dict], aggregate: str) -> str:
     return text
 
 
+def load_rows(results_path: Path) -> list[dict]:
+    """The rows of results.jsonl, one per (variant, seed): the last ok row, else the last row."""
+    if not results_path.exists():
+        return []
+    best: dict[tuple[str, int], dict] = {}
+    for line in results_path.read_text().splitlines():
+        if not line.strip():
+            continue
+        r = json.loads(line)
+        key = (r["variant"], r["seed"])
+        if r["status"] == "ok" or best.get(key, {}).get("status") != "ok":
+            best[key] = r
+    return list(best.values())
+
+
+# Appends to results.jsonl from every Sweep of this process (several may share one OUT).
+_WRITE_LOCK = threading.Lock()
+
+
+class Sweep:
+    """One base config x variants x seeds into OUT; the runs are `galopp train` processes.
+
+    main() runs one Sweep in its own pool; scripts/experiments.py submits the jobs of
+    several Sweeps (several OUT folders, or several configs into one OUT) to one pool.
+    """
+
+    def __init__(self, config: str, out: Path, variants: list[tuple[str, list[str]]], seeds: list[int],
+                 sets: list[str], binary: str, time_limit: float = 0, quiet: bool = False,
+                 row_extra: dict[str, dict] | None = None):
+        self.config, self.out, self.variants, self.seeds = config, Path(out), variants, seeds
+        self.sets, self.binary, self.time_limit, self.quiet = sets, binary, time_limit, quiet
+        self.row_extra = row_extra if row_extra is not None else {}  # variant -> fields added to its rows
+        (self.out / "runs").mkdir(parents=True, exist_ok=True)
+        self.results_path = self.out / "results.jsonl"
+        self.done = {(r["variant"], r["seed"]) for r in load_rows(self.results_path) if r["status"] == "ok"}
+        self.todo = [(n, s, seed) for n, s in variants for seed in seeds if (n, seed) not in self.done]
+        self.new_steps = 0
+
+    def command(self, sets: list[str], seed: int, run_dir: Path) -> list[str]:
+        cmd = [self.binary, "train", "--config", self.config, "--quiet"]
+        for kv in self.sets + sets + [f"seed={seed}", f"run_dir={run_dir}"]:
+            cmd += ["--set", kv]
+        if self.time_limit > 0:
+            cmd += ["--time-limit", str(self.time_limit)]
+        # A run cut short (a call's time limit, a crash) continues from its last checkpoint.
+        if (run_dir / "checkpoint.pt").exists():
+            cmd += ["--resume"]
+        return cmd
+
+    def run(self, job) -> dict:
+        name, sets, seed = job
+        run_dir = self.out / "runs" / f"{name}__s{seed}"
+        run_dir.mkdir(parents=True, exist_ok=True)
+        cmd = self.command(sets, seed, run_dir)
+        t0 = time.time()
+        with open(run_dir / "stdout.txt", "w") as so, open(run_dir / "stderr.txt", "w") as se:
+            rc = subprocess.call(cmd, stdout=so, stderr=se)
+        wall = time.time() - t0
+        err = (run_dir / "stderr.txt").read_text()
+        row = result_row(name, sets, seed, run_dir, rc, err, wall)
+        row.update(self.row_extra.get(name, {}))
+        with _WRITE_LOCK:
+            with open(self.results_path, "a") as f:
+                f.write(json.dumps(row) + "\n")
+            self.new_steps += row.get("env_steps", 0) or 0
+            if not self.quiet:
+                status = row["status"] if row["status"] != "ok" else (
+                    f"argmax {fmt(row.get('galopp_r_avg'))} sampled {fmt(row.get('galopp-sampled_r_avg'))} "
+                    f"GS {fmt(row.get('gs_r_avg'))} in {row['train_seconds']:.0f} s")
+                print(f"sweep {self.out.name}: {name} seed {seed}: {status}" +
+                      (f" ({row.get('error')})" if row["status"] != "ok" else ""), flush=True)
+        return row
+
+    def finish(self, wall: float, parallel: int) -> tuple[str, bool]:
+        """Writes results.csv and summary.md from every row in OUT; (summary, all rows ok)."""
+        rows = load_rows(self.results_path)
+        aggregate = (f"{len(self.todo)} runs this call in {wall:.0f} s, {parallel} at a time: "
+                     f"{self.new_steps / wall if wall > 0 and self.todo else 0:,.0f} env-steps/s aggregate "
+                     f"(training, evaluation and start-up included).")
+        return write_tables(self.out, rows, aggregate), all(r["status"] == "ok" for r in rows)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--config", required=True, help="base YAML config")
@@ -196,62 +293,18 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if not Path(a.binary).exists():
         raise SystemExit(f"sweep: {a.binary} not found (build first: scripts/build.sh)")
-    out = Path(a.out)
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    variants = parse_variants(a.variant, a.grid)
-    seeds = [int(s) for s in a.seeds.split(",") if s]
-    results_path = out / "results.jsonl"
-    rows: list[dict] = []
-    if results_path.exists():
-        rows = [json.loads(l) for l in results_path.read_text().splitlines() if l.strip()]
-    done = {(r["variant"], r["seed"]) for r in rows if r["status"] == "ok"}
-    rows = [r for r in rows if (r["variant"], r["seed"]) in done]  # failed runs are retried
-    todo = [(n, s, seed) for n, s in variants for seed in seeds if (n, seed) not in done]
+    sweep = Sweep(a.config, Path(a.out), parse_variants(a.variant, a.grid), [int(s) for s in a.seeds.split(",") if s],
+                  a.set, a.binary, a.time_limit, a.quiet)
     if not a.quiet:
-        print(f"sweep: {len(variants)} variants x {len(seeds)} seeds; {len(done)} done, {len(todo)} to run, "
-              f"{a.parallel} at a time", flush=True)
-    lock = threading.Lock()
-    new_steps = 0
-
-    def run(job):
-        nonlocal new_steps
-        name, sets, seed = job
-        run_dir = out / "runs" / f"{name}__s{seed}"
-        cmd = [a.binary, "train", "--config", a.config, "--quiet"]
-        for kv in a.set + sets + [f"seed={seed}", f"run_dir={run_dir}"]:
-            cmd += ["--set", kv]
-        if a.time_limit > 0:
-            cmd += ["--time-limit", str(a.time_limit)]
-        run_dir.mkdir(parents=True, exist_ok=True)
-        t0 = time.time()
-        with open(run_dir / "stdout.txt", "w") as so, open(run_dir / "stderr.txt", "w") as se:
-            rc = subprocess.call(cmd, stdout=so, stderr=se)
-        wall = time.time() - t0
-        err = (run_dir / "stderr.txt").read_text()
-        row = result_row(name, sets, seed, run_dir, rc, err, wall)
-        with lock:
-            rows.append(row)
-            with open(results_path, "a") as f:
-                f.write(json.dumps(row) + "\n")
-            new_steps += row.get("env_steps", 0) or 0
-            if not a.quiet:
-                status = row["status"] if row["status"] != "ok" else (
-                    f"argmax {fmt(row.get('galopp_r_avg'))} sampled {fmt(row.get('galopp-sampled_r_avg'))} "
-                    f"GS {fmt(row.get('gs_r_avg'))} in {row['train_seconds']:.0f} s")
-                print(f"sweep: {name} seed {seed}: {status}" + (f" ({row.get('error')})" if row["status"] != "ok" else ""),
-                      flush=True)
-        return row
-
+        print(f"sweep: {len(sweep.variants)} variants x {len(sweep.seeds)} seeds; {len(sweep.done)} done, "
+              f"{len(sweep.todo)} to run, {a.parallel} at a time", flush=True)
     t0 = time.time()
     with cf.ThreadPoolExecutor(max_workers=max(1, a.parallel)) as pool:
-        list(pool.map(run, todo))
-    wall = time.time() - t0
-    aggregate = (f"{len(todo)} runs this call in {wall:.0f} s, {a.parallel} at a time: "
-                 f"{new_steps / wall if wall > 0 and todo else 0:,.0f} env-steps/s aggregate (training, evaluation and start-up included).")
-    text = write_tables(out, rows, aggregate)
+        list(pool.map(sweep.run, sweep.todo))
+    text, ok = sweep.finish(time.time() - t0, a.parallel)
     if not a.quiet:
         print(text)
-    return 0 if all(r["status"] == "ok" for r in rows) else 1
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

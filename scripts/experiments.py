@@ -1,0 +1,497 @@
+#!/usr/bin/env python3
+"""galopp experiments: the paper's seven studies (issue 16) as data, each run through
+scripts/sweep.py into OUT/<study>/ (resumable), with one results table per study.
+
+  scripts/experiments.py --suite paper [--only NAME[,NAME]] [--seeds 1,2,3] [--set k=v ...]
+      [--parallel P] [--out docs/results/studies] [--smoke] [--estimate]
+
+Each study is a list of configurations (a config file and overrides); every configuration is
+trained with each seed (`galopp train`: the recipe of docs/TRAINING.md, the final evaluation
+of galopp, galopp-sampled, RS, RSEC and GS on the same seeded episodes: 100 x 1000 steps,
+env seed 0). A configuration that two studies share (open_room 2 + 2, l = 7, rho = 20,
+decentralized is in five) is trained once: its row is copied into the other studies' results
+(field `donor`). Per study, OUT/<study>/table.csv and table.json hold one row per
+(configuration, seed, policy) with R_avg, its std and the SPEC section-13 metrics; table.json
+lists the grid's missing cells. The trajectories study trains nothing: it renders the
+baselines study's policies (python/galopp/render.py) and measures where each agent spends
+its time. Before training, the number of runs and an estimate of their GPU time are printed
+(--estimate: print only).
+
+--smoke replaces the budgets by tiny CPU ones (a few hundred env-steps, 50-step episodes,
+4 evaluation episodes): the numbers mean nothing, the files have every field.
+"""
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import csv
+import importlib.util
+import json
+import math
+import os
+import shlex
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+_spec = importlib.util.spec_from_file_location("sweep", ROOT / "scripts" / "sweep.py")
+sweep = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(sweep)
+
+POLICIES = sweep.POLICIES  # galopp (argmax, the paper's), galopp-sampled, rs, rsec, gs
+# Per (configuration, seed, policy): R_avg and its std over episodes, the worst episode's
+# return, the means over episodes of the section-13 metrics, worst_staleness (the maximum
+# over the episodes), worst_staleness_mean (the mean of each episode's maximum).
+METRICS = ("r_avg", "r_std", "worst_return", "disconnection_pct", "mean_staleness", "fresh_fraction",
+           "worst_staleness", "episodes")
+
+# The measured throughput the estimate uses (docs/results/learning_h100/README.md, one H100):
+SOLO_SECONDS_PER_30M = 60.0        # one 30M-step run alone: 59.6 s of training
+SOLO_EVAL_SECONDS = 17.0           # its marks and final evaluation (77 s in all)
+AGGREGATE_STEPS_PER_S = 688_000    # 8 concurrent runs under MPS, evaluations and start-up included
+CALL_SECONDS = 540                 # a device call is at most 10 minutes; keep ~1 minute spare
+DEVICE_SECONDS = 1800              # the device time of one session
+BUILD_SECONDS = 240                # configure + build of the CUDA binary on a fresh machine
+
+# Tiny CPU budgets for --smoke: 8 envs x 50-step episodes, 2 updates, marks at 200 and 400.
+SMOKE_SETS = ["total_env_steps=400", "num_envs=8", "rollout_steps=25", "epochs=1", "minibatches=2",
+              "episode_length=50", "eval_episodes=4", "eval_every=200", "eval_mark_episodes=2",
+              "checkpoint_every_episodes=0", "num_threads=1"]
+
+
+@dataclass
+class Configuration:
+    label: str                 # the sweep variant: unique within its study
+    config: str                # config file, relative to the repository root
+    overrides: list[str]       # key=value
+    params: dict               # the swept parameters, for tables and figures
+    smoke: list[str] = field(default_factory=list)  # extra overrides under --smoke only
+
+
+@dataclass
+class Study:
+    name: str
+    title: str
+    setting: str
+    finding: str               # the paper's finding, in words
+    x: str                     # the parameter on the figure's x axis
+    x_label: str
+    configurations: list[Configuration]
+
+
+def _open_room(label, overrides, params, smoke=()):
+    return Configuration(label, "configs/open_room.yaml", list(overrides), params, list(smoke))
+
+
+def _random_map(density_pct: int) -> Configuration:
+    d = density_pct / 100
+    # reward_scale 0 (1 / free cells) is refused for a pool of maps of different free-cell
+    # counts; 1 / the expected free cells of a 30 x 30 map keeps the reward in the same units.
+    return _open_room(f"d{density_pct:02d}", ["map=random", f"obstacle_density={d:g}",
+                                              f"reward_scale={1 / (900 * (1 - d)):.6g}"],
+                      {"obstacle_density_pct": density_pct}, smoke=["pool_size=16"])
+
+
+STUDIES: list[Study] = [
+    Study("comm_range", "Communication range rho",
+          "open_room, 2 anchors + 2 auxiliaries, l = 7, decentralized maps; rho in {10, 15, 20, 25, 30} cells",
+          "rho = 10 and 15 fail to monitor the region, 20 improves, above 20 the gain is marginal",
+          "comm_range", "communication range rho (cells)",
+          [_open_room(f"rho{r}", [f"comm_range={r}"], {"comm_range": r}) for r in (10, 15, 20, 25, 30)]),
+    Study("sensing_range", "Sensing range l",
+          "open_room, 2 anchors + 2 auxiliaries, rho = 20, decentralized maps; l in {5, 6, 7} cells "
+          "(field of view g = 2l + 1)",
+          "l = 5 -> 6 is a significant gain, 6 -> 7 a smaller one",
+          "sensing_range", "sensing range l (cells)",
+          [_open_room(f"l{l}", [f"sensing_range={l}"], {"sensing_range": l}) for l in (5, 6, 7)]),
+    Study("team", "Team size N and anchors K",
+          "open_room, l = 7, rho = 20, decentralized maps; N in 2..5 agents, each with K in 1..N anchors",
+          "with one anchor R_avg improves with N, 4 -> 5 marginally; at N = 2 two anchors beat one; "
+          "at N = 3..5 more anchors give marginal gains",
+          "num_agents", "agents N",
+          [_open_room(f"N{n}K{k}", [f"num_agents={n}", f"num_anchors={k}"], {"num_agents": n, "num_anchors": k})
+           for n in range(2, 6) for k in range(1, n + 1)]),
+    Study("obstacle_density", "Obstacle density",
+          "random 30 x 30 maps (a new map per episode from a pool of 1024 made from the seed; "
+          "the evaluation's pool comes from env seed 0, so its maps are not the training maps), "
+          "2 anchors + 2 auxiliaries, l = 7, rho = 20; density 5%..30% in 5% steps",
+          "5-15% is monitored well with < 10% disconnection; 20-30% gives a worse R_avg but fewer disconnections",
+          "obstacle_density_pct", "obstacle density (% of cells)",
+          [_random_map(p) for p in (5, 10, 15, 20, 25, 30)]),
+    Study("map_sharing", "Centralized against decentralized maps",
+          "open_room, 2 anchors + 2 auxiliaries, l = 7, rho = 20",
+          "centralized maps are marginally better, statistically similar",
+          "map_sharing", "map sharing",
+          [_open_room(s, [f"map_sharing={s}"], {"map_sharing": s}) for s in ("centralized", "decentralized")]),
+    Study("baselines", "GALOPP against RS, RSEC and GS",
+          "open_room (2 anchors + 2 auxiliaries), two_room (1 anchor + 2 auxiliaries), four_room (2 + 2); "
+          "l = 7, rho = 20, decentralized maps",
+          "GALOPP beats RS, RSEC and GS on every map; GS is the best baseline",
+          "map", "map",
+          [Configuration(m, f"configs/{m}.yaml", [], {"map": m}) for m in ("open_room", "two_room", "four_room")]),
+    Study("trajectories", "Trajectories",
+          "an evaluation episode (env seed 0, episode 0) of the baselines study's argmax policy of the first "
+          "seed on each map, rendered; per agent the share of steps in each region of the map",
+          "on two_room the anchor holds the corridor while the auxiliaries take the rooms; on four_room and "
+          "open_room the team splits the map",
+          "map", "map", []),
+]
+BY_NAME = {s.name: s for s in STUDIES}
+TRAJECTORY_SOURCE = "baselines"
+
+# ---- configurations, keys and the estimate --------------------------------------------------
+
+def config_sections(path: str) -> tuple[dict, dict]:
+    """(env, train) key -> text value of a config file (env keys at the top level or under env:)."""
+    doc = yaml.safe_load((ROOT / path).read_text()) or {}
+    env = {k: v for k, v in doc.items() if k not in ("env", "train")}
+    env.update(doc.get("env") or {})
+    return ({k: str(v) for k, v in env.items()}, {k: str(v) for k, v in (doc.get("train") or {}).items()})
+
+
+def _norm(v: str) -> str:
+    try:
+        return repr(float(v))
+    except ValueError:
+        return v.lower()
+
+
+def config_key(c: Configuration, sets: list[str]) -> str:
+    """The configuration as trained: the config file's keys with the overrides and the suite's
+    --set applied, values normalized ("20" == "20.0"). Env and train keys have distinct names
+    (`galopp train --set` tells them apart by name). Two configurations of one key are the
+    same training run; a key the file does not name counts only where it is set."""
+    env, train = config_sections(c.config)
+    merged = {**env, **train}
+    for kv in c.overrides + sets:
+        k, _, v = kv.partition("=")
+        merged[k] = v
+    merged.pop("run_dir", None)
+    return json.dumps({k: _norm(v) for k, v in sorted(merged.items())}, sort_keys=True)
+
+
+def budget_of(c: Configuration, sets: list[str]) -> int:
+    _, train = config_sections(c.config)
+    steps = int(float(train.get("total_env_steps", 30_000_000)))
+    for kv in c.overrides + sets:
+        k, _, v = kv.partition("=")
+        if k == "total_env_steps":
+            steps = int(float(v))
+    return steps
+
+
+def agents_of(c: Configuration) -> int:
+    env, _ = config_sections(c.config)
+    n = int(env.get("num_agents", 4))
+    for kv in c.overrides:
+        if kv.startswith("num_agents="):
+            n = int(kv.partition("=")[2])
+    return n
+
+
+def estimate(runs: list[tuple[Configuration, int]], sets: list[str], parallel: int) -> str:
+    """GPU time of the runs from the measured H100 numbers, and what would fit 30 minutes."""
+    steps = sum(budget_of(c, sets) for c, _ in runs)
+    solo = sum(SOLO_SECONDS_PER_30M * budget_of(c, sets) / 30e6 + SOLO_EVAL_SECONDS for c, _ in runs)
+    agg = steps / AGGREGATE_STEPS_PER_S
+    # One call runs waves of `parallel` runs; a wave of 30M runs takes parallel x 30M / 688k.
+    per_run = (sum(budget_of(c, sets) for c, _ in runs) / len(runs)) if runs else 0
+    wave = parallel * per_run / AGGREGATE_STEPS_PER_S
+    waves_per_call = max(1, int(CALL_SECONDS // wave)) if wave > 0 else 1
+    calls = math.ceil(math.ceil(len(runs) / parallel) / waves_per_call) if runs else 0
+    device = agg + BUILD_SECONDS
+    lines = [
+        f"estimate: {len(runs)} training runs, {steps / 1e9:.2f}B env-steps "
+        f"(mean {agents_of_mean(runs):.1f} agents per run; the H100 numbers are for N = 4).",
+        f"  one at a time: {solo / 60:.0f} min (60 s per 30M-step run alone + ~17 s of evaluation);",
+        f"  {parallel} at a time under MPS: {agg / 60:.1f} min at {AGGREGATE_STEPS_PER_S / 1e3:.0f}k env-steps/s "
+        f"aggregate; a wave of {parallel} runs takes {wave:.0f} s, {waves_per_call} wave(s) per {CALL_SECONDS} s call: "
+        f"{calls} calls; with a ~{BUILD_SECONDS} s build: {device / 60:.1f} min of device time.",
+    ]
+    if device <= DEVICE_SECONDS:
+        lines.append(f"  fits 30 minutes of one H100 ({device / 60:.1f} min).")
+    else:
+        avail = (DEVICE_SECONDS - BUILD_SECONDS) * AGGREGATE_STEPS_PER_S
+        seeds = len({s for _, s in runs}) or 1
+        lines.append(f"  does NOT fit 30 minutes of one H100 ({device / 60:.1f} min). What would:")
+        lines.append(f"   - fewer seeds: {int(avail // (steps / seeds)) if steps else 0} seed(s) of every configuration fit "
+                     f"({len(runs) // seeds} runs per seed);")
+        lines.append(f"   - shorter budgets: {avail / steps * per_run / 1e6:.1f}M env-steps per run would fit with "
+                     f"{seeds} seeds (the recipe passes GS at 10-22M on open_room);")
+        lines.append(f"   - or {math.ceil(device / DEVICE_SECONDS)} sessions of 30 minutes (the suite resumes: "
+                     f"bring OUT back and pass it again); more than {parallel} runs per call is unmeasured.")
+    return "\n".join(lines)
+
+
+def agents_of_mean(runs) -> float:
+    return sum(agents_of(c) for c, _ in runs) / len(runs) if runs else 0.0
+
+
+# ---- running the studies --------------------------------------------------------------------
+
+def plan(studies: list[Study], seeds: list[int], sets: list[str], out: Path):
+    """(owners, followers): the (study, configuration, seed) to train, one per config key and
+    seed, and the others of the same key that get the owner's row; runs done in any earlier
+    call (rows with the same key in OUT/*/results.jsonl) are donors too."""
+    done: dict[tuple[str, int], tuple[str, dict]] = {}
+    for results in sorted(out.glob("*/results.jsonl")):
+        for r in sweep.load_rows(results):
+            if r["status"] == "ok" and "config_key" in r:
+                done.setdefault((r["config_key"], r["seed"]), (results.parent.name, r))
+    owners, followers, copies = {}, [], []
+    for st in studies:
+        have = {(r["variant"], r["seed"]) for r in sweep.load_rows(out / st.name / "results.jsonl")
+                if r["status"] == "ok"}
+        for c in st.configurations:
+            key = config_key(c, sets)
+            for seed in seeds:
+                if (c.label, seed) in have:
+                    continue
+                if (key, seed) in done:
+                    copies.append((st, c, seed, done[(key, seed)]))
+                elif (key, seed) in owners:
+                    followers.append((st, c, seed, owners[(key, seed)]))
+                else:
+                    owners[(key, seed)] = (st, c)
+    return owners, followers, copies
+
+
+def copy_row(st: Study, c: Configuration, donor_study: str, row: dict, out: Path) -> None:
+    r = dict(row, variant=c.label, overrides=" ".join(c.overrides), donor=f"{donor_study}/{row['variant']}")
+    (out / st.name).mkdir(parents=True, exist_ok=True)
+    with sweep._WRITE_LOCK, open(out / st.name / "results.jsonl", "a") as f:
+        f.write(json.dumps(r) + "\n")
+
+
+def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, time_limit: float, quiet: bool,
+                max_runs: int = 0) -> bool:
+    owners, followers, copies = plan(studies, seeds, sets, out)
+    if max_runs > 0:  # the first max_runs runs this call; the next call resumes with the rest
+        owners = dict(list(owners.items())[:max_runs])
+    for st, c, seed, (donor_study, row) in copies:
+        copy_row(st, c, donor_study, row, out)
+    # One Sweep per (study, config file), each with the configurations it owns.
+    sweeps: dict[tuple[str, str], sweep.Sweep] = {}
+    jobs = []
+    for (key, seed), (st, c) in owners.items():
+        k = (st.name, c.config)
+        if k not in sweeps:
+            sweeps[k] = sweep.Sweep(str(ROOT / c.config), out / st.name, [], [], sets, binary, time_limit, quiet,
+                                    row_extra={})
+        sw = sweeps[k]
+        sw.row_extra[c.label] = {"config_key": key, "config": c.config, "study": st.name}
+        jobs.append((sw, (c.label, c.overrides + (c.smoke if SMOKE else []), seed), key))
+    print(f"experiments: {len(jobs)} runs to train, {len(followers)} shared with another study in this call, "
+          f"{len(copies)} copied from earlier runs; {parallel} at a time", flush=True)
+
+    def run(job):
+        sw, j, key = job
+        row = sw.run(j)
+        if row["status"] == "ok":
+            for fst, fc, fseed, (ost, oc) in followers:
+                if (ost.name, oc.label, fseed) == (sw.out.name, j[0], j[2]):
+                    copy_row(fst, fc, ost.name, row, out)
+        return row
+
+    t0 = time.time()
+    with cf.ThreadPoolExecutor(max_workers=max(1, parallel)) as pool:
+        rows = list(pool.map(run, jobs))
+    wall = time.time() - t0
+    for sw in sweeps.values():
+        sw.finish(wall, parallel)
+    steps = sum(r.get("env_steps", 0) or 0 for r in rows)
+    print(f"experiments: {len(jobs)} runs in {wall:.0f} s: {steps / wall if jobs and wall > 0 else 0:,.0f} "
+          f"env-steps/s aggregate", flush=True)
+    return all(r["status"] == "ok" for r in rows)
+
+
+# ---- per-study tables -----------------------------------------------------------------------
+
+def run_path(row: dict) -> str:
+    """The run dir relative to OUT: <study>/runs/<variant>__s<seed> (rows carry the absolute
+    path of the machine that trained them)."""
+    parts = Path(row["run_dir"]).parts
+    return str(Path(*parts[-3:]))
+
+
+def table_rows(st: Study, seeds: list[int], out: Path) -> tuple[list[dict], list[str]]:
+    rows = {(r["variant"], r["seed"]): r for r in sweep.load_rows(out / st.name / "results.jsonl")}
+    table, missing = [], []
+    for c in st.configurations:
+        for seed in seeds:
+            r = rows.get((c.label, seed))
+            if r is None or r["status"] != "ok":
+                why = "not run" if r is None else f"failed: {r.get('error', '')}"
+                missing.append(f"{st.name}/{c.label} seed {seed} ({why})")
+                continue
+            for p in POLICIES:
+                if f"{p}_r_avg" not in r:
+                    missing.append(f"{st.name}/{c.label} seed {seed} policy {p} (not in eval.json)")
+                    continue
+                t = {"study": st.name, "configuration": c.label, "config": c.config,
+                     "overrides": " ".join(c.overrides), **c.params, "seed": seed, "policy": p}
+                for m in METRICS:
+                    src = {"worst_staleness": f"{p}_worst_staleness", "episodes": f"{p}_episodes"}.get(m, f"{p}_{m}")
+                    t[m] = r.get(src)
+                t["worst_staleness_mean"] = r.get(f"{p}_worst_staleness_mean")
+                t["env_steps"] = r.get("env_steps")
+                t["train_seconds"] = r.get("train_seconds")
+                t["run"] = run_path(r)
+                t["donor"] = r.get("donor", "")
+                table.append(t)
+    return table, missing
+
+
+TABLE_FIELDS = ["study", "configuration", "config", "overrides", "seed", "policy", "episodes", "r_avg", "r_std",
+                "worst_return", "disconnection_pct", "mean_staleness", "fresh_fraction", "worst_staleness",
+                "worst_staleness_mean", "env_steps", "train_seconds", "run", "donor"]
+
+
+def write_table(st: Study, seeds: list[int], out: Path, command: str, sets: list[str]) -> list[str]:
+    table, missing = table_rows(st, seeds, out)
+    params = list(dict.fromkeys(k for c in st.configurations for k in c.params))
+    fields = TABLE_FIELDS[:4] + params + TABLE_FIELDS[4:]
+    (out / st.name).mkdir(parents=True, exist_ok=True)
+    with open(out / st.name / "table.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(table)
+    doc = {"study": st.name, "title": st.title, "setting": st.setting, "paper_finding": st.finding,
+           "x": st.x, "x_label": st.x_label, "params": params, "command": command, "sets": sets, "seeds": seeds,
+           "smoke": SMOKE, "policies": list(POLICIES),
+           "configurations": [{"label": c.label, "config": c.config, "overrides": c.overrides, "params": c.params}
+                              for c in st.configurations],
+           "rows": table, "missing": missing}
+    (out / st.name / "table.json").write_text(json.dumps(doc, indent=1) + "\n")
+    return missing
+
+
+def grid_cells(st: Study, seeds: list[int]) -> set[tuple[str, int, str]]:
+    return {(c.label, s, p) for c in st.configurations for s in seeds for p in POLICIES}
+
+
+def check_table(path: Path) -> list[str]:
+    """The cells of the study's grid (configurations x seeds x policies) that table.json
+    lacks, and rows without a finite R_avg; [] for a complete table."""
+    doc = json.loads(path.read_text())
+    st = BY_NAME[doc["study"]]
+    have = {(r["configuration"], r["seed"], r["policy"]) for r in doc["rows"]
+            if isinstance(r.get("r_avg"), (int, float)) and math.isfinite(r["r_avg"])}
+    return sorted(f"{st.name}/{c} seed {s} {p}" for c, s, p in grid_cells(st, doc["seeds"]) - have)
+
+
+# ---- the trajectories study ----------------------------------------------------------------
+
+def run_trajectories(seeds: list[int], out: Path, steps: int | None, every: int) -> list[str]:
+    """Renders the baselines study's argmax policy of the first seed on each map (an
+    evaluation episode: env seed 0, episode 0) and writes OUT/trajectories/table.json with
+    each agent's share of steps per region. Needs the Python module and the policies."""
+    sys.path.insert(0, str(ROOT / "python"))
+    from galopp import render  # noqa: E402  (imports torch and the extension)
+
+    st = BY_NAME["trajectories"]
+    src = BY_NAME[TRAJECTORY_SOURCE]
+    rows_by = {(r["variant"], r["seed"]): r for r in sweep.load_rows(out / src.name / "results.jsonl")}
+    seed = seeds[0]
+    rows, missing, maps = [], [], []
+    for c in src.configurations:
+        r = rows_by.get((c.label, seed))
+        run_dir = out / run_path(r) if r else None
+        if r is None or r["status"] != "ok" or not (run_dir / "policy.pt").exists():
+            missing.append(f"{st.name}/{c.label} seed {seed} (no {TRAJECTORY_SOURCE} policy.pt"
+                           f"{' at ' + str(run_dir) if run_dir else ''})")
+            continue
+        dest = out / st.name / c.label
+        ep = render.main(["--run-dir", str(run_dir), "--out", str(dest), "--every", str(every),
+                          *(["--steps", str(steps)] if steps else []), "--quiet"])
+        regions = render.regions_for(ep.map_name, *ep.obstacles.shape)
+        occ = render.occupancy(ep, regions)
+        for i, shares in enumerate(occ):
+            rows.append({"study": st.name, "map": c.label, "seed": seed, "agent": i,
+                         "role": "anchor" if ep.is_anchor[i] else "auxiliary", **shares,
+                         "top_region": max(shares, key=shares.get), "steps": ep.steps,
+                         "episode_return": ep.episode_return, "render": f"{c.label}/episode.gif",
+                         "trajectory": f"{c.label}/trajectory.png"})
+        maps.append({"map": c.label, "regions": [n for n, _ in regions], "run": run_path(r)})
+    (out / st.name).mkdir(parents=True, exist_ok=True)
+    doc = {"study": st.name, "title": st.title, "setting": st.setting, "paper_finding": st.finding,
+           "seeds": [seed], "smoke": SMOKE, "maps": maps, "rows": rows, "missing": missing,
+           "command": "", "x": st.x, "x_label": st.x_label, "params": ["map"], "configurations": []}
+    (out / st.name / "table.json").write_text(json.dumps(doc, indent=1) + "\n")
+    with open(out / st.name / "table.csv", "w", newline="") as f:
+        keys = list(dict.fromkeys(k for r in rows for k in r))
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    return missing
+
+
+SMOKE = False
+
+
+def main(argv: list[str] | None = None) -> int:
+    global SMOKE
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--suite", default="paper", choices=["paper"])
+    ap.add_argument("--only", default="", help="comma-separated studies: " + ", ".join(BY_NAME))
+    ap.add_argument("--seeds", default=None, help="comma-separated training seeds (default 1,2,3; --smoke: 1,2)")
+    ap.add_argument("--set", action="append", default=[], help="key=value for every run (after --smoke's)")
+    ap.add_argument("--parallel", type=int, default=8, help="runs at a time")
+    ap.add_argument("--out", default=str(ROOT / "docs" / "results" / "studies"))
+    ap.add_argument("--binary", default=str(ROOT / "build" / "galopp"))
+    ap.add_argument("--time-limit", type=float, default=0, help="per-run --time-limit seconds (0: none)")
+    ap.add_argument("--max-runs", type=int, default=0,
+                    help="train at most this many runs in this call (0: all); a later call resumes")
+    ap.add_argument("--smoke", action="store_true", help="tiny CPU budgets (numbers mean nothing)")
+    ap.add_argument("--estimate", action="store_true", help="print the runs and the GPU estimate, run nothing")
+    ap.add_argument("--render-steps", type=int, default=None, help="trajectories: steps rendered (default T - 1)")
+    ap.add_argument("--render-every", type=int, default=5, help="trajectories: one GIF frame every this many steps")
+    ap.add_argument("--quiet", action="store_true")
+    a = ap.parse_args(argv)
+    SMOKE = a.smoke
+    if a.smoke:  # torch's CPU threads spin against each other in concurrent small runs (7x slower)
+        os.environ.setdefault("OMP_NUM_THREADS", "1")
+    names = [n for n in a.only.split(",") if n] or [s.name for s in STUDIES]
+    for n in names:
+        if n not in BY_NAME:
+            raise SystemExit(f"experiments: --only {n}: no such study (studies: {', '.join(BY_NAME)})")
+    studies = [BY_NAME[n] for n in names]
+    seeds = [int(s) for s in (a.seeds or ("1,2" if a.smoke else "1,2,3")).split(",") if s]
+    sets = (SMOKE_SETS if a.smoke else []) + a.set
+    out = Path(a.out)
+    command = "scripts/experiments.py " + " ".join(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))
+
+    trained = [s for s in studies if s.configurations]
+    owners, followers, copies = plan(trained, seeds, sets, out)
+    configs = sum(len(s.configurations) for s in trained)
+    print(f"experiments: {len(trained)} studies, {configs} configurations x {len(seeds)} seeds = "
+          f"{configs * len(seeds)} cells; {len(owners)} runs to train here ({len(followers)} cells share a run, "
+          f"{len(copies)} copied from earlier runs)")
+    print(estimate([(c, seed) for (key, seed), (st, c) in owners.items()], sets, a.parallel))
+    if a.estimate:
+        all_runs = plan(trained, seeds, sets, Path("/nonexistent"))[0]
+        print("the whole selection from scratch:")
+        print(estimate([(c, seed) for (key, seed), (st, c) in all_runs.items()], sets, a.parallel))
+        return 0
+    if trained and owners and not Path(a.binary).exists():
+        raise SystemExit(f"experiments: {a.binary} not found (build first: scripts/build.sh)")
+    ok = run_studies(trained, seeds, sets, out, a.parallel, a.binary, a.time_limit, a.quiet,
+                                a.max_runs) if trained else True
+    missing = []
+    for st in trained:
+        missing += write_table(st, seeds, out, command, sets)
+    if "trajectories" in names:
+        missing += run_trajectories(seeds, out, a.render_steps, a.render_every)
+    for m in missing:
+        print(f"experiments: missing {m}")
+    print(f"experiments: tables in {out}/<study>/table.csv and table.json"
+          + (f"; {len(missing)} cells missing" if missing else ""))
+    return 0 if ok and not missing else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
