@@ -7,6 +7,7 @@ env:
   num_anchors: 1
   sensing_range: 7
   comm_range: 20
+  map_sharing: decentralized
   episode_length: 1000
 train:
   total_env_steps: 30000000

@@ -30,6 +30,7 @@ import json
 import math
 import os
 import shlex
+import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
@@ -40,6 +41,7 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 _spec = importlib.util.spec_from_file_location("sweep", ROOT / "scripts" / "sweep.py")
 sweep = importlib.util.module_from_spec(_spec)
+sys.modules.setdefault("sweep", sweep)
 _spec.loader.exec_module(sweep)
 
 POLICIES = sweep.POLICIES  # galopp (argmax, the paper's), galopp-sampled, rs, rsec, gs
@@ -55,7 +57,7 @@ SOLO_EVAL_SECONDS = 17.0           # its marks and final evaluation (77 s in all
 AGGREGATE_STEPS_PER_S = 688_000    # 8 concurrent runs under MPS, evaluations and start-up included
 CALL_SECONDS = 540                 # a device call is at most 10 minutes; keep ~1 minute spare
 DEVICE_SECONDS = 1800              # the device time of one session
-BUILD_SECONDS = 240                # configure + build of the CUDA binary on a fresh machine
+BUILD_SECONDS = 120                 # configure + build on a fresh machine: 61-97 s measured (docs/results/h100_session5)
 
 # Tiny CPU budgets for --smoke: 8 envs x 50-step episodes, 2 updates, marks at 200 and 400.
 SMOKE_SETS = ["total_env_steps=400", "num_envs=8", "rollout_steps=25", "epochs=1", "minibatches=2",
@@ -201,8 +203,9 @@ def estimate(runs: list[tuple[Configuration, int]], sets: list[str], parallel: i
     # One call runs waves of `parallel` runs; a wave of 30M runs takes parallel x 30M / 688k.
     per_run = (sum(budget_of(c, sets) for c, _ in runs) / len(runs)) if runs else 0
     wave = parallel * per_run / AGGREGATE_STEPS_PER_S
-    waves_per_call = max(1, int(CALL_SECONDS // wave)) if wave > 0 else 1
-    calls = math.ceil(math.ceil(len(runs) / parallel) / waves_per_call) if runs else 0
+    waves = math.ceil(len(runs) / parallel)
+    waves_per_call = min(waves, max(1, int(CALL_SECONDS // wave))) if wave > 0 else max(1, waves)
+    calls = math.ceil(waves / waves_per_call) if runs else 0
     device = agg + BUILD_SECONDS
     lines = [
         f"estimate: {len(runs)} training runs, {steps / 1e9:.2f}B env-steps "
@@ -306,7 +309,33 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
     steps = sum(r.get("env_steps", 0) or 0 for r in rows)
     print(f"experiments: {len(jobs)} runs in {wall:.0f} s: {steps / wall if jobs and wall > 0 else 0:,.0f} "
           f"env-steps/s aggregate", flush=True)
+    if jobs:
+        log_call(out, {"studies": [s.name for s in studies], "runs": len(jobs), "parallel": parallel,
+                       "wall_seconds": round(wall, 1), "env_steps": steps,
+                       "failed": sum(r["status"] != "ok" for r in rows)})
     return all(r["status"] == "ok" for r in rows)
+
+
+def card_name() -> str:
+    try:
+        name = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"], capture_output=True,
+                              text=True, timeout=20).stdout.strip().splitlines()
+        if name:
+            return name[0]
+    except (OSError, subprocess.SubprocessError):
+        pass
+    for line in Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").exists() else []:
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return "unknown"
+
+
+def log_call(out: Path, info: dict) -> None:
+    """One line per call that trained something, OUT/calls.jsonl: what ran, for how long, on what."""
+    info = {"date": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()), "card": card_name(),
+            "commit": os.environ.get("GALOPP_COMMIT", ""), "smoke": SMOKE, **info}
+    with open(out / "calls.jsonl", "a") as f:
+        f.write(json.dumps(info) + "\n")
 
 
 # ---- per-study tables -----------------------------------------------------------------------
@@ -338,6 +367,8 @@ def table_rows(st: Study, seeds: list[int], out: Path) -> tuple[list[dict], list
                     src = {"worst_staleness": f"{p}_worst_staleness", "episodes": f"{p}_episodes"}.get(m, f"{p}_{m}")
                     t[m] = r.get(src)
                 t["worst_staleness_mean"] = r.get(f"{p}_worst_staleness_mean")
+                for m in ("disconnection_pct", "mean_staleness", "fresh_fraction"):
+                    t[f"{m}_std"] = r.get(f"{p}_{m}_std")
                 t["env_steps"] = r.get("env_steps")
                 t["train_seconds"] = r.get("train_seconds")
                 t["run"] = run_path(r)
@@ -348,7 +379,7 @@ def table_rows(st: Study, seeds: list[int], out: Path) -> tuple[list[dict], list
 
 TABLE_FIELDS = ["study", "configuration", "config", "overrides", "seed", "policy", "episodes", "r_avg", "r_std",
                 "worst_return", "disconnection_pct", "mean_staleness", "fresh_fraction", "worst_staleness",
-                "worst_staleness_mean", "env_steps", "train_seconds", "run", "donor"]
+                "worst_staleness_mean", "disconnection_pct_std", "mean_staleness_std", "fresh_fraction_std", "env_steps", "train_seconds", "run", "donor"]
 
 
 def write_table(st: Study, seeds: list[int], out: Path, command: str, sets: list[str]) -> list[str]:
@@ -384,14 +415,65 @@ def check_table(path: Path) -> list[str]:
     return sorted(f"{st.name}/{c} seed {s} {p}" for c, s, p in grid_cells(st, doc["seeds"]) - have)
 
 
+@dataclass
+class Agg:
+    """One (configuration, policy) over its seeds: each seed has n episodes of mean m_s and
+    (population) std sd_s. mean: the mean over all episodes; std: their std (seeds and
+    episodes pooled, what the figures' error bars show); se: the standard error of the mean,
+    the larger of the between-seed one (sd of the seed means / sqrt(S), S >= 2) and the
+    episode one (std / sqrt(S n)): a seed's episodes share its policy, so the seed is the
+    unit where seeds differ more than their episodes say. The baselines do not depend on the
+    training seed (same env seed, same episodes), so theirs is the episode one."""
+    mean: float
+    std: float
+    se: float
+    seeds: int
+    episodes: int
+
+
+def pooled(rows: list[dict], key: str, std_key: str | None) -> Agg | None:
+    vals = [(r[key], r.get(std_key) if std_key else 0.0, r.get("episodes") or 1) for r in rows
+            if isinstance(r.get(key), (int, float))]
+    if not vals:
+        return None
+    n = sum(w for _, _, w in vals)
+    mean = sum(m * w for m, _, w in vals) / n
+    var = sum(w * ((sd or 0.0) ** 2 + (m - mean) ** 2) for m, sd, w in vals) / n
+    std = math.sqrt(var)
+    se = std / math.sqrt(n)
+    if len(vals) >= 2:
+        means = [m for m, _, _ in vals]
+        mm = sum(means) / len(means)
+        se = max(se, math.sqrt(sum((m - mm) ** 2 for m in means) / (len(means) - 1) / len(means)))
+    return Agg(mean, std, se, len(vals), int(n))
+
+
+def aggregate(doc: dict, metric: str = "r_avg") -> dict[tuple[str, str], Agg]:
+    """{(configuration, policy): Agg} of a study's table.json for r_avg (std r_std) or a
+    section-13 metric (std <metric>_std)."""
+    std_key = "r_std" if metric == "r_avg" else f"{metric}_std"
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in doc["rows"]:
+        groups.setdefault((r["configuration"], r["policy"]), []).append(r)
+    out = {}
+    for k, rows in groups.items():
+        a = pooled(rows, metric, std_key)
+        if a is not None:
+            out[k] = a
+    return out
+
+
 # ---- the trajectories study ----------------------------------------------------------------
 
 def run_trajectories(seeds: list[int], out: Path, steps: int | None, every: int) -> list[str]:
     """Renders the baselines study's argmax policy of the first seed on each map (an
     evaluation episode: env seed 0, episode 0) and writes OUT/trajectories/table.json with
     each agent's share of steps per region. Needs the Python module and the policies."""
-    sys.path.insert(0, str(ROOT / "python"))
-    from galopp import render  # noqa: E402  (imports torch and the extension)
+    try:
+        from galopp import render  # imports torch and the extension
+    except ImportError as e:
+        raise SystemExit(f"experiments: the trajectories study needs the galopp Python module "
+                         f"(PYTHONPATH=build/python:python): {e}")
 
     st = BY_NAME["trajectories"]
     src = BY_NAME[TRAJECTORY_SOURCE]

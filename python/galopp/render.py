@@ -51,8 +51,8 @@ ANCHOR_TRAIL = (1.0, 0.55, 0.35)
 AUXILIARY_TRAIL = (0.25, 0.45, 0.95)
 # Staleness: light yellow (fresh) to green; the darkest 15% of YlGn is left out so that
 # stale cells stay apart from the black obstacles and the dark-blue auxiliaries.
-STALENESS_CMAP = colors.ListedColormap(plt.get_cmap("YlGn")(np.linspace(0.0, 0.85, 256)), name="staleness")
-STALENESS_CMAP.set_bad("black")
+STALENESS_CMAP = colors.ListedColormap(plt.get_cmap("YlGn")(np.linspace(0.0, 0.85, 256)),
+                                       name="staleness").with_extremes(bad="black")
 
 
 @dataclass
@@ -293,8 +293,8 @@ def trajectory_figure(ep: Episode, path: Path, regions=None) -> None:
         grids.append(g)
         occ_max = max(occ_max, g.max())
     norm = colors.LogNorm(vmin=1, vmax=occ_max)
-    cmap = plt.get_cmap("magma_r").copy()
-    cmap.set_bad((0, 0, 0, 0))  # unvisited cells show the map beneath (white free, black obstacle)
+    # Unvisited cells are transparent: the map beneath shows (white free, black obstacle).
+    cmap = plt.get_cmap("magma_r").with_extremes(bad=(0, 0, 0, 0))
     im = None
     for i in range(n):
         ax = axes[i + 1]

@@ -1,0 +1,288 @@
+"""The paper's studies (scripts/experiments.py, study_figures.py, report.py) and the episode
+render (galopp.render), on the CPU with tiny budgets.
+
+The tests that train need the galopp binary (GALOPP_BINARY, default build/galopp); the ones
+that render need the Python module (PYTHONPATH=build/python:python). Each skips with its reason.
+"""
+import csv
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+BINARY = Path(os.environ.get("GALOPP_BINARY", ROOT / "build" / "galopp"))
+SMOKE_RESULTS = ROOT / "docs" / "results" / "studies_cpu_smoke"
+needs_binary = pytest.mark.skipif(not BINARY.exists(), reason=f"{BINARY} not built")
+
+
+def load(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+experiments = load("experiments")
+
+
+def galopp_module():
+    try:
+        import galopp  # noqa: F401
+        from galopp import render
+    except ImportError as e:
+        pytest.skip(f"galopp Python module not importable (PYTHONPATH=build/python:python): {e}")
+    return render
+
+
+def run_script(script, *args, env=None):
+    return subprocess.run([sys.executable, str(ROOT / "scripts" / script), *args], capture_output=True, text=True,
+                          timeout=900, env=env)
+
+
+# ---- the studies as data --------------------------------------------------------------------
+
+def test_the_studies_have_the_issues_grids():
+    by = experiments.BY_NAME
+    assert list(by) == ["comm_range", "sensing_range", "team", "obstacle_density", "map_sharing", "baselines",
+                        "trajectories"]
+    assert [c.params["comm_range"] for c in by["comm_range"].configurations] == [10, 15, 20, 25, 30]
+    assert [c.params["sensing_range"] for c in by["sensing_range"].configurations] == [5, 6, 7]
+    assert sorted((c.params["num_agents"], c.params["num_anchors"]) for c in by["team"].configurations) == [
+        (n, k) for n in range(2, 6) for k in range(1, n + 1)]
+    dens = by["obstacle_density"].configurations
+    assert [c.params["obstacle_density_pct"] for c in dens] == [5, 10, 15, 20, 25, 30]
+    assert all("map=random" in c.overrides for c in dens)
+    assert [c.label for c in by["baselines"].configurations] == ["open_room", "two_room", "four_room"]
+    # The configuration the studies share (open_room 2 + 2, l 7, rho 20, decentralized) is one key.
+    keys = {experiments.config_key(c, []) for s, lab in [("comm_range", "rho20"), ("sensing_range", "l7"),
+                                                         ("team", "N4K2"), ("map_sharing", "decentralized"),
+                                                         ("baselines", "open_room")]
+            for c in by[s].configurations if c.label == lab}
+    assert len(keys) == 1
+    assert experiments.config_key(by["map_sharing"].configurations[0], []) not in keys  # centralized
+    # 33 configurations, 29 distinct trainings per seed.
+    owners, followers, _ = experiments.plan([s for s in experiments.STUDIES if s.configurations], [1, 2, 3], [],
+                                            Path("/nonexistent"))
+    assert (len(owners), len(followers)) == (87, 12)
+
+
+def test_the_estimate_says_whether_the_suite_fits():
+    runs = [(c, s) for (_, s), (_, c) in experiments.plan(
+        [st for st in experiments.STUDIES if st.configurations], [1, 2, 3], [], Path("/nonexistent"))[0].items()]
+    text = experiments.estimate(runs, [], 8)
+    assert "87 training runs" in text and "does NOT fit" in text
+    one = experiments.estimate([r for r in runs if r[1] == 1], [], 8)
+    assert "29 training runs" in one and "fits 30 minutes" in one
+
+
+# ---- result files ---------------------------------------------------------------------------
+
+@needs_binary
+def test_a_smoke_suite_writes_every_cell_and_resumes(tmp_path):
+    render = galopp_module()  # noqa: F841  (the trajectories study renders)
+    out = tmp_path / "studies"
+    args = ["--smoke", "--only", "map_sharing,baselines,trajectories", "--seeds", "1", "--parallel", "2",
+            "--binary", str(BINARY), "--out", str(out), "--render-every", "10"]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    r = run_script("experiments.py", *args, env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "4 runs to train" in r.stdout  # 5 cells, open_room shared by map_sharing and baselines
+    for name in ("map_sharing", "baselines"):
+        table = out / name / "table.json"
+        assert experiments.check_table(table) == []
+        doc = json.loads(table.read_text())
+        assert doc["missing"] == [] and doc["smoke"] is True
+        with open(out / name / "table.csv") as f:
+            rows = list(csv.DictReader(f))
+        assert {(r["configuration"], r["seed"], r["policy"]) for r in rows} == {
+            (c, "1", p) for c, _, p in experiments.grid_cells(experiments.BY_NAME[name], [1])}
+        for row in rows:
+            assert float(row["r_avg"]) < 0 and 0 <= float(row["disconnection_pct"]) <= 100
+            assert 0 <= float(row["fresh_fraction"]) <= 1 and float(row["mean_staleness"]) >= 0
+            assert (out / row["run"] / "evals.csv").exists()
+    shared = {r["configuration"]: r for r in json.loads((out / "baselines" / "table.json").read_text())["rows"]}
+    assert shared["open_room"]["donor"] == "map_sharing/decentralized"
+    traj = json.loads((out / "trajectories" / "table.json").read_text())
+    assert traj["missing"] == [] and {m["map"] for m in traj["maps"]} == {"open_room", "two_room", "four_room"}
+    for r in traj["rows"]:
+        shares = [r[k] for k in next(m for m in traj["maps"] if m["map"] == r["map"])["regions"]]
+        assert sum(shares) == pytest.approx(1.0)
+    assert (out / "trajectories" / "two_room" / "episode.gif").exists()
+    calls = [json.loads(l) for l in (out / "calls.jsonl").read_text().splitlines()]
+    assert calls[0]["runs"] == 4 and calls[0]["smoke"] is True
+    # Resume: a second call trains nothing.
+    r2 = run_script("experiments.py", *args, env=env)
+    assert r2.returncode == 0, r2.stderr
+    assert "0 runs to train" in r2.stdout
+    # The figures read the result files.
+    r3 = run_script("study_figures.py", "--out", str(out), "--only", "map_sharing,baselines,trajectories")
+    assert r3.returncode == 0, r3.stderr
+    for name in ("map_sharing", "baselines"):
+        for f in ("figure.png", "figure.svg", "curves.png", "curves.svg"):
+            assert (out / name / f).stat().st_size > 0
+
+
+def committed_tables():
+    return sorted(SMOKE_RESULTS.glob("*/table.json"))
+
+
+@pytest.mark.skipif(not committed_tables(), reason=f"no committed smoke results under {SMOKE_RESULTS}")
+def test_the_committed_smoke_results_hold_every_cell_of_their_grids():
+    names = {p.parent.name for p in committed_tables()}
+    assert names == set(experiments.BY_NAME)
+    for p in committed_tables():
+        doc = json.loads(p.read_text())
+        assert doc["missing"] == [], p
+        if doc["study"] != "trajectories":
+            assert experiments.check_table(p) == [], p
+            with open(p.parent / "table.csv") as f:
+                assert len(list(csv.DictReader(f))) == len(doc["rows"]) == len(
+                    experiments.grid_cells(experiments.BY_NAME[doc["study"]], doc["seeds"]))
+
+
+def test_check_table_names_the_missing_cell(tmp_path):
+    st = experiments.BY_NAME["sensing_range"]
+    rows = [{"configuration": c, "seed": s, "policy": p, "r_avg": -1.0} for c, s, p in experiments.grid_cells(st, [1, 2])]
+    doc = {"study": st.name, "seeds": [1, 2], "rows": rows}
+    (tmp_path / "table.json").write_text(json.dumps(doc))
+    assert experiments.check_table(tmp_path / "table.json") == []
+    doc["rows"] = [r for r in rows if (r["configuration"], r["seed"], r["policy"]) != ("l6", 2, "rsec")]
+    doc["rows"].append({"configuration": "l5", "seed": 9, "policy": "gs", "r_avg": -1.0})  # off the grid
+    (tmp_path / "table.json").write_text(json.dumps(doc))
+    assert experiments.check_table(tmp_path / "table.json") == ["sensing_range/l6 seed 2 rsec"]
+    doc["rows"] = rows[:-1] + [dict(rows[-1], r_avg=float("nan"))]
+    (tmp_path / "table.json").write_text(json.dumps(doc))
+    last = rows[-1]
+    assert experiments.check_table(tmp_path / "table.json") == [
+        f"sensing_range/{last['configuration']} seed {last['seed']} {last['policy']}"]
+
+
+def test_pooled_statistics_over_seeds_and_episodes():
+    # Two seeds of 4 episodes: means -10 and -20, stds 2 and 4 -> pooled mean -15,
+    # pooled std sqrt(mean(4 + 25, 16 + 25)) = sqrt(35); SE: between seeds 5, episodes sqrt(35 / 8).
+    rows = [{"r": -10.0, "s": 2.0, "episodes": 4}, {"r": -20.0, "s": 4.0, "episodes": 4}]
+    a = experiments.pooled(rows, "r", "s")
+    assert a.mean == pytest.approx(-15) and a.std == pytest.approx(35 ** 0.5)
+    assert a.se == pytest.approx(5.0) and (a.seeds, a.episodes) == (2, 8)
+    same = experiments.pooled([{"r": -10.0, "s": 2.0, "episodes": 4}] * 2, "r", "s")
+    assert same.se == pytest.approx(2.0 / 8 ** 0.5)  # equal seeds (a baseline): the episode SE
+
+
+# ---- the report -----------------------------------------------------------------------------
+
+@pytest.mark.skipif(not committed_tables(), reason=f"no committed smoke results under {SMOKE_RESULTS}")
+def test_the_report_is_built_from_complete_results_and_fails_naming_a_missing_one(tmp_path):
+    out = tmp_path / "studies"
+    shutil.copytree(SMOKE_RESULTS, out)
+    report = tmp_path / "REPORT.md"
+    r = run_script("report.py", "--out", str(out), "--report", str(report))
+    assert r.returncode == 0, r.stderr
+    text = report.read_text()
+    for i, st in enumerate(experiments.STUDIES, 1):
+        assert f"## {i}. {st.title}" in text
+    assert text.count("**Finding:**") == 7 and "CPU SMOKE TEST" in text
+    assert "R_avg (" in text  # the sentences carry the changes with their standard errors
+    report.unlink()
+    # A study without its table, a cell off another's grid, a figure gone: each is named.
+    (out / "sensing_range" / "table.json").unlink()
+    doc = json.loads((out / "team" / "table.json").read_text())
+    doc["rows"] = [x for x in doc["rows"] if not (x["configuration"] == "N3K2" and x["policy"] == "gs")]
+    (out / "team" / "table.json").write_text(json.dumps(doc))
+    (out / "comm_range" / "figure.png").unlink()
+    r = run_script("report.py", "--out", str(out), "--report", str(report))
+    assert r.returncode == 1
+    assert "sensing_range/table.json" in r.stderr
+    assert "team/N3K2 seed 1 gs" in r.stderr
+    assert "comm_range/figure.png" in r.stderr
+    assert not report.exists()
+
+
+# ---- the render -----------------------------------------------------------------------------
+
+def close(pixel, rgb, tol=14):
+    return all(abs(int(p) - int(c)) <= tol for p, c in zip(pixel, rgb))
+
+
+def to255(c):
+    return tuple(round(255 * x) for x in c[:3])
+
+
+def test_a_render_has_its_size_and_colours_at_known_pixels(tmp_path):
+    render = galopp_module()
+    cfg = render.load_config(str(ROOT / "configs" / "two_room.yaml"), [])
+    ep = render.record_episode(cfg, "gs", steps=20, seed=0)
+    assert ep.positions.shape == (21, 3, 2) and ep.is_anchor.tolist() == [True, False, False]
+    # two_room: columns 10-19 of rows 0-9 are a wall block, column 0 is free.
+    assert ep.obstacles[0, 15] and not ep.obstacles[0, 0] and ep.obstacles.sum() == 2 * 10 * 10 + 6 * 2
+    drawer = render.FrameDrawer(ep, trail=30, dpi=100, size_in=(6.4, 6.2))
+    # A frame with a link whose midpoint lies at least 2 cells from every agent.
+    best = None
+    for t in range(ep.steps + 1):
+        p = ep.positions[t].astype(float)
+        for i in range(3):
+            for j in range(i + 1, 3):
+                if ep.adjacency[t, i, j]:
+                    mid = (p[i] + p[j]) / 2
+                    gap = np.min(np.linalg.norm(p - mid, axis=1))
+                    if gap >= 2 and (best is None or gap > best[0]):
+                        best = (gap, t, mid)
+    assert best is not None, "no link in the first 20 steps of GS on two_room"
+    _, t, mid = best
+    img = drawer.pixels(t)
+    assert img.shape == (620, 640, 3)
+    png = tmp_path / "frame.png"
+    drawer.save(t, png)
+    from PIL import Image
+    assert Image.open(png).size == (640, 620)
+    black = drawer.cell_to_pixel(0, 15)
+    assert close(img[black], (0, 0, 0), 2)
+    a = ep.positions[t, 0]
+    assert close(img[drawer.cell_to_pixel(*a)], to255(render.ANCHOR_COLOR))
+    for k in (1, 2):
+        if ep.localized[t, k]:
+            assert close(img[drawer.cell_to_pixel(*ep.positions[t, k])], to255(render.AUXILIARY_COLOR))
+    assert close(img[drawer.cell_to_pixel(*mid)], to255(render.LINK_COLOR))
+    # GIF: one frame per drawn step.
+    gif = render.write_animation(ep, tmp_path / "episode.gif", every=5, dpi=50)
+    im = Image.open(gif)
+    assert im.n_frames == 5 and im.size == (320, 310)
+
+
+def test_an_unlocalized_auxiliary_is_drawn_hollow():
+    render = galopp_module()
+    cfg = render.load_config(str(ROOT / "configs" / "open_room.yaml"), ["comm_range=3"])
+    ep = render.record_episode(cfg, "rs", steps=30, seed=0)
+    aux = [(t, k) for t in range(ep.steps + 1) for k in (2, 3) if not ep.localized[t, k]
+           and np.min(np.linalg.norm(np.delete(ep.positions[t], k, 0) - ep.positions[t, k], axis=1)) >= 2]
+    assert aux, "RS at rho = 3 kept every auxiliary localized"
+    t, k = aux[0]
+    drawer = render.FrameDrawer(ep, dpi=100)
+    img = drawer.pixels(t)
+    centre = img[drawer.cell_to_pixel(*ep.positions[t, k])]
+    assert not close(centre, to255(render.AUXILIARY_COLOR), 40)  # the map shows through
+
+
+def test_the_render_cli_writes_gif_frames_trajectory_and_summary(tmp_path):
+    galopp_module()
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    r = subprocess.run([sys.executable, "-m", "galopp.render", "--config", str(ROOT / "configs" / "two_room.yaml"),
+                        "--policy", "gs", "--steps", "12", "--every", "4", "--frames", "0,12", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stderr
+    for f in ("episode.gif", "frame_0000.png", "frame_0012.png", "trajectory.png", "trajectory.svg", "episode.json"):
+        assert (tmp_path / f).stat().st_size > 0, f
+    s = json.loads((tmp_path / "episode.json").read_text())
+    assert s["policy"] == "gs" and s["steps"] == 12 and [a["role"] for a in s["agents"]] == [
+        "anchor", "auxiliary", "auxiliary"]
+    assert set(s["agents"][0]["regions"]) == {"left room", "right room", "corridor"}
+    bad = subprocess.run([sys.executable, "-m", "galopp.render", "--config", str(ROOT / "configs" / "two_room.yaml"),
+                          "--steps", "1000", "--out", str(tmp_path)], capture_output=True, text=True, env=env)
+    assert bad.returncode != 0 and "0..999" in bad.stderr

@@ -1,0 +1,285 @@
+#!/usr/bin/env python3
+"""Figures of the paper's studies from their result files (scripts/experiments.py): per study
+OUT/<study>/figure.png/.svg like the paper's (lines over the swept parameter, or bars), with
+error bars of one standard deviation over seeds and episodes pooled, and
+OUT/<study>/curves.png/.svg, the learning curves of every configuration from its runs'
+evaluation marks (run_dir/evals.csv). Reads only OUT/<study>/table.json and the runs' evals.csv.
+
+    python3 scripts/study_figures.py [--out docs/results/studies] [--only NAME[,NAME]]
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import importlib.util
+import json
+import math
+import sys
+import textwrap
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+_spec = importlib.util.spec_from_file_location("experiments", ROOT / "scripts" / "experiments.py")
+experiments = importlib.util.module_from_spec(_spec)
+sys.modules["experiments"] = experiments  # its dataclasses look their module up
+_spec.loader.exec_module(experiments)
+
+POLICY_STYLE = {  # label, colour, marker
+    "galopp": ("GALOPP (argmax)", "C0", "o"),
+    "galopp-sampled": ("GALOPP (sampled)", "C9", "s"),
+    "gs": ("GS", "k", "D"),
+    "rsec": ("RSEC", "C2", "^"),
+    "rs": ("RS", "C7", "v"),
+}
+ORDER = ["galopp", "galopp-sampled", "gs", "rsec", "rs"]
+RETURN_NOTE = "sum over the episode of the team reward"
+
+
+def scale_of(values) -> tuple[float, str]:
+    top = max((abs(v) for v in values if v is not None and math.isfinite(v)), default=1.0)
+    if top >= 1e6:
+        return 1e6, "millions"
+    if top >= 1e3:
+        return 1e3, "thousands"
+    return 1.0, ""
+
+
+def r_label(unit: str) -> str:
+    return f"R_avg{' (' + unit + ')' if unit else ''}\nmean episode return, higher is better"
+
+
+def save(fig, path: Path, legend_from=None, ncol: int = 6) -> list[Path]:
+    """PNG and SVG (figures use the constrained layout); the legend of the axes legend_from
+    goes below the panels."""
+    if legend_from is not None:
+        handles, labels = legend_from.get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
+    fig.savefig(path.with_suffix(".png"), dpi=130, bbox_inches="tight")
+    fig.savefig(path.with_suffix(".svg"), bbox_inches="tight")
+    plt.close(fig)
+    return [path.with_suffix(".png"), path.with_suffix(".svg")]
+
+
+def subtitle(doc: dict) -> str:
+    seeds = len(doc["seeds"])
+    eps = next((r.get("episodes") for r in doc["rows"] if r.get("episodes")), "?")
+    s = f"{seeds} seed(s) x {eps} evaluation episodes; error bars: 1 std over seeds and episodes"
+    return s + ("\nCPU SMOKE TEST: tiny budgets, the numbers mean nothing" if doc.get("smoke") else "")
+
+
+def heading(doc: dict) -> str:
+    return textwrap.fill(f"{doc['title']}: {doc['setting']}", 120) + "\n" + subtitle(doc)
+
+
+def line_figure(doc: dict, path: Path) -> list[Path]:
+    """R_avg and disconnection % against the swept parameter, one line per policy."""
+    labels = [c["label"] for c in doc["configurations"]]
+    xs = [c["params"][doc["x"]] for c in doc["configurations"]]
+    r = experiments.aggregate(doc, "r_avg")
+    d = experiments.aggregate(doc, "disconnection_pct")
+    k, unit = scale_of([a.mean for a in r.values()])
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
+    dodge = 0.012 * (max(xs) - min(xs) or 1)  # policies side by side, so the error bars stay apart
+    for j, p in enumerate(ORDER):
+        name, color, marker = POLICY_STYLE[p]
+        off = (j - (len(ORDER) - 1) / 2) * dodge
+        pts = [(x + off, r[(c, p)]) for x, c in zip(xs, labels) if (c, p) in r]
+        if pts:
+            ax1.errorbar([x for x, _ in pts], [a.mean / k for _, a in pts], yerr=[a.std / k for _, a in pts],
+                         color=color, marker=marker, capsize=3, lw=1.4, ms=5, label=name)
+        pts = [(x + off, d[(c, p)]) for x, c in zip(xs, labels) if (c, p) in d]
+        if pts:
+            ax2.errorbar([x for x, _ in pts], [a.mean for _, a in pts], yerr=[a.std for _, a in pts],
+                         color=color, marker=marker, capsize=3, lw=1.4, ms=5, label=name)
+    for ax in (ax1, ax2):
+        ax.set_xlabel(doc["x_label"])
+        ax.set_xticks(xs)
+        ax.grid(alpha=0.3)
+    ax1.set_ylabel(r_label(unit))
+    ax2.set_ylabel("disconnection\n(% of auxiliary-steps unlocalized)")
+    fig.suptitle(heading(doc), fontsize=9)
+    return save(fig, path, legend_from=ax1)
+
+
+def team_figure(doc: dict, path: Path) -> list[Path]:
+    """Grouped bars: R_avg of GALOPP (argmax) per N, one bar per K, GS as a black tick on each."""
+    r = experiments.aggregate(doc, "r_avg")
+    d = experiments.aggregate(doc, "disconnection_pct")
+    confs = doc["configurations"]
+    Ns = sorted({c["params"]["num_agents"] for c in confs})
+    Kmax = max(c["params"]["num_anchors"] for c in confs)
+    k, unit = scale_of([a.mean for a in r.values()])
+    width = 0.8 / Kmax
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
+    cmap = plt.get_cmap("viridis")
+    for K in range(1, Kmax + 1):
+        color = cmap((K - 1) / max(1, Kmax - 1) * 0.85)
+        xs, ys, es, gs, ds, des = [], [], [], [], [], []
+        for i, N in enumerate(Ns):
+            c = next((c["label"] for c in confs if c["params"] == {"num_agents": N, "num_anchors": K}), None)
+            if c is None or (c, "galopp") not in r:
+                continue
+            xs.append(i + (K - 1 - (Kmax - 1) / 2) * width)
+            ys.append(r[(c, "galopp")].mean / k)
+            es.append(r[(c, "galopp")].std / k)
+            gs.append(r[(c, "gs")].mean / k if (c, "gs") in r else np.nan)
+            ds.append(d[(c, "galopp")].mean if (c, "galopp") in d else np.nan)
+            des.append(d[(c, "galopp")].std if (c, "galopp") in d else 0)
+        if not xs:
+            continue
+        ax1.bar(xs, ys, width * 0.95, yerr=es, capsize=2, color=color, label=f"K = {K} anchor(s)")
+        ax1.scatter(xs, gs, marker="_", s=200, color="k", zorder=4, label="GS" if K == 1 else None)
+        ax2.bar(xs, ds, width * 0.95, yerr=des, capsize=2, color=color, label=f"K = {K}")
+    for ax in (ax1, ax2):
+        ax.set_xticks(range(len(Ns)))
+        ax.set_xticklabels([f"N = {N}" for N in Ns])
+        ax.set_xlabel("agents N (K anchors, N - K auxiliaries)")
+        ax.grid(alpha=0.3, axis="y")
+    ax1.set_ylabel("GALOPP (argmax) " + r_label(unit))
+    ax2.set_ylabel("GALOPP (argmax) disconnection\n(% of auxiliary-steps unlocalized)")
+    fig.suptitle(heading(doc), fontsize=9)
+    return save(fig, path, legend_from=ax1)
+
+
+def bars_figure(doc: dict, path: Path) -> list[Path]:
+    """Grouped bars: x = configuration, one bar per policy (R_avg), and disconnection %."""
+    r = experiments.aggregate(doc, "r_avg")
+    d = experiments.aggregate(doc, "disconnection_pct")
+    labels = [c["label"] for c in doc["configurations"]]
+    k, unit = scale_of([a.mean for a in r.values()])
+    width = 0.8 / len(ORDER)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
+    for j, p in enumerate(ORDER):
+        name, color, _ = POLICY_STYLE[p]
+        xs = [i + (j - (len(ORDER) - 1) / 2) * width for i, c in enumerate(labels) if (c, p) in r]
+        cs = [c for c in labels if (c, p) in r]
+        ax1.bar(xs, [r[(c, p)].mean / k for c in cs], width * 0.95, yerr=[r[(c, p)].std / k for c in cs],
+                capsize=2, color=color, label=name)
+        ax2.bar(xs, [d[(c, p)].mean for c in cs if (c, p) in d], width * 0.95,
+                yerr=[d[(c, p)].std for c in cs if (c, p) in d], capsize=2, color=color, label=name)
+    for ax in (ax1, ax2):
+        ax.set_xticks(range(len(labels)))
+        ax.set_xticklabels(labels)
+        ax.set_xlabel(doc["x_label"])
+        ax.grid(alpha=0.3, axis="y")
+    ax1.set_ylabel(r_label(unit))
+    ax2.set_ylabel("disconnection\n(% of auxiliary-steps unlocalized)")
+    fig.suptitle(heading(doc), fontsize=9)
+    return save(fig, path, legend_from=ax1)
+
+
+def trajectories_figure(doc: dict, path: Path) -> list[Path]:
+    """Per map, each agent's share of steps per region (stacked bars)."""
+    maps = doc["maps"]
+    fig, axes = plt.subplots(1, len(maps), figsize=(4.2 * len(maps), 3.8), squeeze=False,
+                             layout="constrained")
+    for ax, m in zip(axes[0], maps):
+        rows = [r for r in doc["rows"] if r["map"] == m["map"]]
+        bottom = np.zeros(len(rows))
+        for j, region in enumerate(m["regions"]):
+            v = np.array([100 * r[region] for r in rows])
+            ax.bar(range(len(rows)), v, bottom=bottom, color=plt.get_cmap("tab10")(j), label=region)
+            bottom += v
+        ax.set_xticks(range(len(rows)))
+        ax.set_xticklabels([f"{r['role']} {r['agent']}" for r in rows], rotation=30, fontsize=8)
+        ax.set_ylabel("share of the episode's steps (%)")
+        ax.set_xlabel("agent")
+        ax.set_ylim(0, 100)
+        ax.set_title(f"{m['map']} (GALOPP argmax, {rows[0]['steps'] if rows else 0} steps)", fontsize=9)
+        ax.legend(fontsize=7, loc="upper right", framealpha=0.8)
+    fig.suptitle(f"{doc['title']}: where each agent spends its time\n{subtitle(doc)}", fontsize=9)
+    return save(fig, path)
+
+
+def read_marks(path: Path) -> list[dict]:
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def curves_figure(doc: dict, out: Path, path: Path) -> list[Path]:
+    """Small multiples, one panel per configuration: per seed the argmax (solid) and sampled
+    (dashed) R_avg at each evaluation mark, GS on the same episodes dotted."""
+    confs = doc["configurations"]
+    runs: dict[str, list[tuple[int, Path]]] = {}
+    for r in doc["rows"]:
+        if r["policy"] == "galopp":
+            runs.setdefault(r["configuration"], []).append((r["seed"], out / r["run"] / "evals.csv"))
+    ncols = min(5, len(confs))
+    nrows = math.ceil(len(confs) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.3 * ncols, 2.8 * nrows), squeeze=False,
+                             layout="constrained")
+    all_vals = []
+    marks = {}
+    for c in confs:
+        for seed, p in runs.get(c["label"], []):
+            if not p.exists():
+                raise SystemExit(f"study_figures: {p} missing (the marks of {doc['study']}/{c['label']} seed {seed})")
+            rows = read_marks(p)
+            marks[(c["label"], seed)] = rows
+            all_vals += [float(m["r_avg"]) for m in rows]
+    k, unit = scale_of(all_vals)
+    steps_k, steps_unit = scale_of([float(m["env_steps"]) for rows in marks.values() for m in rows] or [1])
+    for ax, c in zip(axes.flat, confs):
+        gs = None
+        for i, (seed, _) in enumerate(sorted(runs.get(c["label"], []))):
+            rows = marks[(c["label"], seed)]
+            for policy, style in (("galopp", "-o"), ("galopp-sampled", "--s")):
+                pts = [(float(m["env_steps"]) / steps_k, float(m["r_avg"]) / k) for m in rows if m["policy"] == policy]
+                if pts:
+                    ax.plot(*zip(*pts), style, color=f"C{i}", ms=3, lw=1.1,
+                            label=f"seed {seed} {'argmax' if policy == 'galopp' else 'sampled'}")
+            g = [float(m["r_avg"]) / k for m in rows if m["policy"] == "gs"]
+            gs = g[0] if g else gs
+        if gs is not None:
+            ax.axhline(gs, color="k", ls=":", lw=1.3, label="GS")
+        ax.set_title(c["label"], fontsize=9)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    for ax in axes.flat[len(confs):]:
+        ax.axis("off")
+    for ax in axes[-1]:
+        ax.set_xlabel(f"training env-steps ({steps_unit})" if steps_unit else "training env-steps", fontsize=8)
+    for ax in axes[:, 0]:
+        ax.set_ylabel(f"R_avg ({unit})" if unit else "R_avg", fontsize=8)
+    axes.flat[0].legend(fontsize=6)
+    fig.suptitle(f"{doc['title']}: learning curves (evaluation marks; R_avg is the {RETURN_NOTE}, "
+                 f"higher is better)" + ("\nCPU SMOKE TEST: tiny budgets" if doc.get("smoke") else ""), fontsize=9)
+    return save(fig, path)
+
+
+FIGURES = {"comm_range": line_figure, "sensing_range": line_figure, "obstacle_density": line_figure,
+           "team": team_figure, "map_sharing": bars_figure, "baselines": bars_figure,
+           "trajectories": trajectories_figure}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default=str(ROOT / "docs" / "results" / "studies"))
+    ap.add_argument("--only", default="")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    names = [n for n in a.only.split(",") if n] or [s.name for s in experiments.STUDIES]
+    written = []
+    for name in names:
+        table = out / name / "table.json"
+        if not table.exists():
+            raise SystemExit(f"study_figures: {table} missing (run scripts/experiments.py --only {name})")
+        doc = json.loads(table.read_text())
+        if not doc["rows"]:
+            raise SystemExit(f"study_figures: {table} has no rows")
+        written += FIGURES[name](doc, out / name / "figure")
+        if doc.get("configurations"):
+            written += curves_figure(doc, out, out / name / "curves")
+    for p in written:
+        print(f"study_figures: wrote {p}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
