@@ -1,0 +1,70 @@
+#!/usr/bin/env bash
+# The paper's studies on the GPU machine, one device-tool call at a time (docs/STUDIES.md):
+#   scripts/gpu_studies.sh [STUDY,STUDY,...|all] [experiments.py args, e.g. --seeds 1]
+# builds the CUDA binary if this machine has none (a warm machine keeps build-gpu/), starts
+# the CUDA MPS daemon as scripts/gpu_sweep.sh does, then trains at most MAX_RUNS (default 8)
+# runs of the named studies, MAX_RUNS at a time, into RESULTS (default docs/results/studies,
+# which travels with the working tree, so a fresh machine resumes where the last call
+# stopped), and tars RESULTS to $OUT/studies.tar.gz: everything but checkpoints and weights,
+# except the baselines study's policy.pt, which the trajectories study renders.
+# STUDIES_LIMIT (seconds, default 530) bounds the experiments so the call stays under ~9 minutes:
+# one wave of 8 runs of 30M env-steps takes ~350 s on an H100 (688k env-steps/s aggregate).
+# Unpack the archive here with: tar -xzf <files_at>/studies.tar.gz -C docs/results
+set -uo pipefail
+cd "$(dirname "$0")/.."
+export TORCH_CUDA_ARCH_LIST=9.0
+OUT=${OUT:-/tmp/galopp_studies_out}
+BUILD=${BUILD:-build-gpu}
+RESULTS=${RESULTS:-docs/results/studies}
+MAX_RUNS=${MAX_RUNS:-8}
+mkdir -p "$OUT" "$RESULTS"
+[ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
+studies=${1:-all}
+[ $# -gt 0 ] && shift
+[ "$studies" = all ] && studies=baselines,comm_range,sensing_range,map_sharing,obstacle_density,team
+t0=$(date +%s)
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
+if [ ! -x "$BUILD/galopp" ]; then
+  if ! { cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DGALOPP_CUDA=ON -DGALOPP_BUILD_TESTS=OFF \
+           -DGALOPP_BUILD_PYTHON=OFF > "$OUT/build.log" 2>&1 &&
+         cmake --build "$BUILD" --target galopp -j 16 >> "$OUT/build.log" 2>&1; }; then
+    tail -30 "$OUT/build.log"; exit 1
+  fi
+  echo "build: $(( $(date +%s) - t0 )) s"
+fi
+if [ "${MPS:-1}" = 1 ] && command -v nvidia-cuda-mps-control >/dev/null; then
+  export CUDA_MPS_PIPE_DIRECTORY=/tmp/mps_pipe CUDA_MPS_LOG_DIRECTORY=/tmp/mps_log
+  mkdir -p "$CUDA_MPS_PIPE_DIRECTORY" "$CUDA_MPS_LOG_DIRECTORY"
+  pgrep -x nvidia-cuda-mps >/dev/null || nvidia-cuda-mps-control -d 2>/dev/null
+  if "$BUILD/galopp" bench --device cuda --envs 64 --seconds 0.2 --out /tmp >/dev/null 2>&1; then
+    echo "mps: on"
+  else
+    echo quit | nvidia-cuda-mps-control 2>/dev/null; echo "mps: off (did not start)"
+    unset CUDA_MPS_PIPE_DIRECTORY CUDA_MPS_LOG_DIRECTORY
+  fi
+fi
+t1=$(date +%s)
+PYTHONUNBUFFERED=1 timeout "${STUDIES_LIMIT:-530}" python3 scripts/experiments.py --only "$studies" \
+  --binary "$BUILD/galopp" --out "$RESULTS" --set device=cuda --parallel "$MAX_RUNS" --max-runs "$MAX_RUNS" "$@" \
+  > "$OUT/experiments.log" 2>&1
+rc=$?
+echo "experiments --only $studies: rc=$rc in $(( $(date +%s) - t1 )) s (call so far $(( $(date +%s) - t0 )) s)"
+grep -v '^|' "$OUT/experiments.log" | tail -50
+# Checkpoints and weights stay behind, but for the policies of the baselines study's rows
+# (their run dirs may be another study's: a shared configuration is trained once).
+python3 - "$RESULTS" > "$OUT/files.txt" <<'PY'
+import json, sys
+from pathlib import Path
+res = Path(sys.argv[1])
+for f in sorted(res.rglob("*")):
+    if f.is_file() and f.suffix != ".pt":
+        print(res.name / f.relative_to(res))
+rows = res / "baselines" / "results.jsonl"
+for line in (rows.read_text().splitlines() if rows.exists() else []):
+    run = Path(*Path(json.loads(line)["run_dir"]).parts[-3:])
+    if (res / run / "policy.pt").exists():
+        print(res.name / run / "policy.pt")
+PY
+(cd "$RESULTS/.." && sort -u "$OUT/files.txt" | tar -czf "$OUT/studies.tar.gz" -T -)
+ls -la "$OUT/studies.tar.gz"
+exit $rc
