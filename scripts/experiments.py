@@ -330,10 +330,18 @@ def card_name() -> str:
     return "unknown"
 
 
+def git_commit() -> str:
+    try:
+        return subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, timeout=20).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
 def log_call(out: Path, info: dict) -> None:
     """One line per call that trained something, OUT/calls.jsonl: what ran, for how long, on what."""
     info = {"date": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()), "card": card_name(),
-            "commit": os.environ.get("GALOPP_COMMIT", ""), "smoke": SMOKE, **info}
+            "commit": os.environ.get("GALOPP_COMMIT") or git_commit(), "smoke": SMOKE, **info}
     with open(out / "calls.jsonl", "a") as f:
         f.write(json.dumps(info) + "\n")
 
@@ -383,6 +391,10 @@ TABLE_FIELDS = ["study", "configuration", "config", "overrides", "seed", "policy
 
 
 def write_table(st: Study, seeds: list[int], out: Path, command: str, sets: list[str]) -> list[str]:
+    # The seeds asked for and every seed an earlier call trained: a call for seeds 2,3 keeps seed 1.
+    labels = {c.label for c in st.configurations}
+    seeds = sorted(set(seeds) | {r["seed"] for r in sweep.load_rows(out / st.name / "results.jsonl")
+                                 if r["variant"] in labels})
     table, missing = table_rows(st, seeds, out)
     params = list(dict.fromkeys(k for c in st.configurations for k in c.params))
     fields = TABLE_FIELDS[:4] + params + TABLE_FIELDS[4:]
@@ -465,7 +477,7 @@ def aggregate(doc: dict, metric: str = "r_avg") -> dict[tuple[str, str], Agg]:
 
 # ---- the trajectories study ----------------------------------------------------------------
 
-def run_trajectories(seeds: list[int], out: Path, steps: int | None, every: int) -> list[str]:
+def run_trajectories(seeds: list[int], out: Path, steps: int | None, every: int, command: str = "") -> list[str]:
     """Renders the baselines study's argmax policy of the first seed on each map (an
     evaluation episode: env seed 0, episode 0) and writes OUT/trajectories/table.json with
     each agent's share of steps per region. Needs the Python module and the policies."""
@@ -502,7 +514,7 @@ def run_trajectories(seeds: list[int], out: Path, steps: int | None, every: int)
     (out / st.name).mkdir(parents=True, exist_ok=True)
     doc = {"study": st.name, "title": st.title, "setting": st.setting, "paper_finding": st.finding,
            "seeds": [seed], "smoke": SMOKE, "maps": maps, "rows": rows, "missing": missing,
-           "command": "", "x": st.x, "x_label": st.x_label, "params": ["map"], "configurations": []}
+           "command": command, "x": st.x, "x_label": st.x_label, "params": ["map"], "configurations": []}
     (out / st.name / "table.json").write_text(json.dumps(doc, indent=1) + "\n")
     with open(out / st.name / "table.csv", "w", newline="") as f:
         keys = list(dict.fromkeys(k for r in rows for k in r))
@@ -567,7 +579,7 @@ def main(argv: list[str] | None = None) -> int:
     for st in trained:
         missing += write_table(st, seeds, out, command, sets)
     if "trajectories" in names:
-        missing += run_trajectories(seeds, out, a.render_steps, a.render_every)
+        missing += run_trajectories(seeds, out, a.render_steps, a.render_every, command)
     for m in missing:
         print(f"experiments: missing {m}")
     print(f"experiments: tables in {out}/<study>/table.csv and table.json"

@@ -60,7 +60,7 @@ class Change:
         elif z < SIGNIFICANT:
             se = "within two standard errors"
         else:
-            se = f"{z:.1f} standard errors"
+            se = f"{self.z:+.1f} standard errors"
         return f"{self.a} -> {self.b}: {self.gain_pct:+.1f}% R_avg ({se})"
 
 

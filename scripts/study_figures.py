@@ -73,6 +73,11 @@ def subtitle(doc: dict) -> str:
     return s + ("\nCPU SMOKE TEST: tiny budgets, the numbers mean nothing" if doc.get("smoke") else "")
 
 
+def pct_err(aggs) -> list[list[float]]:
+    """Error bars of one std for percentages, cut at 0 and 100."""
+    return [[min(a.std, a.mean) for a in aggs], [min(a.std, 100 - a.mean) for a in aggs]]
+
+
 def heading(doc: dict) -> str:
     return textwrap.fill(f"{doc['title']}: {doc['setting']}", 120) + "\n" + subtitle(doc)
 
@@ -95,7 +100,7 @@ def line_figure(doc: dict, path: Path) -> list[Path]:
                          color=color, marker=marker, capsize=3, lw=1.4, ms=5, label=name)
         pts = [(x + off, d[(c, p)]) for x, c in zip(xs, labels) if (c, p) in d]
         if pts:
-            ax2.errorbar([x for x, _ in pts], [a.mean for _, a in pts], yerr=[a.std for _, a in pts],
+            ax2.errorbar([x for x, _ in pts], [a.mean for _, a in pts], yerr=pct_err([a for _, a in pts]),
                          color=color, marker=marker, capsize=3, lw=1.4, ms=5, label=name)
     for ax in (ax1, ax2):
         ax.set_xlabel(doc["x_label"])
@@ -130,12 +135,12 @@ def team_figure(doc: dict, path: Path) -> list[Path]:
             es.append(r[(c, "galopp")].std / k)
             gs.append(r[(c, "gs")].mean / k if (c, "gs") in r else np.nan)
             ds.append(d[(c, "galopp")].mean if (c, "galopp") in d else np.nan)
-            des.append(d[(c, "galopp")].std if (c, "galopp") in d else 0)
+            des.append(d[(c, "galopp")] if (c, "galopp") in d else experiments.Agg(0, 0, 0, 0, 0))
         if not xs:
             continue
         ax1.bar(xs, ys, width * 0.95, yerr=es, capsize=2, color=color, label=f"K = {K} anchor(s)")
         ax1.scatter(xs, gs, marker="_", s=200, color="k", zorder=4, label="GS" if K == 1 else None)
-        ax2.bar(xs, ds, width * 0.95, yerr=des, capsize=2, color=color, label=f"K = {K}")
+        ax2.bar(xs, ds, width * 0.95, yerr=pct_err(des), capsize=2, color=color, label=f"K = {K}")
     for ax in (ax1, ax2):
         ax.set_xticks(range(len(Ns)))
         ax.set_xticklabels([f"N = {N}" for N in Ns])
@@ -162,7 +167,7 @@ def bars_figure(doc: dict, path: Path) -> list[Path]:
         ax1.bar(xs, [r[(c, p)].mean / k for c in cs], width * 0.95, yerr=[r[(c, p)].std / k for c in cs],
                 capsize=2, color=color, label=name)
         ax2.bar(xs, [d[(c, p)].mean for c in cs if (c, p) in d], width * 0.95,
-                yerr=[d[(c, p)].std for c in cs if (c, p) in d], capsize=2, color=color, label=name)
+                yerr=pct_err([d[(c, p)] for c in cs if (c, p) in d]), capsize=2, color=color, label=name)
     for ax in (ax1, ax2):
         ax.set_xticks(range(len(labels)))
         ax.set_xticklabels(labels)
@@ -193,7 +198,9 @@ def trajectories_figure(doc: dict, path: Path) -> list[Path]:
         ax.set_ylim(0, 100)
         ax.set_title(f"{m['map']} (GALOPP argmax, {rows[0]['steps'] if rows else 0} steps)", fontsize=9)
         ax.legend(fontsize=7, loc="upper right", framealpha=0.8)
-    fig.suptitle(f"{doc['title']}: where each agent spends its time\n{subtitle(doc)}", fontsize=9)
+    fig.suptitle(f"{doc['title']}: where each agent spends its time, in one evaluation episode (env seed 0, "
+                 f"episode 0) of seed {doc['seeds'][0]}'s policy"
+                 + ("\nCPU SMOKE TEST: tiny budgets, the numbers mean nothing" if doc.get("smoke") else ""), fontsize=9)
     return save(fig, path)
 
 
@@ -243,7 +250,7 @@ def curves_figure(doc: dict, out: Path, path: Path) -> list[Path]:
         ax.grid(alpha=0.3)
     for ax in axes.flat[len(confs):]:
         ax.axis("off")
-    for ax in axes[-1]:
+    for ax in axes.flat[:len(confs)]:
         ax.set_xlabel(f"training env-steps ({steps_unit})" if steps_unit else "training env-steps", fontsize=8)
     for ax in axes[:, 0]:
         ax.set_ylabel(f"R_avg ({unit})" if unit else "R_avg", fontsize=8)
