@@ -97,7 +97,8 @@ if(GALOPP_WITH_CUDA)
 endif()
 
 # train: networks, MAPPO, checkpoints.
-add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/eval_marks.cpp train/distributed.cpp)
+add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/eval_marks.cpp train/distributed.cpp
+                                 train/tensorboard_follower.cpp)
 target_link_libraries(galopp_train PUBLIC galopp_vecenv)
 
 # hw: the Crazyflie side (issue 18), on top of vecenv/train. galopp_hw_link has no torch

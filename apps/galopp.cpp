@@ -11,6 +11,7 @@
 #include <iostream>
 
 #include "train/mappo.h"
+#include "train/tensorboard_follower.h"
 #include "vecenv/progress.h"
 #include "vecenv/backend.h"
 #include "vecenv/errors.h"
@@ -140,8 +141,11 @@ int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_aft
   if (!trainer.is_main_process()) quiet = true;
   if (!quiet) std::cerr << fmt::format("train: {} envs x {} steps per update on {}, {} env-steps, run dir {}\n", cfg.num_envs,
                            cfg.rollout_steps, trainer.device().str(), cfg.total_env_steps, cfg.run_dir);
+  // Rank 0 only: its logs are the run's. Stopped after training (a last read of the logs).
+  TensorBoardFollower tensorboard(trainer.is_main_process() ? cfg.tensorboard : "off", cfg.run_dir, quiet);
   const auto start = std::chrono::steady_clock::now();
   const bool timed_out = trainer.train(resume, !quiet, stop_after, time_limit);
+  tensorboard.stop();
   if (!timed_out && trainer.env_steps() < cfg.total_env_steps) return 0;  // stopped early (--stop-after)
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (!trainer.is_main_process()) return 0;

@@ -3,6 +3,7 @@
 // and torch's own pybind11, so tensors cross as the same TensorImpl (no copy).
 #include <torch/extension.h>
 
+#include <algorithm>
 #include <sstream>
 
 #include "train/mappo.h"
@@ -185,6 +186,10 @@ PYBIND11_MODULE(_galopp, m) {
       .def_property_readonly("height", [](const VecEnv& e) { return e.dims().height; })
       .def_property_readonly("width", [](const VecEnv& e) { return e.dims().width; })
       .def_property_readonly("episode_length", [](const VecEnv& e) { return e.dims().episode_length; })
+      .def_property_readonly("max_free_cells", [](const VecEnv& e) {
+        const auto& c = e.pool().free_count;
+        return c.empty() ? 0 : *std::max_element(c.begin(), c.end());
+      }, "Most free cells of a map of the pool (the reward is >= -rmax x this)")
       .def_property_readonly("device", [](const VecEnv& e) { return e.device().str(); })
       .def_property_readonly("config", &VecEnv::config);
 

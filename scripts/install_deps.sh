@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs what galopp needs and is missing: Debian packages (compiler libraries) and the
-# PyPI wheel torch==2.11.0 (LibTorch for C++), the Python test tools and scikit-build-core
+# PyPI wheel torch==2.11.0 (LibTorch for C++), the Python test tools, torchrl and tensorboard
+# (pinned, below) and scikit-build-core
 # (the build backend that `pip install --no-build-isolation .` needs installed). Idempotent.
 set -euo pipefail
 debs=(cmake ninja-build g++ libopencv-dev libeigen3-dev libgtest-dev libgmock-dev libyaml-cpp-dev
@@ -18,6 +19,13 @@ python3 -c 'import torch, sys; sys.exit(0 if torch.__version__.startswith("2.11.
 for m in numpy pytest yaml matplotlib gymnasium pettingzoo scikit_build_core; do
   case $m in yaml) pkg=pyyaml ;; scikit_build_core) pkg="scikit-build-core>=0.8" ;; *) pkg=$m ;; esac
   python3 -c "import $m" 2>/dev/null || py_missing+=("$pkg")
+done
+# Pinned: the TorchRL front end (python/galopp/torchrl_env.py) and the TensorBoard follower of
+# galopp train (python/galopp/tensorboard.py). torchrl 0.15.0 is the release made for torch 2.11
+# (it requires torch>=2.11.0a0 and tensordict 0.15.x), so installing it leaves torch==2.11.0 as is.
+for spec in torchrl==0.15.0 tensordict==0.15.7 tensorboard==2.21.0; do
+  python3 -c "import importlib.metadata as m, sys; sys.exit(m.version('${spec%%==*}') != '${spec##*==}')" 2>/dev/null ||
+    py_missing+=("$spec")
 done
 if [ ${#py_missing[@]} -gt 0 ]; then
   echo "install_deps: pip install ${py_missing[*]}"

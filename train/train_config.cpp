@@ -49,6 +49,7 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_INT(C, eval_episodes),
       GALOPP_KEY_INT64(C, eval_every),
       GALOPP_KEY_INT(C, eval_mark_episodes),
+      GALOPP_KEY_CHOICE(C, tensorboard, "auto", "on", "off"),
       GALOPP_KEY_BOOL(C, profile),
       GALOPP_KEY_INT(C, trace_update),
   };

@@ -62,6 +62,9 @@ struct TrainConfig {
   int64_t eval_every = 0;              // > 0: evaluate argmax and sampled every this many env-steps during
                                        // training (run_dir/evals.csv, GS on the same episodes as reference)
   int eval_mark_episodes = 0;          // episodes of each such evaluation (0: eval_episodes)
+  std::string tensorboard = "auto";    // TensorBoard scalars in run_dir while the run goes (python3 -m
+                                       // galopp.tensorboard, started and stopped by galopp train): on,
+                                       // off, or auto (on when python3 can import the follower; no wait)
   bool profile = false;                // synchronize around phases to log env / inference / learn time
   int trace_update = 0;                // > 0: record that update with the torch (Kineto) profiler:
                                        // run_dir/trace_update_<k>.json (chrome trace) and

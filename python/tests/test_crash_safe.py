@@ -21,7 +21,8 @@ TOTAL_ENV_STEPS = 64000
 ARGS = ["--set", "map=small_room", "--set", "num_agents=2", "--set", "num_anchors=1", "--set", "sensing_range=5",
         "--set", "episode_length=20", "--set", "num_envs=8", "--set", "rollout_steps=10", "--set", "epochs=2",
         "--set", "minibatches=2", "--set", f"total_env_steps={TOTAL_ENV_STEPS}", "--set", "checkpoint_every_episodes=1",
-        "--set", "device=cpu", "--set", "num_threads=1", "--set", "seed=11", "--no-eval", "--quiet"]
+        "--set", "device=cpu", "--set", "num_threads=1", "--set", "seed=11", "--set", "tensorboard=off", "--no-eval",
+        "--quiet"]
 
 
 def train(run_dir, resume, timeout=None):

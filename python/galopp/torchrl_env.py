@@ -1,0 +1,228 @@
+"""TorchRL front end: E galopp environments as one batched ``torchrl.envs.EnvBase``.
+
+``GaloppEnv(config, num_envs, device="cpu" | "cuda", seed=0)`` has batch_size [E] and one
+agent group, "agents" (batch [E, N], agents in galopp's order: anchors 0..K-1 first).
+Its keys, specs and dtypes (g = 2 * sensing_range + 1):
+
+  ("agents", "observation")  float32 [E, N, 2, g, g]  Bounded(-1, 1): local map, mini-map
+  ("agents", "state")        float32 [E, N, 6]        Unbounded: Kalman mean and covariance (raw)
+  ("agents", "adjacency")    uint8   [E, N, N]        Bounded(0, 1): the communication graph
+                                                      (row i: agent i's neighbours, no self loops)
+  ("agents", "localized")    uint8   [E, N, 1]        Bounded(0, 1)
+  ("agents", "action")       int64   [E, N]           Categorical(5): an index, 0 stay, 1 up, 2 down,
+                                                      3 left, 4 right (TorchRL's categorical
+                                                      convention, what its Categorical distribution
+                                                      samples; not one-hot)
+  ("agents", "reward")       float32 [E, N, 1]        Bounded(-rmax * free cells, 0): the team reward,
+                                                      the same for every agent
+  "done", "terminated", "truncated"  bool [E, 1]     episodes end only by the time limit T: done ==
+                                                      truncated, terminated is always False
+
+adjacency and localized describe the group (its graph and who is localized), so they sit
+in the group with the per-agent keys rather than at the root. For GAE over the per-agent
+reward, expand done/terminated to [E, N, 1] as TorchRL's multi-agent tutorials do (see
+examples/torchrl_mappo.py).
+
+Lock-step episodes. The C++ VecEnv resets all its envs together and resets an env by
+itself at t == T (the finished episode's last observation kept in final_*). All envs
+therefore truncate together every T steps. GaloppEnv counts the steps of the episode on
+the host, so it knows, without reading the device, that the T-th step returns the
+final_* buffers as ("next", ...) observations; the reset TorchRL then asks for returns the
+first observation of the new episode, which the C++ env has already drawn. ``_reset``
+accepts:
+  - no "_reset" mask, or an all-True one: every env starts a new episode (nothing to do
+    right after a truncation or a seed: the buffers already hold a fresh episode);
+  - an all-False mask: nothing is reset;
+  - a mask that selects some envs only: ValueError, since the C++ VecEnv cannot reset a
+    subset (and under lock-step episodes TorchRL never asks for one).
+
+Zero copies. With ``zero_copy=True`` every tensor of the TensorDicts returned by reset and
+step is one of the env's buffers or a view of it (reward: an expanded view of the [E]
+team reward; done: a bool view of the uint8 done buffer; terminated: a constant False
+tensor the wrapper owns). The next step overwrites them in place, so the data is only
+valid until then, and the root ("agents", "observation") of a stepped TensorDict already
+holds the new observation. That suits loops that consume each step before the next (the
+bench, a hand-written learner); it does not suit TorchRL's ``rollout()`` and collectors,
+which keep every step's TensorDict and stack them at the end (with live views every step
+would read as the last one). The default, ``zero_copy=False``, therefore clones each
+output once per step (a device-to-device copy; TorchRL's own IsaacLab wrapper clones
+Isaac's in-place buffers the same way). In both modes a step on CUDA issues no host-device
+copy and no synchronisation: actions are read in place (int32 [E, N] as they are, int64
+saturated to the int32 range and narrowed into the env's own int32 action buffer by two
+device ops into buffers allocated once).
+
+Errors. Bad actions (out of range, wrong shape, dtype or device) raise the C++ ValueError
+/ TypeError and change nothing. On CUDA the range check runs on the device: the envs that
+received an out-of-range action are not stepped and the error is raised (with the C++
+message) by the next ``reset`` or by ``check_errors()``; the reset then restarts every env
+so that episodes are in lock-step again.
+"""
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from . import _galopp
+
+NUM_ACTIONS = 5
+_INT32_MIN, _INT32_MAX = -(2**31), 2**31 - 1
+
+
+def _config(config, overrides):
+    if config is None:
+        return _galopp.EnvConfig(**overrides)
+    if isinstance(config, dict):
+        return _galopp.EnvConfig.from_dict({**config, **overrides})
+    if overrides:
+        raise ValueError("pass either an EnvConfig or keyword overrides, not both")
+    return config
+
+
+class GaloppEnv(EnvBase):
+    """E galopp environments as one TorchRL env (see the module docstring)."""
+
+    def __init__(self, config=None, num_envs=64, device="cpu", seed=0, num_threads=0, zero_copy=False, **overrides):
+        self._galopp_config = _config(config, overrides)
+        self._galopp_threads = num_threads
+        self._zero_copy = bool(zero_copy)
+        self._galopp_seed = int(seed)
+        self._galopp_num_envs = int(num_envs)
+        self._make_vecenv(device)
+        super().__init__(device=self.vecenv.device, batch_size=torch.Size([self.vecenv.num_envs]))
+        self._make_specs()
+
+    # ---- construction ------------------------------------------------------------------
+
+    def _make_vecenv(self, device):
+        # Building a VecEnv resets it: t = 0, episode 0 of every env drawn from the seed.
+        self.vecenv = _galopp.VecEnv(self._galopp_config, self._galopp_num_envs, str(device), self._galopp_seed, self._galopp_threads)
+        v = self.vecenv
+        self._E, self._N, self._T = v.num_envs, v.num_agents, v.episode_length
+        self._episode_t = 0  # steps of the running episode (the same in every env: lock-step)
+        b = v.buffers()
+        self._vec_buffers = b
+        self._action_buffer = v.actions  # int32 [E, N], the env's own action buffer
+        self._action_int64 = torch.zeros_like(v.actions, dtype=torch.int64)  # int64 actions, saturated
+        E, N = self._E, self._N
+        # Views with TorchRL's shapes and dtypes, made once (no allocation per step).
+        self._views = {
+            "observation": b["obs"],
+            "state": b["state"],
+            "adjacency": b["adjacency"],
+            "localized": b["localized"].view(E, N, 1),
+            "reward": b["reward"].view(E, 1, 1).expand(E, N, 1),
+            "done": b["done"].view(torch.bool).view(E, 1),
+        }
+        self._final_views = {
+            "observation": b["final_obs"],
+            "state": b["final_state"],
+            "adjacency": b["final_adjacency"],
+            "localized": b["final_localized"].view(E, N, 1),
+        }
+        self._false = torch.zeros((E, 1), dtype=torch.bool, device=b["obs"].device)
+
+    def _make_specs(self):
+        v = self.vecenv
+        E, N, g = self._E, self._N, v.window
+        cfg = self._galopp_config.to_dict()
+        reward_low = -float(cfg["rmax"]) * v.max_free_cells
+        dev = self.device
+        agents = lambda **specs: Composite(specs, shape=(E, N), device=dev)  # noqa: E731
+        self.observation_spec = Composite(
+            agents=agents(
+                observation=Bounded(-1.0, 1.0, shape=(E, N, 2, g, g), dtype=torch.float32, device=dev),
+                state=Unbounded(shape=(E, N, 6), dtype=torch.float32, device=dev),
+                adjacency=Bounded(0, 1, shape=(E, N, N), dtype=torch.uint8, device=dev),
+                localized=Bounded(0, 1, shape=(E, N, 1), dtype=torch.uint8, device=dev),
+            ),
+            shape=(E,),
+            device=dev,
+        )
+        self.action_spec = Composite(
+            agents=agents(action=Categorical(NUM_ACTIONS, shape=(E, N), dtype=torch.int64, device=dev)),
+            shape=(E,),
+            device=dev,
+        )
+        self.reward_spec = Composite(
+            agents=agents(reward=Bounded(reward_low, 0.0, shape=(E, N, 1), dtype=torch.float32, device=dev)),
+            shape=(E,),
+            device=dev,
+        )
+        flag = lambda: Categorical(2, shape=(E, 1), dtype=torch.bool, device=dev)  # noqa: E731
+        self.done_spec = Composite(done=flag(), terminated=flag(), truncated=flag(), shape=(E,), device=dev)
+
+    # ---- TorchRL interface ---------------------------------------------------------------
+
+    def _out(self, views, with_reward_done):
+        E, N = self._E, self._N
+        agents = {k: views[k] for k in ("observation", "state", "adjacency", "localized")}
+        if with_reward_done:
+            agents["reward"] = self._views["reward"]
+            done = self._views["done"]
+            flags = {"done": done, "truncated": done, "terminated": self._false}
+        else:  # a reset: a new episode is not done
+            flags = {"done": self._false, "truncated": self._false, "terminated": self._false}
+        if not self._zero_copy:
+            agents = {k: x.clone() for k, x in agents.items()}
+            flags = {k: x.clone() for k, x in flags.items()}
+        group = TensorDict(agents, batch_size=(E, N), device=self.device)
+        return TensorDict({"agents": group, **flags}, batch_size=(E,), device=self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get(("agents", "action"))
+        if action.dtype == torch.int64 and action.shape == (self._E, self._N) and action.device == self.device:
+            # Narrowed into the env's own int32 buffer (values outside int32 saturate, so the
+            # C++ range check still sees them as out of range).
+            torch.clamp(action, _INT32_MIN, _INT32_MAX, out=self._action_int64)
+            self._action_buffer.copy_(self._action_int64)
+            self.vecenv.step_inplace()
+        elif action.dtype == torch.int64:
+            self.vecenv.step(action.to(torch.int32))  # wrong shape or device: the C++ error
+        else:
+            self.vecenv.step(action)  # int32: read in place; any other dtype: the C++ TypeError
+        self._episode_t += 1
+        if self._episode_t == self._T:  # every env truncates at this step (lock-step episodes)
+            self._episode_t = 0
+            return self._out(self._final_views, with_reward_done=True)
+        return self._out(self._views, with_reward_done=True)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = tensordict.get("_reset", None) if tensordict is not None else None
+        if mask is not None:
+            selected = int(mask.sum())  # reset only: reads the mask on the host
+            if selected == 0:
+                return self._out(self._views, with_reward_done=False)
+            if selected != self._E:
+                raise ValueError(
+                    f"GaloppEnv: reset of {selected} of {self._E} envs: the C++ VecEnv resets all its envs "
+                    f"together (episodes run in lock-step and truncate together at t = T = {self._T}); "
+                    "pass no '_reset' mask or an all-True one"
+                )
+        try:
+            self.vecenv.check_errors()  # CUDA: an invalid action recorded on the device
+        except ValueError:
+            self.vecenv.reset()  # the envs that were not stepped are back in lock-step
+            self._episode_t = 0
+            raise
+        if self._episode_t > 0:  # else the buffers already hold a fresh episode (after T steps or a seed)
+            self.vecenv.reset()
+            self._episode_t = 0
+        return self._out(self._views, with_reward_done=False)
+
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is None:
+            return
+        self._galopp_seed = int(seed)
+        self._make_vecenv(self.device)
+
+    # ---- galopp ----------------------------------------------------------------------------
+
+    def check_errors(self):
+        """CUDA: raise (with the C++ message) an out-of-range action found on the device. Synchronizes."""
+        self.vecenv.check_errors()
+
+    @property
+    def zero_copy(self):
+        return self._zero_copy
