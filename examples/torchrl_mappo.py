@@ -20,11 +20,11 @@ import csv
 import time
 
 import torch
-from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.collectors import Collector  # SyncDataCollector before torchrl 0.15
 from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
 from torchrl.modules import MultiAgentMLP, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
@@ -65,6 +65,7 @@ def main():
     p.add_argument("--threads", type=int, default=0, help="C++ env threads (0: all cores)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--csv", default="", help="write one row per update: the learning curve")
+    p.add_argument("--eval-episodes", type=int, default=100, help="final evaluation (0: none)")
     args = p.parse_args()
     torch.manual_seed(args.seed)
     device = torch.device(args.device)
@@ -158,6 +159,21 @@ def main():
                   f"kl {mean('kl_approx'):.4f}", flush=True)
     collector.shutdown()
     print(f"done: {env_steps} env-steps in {time.perf_counter() - start:.1f} s")
+    if args.eval_episodes > 0:
+        # The paper's protocol on the episodes galopp.evaluate (and `galopp train`'s final
+        # evaluation) uses: episode k is env k of a VecEnv seeded 0.
+        cfg = galopp.EnvConfig(**QUICK)
+        for name, kind in (("torchrl-mappo (argmax)", ExplorationType.MODE), ("torchrl-mappo (sampled)", ExplorationType.RANDOM)):
+            ev = GaloppEnv(cfg, num_envs=args.eval_episodes, device=args.device, seed=0, num_threads=args.threads)
+            with torch.no_grad(), set_exploration_type(kind):
+                ev.rollout(QUICK["episode_length"], actor)
+            es = ev.vecenv.buffer("episode_stats")
+            print(f"eval {name}: R_avg {float(es[:, 0].mean()):.0f} +- {float(es[:, 0].std()):.0f}, "
+                  f"disconnected {float(es[:, 1].mean()):.1f}% ({args.eval_episodes} episodes)")
+        for base in ("gs", "rs"):
+            m = galopp.evaluate(cfg, base, episodes=args.eval_episodes, device=args.device)
+            print(f"eval {base}: R_avg {m['episode_return'][0]:.0f} +- {m['episode_return'][1]:.0f}, "
+                  f"disconnected {m['disconnection_pct'][0]:.1f}%")
 
 
 if __name__ == "__main__":

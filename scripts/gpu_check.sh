@@ -152,6 +152,15 @@ if [ "${SKIP_PYTEST:-0}" != 1 ] && want pytest; then
   PYTHONPATH="/tmp/site:$BUILD/python" GALOPP_CLI="$BUILD/galopp" $(limit 120) python3 -m pytest -q -rs \
     python/tests/test_galopp.py > "$OUT/pytest_cuda.log" 2>&1
   status "pytest (cpu + cuda)" "rc=$? $(tail -1 "$OUT/pytest_cuda.log") [$(elapsed)]"
+  # The TorchRL front end on cuda (check_env_specs, zero copies, no synchronisation in a
+  # step) and the collector against the raw step (issue 19).
+  PYTHONPATH="/tmp/site:$BUILD/python" GALOPP_CLI="$BUILD/galopp" $(limit 120) python3 -m pytest -q -rs \
+    python/tests/test_torchrl_env.py > "$OUT/pytest_torchrl_cuda.log" 2>&1
+  status "pytest torchrl (cpu + cuda)" "rc=$? $(tail -1 "$OUT/pytest_torchrl_cuda.log") [$(elapsed)]"
+  GALOPP_COMMIT=${GALOPP_COMMIT:-} PYTHONPATH="/tmp/site:$BUILD/python" $(limit 120) python3 bench/torchrl_collector.py \
+    --device cuda --envs 1024,4096 --paper --seconds 3 > "$OUT/torchrl_collector.txt" 2>&1
+  status "torchrl collector vs raw step" "rc=$? $(grep -E '^\| 4096' "$OUT/torchrl_collector.txt" | tr -s ' ')"
+  cp bench/results/torchrl_collector_cuda_*.json "$OUT/" 2>/dev/null
   PYTHONPATH="$BUILD/python" $(limit 30) python3 bench/python_overhead.py --device cuda --envs 4096 --seconds 2 \
     --cli "$BUILD/galopp" > "$OUT/python_overhead.txt" 2>&1
   status "python step overhead (E=4096)" "rc=$? $(grep -E 'step\(actions\)' "$OUT/python_overhead.txt" | tr -s ' ')"

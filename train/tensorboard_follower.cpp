@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <thread>
@@ -70,22 +71,23 @@ TensorBoardFollower::TensorBoardFollower(const std::string& mode, const std::str
   make_directories(run_dir_);
   const std::string log = run_dir_ + "/tensorboard.log";
   const bool wait_ready = mode_ == "on";
-  int ready_pipe[2] = {-1, -1};
-  if (wait_ready && pipe(ready_pipe) != 0) throw ValueError("tensorboard: on: cannot create a pipe");
-
+  // The follower's stdin is a pipe we hold open: closing it (stop(), or our death, SIGKILL
+  // included) tells it to finish. "on": its stdout is a second pipe that says "ready".
+  // O_CLOEXEC: only the dup2'ed ends reach the follower, and no other child inherits ours.
+  int stdin_pipe[2] = {-1, -1}, ready_pipe[2] = {-1, -1};
+  if (pipe2(stdin_pipe, O_CLOEXEC) != 0 || (wait_ready && pipe2(ready_pipe, O_CLOEXEC) != 0)) {
+    throw ValueError("tensorboard: cannot create a pipe for the follower: " + std::string(std::strerror(errno)));
+  }
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_adddup2(&actions, stdin_pipe[0], 0);
   posix_spawn_file_actions_addopen(&actions, 2, log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
   if (wait_ready) {
     posix_spawn_file_actions_adddup2(&actions, ready_pipe[1], 1);
-    posix_spawn_file_actions_addclose(&actions, ready_pipe[0]);
-    posix_spawn_file_actions_addclose(&actions, ready_pipe[1]);
   } else {
     posix_spawn_file_actions_adddup2(&actions, 2, 1);
   }
-  posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
-  const std::string parent = std::to_string(getpid());
-  std::vector<std::string> args = {"python3", "-m", "galopp.tensorboard", run_dir_, "--parent-pid", parent};
+  std::vector<std::string> args = {"python3", "-m", "galopp.tensorboard", run_dir_, "--until-stdin-closes"};
   std::vector<char*> argv, envp;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -94,18 +96,22 @@ TensorBoardFollower::TensorBoardFollower(const std::string& mode, const std::str
   envp.push_back(nullptr);
   const int rc = posix_spawnp(&pid_, "python3", &actions, nullptr, argv.data(), envp.data());
   posix_spawn_file_actions_destroy(&actions);
+  close(stdin_pipe[0]);
+  stdin_fd_ = stdin_pipe[1];
   if (wait_ready) close(ready_pipe[1]);
   if (rc != 0) {
     pid_ = -1;
+    close(stdin_fd_);
+    stdin_fd_ = -1;
     if (wait_ready) close(ready_pipe[0]);
     const std::string why = std::string("cannot start python3: ") + std::strerror(rc);
     if (wait_ready) throw ValueError("tensorboard: on: " + why);
     if (!quiet_) std::fprintf(stderr, "tensorboard: off (%s)\n", why.c_str());
     return;
   }
+  const std::string logdir = parent_directory(run_dir_).empty() ? "." : parent_directory(run_dir_);
   if (!wait_ready) {
-    if (!quiet_) std::fprintf(stderr, "tensorboard: following %s (tensorboard --logdir %s)\n", run_dir_.c_str(),
-                              parent_directory(run_dir_).empty() ? "." : parent_directory(run_dir_).c_str());
+    if (!quiet_) std::fprintf(stderr, "tensorboard: following %s (tensorboard --logdir %s)\n", run_dir_.c_str(), logdir.c_str());
     return;
   }
   // "on": wait for the follower's "ready" line (its imports worked) or its exit.
@@ -121,40 +127,41 @@ TensorBoardFollower::TensorBoardFollower(const std::string& mode, const std::str
   }
   close(ready_pipe[0]);
   if (got.rfind("ready", 0) != 0) {
+    const bool was_quiet = quiet_;
+    quiet_ = true;
     stop();
-    throw ValueError("tensorboard: on, but `python3 -m galopp.tensorboard " + run_dir_ +
-                     "` did not start (see " + log +
+    quiet_ = was_quiet;
+    throw ValueError("tensorboard: on, but `python3 -m galopp.tensorboard " + run_dir_ + "` did not start (see " + log +
                      "; it needs torch and the tensorboard package: scripts/install_deps.sh)");
   }
-  if (!quiet_) std::fprintf(stderr, "tensorboard: writing %s\n", run_dir_.c_str());
+  if (!quiet_) std::fprintf(stderr, "tensorboard: writing %s (tensorboard --logdir %s)\n", run_dir_.c_str(), logdir.c_str());
 }
 
 TensorBoardFollower::~TensorBoardFollower() { stop(); }
 
 void TensorBoardFollower::stop() {
+  if (stdin_fd_ >= 0) close(stdin_fd_);  // the follower's cue: a last read, flush, exit
+  stdin_fd_ = -1;
   if (pid_ <= 0) return;
   const pid_t pid = pid_;
   pid_ = -1;
   int status = 0;
-  if (waitpid(pid, &status, WNOHANG) == pid) {  // it already ended: it could not run
-    if (quiet_) return;
-    if (WIFEXITED(status) && WEXITSTATUS(status) == kNoTensorBoard) {
-      std::fprintf(stderr, "tensorboard: off (python3 has no tensorboard package; scripts/install_deps.sh installs it)\n");
-    } else {
-      std::fprintf(stderr, "tensorboard: the follower ended early (%s; see %s/tensorboard.log)\n",
-                   exit_text(status).c_str(), run_dir_.c_str());
-    }
-    return;
-  }
-  kill(pid, SIGTERM);
   const auto t0 = std::chrono::steady_clock::now();
   while (waitpid(pid, &status, WNOHANG) == 0) {
     if (seconds_since(t0) > kStopTimeoutS) {
       kill(pid, SIGKILL);
       waitpid(pid, &status, 0);
-      break;
+      if (!quiet_) std::fprintf(stderr, "tensorboard: the follower did not finish in %.0f s; killed\n", kStopTimeoutS);
+      return;
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  if (quiet_ || (WIFEXITED(status) && WEXITSTATUS(status) == 0)) return;
+  if (WIFEXITED(status) && WEXITSTATUS(status) == kNoTensorBoard) {
+    std::fprintf(stderr, "tensorboard: off (python3 has no tensorboard package; scripts/install_deps.sh installs it)\n");
+  } else {
+    std::fprintf(stderr, "tensorboard: the follower failed (%s; see %s/tensorboard.log)\n", exit_text(status).c_str(),
+                 run_dir_.c_str());
   }
 }
 

@@ -21,13 +21,14 @@ class TensorBoardFollower {
   TensorBoardFollower(const TensorBoardFollower&) = delete;
   TensorBoardFollower& operator=(const TensorBoardFollower&) = delete;
 
-  // SIGTERM: the follower reads what is left of the logs, flushes and exits (SIGKILL after
-  // 30 s). Idempotent.
+  // Closes the follower's stdin: it reads what is left of the logs, flushes and exits
+  // (SIGKILL after 30 s). Reports a follower that could not run (auto mode). Idempotent.
   void stop();
   bool started() const { return pid_ > 0; }
 
  private:
   pid_t pid_ = -1;
+  int stdin_fd_ = -1;  // our end of the follower's stdin
   std::string mode_, run_dir_;
   bool quiet_ = false;
 };

@@ -1,6 +1,6 @@
 """TensorBoard scalars of a `galopp train` run, written while it goes.
 
-    python -m galopp.tensorboard RUN_DIR [--parent-pid PID] [--poll-s 1.0] [--once]
+    python -m galopp.tensorboard RUN_DIR [--poll-s 1.0] [--once] [--until-stdin-closes]
 
 Follows RUN_DIR/metrics.jsonl (one JSON line per update, flushed by the C++ trainer) and
 RUN_DIR/evals.csv (the evaluations against GS at the train key eval_every) and writes
@@ -20,9 +20,10 @@ GS is evaluated once per run (its row has env_steps 0); its values are also writ
 step of every mark, so that it draws as a flat reference line beside the policy's curves.
 
 `galopp train` starts this follower itself (train key ``tensorboard: auto|on|off``,
-train/tensorboard_follower.cpp) and stops it with SIGTERM at the end of the run; the
-follower then reads what is left, flushes and exits. It also exits when the process named
-by --parent-pid is gone (a killed run). When the trainer rewrites a log on --resume (it
+train/tensorboard_follower.cpp) with its stdin on a pipe, and closes the pipe at the end of
+the run; the follower then reads what is left, flushes and exits. A killed run closes the
+pipe too, so no follower outlives its run. Started by hand, it runs until Ctrl-C (SIGINT)
+or SIGTERM, then does the same. When the trainer rewrites a log on --resume (it
 trims the rows after the checkpoint and replaces the file), the follower deletes its own
 event files and writes the run again from the new file, so every update has one point.
 """
@@ -34,6 +35,7 @@ import glob
 import io
 import json
 import os
+import select
 import signal
 import sys
 import time
@@ -177,22 +179,17 @@ class Follower:
         self.writer.close()
 
 
-def _alive(pid):
-    if pid <= 0:
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+def _stdin_closed(timeout_s):
+    """Waits up to timeout_s; True once the launcher has closed our stdin (or died)."""
+    ready, _, _ = select.select([sys.stdin], [], [], timeout_s)
+    return bool(ready) and not os.read(sys.stdin.fileno(), 4096)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m galopp.tensorboard", description=__doc__.split("\n")[0])
     ap.add_argument("run_dir")
-    ap.add_argument("--parent-pid", type=int, default=0, help="exit (after a last read) when this process is gone")
+    ap.add_argument("--until-stdin-closes", action="store_true",
+                    help="stop (after a last read) when stdin reaches its end: how galopp train stops the follower")
     ap.add_argument("--poll-s", type=float, default=1.0, help="seconds between reads of the logs")
     ap.add_argument("--once", action="store_true", help="write what the logs hold now and exit")
     args = ap.parse_args(argv)
@@ -201,17 +198,20 @@ def main(argv=None):
     except ImportError as e:
         print(f"galopp.tensorboard: cannot import torch.utils.tensorboard: {e}", file=sys.stderr)
         return NO_TENSORBOARD
-    if not os.path.isdir(args.run_dir):
-        os.makedirs(args.run_dir, exist_ok=True)
+    os.makedirs(args.run_dir, exist_ok=True)
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(True))
     signal.signal(signal.SIGINT, lambda *_: stop.append(True))
     follower = Follower(args.run_dir)
-    print("ready", flush=True)  # the launcher waits for this line: imports worked
+    print("ready", flush=True)  # galopp train (tensorboard: on) waits for this line
     try:
-        while not args.once and not stop and _alive(args.parent_pid):
+        while not args.once and not stop:
             follower.poll()
-            time.sleep(args.poll_s)
+            if args.until_stdin_closes:
+                if _stdin_closed(args.poll_s):
+                    break
+            else:
+                time.sleep(args.poll_s)
     finally:
         follower.close()
     print(f"galopp.tensorboard: {follower.points} points in {args.run_dir}", file=sys.stderr)
