@@ -238,7 +238,9 @@ class Sweep:
     def command(self, sets: list[str], seed: int, run_dir: Path) -> list[str]:
         cmd = [self.binary, "train", "--config", self.config, "--quiet"]
         threads = [f"num_threads={self.threads}"] if self.threads > 0 else []
-        for kv in threads + self.sets + sets + [f"seed={seed}", f"run_dir={run_dir}"]:
+        # No TensorBoard follower per run unless asked for (a Python process each; the sweep's
+        # own tables are its record).
+        for kv in ["tensorboard=off"] + threads + self.sets + sets + [f"seed={seed}", f"run_dir={run_dir}"]:
             cmd += ["--set", kv]
         if self.time_limit > 0:
             cmd += ["--time-limit", str(self.time_limit)]
