@@ -4,6 +4,7 @@
 #include <set>
 
 #include "tests/test_util.h"
+#include "vecenv/evaluate.h"
 
 namespace galopp {
 namespace {
@@ -122,6 +123,51 @@ TEST_F(Scenario, KalmanCovarianceThroughTheEnv) {
   EXPECT_NEAR(st[1][2].item<float>(), 1e-4 * 2.0 / 2.0001, 1e-9);
   EXPECT_NEAR(st[1][0].item<float>(), 11.0f, 0.05f);
   EXPECT_NEAR(st[1][1].item<float>(), 11.0f, 0.05f);
+}
+
+// SPEC 13 metrics on two hand-computed episodes (3 x 7 open map, l = 1, rho = 1, T = 3,
+// anchor at (1, 0)). Env 0: the auxiliary at (1, 6) is never localized; the anchor's 6 FOV
+// cells stay fresh, the other 15 decay: returns -15, -30, -45. Env 1: the auxiliary at (1, 1)
+// stays (localized, FOV columns 0..2 with the anchor's), moves right (distance 2: unlocalized,
+// only columns 0..1 reset), moves back: -12, -27, -36.
+TEST(Metrics, HandComputedEpisodes) {
+  EnvConfig c = small_config(write_map("metrics37", open_rows(3, 7)), 2, 1, 1, 1.0);
+  c.episode_length = 3;
+  VecEnv env(c, 2, 0);
+  place(env, 0, {{1, 0}, {1, 6}});
+  place(env, 1, {{1, 0}, {1, 1}});
+  const std::vector<std::vector<int32_t>> aux_moves = {{0, 0}, {0, 4}, {0, 3}};  // env 1's per step
+  const std::vector<std::vector<float>> rewards = {{-15, -12}, {-30, -27}, {-45, -36}};
+  for (int t = 0; t < 3; ++t) {
+    auto a = torch::zeros({2, 2}, torch::kInt32);
+    a[1][1] = aux_moves[t][1];
+    env.step(a);
+    EXPECT_EQ(env.reward()[0].item<float>(), rewards[t][0]) << "t " << t + 1;
+    EXPECT_EQ(env.reward()[1].item<float>(), rewards[t][1]) << "t " << t + 1;
+  }
+  const auto stats = env.buffer(Buffer::kEpisodeStats).to(torch::kFloat64);
+  const double free_cells = 21, T = 3;
+  // Env 0.
+  EXPECT_DOUBLE_EQ(stats[0][kStatReturn].item<double>(), -90);
+  EXPECT_DOUBLE_EQ(stats[0][kStatDisconnected].item<double>(), 100);
+  EXPECT_NEAR(stats[0][kStatMeanStaleness].item<double>(), 90 / free_cells / T, 1e-6);
+  EXPECT_NEAR(stats[0][kStatFreshFraction].item<double>(), 6 / free_cells, 1e-6);
+  EXPECT_DOUBLE_EQ(stats[0][kStatWorstStaleness].item<double>(), 3);
+  // Env 1: unlocalized on 1 of 3 auxiliary-steps.
+  EXPECT_DOUBLE_EQ(stats[1][kStatReturn].item<double>(), -75);
+  EXPECT_NEAR(stats[1][kStatDisconnected].item<double>(), 100.0 / 3, 1e-4);
+  EXPECT_NEAR(stats[1][kStatMeanStaleness].item<double>(), 75 / free_cells / T, 1e-6);
+  EXPECT_NEAR(stats[1][kStatFreshFraction].item<double>(), (9 + 6 + 9) / free_cells / T, 1e-6);
+  EXPECT_DOUBLE_EQ(stats[1][kStatWorstStaleness].item<double>(), 3);
+  // The summary over the two episodes: means and population standard deviations (ddof 0).
+  const EvalMetrics m = summarize("scripted", stats.cpu());
+  EXPECT_DOUBLE_EQ(m.episode_return.mean, -82.5);
+  EXPECT_DOUBLE_EQ(m.episode_return.std, 7.5);  // the sample std would be 10.6
+  EXPECT_DOUBLE_EQ(m.episode_return_min, -90);
+  EXPECT_NEAR(m.disconnection_pct.mean, (100 + 100.0 / 3) / 2, 1e-4);
+  EXPECT_NEAR(m.disconnection_pct.std, (100 - 100.0 / 3) / 2, 1e-4);
+  EXPECT_NEAR(m.fresh_fraction.mean, (6.0 / 21 + 24.0 / 63) / 2, 1e-6);
+  EXPECT_DOUBLE_EQ(m.worst_staleness_max, 3);
 }
 
 TEST(Observations, LocalMapValuesAtTheEdgeAndBehindObstacles) {
