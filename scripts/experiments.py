@@ -3,7 +3,7 @@
 scripts/sweep.py into OUT/<study>/ (resumable), with one results table per study.
 
   scripts/experiments.py --suite paper [--only NAME[,NAME]] [--seeds 1,2,3] [--set k=v ...]
-      [--parallel P] [--out docs/results/studies] [--smoke] [--estimate]
+      [--parallel P] [--max-runs M] [--out docs/results/studies] [--smoke] [--estimate]
 
 Each study is a list of configurations (a config file and overrides); every configuration is
 trained with each seed (`galopp train`: the recipe of docs/TRAINING.md, the final evaluation
@@ -237,9 +237,10 @@ def agents_of_mean(runs) -> float:
 # ---- running the studies --------------------------------------------------------------------
 
 def plan(studies: list[Study], seeds: list[int], sets: list[str], out: Path):
-    """(owners, followers): the (study, configuration, seed) to train, one per config key and
-    seed, and the others of the same key that get the owner's row; runs done in any earlier
-    call (rows with the same key in OUT/*/results.jsonl) are donors too."""
+    """(owners, followers, copies) of the cells not done yet. owners: {(config key, seed):
+    (study, configuration)}, one run to train per key and seed; followers: the other cells of
+    an owner's key, which get its row once it ran; copies: cells whose key and seed an
+    earlier call trained (an ok row with that config_key in OUT/*/results.jsonl), with that row."""
     done: dict[tuple[str, int], tuple[str, dict]] = {}
     for results in sorted(out.glob("*/results.jsonl")):
         for r in sweep.load_rows(results):
@@ -582,9 +583,12 @@ def main(argv: list[str] | None = None) -> int:
         missing += run_trajectories(seeds, out, a.render_steps, a.render_every, command)
     for m in missing:
         print(f"experiments: missing {m}")
+    # With --max-runs, cells not run yet are the next call's work, not an error.
+    later = a.max_runs > 0 and all(m.endswith("(not run)") for m in missing)
     print(f"experiments: tables in {out}/<study>/table.csv and table.json"
-          + (f"; {len(missing)} cells missing" if missing else ""))
-    return 0 if ok and not missing else 1
+          + (f"; {len(missing)} cells missing" if missing else "")
+          + ("; pass the same command again to train them" if missing and later else ""))
+    return 0 if ok and (not missing or later) else 1
 
 
 if __name__ == "__main__":
