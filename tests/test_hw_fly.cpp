@@ -70,6 +70,9 @@ ExecutorOptions options(int port) {
   o.limits.takeoff_duration_s = 1.0;
   o.limits.land_duration_s = 1.0;
   o.limits.arrival_timeout_s = 1.0;
+  // A loaded 2-core CI machine can leave the executor unscheduled for more than the
+  // default 0.5 s (seen under parallel ctest): the tests' watchdog allows 2 s.
+  o.limits.watchdog_s = 2.0;
   o.verbose = false;
   return o;
 }
