@@ -5,7 +5,7 @@
 # (the build backend that `pip install --no-build-isolation .` needs installed). Idempotent.
 set -euo pipefail
 debs=(cmake ninja-build g++ libopencv-dev libeigen3-dev libgtest-dev libgmock-dev libyaml-cpp-dev
-      libcli11-dev nlohmann-json3-dev pybind11-dev)
+      libcli11-dev nlohmann-json3-dev pybind11-dev libusb-1.0-0-dev)
 missing=()
 for p in "${debs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then
@@ -23,7 +23,9 @@ done
 # Pinned: the TorchRL front end (python/galopp/torchrl_env.py) and the TensorBoard follower of
 # galopp train (python/galopp/tensorboard.py). torchrl 0.15.0 is the release made for torch 2.11
 # (it requires torch>=2.11.0a0 and tensordict 0.15.x), so installing it leaves torch==2.11.0 as is.
-for spec in torchrl==0.15.0 tensordict==0.15.7 tensorboard==2.21.0; do
+# cflib (Bitcraze's Crazyflie client) is the real client of the simulated drones' test
+# (python/tests/test_cfsim_cflib.py); libusb-1.0-0-dev above builds the Crazyradio transport.
+for spec in torchrl==0.15.0 tensordict==0.15.7 tensorboard==2.21.0 cflib==0.1.34; do
   python3 -c "import importlib.metadata as m, sys; sys.exit(m.version('${spec%%==*}') != '${spec##*==}')" 2>/dev/null ||
     py_missing+=("$spec")
 done
