@@ -6,7 +6,7 @@ For each E, env-steps per second of:
   raw     VecEnv.step_inplace() (the C++ step, its own action buffer; the ceiling)
   step    GaloppEnv.step(td) with zero_copy=True (TorchRL's step path, no copy)
   step+copy  GaloppEnv.step(td), the default (each output cloned once)
-  collector  Collector(GaloppEnv, RandomPolicy), frames_per_batch = E x 100: what a
+  collector  Collector(GaloppEnv, RandomPolicy), frames_per_batch = E x 20: what a
              TorchRL learner gets (step_and_maybe_reset, step_mdp, the random policy,
              stacking the batch)
 on the configs/quick.yaml setting (small_room, N = 2, T = 100) or, with --paper, the
@@ -42,7 +42,7 @@ def sync(device):
 
 def rate(fn, device, seconds, steps_per_call):
     """env-steps per second of fn (called until `seconds` have passed, after a warm-up)."""
-    for _ in range(3):
+    for _ in range(2):
         fn()
     sync(device)
     n, start = 0, time.perf_counter()
@@ -74,10 +74,10 @@ def bench_one(cfg, E, device, seconds, threads):
     for name, zero_copy in (("step_sps", True), ("step_copy_sps", False)):
         env = GaloppEnv(cfg, num_envs=E, device=device, seed=1, num_threads=threads, zero_copy=zero_copy)
         td = env.reset()
-        td.set(("agents", "action"), torch.randint(0, 5, (E, env._N), device=device))
+        td.set(("agents", "action"), torch.randint(0, 5, (E, env.num_agents), device=device))
         res[name] = rate(lambda: env.step(td), device, seconds, E)
     env = GaloppEnv(cfg, num_envs=E, device=device, seed=1, num_threads=threads)
-    frames = E * 100
+    frames = E * 20
     collector = Collector(env, RandomPolicy(env.full_action_spec), frames_per_batch=frames, total_frames=-1)
     it = iter(collector)
     res["collector_sps"] = rate(lambda: next(it), device, seconds, frames)
@@ -101,7 +101,9 @@ def main():
     res = {"card": card_name(args.device), "date": datetime.date.today().isoformat(), "commit": commit,
            "device": args.device, "cpu_cores": os.cpu_count(), "setting": "open_room (paper)" if args.paper else
            "configs/quick.yaml env", "torch": torch.__version__, "torchrl": __import__("torchrl").__version__,
-           "note": args.note, "rows": rows}
+           "env_threads": args.threads, "omp_num_threads": os.environ.get("OMP_NUM_THREADS", ""),
+           "seconds_per_measurement": args.seconds, "collector_frames_per_batch": "E x 20", "note": args.note,
+           "rows": rows}
     print(f"{res['card']} ({args.device}), {res['setting']}; env-steps/s (share of raw)")
     print("| E | raw VecEnv.step_inplace | GaloppEnv.step zero_copy | GaloppEnv.step (copies) | Collector |")
     print("|---|---|---|---|---|")

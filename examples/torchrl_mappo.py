@@ -72,9 +72,9 @@ def main():
 
     env = GaloppEnv(galopp.EnvConfig(**QUICK), num_envs=args.envs, device=args.device, seed=args.seed,
                     num_threads=args.threads)
-    E, N, g = env._E, env._N, env.vecenv.window
+    E, N, g = env.num_envs, env.num_agents, env.vecenv.window
     v = env.vecenv
-    reward_scale = 1.0 / (float(env._galopp_config.to_dict()["rmax"]) * v.max_free_cells)
+    reward_scale = 1.0 / (float(env.galopp_config.to_dict()["rmax"]) * v.max_free_cells)
 
     # ---- networks: per-agent actors, a centralized critic ---------------------------------
     n_in = 2 * g * g + 6

@@ -97,7 +97,8 @@ class GaloppEnv(EnvBase):
 
     def _make_vecenv(self, device):
         # Building a VecEnv resets it: t = 0, episode 0 of every env drawn from the seed.
-        self.vecenv = _galopp.VecEnv(self._galopp_config, self._galopp_num_envs, str(device), self._galopp_seed, self._galopp_threads)
+        self.vecenv = _galopp.VecEnv(self._galopp_config, self._galopp_num_envs, str(device), self._galopp_seed,
+                                     self._galopp_threads)
         v = self.vecenv
         self._E, self._N, self._T = v.num_envs, v.num_agents, v.episode_length
         self._episode_t = 0  # steps of the running episode (the same in every env: lock-step)
@@ -226,3 +227,16 @@ class GaloppEnv(EnvBase):
     @property
     def zero_copy(self):
         return self._zero_copy
+
+    @property
+    def num_envs(self):
+        return self._E
+
+    @property
+    def num_agents(self):
+        return self._N
+
+    @property
+    def galopp_config(self):
+        """The EnvConfig of the wrapped VecEnv."""
+        return self._galopp_config

@@ -127,3 +127,37 @@ def test_tensorboard_off_starts_nothing(tmp_path):
     assert p.returncode == 0, p.stderr
     assert (run_dir / "metrics.jsonl").exists()
     assert not glob.glob(str(run_dir / "events.out.tfevents.*")) and not (run_dir / "tensorboard.log").exists()
+
+
+def followers_of(run_dir):
+    """pids of the python processes following run_dir."""
+    pids = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            cmd = open(f"/proc/{pid}/cmdline", "rb").read().split(b"\0")
+        except OSError:
+            continue
+        if b"galopp.tensorboard" in cmd and str(run_dir).encode() in cmd:
+            pids.append(int(pid))
+    return pids
+
+
+@needs_cli
+def test_a_killed_run_leaves_no_follower_behind(tmp_path):
+    run_dir = tmp_path / "run"
+    cmd = [CLI, "train", "--set", f"run_dir={run_dir}", "--set", "total_env_steps=400000", "--set", "tensorboard=on"] + SMALL
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env_for_cli())
+    try:
+        deadline = time.time() + 120
+        while not (glob.glob(str(run_dir / "events.out.tfevents.*")) and (run_dir / "metrics.jsonl").exists()):
+            assert p.poll() is None and time.time() < deadline, "the run ended or never started its follower"
+            time.sleep(0.2)
+        assert len(followers_of(run_dir)) == 1
+    finally:
+        p.kill()
+        p.wait()
+    deadline = time.time() + 30
+    while followers_of(run_dir) and time.time() < deadline:
+        time.sleep(0.2)
+    assert not followers_of(run_dir), "the follower outlived its killed run"
+    assert "points" in open(run_dir / "tensorboard.log").read()  # it finished by itself, flushed

@@ -26,7 +26,7 @@ def small(**kw):
 
 
 def action_td(env, actions):
-    return TensorDict({"agents": TensorDict({"action": actions}, batch_size=(env._E, env._N))},
+    return TensorDict({"agents": TensorDict({"action": actions}, batch_size=(env.num_envs, env.num_agents))},
                       batch_size=env.batch_size, device=env.device)
 
 
