@@ -1,7 +1,9 @@
 """galopp: multi-agent persistent monitoring with localization constraints (GALOPP).
 
 The C++ library does the work; this package re-exports it and adds thin front ends:
-``galopp.gym_env.GalopVectorEnv`` (gymnasium) and ``galopp.pettingzoo_env.GalopParallelEnv``.
+``galopp.gym_env.GalopVectorEnv`` (gymnasium), ``galopp.pettingzoo_env.GalopParallelEnv`` and
+``galopp.torchrl_env.GaloppEnv`` (TorchRL, the whole batch as one EnvBase), plus
+``python -m galopp.tensorboard RUN_DIR`` (the TensorBoard follower of ``galopp train``).
 Import torch first: tensors cross between C++ and Python without copies.
 """
 import os as _os

@@ -1,5 +1,9 @@
 """TorchRL front end: E galopp environments as one batched ``torchrl.envs.EnvBase``.
 
+Pinned: torchrl 0.15.0 with tensordict 0.15.7, the release made for torch 2.11 (its import
+warns that torch < 2.13 support ends in torchrl 0.17; the pin is unaffected). Its
+synchronous collector is ``torchrl.collectors.Collector`` (SyncDataCollector before 0.15).
+
 ``GaloppEnv(config, num_envs, device="cpu" | "cuda", seed=0)`` has batch_size [E] and one
 agent group, "agents" (batch [E, N], agents in galopp's order: anchors 0..K-1 first).
 Its keys, specs and dtypes (g = 2 * sensing_range + 1):
