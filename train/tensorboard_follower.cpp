@@ -159,9 +159,9 @@ void TensorBoardFollower::stop() {
   if (quiet_ || (WIFEXITED(status) && WEXITSTATUS(status) == 0)) return;
   if (WIFEXITED(status) && WEXITSTATUS(status) == kNoTensorBoard) {
     std::fprintf(stderr, "tensorboard: off (python3 has no tensorboard package; scripts/install_deps.sh installs it)\n");
-  } else {
-    std::fprintf(stderr, "tensorboard: the follower failed (%s; see %s/tensorboard.log)\n", exit_text(status).c_str(),
-                 run_dir_.c_str());
+  } else {  // "auto": e.g. no galopp package for python3 (a build without the Python module)
+    std::fprintf(stderr, "tensorboard: %s (python3 -m galopp.tensorboard: %s; see %s/tensorboard.log)\n",
+                 mode_ == "auto" ? "off" : "the follower failed", exit_text(status).c_str(), run_dir_.c_str());
   }
 }
 
