@@ -1,5 +1,9 @@
 """TorchRL front end: E galopp environments as one batched ``torchrl.envs.EnvBase``.
 
+Pinned: torchrl 0.15.0 with tensordict 0.15.7, the release made for torch 2.11 (its import
+warns that torch < 2.13 support ends in torchrl 0.17; the pin is unaffected). Its
+synchronous collector is ``torchrl.collectors.Collector`` (SyncDataCollector before 0.15).
+
 ``GaloppEnv(config, num_envs, device="cpu" | "cuda", seed=0)`` has batch_size [E] and one
 agent group, "agents" (batch [E, N], agents in galopp's order: anchors 0..K-1 first).
 Its keys, specs and dtypes (g = 2 * sensing_range + 1):
@@ -97,7 +101,8 @@ class GaloppEnv(EnvBase):
 
     def _make_vecenv(self, device):
         # Building a VecEnv resets it: t = 0, episode 0 of every env drawn from the seed.
-        self.vecenv = _galopp.VecEnv(self._galopp_config, self._galopp_num_envs, str(device), self._galopp_seed, self._galopp_threads)
+        self.vecenv = _galopp.VecEnv(self._galopp_config, self._galopp_num_envs, str(device), self._galopp_seed,
+                                     self._galopp_threads)
         v = self.vecenv
         self._E, self._N, self._T = v.num_envs, v.num_agents, v.episode_length
         self._episode_t = 0  # steps of the running episode (the same in every env: lock-step)
@@ -226,3 +231,16 @@ class GaloppEnv(EnvBase):
     @property
     def zero_copy(self):
         return self._zero_copy
+
+    @property
+    def num_envs(self):
+        return self._E
+
+    @property
+    def num_agents(self):
+        return self._N
+
+    @property
+    def galopp_config(self):
+        """The EnvConfig of the wrapped VecEnv."""
+        return self._galopp_config
