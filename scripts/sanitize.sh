@@ -11,5 +11,7 @@ cmake --build "$BUILD" -j "$(nproc)"
 # detect_leaks=0: LibTorch keeps global allocations alive until exit.
 export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:halt_on_error=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-(cd "$BUILD" && ctest --output-on-failure -j "$(nproc)" --timeout 1800)
+# The flights against galopp-cfsim (label hw_e2e) run in the regular suite only: their
+# watchdogs are wall-clock bounds, which the sanitizers' slowdown would trip.
+(cd "$BUILD" && ctest --output-on-failure -j "$(nproc)" --timeout 1800 -LE hw_e2e)
 echo "sanitize.sh: C++ suite clean under address,undefined"
