@@ -23,25 +23,10 @@ studies=${1:-all}
 [ $# -gt 0 ] && shift
 [ "$studies" = all ] && studies=baselines,comm_range,sensing_range,map_sharing,obstacle_density,team
 t0=$(date +%s)
-nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
-if [ ! -x "$BUILD/galopp" ]; then
-  if ! { cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DGALOPP_CUDA=ON -DGALOPP_BUILD_TESTS=OFF \
-           -DGALOPP_BUILD_PYTHON=OFF > "$OUT/build.log" 2>&1 &&
-         cmake --build "$BUILD" --target galopp -j 16 >> "$OUT/build.log" 2>&1; }; then
-    tail -30 "$OUT/build.log"; exit 1
-  fi
-  echo "build: $(( $(date +%s) - t0 )) s"
-fi
-if [ "${MPS:-1}" = 1 ] && command -v nvidia-cuda-mps-control >/dev/null; then
+# The build and the MPS daemon as scripts/gpu_sweep.sh sets them up (its state in /tmp/mps_state).
+OUT="$OUT" BUILD="$BUILD" bash scripts/gpu_sweep.sh build || exit 1
+if [ "$(cat /tmp/mps_state 2>/dev/null)" = on ]; then
   export CUDA_MPS_PIPE_DIRECTORY=/tmp/mps_pipe CUDA_MPS_LOG_DIRECTORY=/tmp/mps_log
-  mkdir -p "$CUDA_MPS_PIPE_DIRECTORY" "$CUDA_MPS_LOG_DIRECTORY"
-  pgrep -x nvidia-cuda-mps >/dev/null || nvidia-cuda-mps-control -d 2>/dev/null
-  if "$BUILD/galopp" bench --device cuda --envs 64 --seconds 0.2 --out /tmp >/dev/null 2>&1; then
-    echo "mps: on"
-  else
-    echo quit | nvidia-cuda-mps-control 2>/dev/null; echo "mps: off (did not start)"
-    unset CUDA_MPS_PIPE_DIRECTORY CUDA_MPS_LOG_DIRECTORY
-  fi
 fi
 t1=$(date +%s)
 PYTHONUNBUFFERED=1 timeout "${STUDIES_LIMIT:-530}" python3 scripts/experiments.py --only "$studies" \
