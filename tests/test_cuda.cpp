@@ -52,8 +52,11 @@ bool has_agent_dim(Buffer b) {
 std::string compare(Buffer b, const torch::Tensor& cpu, const torch::Tensor& gpu_on_cpu) {
   torch::Tensor bad;
   if (b == Buffer::kState || b == Buffer::kFinalState) {
-    // mu and Sigma: 1e-5 relative, or 1e-4 cells absolute (SPEC 11).
-    bad = (cpu - gpu_on_cpu).abs() > (1e-5 * cpu.abs()).clamp_min(1e-4);
+    // [mu_r, mu_c, S00, S01, S10, S11]: 1e-5 relative; mu also passes within 1e-4 cells
+    // absolute (SPEC 11). Sigma has no absolute slack: a localized Sigma is ~1e-4 itself.
+    auto tol = 1e-5 * cpu.abs();
+    tol.narrow(-1, 0, 2).clamp_min_(1e-4);
+    bad = (cpu - gpu_on_cpu).abs() > tol;
   } else if (b == Buffer::kObs || b == Buffer::kFinalObs) {
     bad = (cpu - gpu_on_cpu).abs() > 1e-6;  // SPEC 8
   } else if (b == Buffer::kActions) {
