@@ -16,7 +16,9 @@ import galopp
 
 CLI = os.environ.get("GALOPP_CLI", os.path.join(os.path.dirname(os.path.dirname(galopp.__file__)), "..", "galopp"))
 
-# Long enough that 20 runs killed 0.3-2.5 s after their start cannot finish it.
+# 800 updates of 80 env-steps. Each run is killed after its log has gained 1 to 3 updates
+# (plus up to 50 ms, so kills land inside updates and checkpoint writes too): the kills are
+# sized by steps, not seconds, so 20 of them cannot finish the run on any machine speed.
 TOTAL_ENV_STEPS = 64000
 ARGS = ["--set", "map=small_room", "--set", "num_agents=2", "--set", "num_anchors=1", "--set", "sensing_range=5",
         "--set", "episode_length=20", "--set", "num_envs=8", "--set", "rollout_steps=10", "--set", "epochs=2",
@@ -31,6 +33,20 @@ def train(run_dir, resume, timeout=None):
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
 
 
+def last_update(run_dir):
+    """The last update in run_dir/progress.csv (0 when there is none yet)."""
+    try:
+        rows = (run_dir / "progress.csv").read_text().splitlines()[1:]
+    except FileNotFoundError:
+        return 0
+    for row in reversed(rows):
+        try:
+            return int(row.split(",")[0])
+        except ValueError:
+            continue  # a torn last line
+    return 0
+
+
 @pytest.mark.skipif(not os.path.exists(CLI), reason="galopp CLI not built next to the package")
 def test_sigkill_and_resume_gives_the_uninterrupted_result(tmp_path):
     rng = random.Random(2026)
@@ -41,9 +57,14 @@ def test_sigkill_and_resume_gives_the_uninterrupted_result(tmp_path):
     kills = resumes = 0
     first = True
     while kills < 20:
+        start = last_update(run_dir)
         p = train(run_dir, not first)
         first = False
-        time.sleep(rng.uniform(0.3, 2.5))
+        target = start + rng.randint(1, 3)
+        deadline = time.time() + 300
+        while p.poll() is None and last_update(run_dir) < target and time.time() < deadline:
+            time.sleep(0.002)
+        time.sleep(rng.uniform(0.0, 0.05))
         if p.poll() is None:
             p.send_signal(signal.SIGKILL)
             kills += 1
