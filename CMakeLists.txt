@@ -104,7 +104,8 @@ endif()
 # mappo.cpp is the algorithm; the machinery it calls is in the files beside it.
 add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/cuda_graphs.cpp
                                 train/optimizers.cpp train/device.cpp train/profiling.cpp train/checkpoint.cpp
-                                train/run_log.cpp train/learned_policy.cpp train/eval_marks.cpp train/distributed.cpp)
+                                train/run_log.cpp train/learned_policy.cpp train/eval_marks.cpp train/distributed.cpp
+                                train/tensorboard_follower.cpp)
 target_link_libraries(galopp_train PUBLIC galopp_vecenv)
 
 # hw: the Crazyflie side (issue 18), on top of vecenv/train. galopp_hw_link has no torch
