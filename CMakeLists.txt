@@ -107,6 +107,27 @@ add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/
                                 train/run_log.cpp train/learned_policy.cpp train/eval_marks.cpp train/distributed.cpp
                                 train/tensorboard_follower.cpp)
 target_link_libraries(galopp_train PUBLIC galopp_vecenv)
+# CPU ranks started by `--nproc-per-node` run `python3 -m galopp.distributed` from this build.
+set_source_files_properties(train/distributed.cpp PROPERTIES COMPILE_DEFINITIONS
+                            GALOPP_PYTHON_DIR="${CMAKE_CURRENT_BINARY_DIR}/python")
+# NCCL process groups for CUDA ranks (docs/DISTRIBUTED.md): torch's ProcessGroupNCCL, built
+# against the headers of the torch wheel and the nccl.h of the nvidia-nccl wheel it depends on.
+if(GALOPP_WITH_CUDA)
+  execute_process(COMMAND python3 -c "import nvidia.nccl as n; print(list(n.__path__)[0])"
+                  OUTPUT_VARIABLE GALOPP_NCCL_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+  find_path(GALOPP_NCCL_INCLUDE nccl.h PATHS "${GALOPP_NCCL_ROOT}/include" NO_DEFAULT_PATH)
+  find_library(GALOPP_NCCL_LIB NAMES nccl libnccl.so.2 PATHS "${GALOPP_NCCL_ROOT}/lib" NO_DEFAULT_PATH)
+  if(GALOPP_NCCL_INCLUDE AND GALOPP_NCCL_LIB)
+    target_sources(galopp_train PRIVATE train/distributed_nccl.cpp)
+    set_source_files_properties(train/distributed_nccl.cpp PROPERTIES COMPILE_DEFINITIONS "USE_C10D_NCCL;USE_CUDA")
+    target_include_directories(galopp_train PRIVATE ${GALOPP_NCCL_INCLUDE})
+    target_compile_definitions(galopp_train PRIVATE GALOPP_WITH_NCCL)
+    target_link_libraries(galopp_train PUBLIC ${GALOPP_NCCL_LIB})
+    message(STATUS "galopp: NCCL process groups on (${GALOPP_NCCL_INCLUDE})")
+  else()
+    message(STATUS "galopp: NCCL process groups off (nccl.h of the nvidia-nccl wheel not found)")
+  endif()
+endif()
 
 # hw: the Crazyflie side (issue 18), on top of vecenv/train. galopp_hw_link has no torch
 # (CRTP codec, arena geometry, transports, the Crazyflie client): galopp-cfsim needs only it.
@@ -135,12 +156,16 @@ else()
 endif()
 
 # ---- apps ---------------------------------------------------------------------------------
-add_executable(galopp apps/galopp.cpp)
-target_link_libraries(galopp PRIVATE galopp_train)
+# galopp_cli: the command line as a library, for the binary and the Python module.
+add_library(galopp_cli STATIC apps/galopp.cpp)
+set_target_properties(galopp_cli PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_link_libraries(galopp_cli PUBLIC galopp_train)
 if(CLI11_FOUND)
-  target_link_libraries(galopp PRIVATE CLI11::CLI11)
+  target_link_libraries(galopp_cli PRIVATE CLI11::CLI11)
 endif()
-target_compile_definitions(galopp PRIVATE GALOPP_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+target_compile_definitions(galopp_cli PRIVATE GALOPP_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+add_executable(galopp apps/main.cpp)
+target_link_libraries(galopp PRIVATE galopp_cli)
 
 if(TARGET galopp_hw)
   # galopp-cfsim: simulated Crazyflies over UDP CRTP; galopp-fly: the executor.
@@ -162,7 +187,7 @@ if(GALOPP_BUILD_PYTHON)
   find_library(GALOPP_TORCH_PYTHON torch_python PATHS "${TORCH_INSTALL_PREFIX}/lib" NO_DEFAULT_PATH)
   if(Python3_FOUND AND GALOPP_TORCH_PYTHON)
     Python3_add_library(_galopp MODULE WITH_SOABI bindings/galopp_py.cpp)
-    target_link_libraries(_galopp PRIVATE galopp_train ${GALOPP_TORCH_PYTHON})
+    target_link_libraries(_galopp PRIVATE galopp_train galopp_cli ${GALOPP_TORCH_PYTHON})
     set(GALOPP_PY_DIR ${CMAKE_CURRENT_BINARY_DIR}/python/galopp)
     set_target_properties(_galopp PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${GALOPP_PY_DIR})
     file(GLOB GALOPP_PY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/galopp/*.py)

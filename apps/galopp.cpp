@@ -1,4 +1,6 @@
 // galopp: one command line for evaluation, benchmarks and (with the trainer) training.
+// apps/main.cpp runs it; the Python module runs it too (galopp.distributed), with a
+// torch.distributed process group for data-parallel ranks.
 #include <fmt/chrono.h>
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
@@ -11,6 +13,7 @@
 #include <fstream>
 #include <iostream>
 
+#include "apps/cli.h"
 #include "train/checkpoint.h"
 #include "train/learned_policy.h"
 #include "train/mappo.h"
@@ -136,10 +139,10 @@ int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policie
 }
 
 int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_after, int64_t stop_after,
-              double time_limit) {
+              double time_limit, std::shared_ptr<Collective> given) {
   const EnvConfig env_cfg = cfg_args.load();
   const TrainConfig cfg = cfg_args.load_train();
-  auto dist = collective_from_environment();
+  auto dist = given ? given : collective_from_environment(cfg.device);
   Trainer trainer(env_cfg, cfg, dist);
   if (!trainer.is_main_process()) quiet = true;
   if (!quiet)
@@ -356,8 +359,9 @@ int cmd_bench(const ConfigArgs& cfg_args, const std::vector<int>& env_counts, co
 }  // namespace
 }  // namespace galopp
 
-int main(int argc, char** argv) {
-  using namespace galopp;
+namespace galopp {
+
+int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
   CLI::App app{"galopp: multi-agent persistent monitoring with localization constraints (GALOPP)"};
   app.require_subcommand(1);
 
@@ -440,8 +444,13 @@ int main(int argc, char** argv) {
       eval_opt.progress = !quiet;
       return cmd_eval(eval_cfg, policies, eval_opt, eval_json, eval_checkpoint);
     }
-    if (*train && nproc > 0) return launch_local(nproc, argc, argv);
-    if (*train) return cmd_train(train_cfg, resume, train_quiet, !no_eval, stop_after, time_limit);
+    if (*train && nproc > 0) {
+      if (group) throw ValueError("--nproc-per-node: this process is already a rank of a process group");
+      const std::string device = train_cfg.load_train().device;
+      const bool cpu_ranks = device == "cpu" || (device == "auto" && !torch::cuda::is_available());
+      return launch_local(nproc, cpu_ranks, argc, argv);
+    }
+    if (*train) return cmd_train(train_cfg, resume, train_quiet, !no_eval, stop_after, time_limit, group);
     if (*soak) return cmd_soak(soak_cfg, parse_device(soak_device), soak_envs, soak_steps, soak_check, soak_json);
     if (*bench && list_kernels) {
       for (const auto& name : cuda_step_variants()) std::cout << name << "\n";
@@ -455,3 +464,5 @@ int main(int argc, char** argv) {
   }
   return 0;
 }
+
+}  // namespace galopp

@@ -1,6 +1,7 @@
 // Python access (module galopp._galopp): configs, VecEnv with zero-copy torch tensors,
 // baselines, evaluation, the trainer, policies and renders. Built against the same LibTorch
 // and torch's own pybind11, so tensors cross as the same TensorImpl (no copy).
+#include <torch/csrc/distributed/c10d/ProcessGroup.hpp>
 #include <torch/extension.h>
 
 #include <algorithm>
@@ -8,6 +9,7 @@
 
 #include "train/checkpoint.h"
 #include "train/learned_policy.h"
+#include "apps/cli.h"
 #include "train/mappo.h"
 #include "vecenv/errors.h"
 #include "vecenv/evaluate.h"
@@ -50,6 +52,16 @@ torch::Device parse_device(const std::string& s) {
   } catch (const std::exception&) {
     throw ValueError("device '" + s + "': expected 'cpu' or 'cuda[:index]'");
   }
+}
+
+// A torch.distributed ProcessGroup (Gloo, NCCL, ...) -> the trainer's collective; None -> none.
+// The rank's CUDA device is cuda:LOCAL_RANK (torchrun's), else cuda:RANK of the group.
+std::shared_ptr<Collective> collective_of(const py::object& group) {
+  if (group.is_none()) return nullptr;
+  auto pg = group.cast<c10::intrusive_ptr<c10d::ProcessGroup>>();
+  const char* local = std::getenv("LOCAL_RANK");
+  const int local_rank = local && *local ? std::atoi(local) : pg->getRank();
+  return std::make_shared<Collective>(std::move(pg), local_rank);
 }
 
 py::dict buffers_of(const VecEnv& env) {
@@ -235,6 +247,14 @@ PYBIND11_MODULE(_galopp, m) {
             return d;
           },
           "Parameters by name (tensors shared with the network)")
+      .def(
+          "parameters",
+          [](const Policy& p) {
+            py::dict out;
+            for (const auto& kv : p.net->named_parameters()) out[py::str(kv.key())] = kv.value().detach();
+            return out;
+          },
+          "The network's parameters by name (tensors shared with the policy)")
       .def_property_readonly("num_agents", [](const Policy& p) { return p.net->shape().num_agents; })
       .def_property_readonly("window", [](const Policy& p) { return p.net->shape().window; });
 
@@ -276,13 +296,28 @@ PYBIND11_MODULE(_galopp, m) {
       py::arg("num_threads") = 0, py::arg("sampled") = false,
       "The paper's protocol for a baseline name (rs, rsec, gs) or a Policy");
 
+  m.def(
+      "cli",
+      [](const std::vector<std::string>& args, const py::object& process_group) {
+        auto dist = collective_of(process_group);
+        std::vector<std::string> owned = args;
+        std::vector<char*> argv;
+        for (auto& a : owned) argv.push_back(a.data());
+        argv.push_back(nullptr);
+        py::gil_scoped_release release;
+        return cli_main(static_cast<int>(owned.size()), argv.data(), dist);
+      },
+      py::arg("args"), py::arg("process_group") = py::none(),
+      "Run the galopp command line (args as sys.argv, args[0] the program name) in this process; with a "
+      "torch.distributed process group, `train` runs as this process's rank of it. Returns the exit code");
+
   py::class_<Trainer>(m, "Trainer", "MAPPO trainer (docs/TRAINING.md); train keys as a dict")
-      .def(py::init([](const EnvConfig& env_cfg, const py::dict& train) {
+      .def(py::init([](const EnvConfig& env_cfg, const py::dict& train, const py::object& process_group) {
              TrainConfig t;
              set_all(t, train, "Trainer(train=...)");
-             return std::make_unique<Trainer>(env_cfg, t);
+             return std::make_unique<Trainer>(env_cfg, t, collective_of(process_group));
            }),
-           py::arg("env_config"), py::arg("train") = py::dict())
+           py::arg("env_config"), py::arg("train") = py::dict(), py::arg("process_group") = py::none())
       .def(
           "update",
           [](Trainer& t) {

@@ -20,11 +20,7 @@ target_link_libraries(test_train PRIVATE galopp_train GTest::gtest_main)
 gtest_discover_tests(test_train DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
 
 # Data-parallel training through the CLI launcher.
-add_executable(test_distributed test_distributed.cpp)
-target_link_libraries(test_distributed PRIVATE galopp_train GTest::gtest_main)
-target_compile_definitions(test_distributed PRIVATE GALOPP_CLI_PATH="$<TARGET_FILE:galopp>")
-add_dependencies(test_distributed galopp)
-gtest_discover_tests(test_distributed DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
+# Data-parallel training (Gloo ranks through the Python module): python/tests/test_distributed.py.
 target_compile_definitions(test_train PRIVATE GALOPP_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 # The command line: exit status and message of the built binary (tests/cli_expect.sh). Each

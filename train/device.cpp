@@ -6,11 +6,17 @@
 
 namespace galopp {
 
-torch::Device resolve_device(const std::string& name) {
+torch::Device resolve_device(const std::string& name, int index) {
   if (name == "cpu") return torch::kCPU;
   const bool cuda = torch::cuda::is_available();
   if (name == "cuda" && !cuda) throw ValueError("train device = cuda, but torch sees no CUDA device");
-  return cuda ? torch::Device(torch::kCUDA, 0) : torch::Device(torch::kCPU);
+  if (!cuda) return torch::kCPU;
+  const int count = static_cast<int>(torch::cuda::device_count());
+  if (index < 0 || index >= count) {
+    throw ValueError("train device cuda:" + std::to_string(index) + " (LOCAL_RANK), but this host has " +
+                     std::to_string(count) + " CUDA device(s)");
+  }
+  return torch::Device(torch::kCUDA, static_cast<c10::DeviceIndex>(index));
 }
 
 AutocastScope::AutocastScope(bool enable) : on_(enable) {

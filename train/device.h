@@ -8,8 +8,9 @@
 namespace galopp {
 
 // The train key device: cpu, cuda (an error without a CUDA device) or auto (cuda when
-// torch sees one).
-torch::Device resolve_device(const std::string& name);
+// torch sees one). A CUDA device is cuda:index (a data-parallel rank's LOCAL_RANK); an
+// index past the device count is an error naming both.
+torch::Device resolve_device(const std::string& name, int index = 0);
 
 // bf16 autocast of the network's forward passes on CUDA while in scope (enable: precision
 // bf16); the caller casts the outputs back to float32 before any loss or sampling.

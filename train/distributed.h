@@ -1,11 +1,14 @@
-// Data-parallel collectives for MAPPO over several processes, one per GPU (or CPU shard).
+// Data-parallel collectives for MAPPO over several processes, one per GPU (or CPU shard), on
+// torch.distributed's process groups (c10d): NCCL between CUDA ranks, Gloo between CPU ranks.
 //
-// Rendezvous from the usual variables (RANK, WORLD_SIZE, LOCAL_RANK, MASTER_ADDR,
-// MASTER_PORT), so torchrun-style launchers and schedulers start it; `galopp train
-// --nproc-per-node N` is a convenience launcher. The collectives run over c10d's TCPStore
-// (LibTorch's own rendezvous store): the PyPI LibTorch ships no gloo headers, so
-// ProcessGroupGloo cannot be built against it (docs/DISTRIBUTED.md). Sums are taken in rank
-// order, so every rank gets bit-identical results.
+// Two ways in (docs/DISTRIBUTED.md):
+// - The galopp binary builds NCCL itself (TCPStore rendezvous from RANK, WORLD_SIZE,
+//   MASTER_ADDR, MASTER_PORT; rank r on cuda:LOCAL_RANK), so `torchrun --no-python
+//   build/galopp train ...` and `galopp train --nproc-per-node K` work on CUDA.
+// - Python (`python3 -m galopp.distributed train ...`, also what `--nproc-per-node` starts for
+//   CPU ranks) makes the group with torch.distributed.init_process_group and hands it to the
+//   trainer: the PyPI LibTorch ships no gloo headers, so Gloo is constructed only there.
+// Either way the trainer calls the group's collectives through c10d's base classes.
 #pragma once
 
 #include <torch/torch.h>
@@ -15,38 +18,62 @@
 #include <vector>
 
 namespace c10d {
-class Store;
-}
+class ProcessGroup;
+class Work;
+}  // namespace c10d
 
 namespace galopp {
 
 class Collective {
  public:
-  Collective(int rank, int world_size, const std::string& master_addr, int master_port);
+  // group: a torch.distributed process group (made in Python or by nccl_from_environment).
+  // local_rank: this process's index on its host (the CUDA device of a CUDA rank).
+  Collective(c10::intrusive_ptr<c10d::ProcessGroup> group, int local_rank);
   ~Collective();
 
   int rank() const { return rank_; }
   int world_size() const { return world_; }
-  // In place: every tensor becomes the sum over ranks (taken in rank order).
+  int local_rank() const { return local_rank_; }
+  // The engine of the group's backend for `device`: "nccl", "gloo", ...
+  std::string engine(const torch::Device& device) const;
+  // In place: every tensor becomes the sum over ranks. One flat bucket on the first tensor's
+  // device (no host copy for CUDA tensors), in their dtype (float64 when they differ).
   void all_reduce_sum(std::vector<torch::Tensor>& tensors);
-  // In place: every rank gets root's values.
+  // In place: every rank gets root's values (one flat bucket).
   void broadcast(std::vector<torch::Tensor>& tensors, int root = 0);
   void barrier();
 
  private:
-  std::string key(const std::string& op, int rank, int64_t round) const;
-  int rank_, world_;
-  int64_t round_ = 0;
-  c10::intrusive_ptr<c10d::Store> store_;
+  void wait(const c10::intrusive_ptr<c10d::Work>& work, const char* op) const;
+  torch::Tensor flatten(const std::vector<torch::Tensor>& tensors) const;
+  static void unflatten(const torch::Tensor& flat, std::vector<torch::Tensor>& tensors);
+  c10::intrusive_ptr<c10d::ProcessGroup> group_;
+  int rank_, world_, local_rank_;
 };
 
-// nullptr when WORLD_SIZE is unset or 1; else the collective of this process.
-std::shared_ptr<Collective> collective_from_environment();
+// The rank variables torchrun sets (RANK, WORLD_SIZE, LOCAL_RANK, MASTER_ADDR, MASTER_PORT).
+struct RankEnvironment {
+  int rank = 0, world_size = 1, local_rank = 0;
+  std::string master_addr = "127.0.0.1";
+  int master_port = 29500;
+};
+RankEnvironment rank_environment();
 
-// Starts `nproc` copies of this program (argv without --nproc-per-node) with RANK,
-// LOCAL_RANK, WORLD_SIZE, MASTER_ADDR=127.0.0.1 and MASTER_PORT set; returns 0 when all
-// succeed. The launcher itself hosts the TCPStore (on MASTER_PORT when set, else on a port
-// the kernel assigns) and tells the ranks with GALOPP_LAUNCHER_STORE=1.
-int launch_local(int nproc, int argc, char** argv);
+// Seconds a collective may wait for the other ranks (GALOPP_DIST_TIMEOUT, default 300).
+int collective_timeout_seconds();
+
+// The binary's collective: nullptr when WORLD_SIZE is unset or 1 (unless
+// GALOPP_FORCE_PROCESS_GROUP=1: a group of one, to measure its cost); NCCL for a CUDA device;
+// for a CPU device a ValueError that names the Python entry point (Gloo is made there).
+std::shared_ptr<Collective> collective_from_environment(const std::string& train_device);
+
+// True when this build can make NCCL process groups (CUDA build with NCCL's header).
+bool nccl_available();
+
+// Starts `nproc` ranks on this host with RANK, LOCAL_RANK, WORLD_SIZE, MASTER_ADDR=127.0.0.1
+// and MASTER_PORT (a free port) set: copies of this program (argv without --nproc-per-node)
+// for CUDA ranks, `python3 -m galopp.distributed <argv>` for CPU ranks. Returns 0 when all
+// succeed; when one fails the others are stopped after the collective timeout at most.
+int launch_local(int nproc, bool cpu_ranks, int argc, char** argv);
 
 }  // namespace galopp

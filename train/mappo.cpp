@@ -38,7 +38,10 @@ void check_finite(const torch::Tensor& t, const std::string& what) {
 }  // namespace
 
 Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_ptr<Collective> dist)
-    : env_cfg_(env_cfg), cfg_(cfg), dist_(std::move(dist)), device_(resolve_device(cfg.device)) {
+    : env_cfg_(env_cfg),
+      cfg_(cfg),
+      dist_(std::move(dist)),
+      device_(resolve_device(cfg.device, dist_ ? dist_->local_rank() : 0)) {
   cfg_.validate("Trainer");
   const int world = dist_ ? dist_->world_size() : 1, rank = dist_ ? dist_->rank() : 0;
   if (cfg_.num_envs % world != 0) {
@@ -46,10 +49,9 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
                      " must be a multiple of WORLD_SIZE = " + std::to_string(world));
   }
   local_envs_ = cfg_.num_envs / world;
-  if ((static_cast<int64_t>(cfg_.rollout_steps) * local_envs_) % cfg_.minibatches != 0) {
-    throw ValueError("minibatches = " + std::to_string(cfg_.minibatches) + " must divide each rank's rollout_steps x " +
-                     "num_envs / WORLD_SIZE = " + std::to_string(cfg_.rollout_steps) + " x " +
-                     std::to_string(local_envs_));
+  if ((static_cast<int64_t>(cfg_.rollout_steps) * cfg_.num_envs) % cfg_.minibatches != 0) {
+    throw ValueError("minibatches = " + std::to_string(cfg_.minibatches) + " must divide rollout_steps x num_envs = " +
+                     std::to_string(cfg_.rollout_steps) + " x " + std::to_string(cfg_.num_envs));
   }
   if (env_cfg_.episode_length % cfg_.rollout_steps != 0) {
     throw ValueError("rollout_steps = " + std::to_string(cfg_.rollout_steps) + " must divide episode_length = " +
@@ -328,33 +330,40 @@ torch::Tensor ValueNorm::denormalize(const torch::Tensor& x) const {
 // sums of the logged losses (stats_) and the first minibatch with a non-finite gradient
 // norm (first_bad_), all on the device. Every tensor it reads has a fixed address (the
 // rollout buffers, targets_, mb_idx_ when graphed), so it can be captured as one graph.
-void Trainer::learn_minibatch(const torch::Tensor& idx) {
+void Trainer::learn_minibatch(const torch::Tensor& idx, double weight) {
   const EnvDims& d = env_->dims();
   const int64_t n = static_cast<int64_t>(cfg_.rollout_steps) * local_envs_, N = d.num_agents;
-  const auto obs_mb = obs_.flatten(0, 1).index_select(0, idx);  // [mb, N, 2, g, g]
-  const auto state = state_.view({n, N, kStateDim}), adj = adj_.view({n, N, N});
-  const auto act = actions_.view({n, N}), old_logp = logp_.view({n, N});
-  const auto old_values = raw_values_.view({n}), targets = targets_.view({n}), adv_all = advantages_.view({n});
-  const auto out = policy_forward(obs_mb, state.index_select(0, idx), adj.index_select(0, idx));
-  const auto logp_all = torch::log_softmax(out.logits, -1);
-  const auto logp = logp_all.gather(-1, act.index_select(0, idx).unsqueeze(-1)).squeeze(-1);
-  const auto entropy = -(logp_all.exp() * logp_all).sum(-1);
-  auto adv = adv_all.index_select(0, idx);
-  if (cfg_.advantage_norm) {
-    if (dist_) {  // moments of the minibatch over all ranks
-      std::vector<torch::Tensor> m = {adv.sum(), adv.pow(2).sum(), torch::tensor(static_cast<double>(adv.numel()))};
-      dist_->all_reduce_sum(m);
-      const double cnt = m[2].item<double>(), mean = m[0].item<double>() / cnt;
-      const double var = (m[1].item<double>() - cnt * mean * mean) / std::max(1.0, cnt - 1);
-      adv = (adv - mean) / (std::sqrt(std::max(var, 0.0)) + 1e-8);
-    } else {
-      adv = (adv - adv.mean()) / (adv.std() + 1e-8);
-    }
+  auto adv = advantages_.view({n}).index_select(0, idx);
+  if (cfg_.advantage_norm && dist_) {  // moments of the global minibatch, on the device
+    std::vector<torch::Tensor> m = {
+        torch::stack({adv.sum(), adv.pow(2).sum(), torch::full({}, static_cast<double>(adv.numel()), adv.options())})
+            .to(torch::kFloat64)};
+    dist_->all_reduce_sum(m);
+    const auto cnt = m[0][2], mean = m[0][0] / cnt;
+    const auto var = (m[0][1] - cnt * mean * mean) / (cnt - 1).clamp_min(1.0);
+    adv = ((adv - mean) / (var.clamp_min(0.0).sqrt() + 1e-8)).to(torch::kFloat32);
+  } else if (cfg_.advantage_norm) {
+    adv = (adv - adv.mean()) / (adv.std() + 1e-8);
   }
-  const auto loss = ppo_loss(logp, old_logp.index_select(0, idx), adv, out.value, old_values.index_select(0, idx),
-                             targets.index_select(0, idx), entropy, cfg_, entropy_coef_t_);
   optimizer_->zero_grad();
-  loss.total.backward();
+  // A rank with none of this minibatch's samples contributes zero gradients and losses.
+  PpoLoss loss;
+  const bool any = idx.numel() > 0;
+  if (any) {
+    const auto obs_mb = obs_.flatten(0, 1).index_select(0, idx);  // [mb, N, 2, g, g]
+    const auto state = state_.view({n, N, kStateDim}), adj = adj_.view({n, N, N});
+    const auto act = actions_.view({n, N}), old_logp = logp_.view({n, N});
+    const auto old_values = raw_values_.view({n}), targets = targets_.view({n});
+    const auto out = policy_forward(obs_mb, state.index_select(0, idx), adj.index_select(0, idx));
+    const auto logp_all = torch::log_softmax(out.logits, -1);
+    const auto logp = logp_all.gather(-1, act.index_select(0, idx).unsqueeze(-1)).squeeze(-1);
+    const auto entropy = -(logp_all.exp() * logp_all).sum(-1);
+    loss = ppo_loss(logp, old_logp.index_select(0, idx), adv, out.value, old_values.index_select(0, idx),
+                    targets.index_select(0, idx), entropy, cfg_, entropy_coef_t_);
+    // With ranks each rank's mean loss is weighted by its share, so that the sum over
+    // ranks of the gradients is the gradient of the global minibatch's mean loss.
+    (dist_ ? loss.total * weight : loss.total).backward();
+  }
   // The gradients, in place (with ranks, every parameter has one: all ranks reduce the
   // same list).
   std::vector<torch::Tensor> grads;
@@ -362,10 +371,7 @@ void Trainer::learn_minibatch(const torch::Tensor& idx) {
     if (dist_ && !p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
     if (p.grad().defined()) grads.push_back(p.grad());
   }
-  if (dist_) {  // the mean over ranks of each rank's mean gradient (equal shards)
-    dist_->all_reduce_sum(grads);
-    for (auto& gr : grads) gr.div_(dist_->world_size());
-  }
+  if (dist_) dist_->all_reduce_sum(grads);  // one flat bucket on the device
   // Clipping as torch::nn::utils::clip_grad_norm_, but without reading the norm back:
   // from the first minibatch of this update with a non-finite norm on, Adam's step is a
   // no-op on the device (weights, moments and step counts unchanged; learn() corrects the
@@ -382,12 +388,39 @@ void Trainer::learn_minibatch(const torch::Tensor& idx) {
   } else {
     foreach_adam_step(*optimizer_, skip);
   }
-  const auto row = torch::stack({loss.policy.detach(), loss.value.detach(), loss.entropy.detach(), loss.approx_kl,
+  auto row = any ? torch::stack({loss.policy.detach(), loss.value.detach(), loss.entropy.detach(), loss.approx_kl,
                                  loss.clipfrac, norm.detach()})
-                       .to(torch::kFloat64);
+                       .to(torch::kFloat64)
+                 : torch::zeros({6}, stats_.options());
+  if (dist_) {  // weighted by this rank's share: summed over ranks, the global minibatch's
+    if (!any) row[5].copy_(norm.detach().to(torch::kFloat64));
+    row = row * weight;
+  }
   stats_.add_(torch::where(ok, row, torch::zeros_like(row)));
   first_bad_.copy_(torch::where(torch::logical_not(finite) & (first_bad_ < 0), slot_, first_bad_));
   slot_.add_(1.0);
+}
+
+std::vector<torch::Tensor> Trainer::rank_minibatches(std::vector<int64_t>& counts) {
+  const int64_t K = cfg_.rollout_steps, E = cfg_.num_envs, E_local = local_envs_, n = K * E;
+  const int64_t rank = dist_->rank(), mb = n / cfg_.minibatches;
+  const auto i64 = torch::dtype(torch::kInt64).device(device_);
+  // Every rank draws the permutation of one process over all K x E samples (the same
+  // generator state on every rank); sample k * E + e lives on rank e / E_local.
+  const auto perm = torch::randperm(n, gen_, i64);
+  const auto env = perm.remainder(E), step = perm.div(E, "floor");
+  const auto mine = env.div(E_local, "floor") == rank;
+  const auto local = (step * E_local + env - rank * E_local).masked_select(mine);
+  const auto which = torch::arange(n, i64).div(mb, "floor").masked_select(mine);
+  const auto host = torch::bincount(which, {}, cfg_.minibatches).cpu();
+  counts.assign(host.data_ptr<int64_t>(), host.data_ptr<int64_t>() + cfg_.minibatches);
+  std::vector<torch::Tensor> parts;
+  int64_t offset = 0;
+  for (const int64_t c : counts) {
+    parts.push_back(local.narrow(0, offset, c));
+    offset += c;
+  }
+  return parts;
 }
 
 bool Trainer::use_learn_graph() const { return use_graphs() && cfg_.cuda_graph == "all" && !dist_; }
@@ -420,6 +453,16 @@ void Trainer::learn(UpdateLog& log) {
   const bool graph = use_learn_graph() && process_updates_ > 0;
   const int count = cfg_.epochs * cfg_.minibatches;
   for (int epoch = 0; epoch < cfg_.epochs; ++epoch) {
+    if (dist_) {
+      std::vector<int64_t> counts;
+      const auto parts = rank_minibatches(counts);
+      const double global_mb = static_cast<double>(cfg_.rollout_steps) * cfg_.num_envs / cfg_.minibatches;
+      for (int m = 0; m < cfg_.minibatches; ++m) {
+        learn_minibatch(parts[m], static_cast<double>(counts[m]) / global_mb);
+        if (cfg_.adam == "fused") FusedAdam::advance_host_steps(*optimizer_);
+      }
+      continue;
+    }
     const auto perm = torch::randperm(n, gen_, torch::dtype(torch::kInt64).device(device_));
     for (int m = 0; m < cfg_.minibatches; ++m) {
       const auto idx = perm.narrow(0, m * mb, mb);
@@ -449,10 +492,10 @@ void Trainer::learn(UpdateLog& log) {
                              "checkpoint is kept");
   }
   std::vector<torch::Tensor> sums = {
-      torch::tensor({h[0], h[1], h[2], h[3], h[4], log.explained_variance}, torch::kFloat64)};
-  if (dist_) {  // logged diagnostics: the mean over ranks
+      torch::tensor({h[0], h[1], h[2], h[3], h[4], h[5], log.explained_variance}, torch::kFloat64)};
+  if (dist_) {  // logged diagnostics: the loss sums are weighted by each rank's share
     dist_->all_reduce_sum(sums);
-    sums[0] /= dist_->world_size();
+    sums[0][6].div_(dist_->world_size());  // explained variance: the mean over ranks
   }
   const auto m = sums[0];
   log.policy_loss = m[0].item<double>() / count;
@@ -460,8 +503,8 @@ void Trainer::learn(UpdateLog& log) {
   log.entropy = m[2].item<double>() / count;
   log.approx_kl = m[3].item<double>() / count;
   log.clipfrac = m[4].item<double>() / count;
-  log.explained_variance = m[5].item<double>();
-  log.grad_norm = h[5] / count;  // after the all-reduce: the same on every rank
+  log.explained_variance = m[6].item<double>();
+  log.grad_norm = m[5].item<double>() / count;
 }
 
 // ---------------------------------------------------------------------------------------

@@ -104,7 +104,12 @@ class Trainer {
   void rollout_env_step(int k);
   bool use_graphs() const;
   // One minibatch of the learning phase (graph-capturable; cuda_graph: all captures it).
-  void learn_minibatch(const torch::Tensor& idx);
+  // weight: this rank's share of the global minibatch (its samples / the minibatch's), 1
+  // in one process; a rank may hold none of a minibatch's samples (weight 0).
+  void learn_minibatch(const torch::Tensor& idx, double weight = 1.0);
+  // The minibatches of one epoch with ranks: one permutation of all ranks' samples, drawn
+  // as one process draws it; this rank's indices of each, in order, and their counts.
+  std::vector<torch::Tensor> rank_minibatches(std::vector<int64_t>& counts);
   bool use_learn_graph() const;
 
   EnvConfig env_cfg_;
