@@ -1,0 +1,86 @@
+#!/usr/bin/env bash
+# One device-tool call for the code that needs a GPU and has no CI (docs/DISTRIBUTED.md,
+# docs/GPU.md): builds galopp, the GPU test binaries and the Python module; runs the
+# trainer's CUDA tests (the NaN guard on the CUDA-graph path), the CPU-CUDA differential's
+# Sigma check, the CUDA pytest cases (TorchRL on CUDA), and the NCCL path with world size 1:
+# its parameters against one process and its per-update cost against no process group.
+#   scripts/gpu_dist_check.sh            # results and logs into $OUT
+# Knobs: STAGES (comma list of tests,pytest,nccl; default all), NCCL_STEPS (env-steps per
+# NCCL run, default 2,048,000 = 20 updates of the recipe on open_room).
+set -uo pipefail
+cd "$(dirname "$0")/.."
+export TORCH_CUDA_ARCH_LIST=9.0 OMP_NUM_THREADS=4
+FINAL_OUT=${OUT:-/tmp/galopp_dist_check}
+W=/tmp/galopp_dist_work
+rm -rf "$W"; mkdir -p "$W" "$FINAL_OUT"
+trap 'tar -czf "$FINAL_OUT/dist_check_logs.tar.gz" -C "$W" --exclude="*.pt" . 2>/dev/null; cp "$W/summary.txt" "$FINAL_OUT/" 2>/dev/null' EXIT
+[ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
+BUILD=${BUILD:-build-gpu}
+want() { [[ ",${STAGES:-tests,pytest,nccl}," == *",$1,"* ]]; }
+status() { printf '%-44s %s\n' "$1" "$2" | tee -a "$W/summary.txt"; }
+T0=$(date +%s)
+elapsed() { echo "$(( $(date +%s) - T0 )) s"; }
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$W/gpu.txt"
+
+if cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DGALOPP_CUDA=ON > "$W/cmake.log" 2>&1 &&
+   cmake --build "$BUILD" -j 16 --target galopp test_train test_cuda _galopp > "$W/build.log" 2>&1; then
+  status build "ok [$(elapsed)] $(grep -o 'NCCL process groups [a-z]*' "$W/cmake.log")"
+else
+  status build FAILED; grep -v '^\[' "$W/build.log" | tail -40; tail -20 "$W/cmake.log"; exit 1
+fi
+export PYTHONPATH="$PWD/$BUILD/python:$PWD/python"
+
+if want tests; then
+  timeout 120 "$BUILD/tests/test_train" --gtest_filter='TrainerCuda.*' > "$W/test_train_cuda.log" 2>&1
+  status "test_train TrainerCuda.*" "rc=$? $(grep -cE '^\[       OK' "$W/test_train_cuda.log") ok, $(grep -cE '^\[  FAILED  \] [A-Z]' "$W/test_train_cuda.log") failed [$(elapsed)]"
+  GALOPP_DIFF_STEPS=${DIFF_STEPS:-2000} timeout 150 "$BUILD/tests/test_cuda" > "$W/test_cuda.log" 2>&1
+  status "test_cuda (differential, guards)" "rc=$? $(grep -cE '^\[       OK' "$W/test_cuda.log") ok, $(grep -cE '^\[  FAILED  \] [A-Z]' "$W/test_cuda.log") failed [$(elapsed)]"
+fi
+
+if want pytest; then
+  timeout 150 python3 -m pytest -q -x python/tests/test_torchrl_env.py python/tests/test_galopp.py -k "cuda or torchrl" \
+    > "$W/pytest_cuda.log" 2>&1
+  status "pytest (cuda / torchrl)" "rc=$? $(tail -1 "$W/pytest_cuda.log") [$(elapsed)]"
+fi
+
+if want nccl; then
+  common=(--config configs/open_room.yaml --set device=cuda --set total_env_steps=${NCCL_STEPS:-2048000}
+          --set eval_every=0 --set tensorboard=off --no-eval --quiet)
+  rank1=(env WORLD_SIZE=1 RANK=0 LOCAL_RANK=0 MASTER_ADDR=127.0.0.1 GALOPP_FORCE_PROCESS_GROUP=1)
+  timeout 90 "$BUILD/galopp" train "${common[@]}" --set run_dir="$W/none" > "$W/none.log" 2>&1
+  status "no process group" "rc=$? [$(elapsed)]"
+  timeout 90 "$BUILD/galopp" train "${common[@]}" --set run_dir="$W/none2" > "$W/none2.log" 2>&1
+  status "no process group, again" "rc=$? [$(elapsed)]"
+  timeout 90 "${rank1[@]}" MASTER_PORT=29631 "$BUILD/galopp" train "${common[@]}" --set run_dir="$W/nccl" > "$W/nccl.log" 2>&1
+  status "NCCL world 1 (binary)" "rc=$? [$(elapsed)]"
+  timeout 120 env GALOPP_FORCE_PROCESS_GROUP=1 torchrun --standalone --nproc-per-node 1 --no-python "$BUILD/galopp" train \
+    "${common[@]}" --set run_dir="$W/torchrun" > "$W/torchrun.log" 2>&1
+  status "NCCL world 1 (torchrun --no-python)" "rc=$? [$(elapsed)]"
+  timeout 120 torchrun --standalone --nproc-per-node 1 -m galopp.distributed train "${common[@]}" \
+    --set run_dir="$W/pynccl" > "$W/pynccl.log" 2>&1
+  status "NCCL world 1 (python, cpu:gloo,cuda:nccl)" "rc=$? [$(elapsed)]"
+  python3 - "$W" <<'PY' | tee -a "$W/summary.txt"
+import csv, sys, os
+import galopp
+w = sys.argv[1]
+def params(run):
+    return galopp.load_policy(os.path.join(w, run, "policy.pt"), "cpu").parameters()
+def per_update(run):
+    rows = list(csv.DictReader(open(os.path.join(w, run, "progress.csv"))))
+    rows = [r for r in rows if int(r["update"]) >= 4]  # after the warm-up and graph capture
+    step = int(rows[1]["env_steps"]) - int(rows[0]["env_steps"])
+    return sum(step / float(r["sps"]) for r in rows) / len(rows), len(rows)
+base = params("none")
+for run in ("none2", "nccl", "torchrun", "pynccl"):
+    try:
+        p = params(run)
+        d = max(float((p[k] - base[k]).abs().max()) for k in base)
+        s, n = per_update(run)
+        print(f"{run:10s} max |param - none| = {d:.3g}; per update {s*1e3:.1f} ms (mean of {n})")
+    except Exception as e:  # noqa: BLE001
+        print(f"{run:10s} missing: {e}")
+s, n = per_update("none")
+print(f"{'none':10s} per update {s*1e3:.1f} ms (mean of {n})")
+PY
+fi
+status done "[$(elapsed)]"
