@@ -403,7 +403,7 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
                     "Stop (with a checkpoint at the next episode boundary) once this many env-steps are done; "
                     "the schedule still spans total_env_steps");
   train->add_option("--nproc-per-node", nproc,
-                    "Start this many data-parallel ranks on this host (sets RANK, WORLD_SIZE, MASTER_ADDR/PORT)");
+                    "Start this many data-parallel ranks on this host (RANK, LOCAL_RANK, WORLD_SIZE, MASTER_ADDR/PORT): NCCL between CUDA ranks, Gloo (python3 -m galopp.distributed) between CPU ranks");
   train->add_flag("--resume", resume, "Continue from run_dir/checkpoint.pt");
   train->add_flag("--quiet", train_quiet, "No progress line");
   train->add_flag("--no-eval", no_eval, "Skip the evaluation against the baselines after training");

@@ -6,8 +6,11 @@
 #include <map>
 #include <sstream>
 
+#include "tests/test_errors.h"
 #include "tests/test_util.h"
 #include "train/checkpoint.h"
+#include "train/device.h"
+#include "train/distributed.h"
 #include "train/learned_policy.h"
 #include "train/mappo.h"
 #include "vecenv/errors.h"
@@ -881,6 +884,31 @@ TEST(Trainer, PolicyOfAnotherTeamOrWindowIsRefused) {
                   evaluate(window, "galopp", learned_policy(load_policy(dir + "/policy.pt", torch::kCPU), false), opt);
                 }),
                 {"g = 11", "g = 9"});
+}
+
+// The binary cannot make a Gloo group (no gloo headers in the wheel): CPU ranks started
+// without a launcher are refused, naming both launchers; bad rank variables name the values.
+TEST(Distributed, TheBinaryRefusesCpuRanksAndBadRankVariables) {
+  setenv("WORLD_SIZE", "2", 1);
+  setenv("RANK", "0", 1);
+  const std::string cpu = testing::error_of([] { collective_from_environment("cpu"); });
+  EXPECT_NE(cpu.find("--nproc-per-node"), std::string::npos) << cpu;
+  EXPECT_NE(cpu.find("-m galopp.distributed"), std::string::npos) << cpu;
+  setenv("RANK", "2", 1);
+  const std::string rank = testing::error_of([] { rank_environment(); });
+  EXPECT_NE(rank.find("RANK = 2, WORLD_SIZE = 2"), std::string::npos) << rank;
+  setenv("RANK", "x", 1);
+  EXPECT_NE(testing::error_of([] { rank_environment(); }).find("RANK=x: expected an integer"), std::string::npos);
+  unsetenv("WORLD_SIZE");
+  unsetenv("RANK");
+  EXPECT_EQ(collective_from_environment("cpu"), nullptr);  // one process: no group
+  if (!torch::cuda::is_available()) {
+    EXPECT_NE(testing::error_of([] { resolve_device("cuda", 0); }).find("no CUDA device"), std::string::npos);
+  } else {
+    const int count = static_cast<int>(torch::cuda::device_count());
+    const std::string past = testing::error_of([count] { resolve_device("cuda", count); });
+    EXPECT_NE(past.find("cuda:" + std::to_string(count) + " (LOCAL_RANK)"), std::string::npos) << past;
+  }
 }
 
 }  // namespace
