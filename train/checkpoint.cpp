@@ -1,5 +1,7 @@
 #include "train/checkpoint.h"
 
+#include <c10/core/DeviceGuard.h>
+
 #include <map>
 #include <sstream>
 
@@ -19,6 +21,7 @@ torch::Tensor shape_tensor(const NetShape& s) {
 }  // namespace
 
 void Trainer::save_checkpoint(const std::string& path) {
+  const c10::DeviceGuard guard(device_);
   if (episode_step_ != 0) throw std::logic_error("checkpoints are taken at episode boundaries");
   torch::serialize::OutputArchive archive, model, optim;
   net_->save(model);
@@ -63,6 +66,7 @@ std::map<std::string, std::string> yaml_lines(const std::string& text) {
 }  // namespace
 
 void Trainer::load_checkpoint(const std::string& path) {
+  const c10::DeviceGuard guard(device_);
   torch::serialize::InputArchive archive, model, optim;
   archive.load_from(path, device_);
   // The run must be the checkpoint's: the same env config, team shape and env count.
@@ -123,6 +127,7 @@ void Trainer::load_checkpoint(const std::string& path) {
 }
 
 void Trainer::export_policy(const std::string& path) {
+  const c10::DeviceGuard guard(device_);
   torch::serialize::OutputArchive archive, model;
   net_->save(model);
   archive.write("model", model);

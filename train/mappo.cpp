@@ -8,6 +8,8 @@
 // The machinery it calls lives beside it (train/mappo.h names the files).
 #include "train/mappo.h"
 
+#include <c10/core/DeviceGuard.h>
+
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -43,6 +45,7 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
       dist_(std::move(dist)),
       device_(resolve_device(cfg.device, dist_ ? dist_->local_rank() : 0)) {
   cfg_.validate("Trainer");
+  const c10::DeviceGuard guard(device_);
   const int world = dist_ ? dist_->world_size() : 1, rank = dist_ ? dist_->rank() : 0;
   if (cfg_.num_envs % world != 0) {
     throw ValueError("num_envs = " + std::to_string(cfg_.num_envs) +
@@ -511,6 +514,7 @@ void Trainer::learn(UpdateLog& log) {
 // 6. The update and the run loop
 // ---------------------------------------------------------------------------------------
 UpdateLog Trainer::update() {
+  const c10::DeviceGuard guard(device_);  // a rank on cuda:LOCAL_RANK, a run on cuda:1
   const auto start = std::chrono::steady_clock::now();
   UpdateLog log;
   collect_rollout(log);
@@ -534,6 +538,7 @@ UpdateLog Trainer::traced_update() {
 }
 
 bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, double time_limit_s) {
+  const c10::DeviceGuard guard(device_);  // a rank on cuda:LOCAL_RANK, a run on cuda:1
   const auto started = std::chrono::steady_clock::now();
   make_directories(cfg_.run_dir);
   const std::string ckpt = cfg_.run_dir + "/checkpoint.pt";

@@ -1,5 +1,7 @@
 #include "vecenv/vec_env.h"
 
+#include <c10/core/DeviceGuard.h>
+
 #include <thread>
 
 #include "vecenv/errors.h"
@@ -102,11 +104,18 @@ VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Devi
 #else
     throw ValueError("device = cuda: this build of galopp has no CUDA backend (GALOPP_CUDA=OFF)");
 #endif
+    const int count = static_cast<int>(torch::cuda::device_count());
+    if (device_.has_index() && device_.index() >= count) {
+      throw ValueError("device = " + device_.str() + ": this machine has " + std::to_string(count) + " CUDA device(s)");
+    }
     // "cuda" means the current device: pin the index so that device checks compare equal.
     if (!device_.has_index()) device_ = torch::empty({1}, torch::dtype(torch::kUInt8).device(device_)).device();
   } else if (!device_.is_cpu()) {
     throw ValueError("device = " + device_.str() + ": expected cpu or cuda");
   }
+  // Every entry point runs on the env's device (the backend sets kernel attributes and
+  // allocates on the current device): device = cuda:1 works whatever device is current.
+  const c10::DeviceGuard guard(device_);
   config_.validate("VecEnv");
   if (num_envs < 1 || num_envs > (1 << 24)) {
     throw ValueError("num_envs = " + std::to_string(num_envs) + ": expected 1..16777216");
@@ -208,11 +217,13 @@ EnvPtrs VecEnv::pointers(const int32_t* actions) const {
 }
 
 void VecEnv::reset() {
+  const c10::DeviceGuard guard(device_);
   if (started_) buffer(Buffer::kEpisode).add_(1);
   restart_episodes();
 }
 
 void VecEnv::restart_episodes() {
+  const c10::DeviceGuard guard(device_);  // kernels and allocations on this env's device
   started_ = true;
   backend_->reset(dims_, pointers(actions().data_ptr<int32_t>()), stream());
 }
@@ -245,6 +256,7 @@ void VecEnv::check_actions(const torch::Tensor& actions) const {
 }
 
 void VecEnv::step(const torch::Tensor& actions) {
+  const c10::DeviceGuard guard(device_);  // kernels and allocations on this env's device
   check_actions(actions);
   backend_->step(dims_, pointers(actions.data_ptr<int32_t>()), stream());
 }
@@ -252,6 +264,7 @@ void VecEnv::step(const torch::Tensor& actions) {
 void VecEnv::step() { step(actions()); }
 
 void VecEnv::baseline_actions(Baseline kind, torch::Tensor out) {
+  const c10::DeviceGuard guard(device_);  // kernels and allocations on this env's device
   if (!out.defined()) out = actions();
   if (out.scalar_type() != torch::kInt32 || out.device() != device_ || !out.is_contiguous() ||
       out.numel() != static_cast<int64_t>(dims_.num_envs) * dims_.num_agents) {
@@ -261,12 +274,14 @@ void VecEnv::baseline_actions(Baseline kind, torch::Tensor out) {
 }
 
 const torch::Tensor& VecEnv::policy_noise() {
+  const c10::DeviceGuard guard(device_);  // kernels and allocations on this env's device
   backend_->policy_noise(dims_, pointers(actions().data_ptr<int32_t>()), noise_.data_ptr<float>(), stream());
   return noise_;
 }
 
 void VecEnv::check_errors() {
   if (!device_.is_cuda()) return;
+  const c10::DeviceGuard guard(device_);
   const auto word = error_word_.cpu();
   const int32_t* w = word.data_ptr<int32_t>();
   if (w[0] != 0) {
