@@ -48,6 +48,59 @@ TEST(RSEC, NeverLosesLocalizationFromAConnectedSpawn) {
   }
 }
 
+// SPEC 12, RSEC's try order and the rule for agents already decided. 12 x 12 open map,
+// rho = 2, 4096 envs in one state: anchor 0 on (5, 5), auxiliary 1 on (5, 7) (localized,
+// distance 2), auxiliary 2 on (0, 11) (unlocalized: it constrains no one). By hand:
+// - agent 0, with agent 1 where it is now: only stay (distance 2) and right (to (5, 6),
+//   distance 1) keep agent 1 localized; a uniform try order keeps each with p = 1/2.
+// - agent 1, with agent 0 where it decided: after stay, only stay and left (to (5, 6));
+//   after right (anchor on (5, 6)) all five actions (distances 1, sqrt 2, sqrt 2, 0, 2).
+// So (a0, a1) = (0, 0), (0, 3) with p = 1/4 each and (4, a) with p = 1/10 each; had agent 1
+// seen agent 0 on (5, 5), (4, 1), (4, 2), (4, 4) would never occur. Agent 2: every action
+// keeps the others localized: uniform over five.
+TEST(RSEC, TriesActionsInAUniformOrderAndSeesDecidedAgentsWhereTheyGo) {
+  VecEnv env(small_config(write_map("rsec12", open_rows(12, 12)), 3, 1, 2, 2.0), 4096, 23);
+  place_all(env, {{5, 5}, {5, 7}, {0, 11}});
+  env.step(actions_of(env, {0, 0, 0}));  // graph and localized flags of these positions
+  ASSERT_EQ(env.buffer(Buffer::kLocalized).select(1, 1).min().item<int>(), 1);
+  ASSERT_EQ(env.buffer(Buffer::kLocalized).select(1, 2).max().item<int>(), 0);
+  env.baseline_actions(kBaselineRSEC);
+  auto acts = env.actions().accessor<int32_t, 2>();
+  std::vector<double> joint(25, 0.0), third(5, 0.0);
+  for (int e = 0; e < 4096; ++e) {
+    joint[acts[e][0] * 5 + acts[e][1]] += 1;
+    third[acts[e][2]] += 1;
+  }
+  const int allowed[7] = {0 * 5 + 0, 0 * 5 + 3, 4 * 5 + 0, 4 * 5 + 1, 4 * 5 + 2, 4 * 5 + 3, 4 * 5 + 4};
+  const double p[7] = {0.25, 0.25, 0.1, 0.1, 0.1, 0.1, 0.1};
+  std::vector<double> observed, expected;
+  double inside = 0;
+  for (int k = 0; k < 7; ++k) {
+    observed.push_back(joint[allowed[k]]);
+    expected.push_back(4096 * p[k]);
+    inside += joint[allowed[k]];
+  }
+  EXPECT_EQ(inside, 4096.0) << "an (a0, a1) that breaks localization was chosen";
+  EXPECT_LT(pearson(observed, expected), chi2_critical_p001(6));
+  EXPECT_LT(pearson(third, std::vector<double>(5, 4096 / 5.0)), chi2_critical_p001(4));
+  // The choice keeps the auxiliary localized after the move.
+  env.step();
+  EXPECT_EQ(env.buffer(Buffer::kLocalized).select(1, 1).min().item<int>(), 1);
+}
+
+// SPEC 12: "if none qualifies, it stays". From consistent flags, staying always qualifies;
+// here the agents are moved apart behind the env's back, so that the flags still say
+// auxiliary 1 is localized while no action of either agent can reconnect it.
+TEST(RSEC, StaysWhenNoActionKeepsALocalizedAuxiliaryLocalized) {
+  VecEnv env(small_config(write_map("rsec12_stay", open_rows(12, 12)), 2, 1, 2, 2.0), 512, 24);
+  place_all(env, {{5, 5}, {5, 6}});
+  env.step(actions_of(env, {0, 0}));
+  ASSERT_EQ(env.buffer(Buffer::kLocalized).select(1, 1).min().item<int>(), 1);
+  place_all(env, {{0, 0}, {11, 11}});
+  env.baseline_actions(kBaselineRSEC);
+  EXPECT_EQ(env.actions().abs().max().item<int>(), 0);
+}
+
 TEST(RSEC, StillMoves) {
   VecEnv env(EnvConfig{}, 16, 2);
   int64_t moves = 0;

@@ -1,6 +1,7 @@
 // EnvConfig loading and validation; map files, the shipped maps, random maps, the pool.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <string>
@@ -206,6 +207,57 @@ TEST(Maps, RandomMapsReachDensityAreConnectedAndReproducible) {
   EXPECT_EQ(random_map(30, 30, 0.2, 42, 3).obstacles, random_map(30, 30, 0.2, 42, 3).obstacles);
   EXPECT_NE(random_map(30, 30, 0.2, 42, 3).obstacles, random_map(30, 30, 0.2, 43, 3).obstacles);
   EXPECT_NE(random_map(30, 30, 0.2, 42, 3).obstacles, random_map(30, 30, 0.2, 42, 4).obstacles);
+}
+
+// SPEC 9: rectangle sides are drawn uniformly in [2, 9] and the rectangle is placed
+// uniformly. A target density below one cell (random_map itself, below the config's 5%
+// floor) stops after the first rectangle, so each map is one rectangle read back from its
+// obstacle cells; 12 x 12 fits every side, and one rectangle never splits the free space.
+TEST(Maps, RandomRectangleSidesAreUniformIn2To9AndPlacedUniformly) {
+  const int H = 12, W = 12, n = 8000;
+  std::vector<std::vector<int>> sides(10, std::vector<int>(10, 0));  // [h][w]
+  std::vector<std::vector<int>> top(10, std::vector<int>(H, 0));     // [h][first row]
+  std::vector<std::vector<int>> left(10, std::vector<int>(W, 0));    // [w][first column]
+  for (int i = 0; i < n; ++i) {
+    const GridMap m = random_map(H, W, 1e-6, 77, i);
+    int r0 = H, r1 = -1, c0 = W, c1 = -1, cells = 0;
+    for (int r = 0; r < H; ++r) {
+      for (int c = 0; c < W; ++c) {
+        if (!m.obstacles[r * W + c]) continue;
+        r0 = std::min(r0, r), r1 = std::max(r1, r), c0 = std::min(c0, c), c1 = std::max(c1, c);
+        ++cells;
+      }
+    }
+    const int h = r1 - r0 + 1, w = c1 - c0 + 1;
+    ASSERT_EQ(cells, h * w) << "map " << i << " is not one solid rectangle";
+    ASSERT_TRUE(h >= 2 && h <= 9 && w >= 2 && w <= 9) << "map " << i << ": " << h << " x " << w;
+    ++sides[h][w], ++top[h][r0], ++left[w][c0];
+  }
+  // Pearson's chi-square over the 64 equally likely (h, w), 63 degrees of freedom; critical
+  // value at p = 0.001: scipy.stats.chi2.ppf(0.999, 63) = 103.44.
+  double chi_sides = 0;
+  for (int h = 2; h <= 9; ++h) {
+    for (int w = 2; w <= 9; ++w) {
+      const double e = n / 64.0;
+      chi_sides += (sides[h][w] - e) * (sides[h][w] - e) / e;
+    }
+  }
+  EXPECT_LT(chi_sides, 103.44);
+  // Given its side s, the first row (column) is uniform over 0..H-s: one chi-square with
+  // H - s degrees of freedom per side, rows and columns: 2 * (10 + 9 + ... + 3) = 104 in
+  // all; chi2.ppf(0.999, 104) = 154.31.
+  double chi_place = 0;
+  for (auto* counts : {&top, &left}) {
+    for (int side = 2; side <= 9; ++side) {
+      const auto& row = (*counts)[side];
+      double total = 0;
+      for (int x = 0; x < H; ++x) total += row[x];
+      if (total == 0) continue;  // a side never drawn: chi_sides has failed already
+      const double e = total / (H - side + 1);
+      for (int x = 0; x <= H - side; ++x) chi_place += (row[x] - e) * (row[x] - e) / e;
+    }
+  }
+  EXPECT_LT(chi_place, 154.31);
 }
 
 TEST(Maps, PoolFromConfigAndSeed) {

@@ -1,6 +1,7 @@
 // Hand-computed cases for each rule of kernels/rules.h (SPEC 2-6, 8, 11).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -240,13 +241,21 @@ TEST(Penalty, DecayCapAndStaleness) {
   EXPECT_EQ(staleness(-400.0f, 400.0f), 1.0f);
 }
 
+// SPEC 8, channel 1. most_taps: the most source cells that one destination interval
+// [i s/d, (i+1) s/d) overlaps by more than OpenCV's 1e-3, counted by hand (e.g. 23 -> 7,
+// scale 3.286: [9.857, 13.143) meets cells 9..13, five taps; 48 -> 15, scale 3.2: every
+// interval meets four cells, one fewer than the bound ceil(3.2) + 1).
 TEST(InterArea, TapsSumToOneAndCoverTheSource) {
-  for (auto [s, d] :
-       std::vector<std::pair<int, int>>{{30, 15}, {30, 11}, {30, 13}, {17, 7}, {23, 7}, {64, 15}, {48, 15}, {15, 15}}) {
+  struct Case {
+    int s, d, most_taps;
+  };
+  for (const Case& k : std::vector<Case>{
+           {30, 15, 2}, {30, 11, 4}, {30, 13, 4}, {17, 7, 4}, {23, 7, 5}, {64, 15, 6}, {48, 15, 4}, {15, 15, 1}}) {
+    const int s = k.s, d = k.d;
     std::vector<AreaTap> taps;
     const int mt = area_tap_table(s, d, &taps);
-    EXPECT_LE(mt, area_tap_bound(s, d));
-    if (s % d == 0) EXPECT_EQ(mt, s / d) << "integer scale: exactly scale taps";
+    EXPECT_EQ(mt, k.most_taps) << s << "->" << d;
+    EXPECT_GE(area_tap_bound(s, d), k.most_taps) << s << "->" << d;
     std::vector<double> cover(s, 0.0);
     for (int i = 0; i < d; ++i) {
       double sum = 0;
@@ -261,6 +270,44 @@ TEST(InterArea, TapsSumToOneAndCoverTheSource) {
       EXPECT_NEAR(sum, 1.0, 1e-6) << s << "->" << d << " index " << i;
     }
     for (int x = 0; x < s; ++x) EXPECT_NEAR(cover[x], 1.0, 1e-5) << s << "->" << d << " src " << x;
+  }
+}
+
+// SPEC 8, channel 1: the weight of source cell x in destination index i is INTER_AREA's,
+// overlap([x, x + 1), [i s/d, (i+1) s/d)) / (s/d), zero below OpenCV's 1e-3 overlap.
+TEST(InterArea, TapWeightsAreTheOverlapsOverTheScale) {
+  // By hand, 30 -> 11 (scale 30/11): index 0 covers [0, 2.727): cells 0, 1 whole, 0.727 of
+  // cell 2: weights 11/30, 11/30, 8/30. Index 1 covers [2.727, 5.455): 3/30, 11/30, 11/30, 5/30.
+  std::vector<AreaTap> t;
+  const int mt = area_tap_table(30, 11, &t);
+  ASSERT_EQ(mt, 4);
+  const int src0[] = {0, 1, 2}, src1[] = {2, 3, 4, 5};
+  const double w0[] = {11.0 / 30, 11.0 / 30, 8.0 / 30}, w1[] = {3.0 / 30, 11.0 / 30, 11.0 / 30, 5.0 / 30};
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ(t[k].src, src0[k]);
+    EXPECT_NEAR(t[k].weight, w0[k], 1e-6);
+  }
+  EXPECT_EQ(t[3].weight, 0.0f);  // index 0 uses three of the four taps
+  for (int k = 0; k < 4; ++k) {
+    EXPECT_EQ(t[mt + k].src, src1[k]);
+    EXPECT_NEAR(t[mt + k].weight, w1[k], 1e-6);
+  }
+  // More sizes (12 -> 9 is Observations.WindowAsWideAsTheMap), against the overlap formula.
+  for (auto [s, d] : std::vector<std::pair<int, int>>{{30, 15}, {30, 11}, {17, 7}, {23, 7}, {64, 15}, {12, 9}}) {
+    std::vector<AreaTap> taps;
+    const int n = area_tap_table(s, d, &taps);
+    const double scale = static_cast<double>(s) / d;
+    for (int i = 0; i < d; ++i) {
+      std::vector<double> got(s, 0.0);
+      for (int k = 0; k < n; ++k) {
+        if (taps[i * n + k].weight > 0) got[taps[i * n + k].src] += taps[i * n + k].weight;
+      }
+      for (int x = 0; x < s; ++x) {
+        const double overlap = std::min<double>(x + 1, (i + 1) * scale) - std::max<double>(x, i * scale);
+        const double want = overlap > 1e-3 ? overlap / scale : 0.0;
+        EXPECT_NEAR(got[x], want, 1e-6) << s << "->" << d << " index " << i << " src " << x;
+      }
+    }
   }
 }
 

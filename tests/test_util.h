@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <fstream>
 #include <string>
 #include <utility>
@@ -51,6 +52,39 @@ inline void place(VecEnv& env, int e, const std::vector<std::pair<int, int>>& ce
     pos[e][i][1] = cells[i].second;
     st[e][i] = torch::tensor({float(cells[i].first), float(cells[i].second), 0.f, 0.f, 0.f, 0.f});
   }
+}
+
+// place() in every env of the batch at once.
+inline void place_all(VecEnv& env, const std::vector<std::pair<int, int>>& cells) {
+  auto pos = env.buffer(Buffer::kPosition);
+  auto st = env.buffer(Buffer::kState);
+  for (size_t i = 0; i < cells.size(); ++i) {
+    const int64_t a = static_cast<int64_t>(i);
+    pos.select(1, a).select(1, 0).fill_(cells[i].first);
+    pos.select(1, a).select(1, 1).fill_(cells[i].second);
+    st.select(1, a).copy_(
+        torch::tensor({float(cells[i].first), float(cells[i].second), 0.f, 0.f, 0.f, 0.f}).expand({env.num_envs(), 6}));
+  }
+}
+
+// Upper 0.1% point of the chi-square distribution with df degrees of freedom, by the
+// Wilson-Hilferty approximation; slightly above the exact value (scipy.stats.chi2.ppf(0.999,
+// df): df 4: 18.72 vs 18.47, df 6: 22.68 vs 22.46, df 23: 49.85 vs 49.73, df 503: 606.76 vs
+// 606.74).
+inline double chi2_critical_p001(int df) {
+  const double z = 3.090232306;  // standard normal upper 0.1% point
+  const double k = df, a = 2.0 / (9.0 * k);
+  const double c = 1.0 - a + z * std::sqrt(a);
+  return k * c * c * c;
+}
+
+// Pearson's statistic sum (observed - expected)^2 / expected.
+inline double pearson(const std::vector<double>& observed, const std::vector<double>& expected) {
+  double chi = 0;
+  for (size_t k = 0; k < observed.size(); ++k) {
+    chi += (observed[k] - expected[k]) * (observed[k] - expected[k]) / expected[k];
+  }
+  return chi;
 }
 
 inline torch::Tensor actions_of(const VecEnv& env, const std::vector<int>& per_agent) {

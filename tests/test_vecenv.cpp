@@ -1,5 +1,6 @@
 // VecEnv on the CPU backend: golden scenarios for each step rule, the invariant over long
 // random runs, determinism, auto-reset, and every bad input of SPEC 11.
+#include <algorithm>
 #include <cmath>
 #include <set>
 
@@ -102,16 +103,19 @@ TEST_F(Scenario, MultiHopLocalizationThroughTheGraph) {
 
 TEST_F(Scenario, KalmanCovarianceThroughTheEnv) {
   VecEnv env(cfg(2, 1), 1, 0);
-  place(env, 0, {{0, 0}, {11, 11}});
+  place(env, 0, {{3, 7}, {11, 11}});
   auto st = env.state()[0];
   for (int k = 1; k <= 3; ++k) {
-    env.step(actions_of(env, {0, 0}));
+    env.step(actions_of(env, {4, 0}));  // the anchor walks right, out of the auxiliary's range
     EXPECT_FLOAT_EQ(st[1][2].item<float>(), 0.5f * k);
     EXPECT_FLOAT_EQ(st[1][5].item<float>(), 0.5f * k);
     EXPECT_EQ(st[1][3].item<float>(), 0.0f);
-    EXPECT_EQ(st[0][2].item<float>(), 0.0f);  // anchors: exact
-    EXPECT_EQ(st[0][0].item<float>(), 0.0f);
+    // Anchors (SPEC 4): mu is the true cell (3, 7 + k), Sigma = 0, exactly.
+    EXPECT_EQ(st[0][0].item<float>(), 3.0f);
+    EXPECT_EQ(st[0][1].item<float>(), 7.0f + k);
+    for (int j = 2; j < 6; ++j) EXPECT_EQ(st[0][j].item<float>(), 0.0f);
   }
+  EXPECT_EQ(env.buffer(Buffer::kLocalized)[0][1].item<int>(), 0);
   // Dead reckoning drifts by N(0, 0.5) per step: after 3 steps within ~6 sigma.
   EXPECT_LT(std::abs(st[1][0].item<float>() - 11.0f), 6 * std::sqrt(1.5f));
   // Move the anchor next to the auxiliary: the update collapses the covariance.
@@ -122,6 +126,111 @@ TEST_F(Scenario, KalmanCovarianceThroughTheEnv) {
   EXPECT_NEAR(st[1][2].item<float>(), 1e-4 * 2.0 / 2.0001, 1e-9);
   EXPECT_NEAR(st[1][0].item<float>(), 11.0f, 0.05f);
   EXPECT_NEAR(st[1][1].item<float>(), 11.0f, 0.05f);
+}
+
+// SPEC 2: moves are simultaneous and agents may share a cell: two agents stepping into the
+// same cell both arrive there.
+TEST_F(Scenario, TwoAgentsEnteringOneCellBothArrive) {
+  VecEnv env(cfg(2, 1), 1, 0);
+  place(env, 0, {{5, 4}, {5, 6}});
+  env.step(actions_of(env, {4, 3}));  // right, left: both into (5, 5)
+  auto pos = env.buffer(Buffer::kPosition)[0];
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ(pos[i][0].item<int>(), 5) << "agent " << i;
+    EXPECT_EQ(pos[i][1].item<int>(), 5) << "agent " << i;
+  }
+  EXPECT_EQ(env.buffer(Buffer::kAdjacency)[0][0][1].item<int>(), 1);  // distance 0 <= rho
+  EXPECT_EQ(env.buffer(Buffer::kLocalized)[0][1].item<int>(), 1);
+  EXPECT_EQ(env.reward()[0].item<float>(), -(144.0f - 25.0f));  // one 5 x 5 window seen
+  // Both leave the shared cell the next step, in opposite directions.
+  env.step(actions_of(env, {1, 2}));
+  EXPECT_EQ(pos[0][0].item<int>(), 4);
+  EXPECT_EQ(pos[1][0].item<int>(), 6);
+}
+
+// SPEC 2: two agents swapping cells pass through each other (no collisions): each ends on
+// the other's cell. A simulator that blocked the swap would leave both where they were.
+TEST_F(Scenario, TwoAgentsSwapCells) {
+  VecEnv env(cfg(2, 1), 1, 0);
+  place(env, 0, {{5, 4}, {5, 5}});
+  env.step(actions_of(env, {4, 3}));
+  auto pos = env.buffer(Buffer::kPosition)[0];
+  EXPECT_EQ(pos[0][1].item<int>(), 5);
+  EXPECT_EQ(pos[1][1].item<int>(), 4);
+  EXPECT_EQ(pos[0][0].item<int>(), 5);
+  EXPECT_EQ(pos[1][0].item<int>(), 5);
+  // The auxiliary's filter saw the displacement (0, -1): localized, mu near (5, 4).
+  EXPECT_NEAR(env.state()[0][1][1].item<float>(), 4.0f, 0.05f);
+  EXPECT_EQ(env.reward()[0].item<float>(), -(144.0f - 30.0f));  // rows 3..7, columns 2..7 seen
+}
+
+// SPEC 4: the filter's u is the actual displacement. Two envs of one seed draw the same
+// noise (same env, episode, step, agent): an auxiliary that moves and one that stays differ
+// in mu by exactly the displacement; a move into an obstacle or off the grid adds nothing,
+// where the action's direction would add one cell.
+TEST(Kalman, DisplacementIsTheActualMoveAndABlockedMoveAddsNothing) {
+  auto rows = open_rows(12, 12);
+  rows[5][8] = '#';
+  const EnvConfig c = small_config(write_map("kalman_wall", rows), 2, 1, 2, 3.0);
+  VecEnv moving(c, 1, 5), staying(c, 1, 5);
+  for (VecEnv* e : {&moving, &staying}) place(*e, 0, {{0, 0}, {5, 6}});  // unlocalized auxiliary
+  // right to (5, 7); right into the obstacle (5, 8): stays; down to (6, 7).
+  const int acts[3] = {4, 4, 2};
+  const float want_dr[3] = {0, 0, 1}, want_dc[3] = {1, 1, 1};
+  const int want_r[3] = {5, 5, 6}, want_c[3] = {7, 7, 7};
+  for (int k = 0; k < 3; ++k) {
+    moving.step(actions_of(moving, {0, acts[k]}));
+    staying.step(actions_of(staying, {0, 0}));
+    ASSERT_EQ(moving.buffer(Buffer::kLocalized)[0][1].item<int>(), 0);
+    EXPECT_EQ(moving.buffer(Buffer::kPosition)[0][1][0].item<int>(), want_r[k]) << "step " << k;
+    EXPECT_EQ(moving.buffer(Buffer::kPosition)[0][1][1].item<int>(), want_c[k]) << "step " << k;
+    auto a = moving.state()[0][1], b = staying.state()[0][1];
+    EXPECT_NEAR(a[0].item<float>() - b[0].item<float>(), want_dr[k], 1e-5) << "step " << k;
+    EXPECT_NEAR(a[1].item<float>() - b[1].item<float>(), want_dc[k], 1e-5) << "step " << k;
+    EXPECT_TRUE(torch::equal(a.slice(0, 2), b.slice(0, 2))) << "Sigma does not depend on u";
+  }
+  // Off the grid: down from row 11 stays; the state equals the staying twin's bit for bit.
+  for (VecEnv* e : {&moving, &staying}) place(*e, 0, {{0, 0}, {11, 3}});
+  moving.step(actions_of(moving, {0, 2}));
+  staying.step(actions_of(staying, {0, 0}));
+  EXPECT_TRUE(torch::equal(moving.state(), staying.state()));
+  // Localized, from Sigma = 0: mu = (1 - K) mu_bar + K z and both mu_bar and z shift by u,
+  // so mu shifts by u exactly; ignoring u would shift it by K u = u - 2.0e-4 u.
+  for (VecEnv* e : {&moving, &staying}) place(*e, 0, {{6, 5}, {6, 6}});
+  moving.step(actions_of(moving, {0, 2}));  // to (7, 6): distance^2 2 <= 9
+  staying.step(actions_of(staying, {0, 0}));
+  ASSERT_EQ(moving.buffer(Buffer::kLocalized)[0][1].item<int>(), 1);
+  EXPECT_NEAR(moving.state()[0][1][0].item<float>() - staying.state()[0][1][0].item<float>(), 1.0f, 2e-5);
+  EXPECT_NEAR(moving.state()[0][1][1].item<float>() - staying.state()[0][1][1].item<float>(), 0.0f, 2e-5);
+}
+
+// SPEC 4 noise scales: process noise O_t = 0.5 I, measurement noise Q_t = 1e-4 I. One step
+// from mu = true cell, Sigma = 0, in 4096 envs (8192 errors, rows and columns):
+// unlocalized, mu - p = eps ~ N(0, 0.5); localized, mu - p = (1 - K) eps + K delta with
+// K = 0.5 / 0.5001, variance (1 - K)^2 0.5 + K^2 1e-4 = 0.99980e-4. sum(err^2) / variance is
+// chi-square with 8192 degrees of freedom: inside [7777.4, 8619.7] with p = 0.999 (scipy
+// chi2.ppf(0.0005 and 0.9995, 8192)). A scale of 0.25, 1, sqrt(0.5) or 1e-2 falls far outside.
+TEST(Kalman, NoiseScalesAreTheSpecs) {
+  VecEnv env(small_config(write_map("kalman_noise12", open_rows(12, 12)), 2, 1, 2, 3.0), 4096, 31);
+  auto chi = [&](double variance) {
+    auto err = env.state().select(1, 1).slice(1, 0, 2).to(torch::kFloat64) - 11.0;
+    EXPECT_NEAR(err.mean().item<double>(), 0.0, 5 * std::sqrt(variance / 8192));
+    return (err * err).sum().item<double>() / variance;
+  };
+  place_all(env, {{0, 0}, {11, 11}});
+  env.step(actions_of(env, {0, 0}));
+  ASSERT_EQ(env.buffer(Buffer::kLocalized).select(1, 1).max().item<int>(), 0);
+  EXPECT_EQ(env.state().select(1, 1).select(1, 2).min().item<float>(), 0.5f);
+  const double process = chi(0.5);
+  EXPECT_GT(process, 7777.4);
+  EXPECT_LT(process, 8619.7);
+  place_all(env, {{11, 9}, {11, 11}});
+  env.step(actions_of(env, {0, 0}));
+  ASSERT_EQ(env.buffer(Buffer::kLocalized).select(1, 1).min().item<int>(), 1);
+  const double k = 0.5 / 0.5001;
+  const double measured = chi((1 - k) * (1 - k) * 0.5 + k * k * 1e-4);
+  EXPECT_GT(measured, 7777.4);
+  EXPECT_LT(measured, 8619.7);
 }
 
 TEST(Observations, LocalMapValuesAtTheEdgeAndBehindObstacles) {
@@ -142,10 +251,41 @@ TEST(Observations, LocalMapValuesAtTheEdgeAndBehindObstacles) {
   EXPECT_FALSE(std::signbit(seen));                        // a fresh cell is +0.0
   EXPECT_EQ(local[3][2].item<float>(), 0.0f);              // (1,0) visible
   EXPECT_FLOAT_EQ(local[2][4].item<float>(), 1.0f / 400);  // (0,2) hidden behind (0,1): decayed once
-  // Mini-map: whole 8x8 map into 5x5, obstacles -1: values in [-1, 1].
+  // Mini-map (SPEC 8): the 8 x 8 image into 5 x 5, scale 1.6, INTER_AREA weight of source
+  // cell x in pixel y = overlap([x, x + 1), [1.6 y, 1.6 y + 1.6)) / 1.6. Both anchors are
+  // adjacent, so M_0 = R: 0 in the seen cells of (0, 0) (rows and columns 0..2, less the
+  // obstacle (0, 1) and the cells (0, 2), (1, 2) behind it) and of (7, 7) (rows and columns
+  // 5..7), -1 at (0, 1), 1/400 elsewhere.
+  std::vector<std::vector<float>> img(8, std::vector<float>(8, 1.0f / 400));
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) img[r][c] = 0.0f;
+  }
+  img[0][2] = img[1][2] = 1.0f / 400;
+  img[0][1] = -1.0f;
+  for (int r = 5; r < 8; ++r) {
+    for (int c = 5; c < 8; ++c) img[r][c] = 0.0f;
+  }
+  auto w = [](int y, int x) {
+    return std::max(0.0, std::min(x + 1.0, 1.6 * (y + 1)) - std::max(x + 0.0, 1.6 * y)) / 1.6;
+  };
   auto mini = env.obs()[0][0][1];
-  EXPECT_GE(mini.min().item<float>(), -1.0f);
-  EXPECT_LE(mini.max().item<float>(), 1.0f);
+  for (int y = 0; y < 5; ++y) {
+    for (int x = 0; x < 5; ++x) {
+      double want = 0;
+      for (int r = 0; r < 8; ++r) {
+        for (int c = 0; c < 8; ++c) want += w(y, r) * w(x, c) * img[r][c];
+      }
+      EXPECT_NEAR(mini[y][x].item<float>(), want, 1e-6) << "mini-map pixel (" << y << ", " << x << ")";
+    }
+  }
+  // Four pixels by hand: (0, 0) = 0.625 * 0.375 * -1 from the obstacle; (0, 1) takes rows
+  // 0, 1 (0.625, 0.375) and columns 1, 2, 3 (0.25, 0.625, 0.125); (2, 2) is all decayed;
+  // (4, 4) all seen.
+  EXPECT_NEAR(mini[0][0].item<float>(), -0.234375, 1e-6);
+  EXPECT_NEAR(mini[0][1].item<float>(), 0.625 * (-0.25 + 0.75 / 400) + 0.375 * 0.75 / 400, 1e-6);
+  EXPECT_NEAR(mini[2][2].item<float>(), 1.0 / 400, 1e-6);
+  EXPECT_EQ(mini[4][4].item<float>(), 0.0f);
+  EXPECT_EQ(env.obs()[0][1][1].sub(mini).abs().max().item<float>(), 0.0f);  // M_1 = M_0
 }
 
 TEST(Centralized, EveryAgentMapIsTheGroundTruth) {
@@ -287,6 +427,106 @@ TEST(Spawn, FallsBackToTheFirstAnchorsCell) {
   EXPECT_EQ(env.buffer(Buffer::kLocalized).min().item<int>(), 1);  // distance 0 <= rho
 }
 
+// SPEC 10: agents 0..K-1 are the anchors and are drawn first, each uniform over the free
+// cells not yet taken and unconstrained; each auxiliary is drawn (uniform over the untaken
+// cells) until it lands within rho of a placed agent. 5 x 5 open map, N = 3, K = 2, rho = 1,
+// 4096 envs x 16 episodes = 65536 spawns. Tests at p = 0.001 (fixed seed: deterministic).
+TEST(Spawn, AnchorsFirstAndEachDrawUniformOverUntakenCells) {
+  VecEnv env(small_config(write_map("open5", open_rows(5, 5)), 3, 2, 1, 1.0), 4096, 13);
+  const int episodes = 16;
+  std::vector<double> pairs(25 * 25, 0.0);
+  // Per ordered anchor pair (a0, a1): the auxiliary's candidates (untaken cells within rho of
+  // either anchor, row-major) and how often it took each.
+  std::vector<std::vector<int>> cand(25 * 25);
+  std::vector<std::vector<double>> took(25 * 25);
+  for (int a0 = 0; a0 < 25; ++a0) {
+    for (int a1 = 0; a1 < 25; ++a1) {
+      auto near = [](int q, int a) { return std::abs(q / 5 - a / 5) + std::abs(q % 5 - a % 5) <= 1; };
+      for (int q = 0; q < 25; ++q) {
+        if (q != a0 && q != a1 && (near(q, a0) || near(q, a1))) cand[a0 * 25 + a1].push_back(q);
+      }
+      took[a0 * 25 + a1].assign(cand[a0 * 25 + a1].size(), 0.0);
+    }
+  }
+  int64_t n = 0, fallbacks = 0;
+  for (int episode = 0; episode < episodes; ++episode) {
+    if (episode > 0) env.reset();
+    const auto anchor = env.buffer(Buffer::kIsAnchor);
+    ASSERT_TRUE(torch::equal(anchor.select(1, 0), torch::ones({4096}, torch::kUInt8)));
+    ASSERT_TRUE(torch::equal(anchor.select(1, 1), torch::ones({4096}, torch::kUInt8)));
+    ASSERT_TRUE(torch::equal(anchor.select(1, 2), torch::zeros({4096}, torch::kUInt8)));
+    auto pos = env.buffer(Buffer::kPosition).accessor<int32_t, 3>();
+    for (int e = 0; e < 4096; ++e, ++n) {
+      const int a0 = pos[e][0][0] * 5 + pos[e][0][1], a1 = pos[e][1][0] * 5 + pos[e][1][1];
+      const int x = pos[e][2][0] * 5 + pos[e][2][1];
+      ASSERT_NE(a0, a1);
+      pairs[a0 * 25 + a1] += 1;
+      if (x == a0) {  // 64 draws all missed: starts on the first anchor's cell
+        ++fallbacks;
+        continue;
+      }
+      const auto& c = cand[a0 * 25 + a1];
+      const auto it = std::find(c.begin(), c.end(), x);
+      ASSERT_NE(it, c.end()) << "env " << e << ": auxiliary not within rho of an anchor";
+      took[a0 * 25 + a1][it - c.begin()] += 1;
+    }
+  }
+  // Anchors: the 600 ordered pairs of distinct cells are equally likely (were anchor 1
+  // constrained like an auxiliary, it would sit next to anchor 0 nearly always).
+  std::vector<double> observed;
+  for (int a = 0; a < 25; ++a) {
+    for (int b = 0; b < 25; ++b) {
+      if (a != b) observed.push_back(pairs[a * 25 + b]);
+    }
+  }
+  EXPECT_LT(pearson(observed, std::vector<double>(600, n / 600.0)), chi2_critical_p001(599));
+  // Auxiliary, given the anchors: uniform over its m candidates (3..8): one chi-square with
+  // m - 1 degrees of freedom per anchor pair, summed (about 110 spawns a pair; a draw near
+  // anchor 0 only, say, would leave anchor 1's neighbours empty).
+  double chi = 0;
+  int df = 0;
+  for (int k = 0; k < 25 * 25; ++k) {
+    const int m = static_cast<int>(took[k].size());
+    double total = 0;
+    for (double t : took[k]) total += t;
+    if (m == 0 || total / m < 5) continue;
+    chi += pearson(took[k], std::vector<double>(m, total / m));
+    df += m - 1;
+  }
+  EXPECT_GE(df, 2500);
+  EXPECT_LT(chi, chi2_critical_p001(df));
+  EXPECT_LE(fallbacks, 10) << "with >= 3 candidates of 23 cells, 64 draws all miss with p < 2e-4";
+}
+
+// SPEC 10, spawn mode "uniform": agents on distinct cells, each uniform over the untaken
+// ones: on a 3 x 3 map the 9 * 8 * 7 = 504 ordered triples are equally likely (16384 spawns).
+TEST(Spawn, UniformModeDrawsEveryOrderedTripleOfDistinctCellsAlike) {
+  EnvConfig c = small_config(write_map("open3", open_rows(3, 3)), 3, 1, 1, 1.0);
+  c.spawn = "uniform";
+  VecEnv env(c, 4096, 14);
+  std::vector<double> triples(9 * 9 * 9, 0.0);
+  for (int episode = 0; episode < 4; ++episode) {
+    if (episode > 0) env.reset();
+    auto pos = env.buffer(Buffer::kPosition).accessor<int32_t, 3>();
+    for (int e = 0; e < 4096; ++e) {
+      int cell[3];
+      for (int i = 0; i < 3; ++i) cell[i] = pos[e][i][0] * 3 + pos[e][i][1];
+      ASSERT_TRUE(cell[0] != cell[1] && cell[0] != cell[2] && cell[1] != cell[2]) << "env " << e;
+      triples[(cell[0] * 9 + cell[1]) * 9 + cell[2]] += 1;
+    }
+  }
+  std::vector<double> observed;
+  for (int a = 0; a < 9; ++a) {
+    for (int b = 0; b < 9; ++b) {
+      for (int x = 0; x < 9; ++x) {
+        if (a != b && a != x && b != x) observed.push_back(triples[(a * 9 + b) * 9 + x]);
+      }
+    }
+  }
+  ASSERT_EQ(observed.size(), 504u);
+  EXPECT_LT(pearson(observed, std::vector<double>(504, 4 * 4096 / 504.0)), chi2_critical_p001(503));
+}
+
 TEST(MapPool, EpisodesDrawMapsFromThePool) {
   EnvConfig c;
   c.map = "random";
@@ -345,6 +585,42 @@ TEST(BadInput, ActionsAreCheckedAndAFailedStepChangesNothing) {
   expect_error(torch::zeros({4, 3}, torch::kInt32).t(), "contiguous", false);
   expect_error(torch::Tensor(), "undefined", true);
   EXPECT_NO_THROW(env.step(good));
+}
+
+// SPEC 11: g > W is an error even where g <= H (and g > H where g <= W): a 12 x 8 map with
+// l = 4 (g = 9). At g = W the map is accepted and the mini-map's columns are the map's own
+// (see WindowAsWideAsTheMap below).
+TEST(BadInput, WindowWiderOrTallerThanTheMapIsAnError) {
+  for (auto [h, w] : std::vector<std::pair<int, int>>{{12, 8}, {8, 12}}) {
+    const EnvConfig c = small_config(write_map("narrow", open_rows(h, w)), 2, 1, 4, 3.0);
+    std::string msg;
+    try {
+      VecEnv env(c, 1, 0);
+    } catch (const ValueError& e) {
+      msg = e.what();
+    }
+    EXPECT_NE(msg.find("g = 9"), std::string::npos) << h << " x " << w << ": '" << msg << "'";
+    EXPECT_NE(msg.find(std::to_string(h) + " x " + std::to_string(w)), std::string::npos) << msg;
+  }
+}
+
+// SPEC 8 and 11 at the edge g = W < H: 12 x 9 map, l = 4. Both anchors on (11, 4) see rows
+// 7..11 whole. Mini-map columns take one source column each; rows shrink 12 -> 9 (scale 4/3):
+// rows 0..4 cover decayed cells only (1/400), row 5 covers [6.67, 8): 1/4 of row 6
+// (decayed) and 3/4 of row 7 (seen), rows 6..8 seen cells only.
+TEST(Observations, WindowAsWideAsTheMap) {
+  VecEnv env(small_config(write_map("open12x9", open_rows(12, 9)), 2, 2, 4, 3.0), 1, 0);
+  place(env, 0, {{11, 4}, {11, 4}});
+  env.step(actions_of(env, {0, 0}));
+  auto local = env.obs()[0][0][0], mini = env.obs()[0][0][1];
+  const float want[9] = {0.0025f, 0.0025f, 0.0025f, 0.0025f, 0.0025f, 0.000625f, 0, 0, 0};
+  for (int y = 0; y < 9; ++y) {
+    for (int x = 0; x < 9; ++x) {
+      EXPECT_NEAR(mini[y][x].item<float>(), want[y], 1e-6) << "mini-map (" << y << ", " << x << ")";
+      // Local window rows 7..15: 7..11 seen, 12..15 outside the grid.
+      EXPECT_EQ(local[y][x].item<float>(), y < 5 ? 0.0f : -1.0f) << "local (" << y << ", " << x << ")";
+    }
+  }
 }
 
 TEST(BadInput, ConstructionErrorsNameTheValue) {
