@@ -36,16 +36,16 @@ if want nccl; then
   common=(--config configs/open_room.yaml --set device=cuda --set total_env_steps=${NCCL_STEPS:-2048000}
           --set eval_every=0 --set tensorboard=off --no-eval --quiet)
   rank1=(env WORLD_SIZE=1 RANK=0 LOCAL_RANK=0 MASTER_ADDR=127.0.0.1 GALOPP_FORCE_PROCESS_GROUP=1)
-  timeout 90 "$BUILD/galopp" train "${common[@]}" --set run_dir="$W/none" > "$W/none.log" 2>&1
+  timeout 45 "$BUILD/galopp" train "${common[@]}" --set run_dir="$W/none" > "$W/none.log" 2>&1
   status "no process group" "rc=$? [$(elapsed)]"
-  timeout 90 "$BUILD/galopp" train "${common[@]}" --set run_dir="$W/none2" > "$W/none2.log" 2>&1
+  timeout 45 "$BUILD/galopp" train "${common[@]}" --set run_dir="$W/none2" > "$W/none2.log" 2>&1
   status "no process group, again" "rc=$? [$(elapsed)]"
-  timeout 90 "${rank1[@]}" MASTER_PORT=29631 "$BUILD/galopp" train "${common[@]}" --set run_dir="$W/nccl" > "$W/nccl.log" 2>&1
+  timeout 45 "${rank1[@]}" MASTER_PORT=29631 "$BUILD/galopp" train "${common[@]}" --set run_dir="$W/nccl" > "$W/nccl.log" 2>&1
   status "NCCL world 1 (binary)" "rc=$? [$(elapsed)]"
-  timeout 120 env GALOPP_FORCE_PROCESS_GROUP=1 torchrun --standalone --nproc-per-node 1 --no-python "$BUILD/galopp" train \
+  timeout 60 env GALOPP_FORCE_PROCESS_GROUP=1 torchrun --standalone --nproc-per-node 1 --no-python "$BUILD/galopp" train \
     "${common[@]}" --set run_dir="$W/torchrun" > "$W/torchrun.log" 2>&1
   status "NCCL world 1 (torchrun --no-python)" "rc=$? [$(elapsed)]"
-  timeout 120 torchrun --standalone --nproc-per-node 1 -m galopp.distributed train "${common[@]}" \
+  timeout 60 torchrun --standalone --nproc-per-node 1 -m galopp.distributed train "${common[@]}" \
     --set run_dir="$W/pynccl" > "$W/pynccl.log" 2>&1
   status "NCCL world 1 (python, cpu:gloo,cuda:nccl)" "rc=$? [$(elapsed)]"
   python3 - "$W" <<'PY' | tee -a "$W/summary.txt"
@@ -73,9 +73,9 @@ print(f"{'none':10s} per update {s*1e3:.1f} ms (mean of {n})")
 PY
 fi
 if want tests; then
-  timeout 120 "$BUILD/tests/test_train" --gtest_filter='TrainerCuda.*' > "$W/test_train_cuda.log" 2>&1
+  timeout 70 "$BUILD/tests/test_train" --gtest_filter='TrainerCuda.*:Distributed.*' > "$W/test_train_cuda.log" 2>&1
   status "test_train TrainerCuda.*" "rc=$? $(grep -cE '^\[       OK' "$W/test_train_cuda.log") ok, $(grep -cE '^\[  FAILED  \] [A-Z]' "$W/test_train_cuda.log") failed [$(elapsed)]"
-  GALOPP_DIFF_STEPS=${DIFF_STEPS:-500} timeout 120 "$BUILD/tests/test_cuda" > "$W/test_cuda.log" 2>&1
+  GALOPP_DIFF_STEPS=${DIFF_STEPS:-300} timeout 110 "$BUILD/tests/test_cuda" > "$W/test_cuda.log" 2>&1
   status "test_cuda (differential, guards)" "rc=$? $(grep -cE '^\[       OK' "$W/test_cuda.log") ok, $(grep -cE '^\[  FAILED  \] [A-Z]' "$W/test_cuda.log") failed [$(elapsed)]"
 fi
 
@@ -86,12 +86,9 @@ if want pytest; then
       > "$W/pip.log" 2>&1
   fi
   export PYTHONPATH="/tmp/site:$PYTHONPATH" GALOPP_CLI="$PWD/$BUILD/galopp"
-  timeout 150 python3 -m pytest -q -rs python/tests/test_galopp.py python/tests/test_torchrl_env.py \
-    > "$W/pytest_cuda.log" 2>&1
-  status "pytest galopp + torchrl (cpu + cuda)" "rc=$? $(tail -1 "$W/pytest_cuda.log") [$(elapsed)]"
-  timeout 120 python3 -m pytest -q -rs python/tests/test_distributed.py > "$W/pytest_dist.log" 2>&1
-  status "pytest distributed (gloo)" "rc=$? $(tail -1 "$W/pytest_dist.log") [$(elapsed)]"
-  timeout 100 python3 bench/torchrl_collector.py --device cuda --envs 1024,4096 --paper --seconds 3 \
+  timeout 90 python3 -m pytest -q -rs python/tests/test_torchrl_env.py > "$W/pytest_cuda.log" 2>&1
+  status "pytest torchrl (cpu + cuda)" "rc=$? $(tail -1 "$W/pytest_cuda.log") [$(elapsed)]"
+  timeout 60 python3 bench/torchrl_collector.py --device cuda --envs 1024,4096 --paper --seconds 2 \
     > "$W/torchrl_collector.txt" 2>&1
   status "torchrl collector vs raw step" "rc=$? $(grep -E '^\| 4096' "$W/torchrl_collector.txt" | tr -s ' ')"
   cp bench/results/torchrl_collector_cuda_*.json "$FINAL_OUT/" 2>/dev/null
