@@ -172,6 +172,7 @@ TEST(Metrics, HandComputedEpisodes) {
   EXPECT_NEAR(m.disconnection_pct.std, (100 - 100.0 / 3) / 2, 1e-4);
   EXPECT_NEAR(m.fresh_fraction.mean, (6.0 / 21 + 24.0 / 63) / 2, 1e-6);
   EXPECT_DOUBLE_EQ(m.worst_staleness_max, 3);
+}
 
 // SPEC 2: moves are simultaneous and agents may share a cell: two agents stepping into the
 // same cell both arrive there.
