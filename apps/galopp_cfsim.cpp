@@ -15,8 +15,9 @@
 // 50 ms first-order lag and never faster than --max-speed. Landing ends with motors off
 // below 2 cm; stop cuts the motors (the simulated drone drops to the floor).
 // Faults for the executor's tests: --drop (each packet in either direction), --stall (a
-// drone stops answering), --jump (a drone's position estimate jumps), all timed from the
-// drone's first takeoff command.
+// drone stops answering), --jump (a drone's position estimate jumps), --low-battery (a
+// drone's battery voltage sags and stays low), all timed from the drone's first takeoff
+// command.
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -79,9 +80,10 @@ struct Options {
   double noise_m = 0.002;
   double battery_drain_v_s = 0.002;
   uint64_t seed = 1;
-  std::string start;               // "x,y;x,y;..." in metres
-  std::vector<std::string> stall;  // "drone:t"
-  std::vector<std::string> jump;   // "drone:t:dx,dy,dz"
+  std::string start;                     // "x,y;x,y;..." in metres
+  std::vector<std::string> stall;        // "drone:t"
+  std::vector<std::string> jump;         // "drone:t:dx,dy,dz"
+  std::vector<std::string> low_battery;  // "drone:t:volts"
   std::string command_log;
 };
 
@@ -111,6 +113,8 @@ struct Drone {
   double stall_after_s = -1;
   double jump_after_s = -1;
   Eigen::Vector3d jump = Eigen::Vector3d::Zero();
+  double low_battery_after_s = -1, low_battery_v = 0;
+  bool low_battery_logged = false;
   std::map<uint8_t, LogBlock> blocks;
   std::vector<uint8_t> params{1, 2, 1, 0};
   int64_t external_positions = 0;
@@ -189,6 +193,14 @@ class Simulator {
         throw std::invalid_argument("--jump '" + s + "': expected drone:seconds:dx,dy,dz");
       drones_[i].jump_after_s = t;
       drones_[i].jump = Eigen::Vector3d(x, y, z);
+    }
+    for (const auto& s : opt_.low_battery) {
+      int i;
+      double t, v;
+      if (std::sscanf(s.c_str(), "%d:%lf:%lf", &i, &t, &v) != 3 || i < 0 || i >= opt_.drones || !(v >= 0 && v < 5))
+        throw std::invalid_argument("--low-battery '" + s + "': expected drone:seconds:volts with volts in [0, 5)");
+      drones_[i].low_battery_after_s = t;
+      drones_[i].low_battery_v = v;
     }
     if (!opt_.start.empty()) {
       std::stringstream ss(opt_.start);
@@ -404,6 +416,11 @@ class Simulator {
       d.vel = v;
       d.pos += v * dt;
       d.vbat -= opt_.battery_drain_v_s * dt;
+      if (d.low_battery_after_s >= 0 && t - d.first_takeoff_s >= d.low_battery_after_s) {
+        d.vbat = std::min(d.vbat, d.low_battery_v);  // the sag persists
+        if (!d.low_battery_logged) event(d, "low_battery");
+        d.low_battery_logged = true;
+      }
       if (d.landing && tau >= 1 && d.pos.z() < 0.02) {
         d.mode = Mode::kLanded;
         d.landing = false;
@@ -481,6 +498,9 @@ int main(int argc, char** argv) {
   app.add_option("--stall", o.stall, "'drone:seconds': the drone stops answering that long after its first takeoff");
   app.add_option("--jump", o.jump,
                  "'drone:seconds:dx,dy,dz': its position estimate jumps that long after its first takeoff");
+  app.add_option("--low-battery", o.low_battery,
+                 "'drone:seconds:volts': its battery reads at most that voltage from that long after its first "
+                 "takeoff");
   app.add_option("--command-log", o.command_log, "Write every high-level command and landing as JSON lines");
   CLI11_PARSE(app, argc, argv);
   std::signal(SIGINT, galopp::hw::on_signal);

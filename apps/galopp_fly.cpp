@@ -5,6 +5,10 @@
 //   galopp-fly --checkpoint runs/x/policy.pt --uris udp://127.0.0.1:19850,udp://127.0.0.1:19851,...
 //   galopp-fly --policy gs --set num_agents=3 --set num_anchors=1 --uris radio://0/80/2M/E7E7E7E701,...
 //   galopp-fly ... --dry-run          # print the targets, connect to nothing
+//
+// Exit status: 0 flew every step and landed; 3 aborted (a safety check fired, everyone
+// landed); 130 Ctrl-C (everyone landed; a second Ctrl-C does not cut the landing short);
+// 2 bad input; 4 link error before take-off.
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
 
@@ -105,7 +109,9 @@ int main(int argc, char** argv) {
         r.abort_s >= 0 ? fmt::format(" | landed {:.2f} s after the abort (bound {:.2f} s)", r.landed_s - r.abort_s,
                                      r.landing_bound_s)
                        : "");
-    return r.completed ? 0 : 3;
+    // 130 = 128 + SIGINT, the shell's code for a command ended by Ctrl-C: here it still
+    // landed everyone first.
+    return r.completed ? 0 : r.interrupted ? 130 : 3;
   } catch (const LinkError& e) {
     std::cerr << "fly: link: " << e.what() << "\n";
     return 4;

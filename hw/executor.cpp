@@ -136,7 +136,10 @@ void Executor::accept_readings() {
 void Executor::check() {
   if (aborting_) return;
   const auto& lim = opt_.limits;
-  if (opt_.stop && opt_.stop->load()) throw Abort("interrupted (Ctrl-C)");
+  if (opt_.stop && opt_.stop->load()) {
+    result_.interrupted = true;
+    throw Abort("interrupted (Ctrl-C)");
+  }
   const double t = now_s();
   for (size_t i = 0; i < drones_.size(); ++i) {
     if (t - accepted_s_[i] > lim.watchdog_s)
@@ -318,6 +321,7 @@ void Executor::write_summary() {
                     {"flown", flown}});
   }
   const nlohmann::json j = {{"completed", result_.completed},
+                            {"interrupted", result_.interrupted},
                             {"abort_reason", result_.abort_reason},
                             {"grid_steps", result_.grid_steps},
                             {"mismatches", result_.mismatches},
@@ -378,7 +382,9 @@ FlightResult Executor::dry_run() {
 
 FlightResult Executor::run() {
   t0_ = now_s();
-  env_->reset();
+  // Episode 0 of the seed (the VecEnv's constructor reset to it; a restart does not advance
+  // the episode counter): the evaluation's episode 0, the one `galopp.render --seed` draws.
+  env_->restart_episodes();
   if (opt_.dry_run) return dry_run();
   if (!opt_.flight_log.empty()) {
     if (!parent_directory(opt_.flight_log).empty()) make_directories(parent_directory(opt_.flight_log));

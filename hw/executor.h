@@ -19,7 +19,7 @@
 //   watchdog      a drone without an accepted reading for watchdog_s aborts (link silent,
 //                 drone silent, or readings rejected)
 //   battery       battery_readings consecutive readings under min_battery_v abort
-//   Ctrl-C        the stop flag aborts
+//   Ctrl-C        the stop flag aborts (FlightResult::interrupted; galopp-fly exits 130)
 // Abort: every drone (silent ones too, blindly) is sent home at its own layer and landed,
 // lowest layer first. Normal end: the same sequence. Every drone that answers is on the
 // ground within FlightResult::landing_bound_s of the abort.
@@ -84,6 +84,7 @@ struct LegRecord {
 
 struct FlightResult {
   bool completed = false;    // flew every step and landed normally
+  bool interrupted = false;  // aborted by the stop flag (Ctrl-C)
   std::string abort_reason;  // empty when completed
   int grid_steps = 0;        // simulator steps whose legs were flown
   int mismatches = 0;        // legs x drones where the flown cell != the predicted one

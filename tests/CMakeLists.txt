@@ -58,7 +58,9 @@ if(TARGET galopp_hw)
   gtest_discover_tests(test_hw DISCOVERY_TIMEOUT 60)
   add_executable(test_hw_fly test_hw_fly.cpp)
   target_link_libraries(test_hw_fly PRIVATE galopp_hw GTest::gtest_main)
-  target_compile_definitions(test_hw_fly PRIVATE GALOPP_CFSIM_PATH="$<TARGET_FILE:galopp-cfsim>")
-  add_dependencies(test_hw_fly galopp-cfsim)
+  target_compile_definitions(
+    test_hw_fly PRIVATE GALOPP_CFSIM_PATH="$<TARGET_FILE:galopp-cfsim>" GALOPP_FLY_PATH="$<TARGET_FILE:galopp-fly>"
+                        GALOPP_PATH="$<TARGET_FILE:galopp>" GALOPP_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  add_dependencies(test_hw_fly galopp-cfsim galopp-fly galopp)
   gtest_discover_tests(test_hw_fly DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 180 LABELS hw_e2e)
 endif()
