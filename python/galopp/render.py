@@ -2,6 +2,8 @@
 
     python3 -m galopp.render --run-dir RUN [--policy galopp|galopp-sampled] --out DIR
     python3 -m galopp.render --config configs/two_room.yaml --policy gs --out DIR [--set key=value]
+    python3 -m galopp.render --flight-log runs/fly/flight.csv --policy gs --set num_agents=3 \
+        --set num_anchors=1 --out DIR     # a flight of galopp-fly, with the flight's config, policy, seed
 
 One episode of a trained policy (RUN/policy.pt with RUN/config.yaml, or --checkpoint and
 --config) or of a baseline (rs, rsec, gs), from env seed --seed: episode --episode is the same
@@ -20,10 +22,19 @@ fading trail of each agent's last 30 steps. Written to DIR:
 The VecEnv exports no obstacle buffer, so the obstacles are read once from the C++ render
 (`VecEnv.render`, whose obstacle cells alone are black). An episode auto-resets on its
 last step (SPEC 7), so at most T - 1 steps are drawn.
+
+A flight (--flight-log, the CSV of `galopp-fly --flight-log`: one row per drone per leg) is
+drawn the same way with one frame per leg: the drones at the cells they flew to (their
+measured positions snapped to cells), over the staleness, localization and links of the
+simulator at that leg's grid step. Those come from replaying the flight's simulator (the same
+config, policy and --seed as galopp-fly; env 0 of a one-env VecEnv, as the executor runs it),
+and the replay must predict every leg's logged cells, else the render refuses: it would be
+another episode's map.
 """
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import shutil
 import sys
@@ -67,6 +78,8 @@ class Episode:
     adjacency: np.ndarray   # [S + 1, N, N] bool
     staleness: np.ndarray   # [S + 1, H, W] float32, -R (0 on obstacles)
     rewards: np.ndarray     # [S + 1] team reward of each step (0 at reset)
+    # A flight: frame k is leg k, at this grid step ([S + 1] int); None for a simulated episode.
+    grid_steps: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -129,6 +142,69 @@ def record_episode(cfg, policy, steps: int | None = None, seed: int = 0, episode
                    staleness=stale.astype(np.float32), rewards=rew.astype(np.float64))
 
 
+@dataclass
+class FlightLeg:
+    leg: int
+    grid_step: int
+    roles: list[str]           # per drone: anchor or auxiliary
+    predicted: np.ndarray      # [N, 2] int (row, col)
+    flown: np.ndarray          # [N, 2] int: the measured position snapped to its cell
+
+
+def read_flight_log(path: str | Path) -> list[FlightLeg]:
+    """The legs of a galopp-fly CSV flight log (hw/executor.cpp, Executor::log_leg), in order."""
+    rows: dict[int, dict[int, dict]] = {}
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        need = {"leg", "grid_step", "drone", "role", "predicted_r", "predicted_c", "flown_r", "flown_c"}
+        if not reader.fieldnames or not need <= set(reader.fieldnames):
+            raise SystemExit(f"render: {path}: not a galopp-fly flight log (columns {sorted(need)} expected)")
+        for row in reader:
+            rows.setdefault(int(row["leg"]), {})[int(row["drone"])] = row
+    if not rows:
+        raise SystemExit(f"render: {path}: no legs (the flight aborted before leg 0?)")
+    legs = []
+    n = len(rows[min(rows)])
+    for k in sorted(rows):
+        by_drone = rows[k]
+        if sorted(by_drone) != list(range(n)):
+            raise SystemExit(f"render: {path}: leg {k} has drones {sorted(by_drone)}, expected 0..{n - 1}")
+        d = [by_drone[i] for i in range(n)]
+        legs.append(FlightLeg(leg=k, grid_step=int(d[0]["grid_step"]), roles=[r["role"] for r in d],
+                              predicted=np.array([[int(r["predicted_r"]), int(r["predicted_c"])] for r in d]),
+                              flown=np.array([[int(r["flown_r"]), int(r["flown_c"])] for r in d])))
+    return legs
+
+
+def flight_episode(flight_log: str | Path, cfg, policy, seed: int = 0, sampled: bool = False,
+                   name: str | None = None) -> Episode:
+    """A flight as an Episode of one frame per leg: positions are the flown cells; staleness,
+    localization, links and rewards come from replaying the flight's simulator (cfg, policy,
+    seed: galopp-fly's), which must predict every logged leg."""
+    legs = read_flight_log(flight_log)
+    sim = record_episode(cfg, policy, legs[-1].grid_step, seed, 0, sampled, name)
+    n = len(sim.is_anchor)
+    roles = ["anchor" if a else "auxiliary" for a in sim.is_anchor]
+    if legs[0].roles != roles:
+        raise SystemExit(f"render: {flight_log}: drones {legs[0].roles}, but the config has {roles}: "
+                         "pass the flight's config (--config / --set num_agents, num_anchors)")
+    steps = np.array([leg.grid_step for leg in legs])
+    for leg in legs:
+        replayed = sim.positions[leg.grid_step]
+        if not (leg.predicted == replayed).all():
+            raise SystemExit(f"render: {flight_log}: leg {leg.leg} (grid step {leg.grid_step}) predicted cells "
+                             f"{leg.predicted.tolist()}, the replay of {sim.policy} with seed {seed} gives "
+                             f"{replayed.tolist()}: pass the flight's config, policy and --seed")
+    # Frame k's reward: the simulator's rewards of grid steps (g_{k-1}, g_k].
+    cum = np.cumsum(sim.rewards)
+    rewards = np.diff(np.concatenate([[0.0], cum[steps]]))
+    return Episode(policy=f"{sim.policy} flight", map_name=sim.map_name, obstacles=sim.obstacles,
+                   is_anchor=sim.is_anchor, rmax=sim.rmax, episode_length=sim.episode_length,
+                   positions=np.stack([leg.flown for leg in legs]).reshape(len(legs), n, 2),
+                   localized=sim.localized[steps], adjacency=sim.adjacency[steps], staleness=sim.staleness[steps],
+                   rewards=rewards, grid_steps=steps)
+
+
 class FrameDrawer:
     """One figure whose artists are updated per step (for the GIF and the PNG frames)."""
 
@@ -149,6 +225,7 @@ class FrameDrawer:
         self.ax.set_xlabel("column (cells)")
         self.ax.set_ylabel("row (cells)")
         n = len(ep.is_anchor)
+        unit = "steps" if ep.grid_steps is None else "legs"
         self.trail_color = np.array([ANCHOR_TRAIL if a else AUXILIARY_TRAIL for a in ep.is_anchor])
         self.trails = LineCollection([], linewidths=2.2, zorder=2, capstyle="round")
         self.links = LineCollection([], colors=[LINK_COLOR], linewidths=2.0, zorder=3)
@@ -163,8 +240,8 @@ class FrameDrawer:
                    Line2D([], [], marker="^", ls="", ms=10, mfc="none", mec=AUXILIARY_COLOR, mew=1.8,
                           label="auxiliary, unlocalized"),
                    Line2D([], [], color=LINK_COLOR, lw=2, label="communication link"),
-                   Line2D([], [], color=ANCHOR_TRAIL, lw=2.2, label=f"anchor trail ({trail} steps)"),
-                   Line2D([], [], color=AUXILIARY_TRAIL, lw=2.2, label=f"auxiliary trail ({trail} steps)"),
+                   Line2D([], [], color=ANCHOR_TRAIL, lw=2.2, label=f"anchor trail ({trail} {unit})"),
+                   Line2D([], [], color=AUXILIARY_TRAIL, lw=2.2, label=f"auxiliary trail ({trail} {unit})"),
                    Line2D([], [], marker="s", ls="", ms=9, color="black", label="obstacle")]
         self.fig.legend(handles=handles, loc="lower center", ncol=3, fontsize=8, frameon=False,
                         bbox_to_anchor=(0.5, 0.0))
@@ -201,8 +278,12 @@ class FrameDrawer:
         self.auxiliaries.set_facecolors([AUXILIARY_COLOR if l else (1, 1, 1, 0) for l in loc])
         self.auxiliaries.set_edgecolors([AUXILIARY_COLOR] * int(aux.sum()))
         ret = ep.rewards[: t + 1].sum()
-        self.title.set_text(f"{ep.policy} on {ep.map_name}: t = {t} / {ep.episode_length}, "
-                            f"return so far {ret:,.0f}")
+        if ep.grid_steps is None:
+            self.title.set_text(f"{ep.policy} on {ep.map_name}: t = {t} / {ep.episode_length}, "
+                                f"return so far {ret:,.0f}")
+        else:
+            self.title.set_text(f"{ep.policy} on {ep.map_name}: leg {t}, t = {ep.grid_steps[t]}, "
+                                f"return {ret:,.0f}")
         return [self.image, self.trails, self.links, self.anchors, self.auxiliaries, self.title]
 
     def cell_to_pixel(self, row: float, col: float) -> tuple[int, int]:
@@ -264,6 +345,7 @@ def trajectory_figure(ep: Episode, path: Path, regions=None) -> None:
     """Every agent's path on the map, then one occupancy panel per agent (steps per cell)."""
     n = len(ep.is_anchor)
     H, W = ep.obstacles.shape
+    unit = "steps" if ep.grid_steps is None else "legs"
     fig, axes = plt.subplots(1, n + 1, figsize=(3.1 * (n + 1), 3.6), squeeze=False)
     axes = axes[0]
     base = np.where(ep.obstacles, 0.0, 1.0)
@@ -282,7 +364,7 @@ def trajectory_figure(ep: Episode, path: Path, regions=None) -> None:
         ax.plot(p[:, 1], p[:, 0], color=agent_colors[i], lw=0.8, alpha=0.8, label=f"{role} {i}")
         ax.plot(p[0, 1], p[0, 0], "o", color=agent_colors[i], ms=5, mec="k", mew=0.5)
         ax.plot(p[-1, 1], p[-1, 0], "*" if ep.is_anchor[i] else "^", color=agent_colors[i], ms=9, mec="k", mew=0.5)
-    ax.set_title(f"{ep.policy} on {ep.map_name}, {ep.steps} steps\n(o start, star/triangle end)", fontsize=9)
+    ax.set_title(f"{ep.policy} on {ep.map_name}, {ep.steps} {unit}\n(o start, star/triangle end)", fontsize=9)
     ax.legend(fontsize=7, loc="upper right", framealpha=0.8)
     occ_max = 1
     grids = []
@@ -315,7 +397,7 @@ def trajectory_figure(ep: Episode, path: Path, regions=None) -> None:
     cb = fig.colorbar(im, ax=list(axes[1:]), fraction=0.02, pad=0.01)
     cb.ax.yaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
     cb.ax.yaxis.set_minor_formatter(ticker.NullFormatter())
-    cb.set_label("steps in the cell (log scale)", fontsize=8)
+    cb.set_label(f"{unit} in the cell (log scale)", fontsize=8)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     fig.savefig(path.with_suffix(".svg"), bbox_inches="tight")
     plt.close(fig)
@@ -348,6 +430,9 @@ def main(argv: list[str] | None = None) -> Episode:
     ap.add_argument("--seed", type=int, default=0, help="env seed (the evaluation's: 0)")
     ap.add_argument("--episode", type=int, default=0, help="the evaluation episode to draw")
     ap.add_argument("--steps", type=int, default=None, help="steps drawn (default T - 1)")
+    ap.add_argument("--flight-log", default=None,
+                    help="a galopp-fly CSV flight log: one frame per leg (--config, --set, --policy and --seed: "
+                         "the flight's)")
     ap.add_argument("--every", type=int, default=1, help="one animation frame every this many steps")
     ap.add_argument("--fps", type=int, default=10)
     ap.add_argument("--trail", type=int, default=30, help="steps of each agent's fading trail")
@@ -371,7 +456,12 @@ def main(argv: list[str] | None = None) -> Episode:
     else:
         raise SystemExit(f"render: --policy {name}: expected galopp, galopp-sampled, rs, rsec or gs")
     cfg = load_config(config, a.set)
-    ep = record_episode(cfg, policy, a.steps, a.seed, a.episode, sampled=name == "galopp-sampled", name=name)
+    if a.flight_log:
+        if a.steps is not None or a.episode != 0:
+            raise SystemExit("render: --flight-log draws the flight's legs: no --steps or --episode")
+        ep = flight_episode(a.flight_log, cfg, policy, a.seed, sampled=name == "galopp-sampled", name=name)
+    else:
+        ep = record_episode(cfg, policy, a.steps, a.seed, a.episode, sampled=name == "galopp-sampled", name=name)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     fmt = a.format
@@ -400,13 +490,16 @@ def main(argv: list[str] | None = None) -> Episode:
     summary = {"policy": ep.policy, "map": ep.map_name, "seed": a.seed, "episode": a.episode, "steps": ep.steps,
                "episode_length": ep.episode_length, "return": ep.episode_return,
                "checkpoint": checkpoint if name not in BASELINES else None,
+               "flight_log": a.flight_log,
+               "grid_steps": ep.grid_steps.tolist() if ep.grid_steps is not None else None,
                "agents": [{"agent": i, "role": "anchor" if ep.is_anchor[i] else "auxiliary",
                            "localized_share": float(ep.localized[1:, i].mean()) if ep.steps else 1.0,
                            "regions": shares[i]} for i in range(len(ep.is_anchor))],
                "files": [anim.name] + [f"frame_{t:04d}.png" for t in frames] + ["trajectory.png", "trajectory.svg"]}
     (out / "episode.json").write_text(json.dumps(summary, indent=1) + "\n")
     if not a.quiet:
-        print(f"render: {ep.policy} on {ep.map_name}, {ep.steps} steps, return {ep.episode_return:,.0f}: "
+        unit = "steps" if ep.grid_steps is None else "legs"
+        print(f"render: {ep.policy} on {ep.map_name}, {ep.steps} {unit}, return {ep.episode_return:,.0f}: "
               f"{', '.join(summary['files'])} in {out}")
     return ep
 
