@@ -7,7 +7,8 @@
 #   scripts/gpu_dist_check.sh            # results and logs into $OUT
 # Carry .whl (scripts/fetch_wheels.sh) for the TorchRL stage.
 # Stages in order: nccl, tests, pytest (~8 minutes in all on an H100).
-# Knobs: STAGES (comma list of nccl,tests,pytest; default all), NCCL_STEPS (env-steps per
+# Knobs: TARGETS (build only these, e.g. "galopp _galopp" for the nccl stage), STAGES (comma list of
+#        nccl,tests,pytest; default all), NCCL_STEPS (env-steps per
 # NCCL run, default 2,048,000 = 20 updates of the recipe on open_room).
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -25,7 +26,7 @@ elapsed() { echo "$(( $(date +%s) - T0 )) s"; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$W/gpu.txt"
 
 if cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DGALOPP_CUDA=ON > "$W/cmake.log" 2>&1 &&
-   cmake --build "$BUILD" -j 16 > "$W/build.log" 2>&1; then
+   cmake --build "$BUILD" -j 16 ${TARGETS:+--target $TARGETS} > "$W/build.log" 2>&1; then
   status build "ok [$(elapsed)] $(grep -o 'NCCL process groups [a-z]*' "$W/cmake.log")"
 else
   status build FAILED; grep -v '^\[' "$W/build.log" | tail -40; tail -20 "$W/cmake.log"; exit 1
