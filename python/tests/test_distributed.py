@@ -123,3 +123,41 @@ def test_a_rank_that_dies_makes_the_other_fail_within_a_bound(tmp_path):
     assert "rank 1 failed" in err, err
     assert "distributed: rank 0 of 2" in err, err
     assert elapsed < int(TIMEOUT) + 30, elapsed
+
+
+RANK_SCRIPT = r"""
+import sys, torch, torch.distributed as dist, galopp
+rank, port, out = int(sys.argv[1]), sys.argv[2], sys.argv[3]
+dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=2)
+cfg = galopp.EnvConfig(map="small_room", num_agents=2, num_anchors=1, sensing_range=5, episode_length=20)
+train = {"num_envs": 8, "rollout_steps": 10, "epochs": 2, "minibatches": 4, "total_env_steps": 240,
+         "device": "cpu", "num_threads": 1, "tensorboard": "off", "run_dir": out + f"/rank{rank}"}
+t = galopp.Trainer(cfg, train, process_group=dist.group.WORLD)
+assert t.env.num_envs == 4, t.env.num_envs  # this rank's half of the 8 envs
+for _ in range(3):
+    t.update()
+t.export_policy(out + f"/rank{rank}.pt")
+dist.destroy_process_group()
+"""
+
+
+def test_trainer_takes_a_torch_distributed_group(tmp_path):
+    """galopp.Trainer(..., process_group=) runs as a rank of a group made in Python: both
+    ranks end with the parameters of one process over the same 8 envs."""
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    script = tmp_path / "rank.py"
+    script.write_text(RANK_SCRIPT)
+    ranks = [subprocess.Popen([sys.executable, str(script), str(r), str(port), str(tmp_path)], env=environment(),
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for r in range(2)]
+    for p in ranks:
+        _, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err[-3000:]
+    run([CLI] + train_args(tmp_path / "single", 4, 240))
+    single = galopp.load_policy(str(tmp_path / "single" / "policy.pt")).parameters()
+    for r in range(2):
+        mine = galopp.load_policy(str(tmp_path / f"rank{r}.pt")).parameters()
+        diff = max(float((mine[k] - single[k]).abs().max()) for k in single)
+        assert diff < 1e-5, f"rank {r}: {diff}"
