@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
 
+#include <unistd.h>
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -402,8 +403,10 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
   train->add_option("--stop-after", stop_after,
                     "Stop (with a checkpoint at the next episode boundary) once this many env-steps are done; "
                     "the schedule still spans total_env_steps");
-  train->add_option("--nproc-per-node", nproc,
-                    "Start this many data-parallel ranks on this host (RANK, LOCAL_RANK, WORLD_SIZE, MASTER_ADDR/PORT): NCCL between CUDA ranks, Gloo (python3 -m galopp.distributed) between CPU ranks");
+  train->add_option(
+      "--nproc-per-node", nproc,
+      "Start this many data-parallel ranks on this host (RANK, LOCAL_RANK, WORLD_SIZE, MASTER_ADDR/PORT): NCCL between "
+      "CUDA ranks, Gloo (python3 -m galopp.distributed) between CPU ranks");
   train->add_flag("--resume", resume, "Continue from run_dir/checkpoint.pt");
   train->add_flag("--quiet", train_quiet, "No progress line");
   train->add_flag("--no-eval", no_eval, "Skip the evaluation against the baselines after training");
@@ -437,7 +440,31 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
   soak->add_option("--check-every", soak_check, "Steps between checks")->capture_default_str();
   soak->add_option("--json", soak_json, "Write the result here");
 
+  // fly: the Crazyflie executor, a separate program (galopp-fly, docs/HARDWARE.md) so that the
+  // hardware side links no more than it needs; `galopp fly ARGS` runs it with ARGS.
+  auto* fly = app.add_subcommand("fly", "Fly a policy on Crazyflies (runs galopp-fly; see galopp-fly --help)");
+  fly->allow_extras();
+  fly->prefix_command();
+
   CLI11_PARSE(app, argc, argv);
+  if (*fly) {
+    char self[4096];
+    const ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
+    std::string dir = n > 0 ? std::string(self, static_cast<size_t>(n)) : std::string();
+    dir = dir.substr(0, dir.find_last_of('/') + 1);
+    std::string exe = dir + "galopp-fly";
+    std::vector<std::string> args = {exe};
+    for (const auto& a : fly->remaining()) args.push_back(a);
+    std::vector<char*> cargs;
+    for (auto& a : args) cargs.push_back(a.data());
+    cargs.push_back(nullptr);
+    execv(exe.c_str(), cargs.data());
+    std::cerr << fmt::format(
+        "galopp fly: cannot run {} (galopp-fly is built beside galopp when the hw "
+        "targets are on)\n",
+        exe);
+    return 2;
+  }
   try {
     if (*eval) {
       eval_opt.device = parse_device(eval_device);

@@ -63,4 +63,8 @@ if(TARGET galopp_hw)
                         GALOPP_PATH="$<TARGET_FILE:galopp>" GALOPP_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
   add_dependencies(test_hw_fly galopp-cfsim galopp-fly galopp)
   gtest_discover_tests(test_hw_fly DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 180 LABELS hw_e2e)
+  # `galopp fly ARGS` runs galopp-fly beside the binary (docs/HARDWARE.md).
+  add_test(NAME Cli.FlyRunsGaloppFlyBesideTheBinary
+           COMMAND ${GALOPP_CLI_EXPECT} 0 "^leg,grid_step,drone,role,r,c,x,y,z,duration_s,geofence"
+                   $<TARGET_FILE:galopp> fly --policy gs --set num_agents=3 --set num_anchors=1 --steps 10 --dry-run)
 endif()
