@@ -10,11 +10,12 @@ GALOPP_CFSIM to the binary, else build/galopp-cfsim is used.
 import json
 import os
 import pathlib
-import socket
 import subprocess
 import time
 
 import pytest
+
+import ports  # python/tests/ports.py
 
 cflib = pytest.importorskip("cflib", reason="cflib is not installed (python3 -m pip install cflib==0.1.34)")
 import cflib.crtp  # noqa: E402
@@ -28,20 +29,7 @@ CFSIM = pathlib.Path(os.environ.get("GALOPP_CFSIM", ROOT / "build" / "galopp-cfs
 
 def free_port_block(n):
     """A base port with n free UDP ports above it (not 19850: CI may run things there)."""
-    for base in range(29850, 39850, 10):
-        socks = []
-        try:
-            for i in range(n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                s.bind(("127.0.0.1", base + i))
-                socks.append(s)
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    pytest.skip("no free UDP port block")
+    return ports.free_port_block(n, 29850, 39850)
 
 
 @pytest.fixture

@@ -9,7 +9,6 @@ or galopp-cfsim / galopp-fly are not built (GALOPP_CFSIM, GALOPP_FLY, else build
 import csv
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -17,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+import ports  # python/tests/ports.py
 
 ROOT = Path(__file__).resolve().parents[2]
 CFSIM = Path(os.environ.get("GALOPP_CFSIM", ROOT / "build" / "galopp-cfsim"))
@@ -35,20 +36,7 @@ def galopp_render():
 
 def free_port_block(n):
     """A base port with n free UDP ports above it (away from the C++ tests' 19850..19949)."""
-    for base in range(39850, 49850, 10):
-        socks = []
-        try:
-            for i in range(n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                s.bind(("127.0.0.1", base + i))
-                socks.append(s)
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    pytest.skip("no free UDP port block")
+    return ports.free_port_block(n, 39850, 49850)
 
 
 @pytest.fixture(scope="module")
