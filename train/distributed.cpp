@@ -50,10 +50,6 @@ Collective::Collective(c10::intrusive_ptr<c10d::ProcessGroup> group, int local_r
 
 Collective::~Collective() = default;
 
-std::string Collective::engine(const torch::Device& device) const {
-  return group_->getBackend(device.type())->getBackendName();
-}
-
 void Collective::wait(const c10::intrusive_ptr<c10d::Work>& work, const char* op) const {
   try {
     work->wait();
@@ -105,11 +101,6 @@ void Collective::broadcast(std::vector<torch::Tensor>& tensors, int root) {
   unflatten(bucket[0], tensors);
 }
 
-void Collective::barrier() {
-  std::vector<torch::Tensor> one = {torch::ones({1})};
-  all_reduce_sum(one);
-}
-
 RankEnvironment rank_environment() {
   RankEnvironment e;
   e.world_size = env_int("WORLD_SIZE", 1);
@@ -146,7 +137,6 @@ std::shared_ptr<Collective> collective_from_environment(const std::string& train
 }
 
 #ifndef GALOPP_WITH_NCCL
-bool nccl_available() { return false; }
 c10::intrusive_ptr<c10d::ProcessGroup> make_nccl_group(const RankEnvironment&, int) {
   throw ValueError(
       "distributed: this galopp was built without NCCL (a CUDA build finds nccl.h in the nvidia-nccl wheel); "
@@ -170,9 +160,8 @@ int launch_local(int nproc, bool cpu_ranks, int argc, char** argv) {
   // The rendezvous store lives here, in the launcher, for as long as the ranks run: on
   // MASTER_PORT when set, else on a free port the kernel assigns (port 0). Ranks connect as
   // clients (GALOPP_LAUNCHER_STORE for the binary, torch's TORCHELASTIC_USE_AGENT_STORE).
-  const char* port_env = std::getenv("MASTER_PORT");
   c10d::TCPStoreOptions opts;
-  opts.port = static_cast<uint16_t>(port_env ? std::atoi(port_env) : 0);
+  opts.port = static_cast<uint16_t>(env_int("MASTER_PORT", 0));
   opts.isServer = true;
   opts.waitWorkers = false;
   opts.timeout = std::chrono::seconds(collective_timeout_seconds());

@@ -34,14 +34,11 @@ class Collective {
   int rank() const { return rank_; }
   int world_size() const { return world_; }
   int local_rank() const { return local_rank_; }
-  // The engine of the group's backend for `device`: "nccl", "gloo", ...
-  std::string engine(const torch::Device& device) const;
   // In place: every tensor becomes the sum over ranks. One flat bucket on the first tensor's
   // device (no host copy for CUDA tensors), in their dtype (float64 when they differ).
   void all_reduce_sum(std::vector<torch::Tensor>& tensors);
   // In place: every rank gets root's values (one flat bucket).
   void broadcast(std::vector<torch::Tensor>& tensors, int root = 0);
-  void barrier();
 
  private:
   void wait(const c10::intrusive_ptr<c10d::Work>& work, const char* op) const;
@@ -66,9 +63,6 @@ int collective_timeout_seconds();
 // GALOPP_FORCE_PROCESS_GROUP=1: a group of one, to measure its cost); NCCL for a CUDA device;
 // for a CPU device a ValueError that names the Python entry point (Gloo is made there).
 std::shared_ptr<Collective> collective_from_environment(const std::string& train_device);
-
-// True when this build can make NCCL process groups (CUDA build with NCCL's header).
-bool nccl_available();
 
 // Starts `nproc` ranks on this host with RANK, LOCAL_RANK, WORLD_SIZE, MASTER_ADDR=127.0.0.1
 // and MASTER_PORT (a free port) set: copies of this program (argv without --nproc-per-node)

@@ -15,8 +15,6 @@
 
 namespace galopp {
 
-bool nccl_available() { return true; }
-
 c10::intrusive_ptr<c10d::ProcessGroup> make_nccl_group(const RankEnvironment& env, int timeout_s) {
   const int devices = static_cast<int>(c10::cuda::device_count());
   if (env.local_rank >= devices) {

@@ -301,7 +301,7 @@ void ValueNorm::update(const torch::Tensor& x, Collective* dist) {
   const auto xd = x.to(torch::kFloat64);
   double n = static_cast<double>(xd.numel());
   torch::Tensor batch_mean = xd.mean(), batch_var = xd.var(/*unbiased=*/false);
-  if (dist && dist->world_size() > 1) {
+  if (dist) {
     std::vector<torch::Tensor> m = {xd.sum(), xd.pow(2).sum(), torch::tensor(n, xd.options())};
     dist->all_reduce_sum(m);
     n = m[2].item<double>();
@@ -395,16 +395,13 @@ void Trainer::learn_minibatch(const torch::Tensor& idx, double weight) {
                                  loss.clipfrac, norm.detach()})
                        .to(torch::kFloat64)
                  : torch::zeros({6}, stats_.options());
-  if (dist_) {  // weighted by this rank's share: summed over ranks, the global minibatch's
-    if (!any) row[5].copy_(norm.detach().to(torch::kFloat64));
-    row = row * weight;
-  }
+  if (dist_) row = row * weight;  // by this rank's share: summed over ranks, the global minibatch's
   stats_.add_(torch::where(ok, row, torch::zeros_like(row)));
   first_bad_.copy_(torch::where(torch::logical_not(finite) & (first_bad_ < 0), slot_, first_bad_));
   slot_.add_(1.0);
 }
 
-std::vector<torch::Tensor> Trainer::rank_minibatches(std::vector<int64_t>& counts) {
+std::vector<torch::Tensor> Trainer::rank_minibatches(std::vector<double>& shares) {
   const int64_t K = cfg_.rollout_steps, E = cfg_.num_envs, E_local = local_envs_, n = K * E;
   const int64_t rank = dist_->rank(), mb = n / cfg_.minibatches;
   const auto i64 = torch::dtype(torch::kInt64).device(device_);
@@ -415,12 +412,14 @@ std::vector<torch::Tensor> Trainer::rank_minibatches(std::vector<int64_t>& count
   const auto mine = env.div(E_local, "floor") == rank;
   const auto local = (step * E_local + env - rank * E_local).masked_select(mine);
   const auto which = torch::arange(n, i64).div(mb, "floor").masked_select(mine);
-  const auto host = torch::bincount(which, {}, cfg_.minibatches).cpu();
-  counts.assign(host.data_ptr<int64_t>(), host.data_ptr<int64_t>() + cfg_.minibatches);
+  const auto counts = torch::bincount(which, {}, cfg_.minibatches).cpu();
   std::vector<torch::Tensor> parts;
+  shares.clear();
   int64_t offset = 0;
-  for (const int64_t c : counts) {
+  for (int m = 0; m < cfg_.minibatches; ++m) {
+    const int64_t c = counts.data_ptr<int64_t>()[m];
     parts.push_back(local.narrow(0, offset, c));
+    shares.push_back(static_cast<double>(c) / mb);
     offset += c;
   }
   return parts;
@@ -456,27 +455,24 @@ void Trainer::learn(UpdateLog& log) {
   const bool graph = use_learn_graph() && process_updates_ > 0;
   const int count = cfg_.epochs * cfg_.minibatches;
   for (int epoch = 0; epoch < cfg_.epochs; ++epoch) {
+    // This process's indices of each minibatch, and its share of it (1 in one process).
+    std::vector<torch::Tensor> parts;
+    std::vector<double> shares(cfg_.minibatches, 1.0);
     if (dist_) {
-      std::vector<int64_t> counts;
-      const auto parts = rank_minibatches(counts);
-      const double global_mb = static_cast<double>(cfg_.rollout_steps) * cfg_.num_envs / cfg_.minibatches;
-      for (int m = 0; m < cfg_.minibatches; ++m) {
-        learn_minibatch(parts[m], static_cast<double>(counts[m]) / global_mb);
-        if (cfg_.adam == "fused") FusedAdam::advance_host_steps(*optimizer_);
-      }
-      continue;
+      parts = rank_minibatches(shares);
+    } else {
+      const auto perm = torch::randperm(n, gen_, torch::dtype(torch::kInt64).device(device_));
+      for (int m = 0; m < cfg_.minibatches; ++m) parts.push_back(perm.narrow(0, m * mb, mb));
     }
-    const auto perm = torch::randperm(n, gen_, torch::dtype(torch::kInt64).device(device_));
     for (int m = 0; m < cfg_.minibatches; ++m) {
-      const auto idx = perm.narrow(0, m * mb, mb);
       if (graph) {
-        mb_idx_.copy_(idx);
+        mb_idx_.copy_(parts[m]);
         // The graph's backward allocates the gradients in its own pool (zero_grad sets them
         // to none first), and every replay overwrites them.
         if (learn_graph_.empty()) learn_graph_.capture([&] { learn_minibatch(mb_idx_); });
         learn_graph_.replay(0);
       } else {
-        learn_minibatch(idx);
+        learn_minibatch(parts[m], shares[m]);
       }
       if (cfg_.adam == "fused") FusedAdam::advance_host_steps(*optimizer_);
     }

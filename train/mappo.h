@@ -108,8 +108,8 @@ class Trainer {
   // in one process; a rank may hold none of a minibatch's samples (weight 0).
   void learn_minibatch(const torch::Tensor& idx, double weight = 1.0);
   // The minibatches of one epoch with ranks: one permutation of all ranks' samples, drawn
-  // as one process draws it; this rank's indices of each, in order, and their counts.
-  std::vector<torch::Tensor> rank_minibatches(std::vector<int64_t>& counts);
+  // as one process draws it; this rank's indices of each, in order, and its share of each.
+  std::vector<torch::Tensor> rank_minibatches(std::vector<double>& shares);
   bool use_learn_graph() const;
 
   EnvConfig env_cfg_;

@@ -217,7 +217,6 @@ EnvPtrs VecEnv::pointers(const int32_t* actions) const {
 }
 
 void VecEnv::reset() {
-  const c10::DeviceGuard guard(device_);
   if (started_) buffer(Buffer::kEpisode).add_(1);
   restart_episodes();
 }
