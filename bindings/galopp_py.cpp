@@ -1,15 +1,15 @@
 // Python access (module galopp._galopp): configs, VecEnv with zero-copy torch tensors,
 // baselines, evaluation, the trainer, policies and renders. Built against the same LibTorch
 // and torch's own pybind11, so tensors cross as the same TensorImpl (no copy).
-#include <torch/csrc/distributed/c10d/ProcessGroup.hpp>
 #include <torch/extension.h>
+#include <torch/csrc/distributed/c10d/ProcessGroup.hpp>
 
 #include <algorithm>
 #include <sstream>
 
+#include "apps/cli.h"
 #include "train/checkpoint.h"
 #include "train/learned_policy.h"
-#include "apps/cli.h"
 #include "train/mappo.h"
 #include "vecenv/errors.h"
 #include "vecenv/evaluate.h"

@@ -109,9 +109,10 @@ RankEnvironment rank_environment() {
   e.master_addr = env_or("MASTER_ADDR", "127.0.0.1");
   e.master_port = env_int("MASTER_PORT", 29500);
   if (e.world_size < 1 || e.rank < 0 || e.rank >= e.world_size || e.local_rank < 0) {
-    throw ValueError(fmt::format("distributed: RANK = {}, WORLD_SIZE = {}, LOCAL_RANK = {}: expected 0 <= RANK < "
-                                 "WORLD_SIZE and LOCAL_RANK >= 0",
-                                 e.rank, e.world_size, e.local_rank));
+    throw ValueError(
+        fmt::format("distributed: RANK = {}, WORLD_SIZE = {}, LOCAL_RANK = {}: expected 0 <= RANK < "
+                    "WORLD_SIZE and LOCAL_RANK >= 0",
+                    e.rank, e.world_size, e.local_rank));
   }
   return e;
 }
@@ -167,15 +168,25 @@ int launch_local(int nproc, bool cpu_ranks, int argc, char** argv) {
   opts.timeout = std::chrono::seconds(collective_timeout_seconds());
   const auto store = c10::make_intrusive<c10d::TCPStore>("127.0.0.1", opts);
   const std::string port = std::to_string(store->getPort());
-  const char* overridden[] = {"RANK",          "LOCAL_RANK", "WORLD_SIZE", "LOCAL_WORLD_SIZE", "MASTER_ADDR",
-                              "MASTER_PORT",   "GALOPP_LAUNCHER_STORE",    "TORCHELASTIC_USE_AGENT_STORE",
+  const char* overridden[] = {"RANK",
+                              "LOCAL_RANK",
+                              "WORLD_SIZE",
+                              "LOCAL_WORLD_SIZE",
+                              "MASTER_ADDR",
+                              "MASTER_PORT",
+                              "GALOPP_LAUNCHER_STORE",
+                              "TORCHELASTIC_USE_AGENT_STORE",
                               "PYTHONPATH"};
   std::vector<pid_t> children;
   for (int r = 0; r < nproc; ++r) {
-    std::vector<std::string> env_strings = {
-        "RANK=" + std::to_string(r),     "LOCAL_RANK=" + std::to_string(r), "WORLD_SIZE=" + std::to_string(nproc),
-        "LOCAL_WORLD_SIZE=" + std::to_string(nproc), "MASTER_ADDR=127.0.0.1", "MASTER_PORT=" + port,
-        "GALOPP_LAUNCHER_STORE=1",       "TORCHELASTIC_USE_AGENT_STORE=True"};
+    std::vector<std::string> env_strings = {"RANK=" + std::to_string(r),
+                                            "LOCAL_RANK=" + std::to_string(r),
+                                            "WORLD_SIZE=" + std::to_string(nproc),
+                                            "LOCAL_WORLD_SIZE=" + std::to_string(nproc),
+                                            "MASTER_ADDR=127.0.0.1",
+                                            "MASTER_PORT=" + port,
+                                            "GALOPP_LAUNCHER_STORE=1",
+                                            "TORCHELASTIC_USE_AGENT_STORE=True"};
     // CPU ranks import this build's Python package first.
     std::string pythonpath = GALOPP_PYTHON_DIR;
     if (const char* p = std::getenv("PYTHONPATH")) pythonpath += std::string(":") + p;

@@ -18,8 +18,8 @@ namespace galopp {
 c10::intrusive_ptr<c10d::ProcessGroup> make_nccl_group(const RankEnvironment& env, int timeout_s) {
   const int devices = static_cast<int>(c10::cuda::device_count());
   if (env.local_rank >= devices) {
-    throw ValueError(fmt::format("distributed: LOCAL_RANK = {} but this host has {} CUDA device(s)", env.local_rank,
-                                 devices));
+    throw ValueError(
+        fmt::format("distributed: LOCAL_RANK = {} but this host has {} CUDA device(s)", env.local_rank, devices));
   }
   c10::cuda::set_device(static_cast<c10::DeviceIndex>(env.local_rank));
   c10d::TCPStoreOptions opts;
