@@ -5,6 +5,7 @@
 #include <torch/csrc/distributed/c10d/ProcessGroup.hpp>
 
 #include <algorithm>
+#include <optional>
 #include <sstream>
 
 #include "apps/cli.h"
@@ -157,14 +158,20 @@ PYBIND11_MODULE(_galopp, m) {
            py::arg("num_threads") = 0)
       .def(
           "reset",
-          [](VecEnv& env) {
+          [](VecEnv& env, const std::optional<torch::Tensor>& mask) {
             {
               py::gil_scoped_release release;
-              env.reset();
+              if (mask.has_value()) {
+                env.reset(*mask);
+              } else {
+                env.reset();
+              }
             }
             return buffers_of(env);
           },
-          "Reset every env; returns the dict of exported buffers")
+          py::arg("mask") = py::none(),
+          "Reset every env, or those where mask (bool or uint8 [E] on the env's device) is set: each starts its "
+          "next episode, the others go on; returns the dict of exported buffers")
       .def(
           "step",
           [](VecEnv& env, const torch::Tensor& actions) {

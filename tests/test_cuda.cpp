@@ -295,6 +295,32 @@ TEST(Cuda, InvalidActionIsRaisedAtTheNextCheckAndItsEnvIsNotStepped) {
   EXPECT_THROW(env.step(torch::zeros({4, 4}, torch::kInt32)), ValueError);  // host tensor
 }
 
+// reset(mask) on the device selects the same envs as on the CPU, and the two backends go
+// on agreeing while their episodes end at different steps.
+TEST(Cuda, PartialResetAgreesWithTheCpu) {
+  SKIP_WITHOUT_CUDA();
+  EnvConfig c;
+  c.map = "random";
+  c.pool_size = 8;
+  c.episode_length = 40;
+  c.comm_range = 6;
+  VecEnv cpu(c, 16, 5), gpu(c, 16, 5, torch::kCUDA);
+  const auto mask = torch::arange(16) % 3 == 1;
+  for (int t = 1; t <= 100; ++t) {
+    if (t % 15 == 0) {
+      cpu.reset(mask);
+      gpu.reset(mask.to(torch::kCUDA));
+      ASSERT_EQ(compare_all(cpu, gpu, false), "") << "after the reset at step " << t;
+    }
+    cpu.baseline_actions(kBaselineGS);
+    gpu.step(cpu.actions().to(torch::kCUDA));
+    cpu.step();
+    ASSERT_EQ(compare_all(cpu, gpu, t % 10 != 0), "") << "step " << t;
+  }
+  EXPECT_THROW(gpu.reset(mask), ValueError);  // a host mask for a device env
+  gpu.check_errors();
+}
+
 TEST(Cuda, BaselineAndStepCaptureInACudaGraph) {
   SKIP_WITHOUT_CUDA();
 #ifdef GALOPP_WITH_CUDA

@@ -442,6 +442,88 @@ TEST(AutoReset, FinalBuffersHoldTheLastObservationRegularOnesTheNewEpisode) {
       "");
 }
 
+// Env e's slice of every buffer but the action buffer (which each env here fills its own way).
+std::vector<torch::Tensor> env_slice(const VecEnv& env, int e) {
+  std::vector<torch::Tensor> out = snapshot(env);
+  for (int b = 0; b < static_cast<int>(Buffer::kCount); ++b) {
+    out[b] = static_cast<Buffer>(b) == Buffer::kActions ? torch::zeros({0}) : out[b][e];
+  }
+  return out;
+}
+
+// reset(mask): the selected envs start their next episode exactly as a full reset would
+// start them, the others go on as if nothing happened; from then on each env truncates at
+// its own step, and both sets stay equal to their references through the auto-resets.
+TEST(PartialReset, SelectedEnvsStartTheirNextEpisodeTheOthersGoOn) {
+  EnvConfig c;
+  c.map = "random";  // the reset also draws each selected env's next map from the pool
+  c.pool_size = 8;
+  c.episode_length = 8;
+  c.comm_range = 6;
+  VecEnv env(c, 4, 21), whole(c, 4, 21), untouched(c, 4, 21);
+  auto step_all = [&] {
+    env.baseline_actions(kBaselineRS, env.actions());
+    whole.step(env.actions());
+    untouched.step(env.actions());
+    env.step();
+  };
+  for (int k = 0; k < 3; ++k) step_all();
+  env.reset(torch::tensor({false, true, false, true}));
+  whole.reset();
+  const std::vector<int> reset_envs{1, 3}, kept_envs{0, 2};
+  auto check = [&](const std::string& when) {
+    for (int e : reset_envs) {
+      EXPECT_EQ(first_difference(env_slice(env, e), env_slice(whole, e)), "") << "env " << e << " " << when;
+    }
+    for (int e : kept_envs) {
+      EXPECT_EQ(first_difference(env_slice(env, e), env_slice(untouched, e)), "") << "env " << e << " " << when;
+    }
+  };
+  check("right after the reset");
+  EXPECT_TRUE(torch::equal(env.buffer(Buffer::kT), torch::tensor({3, 0, 3, 0}, torch::kInt32)));
+  EXPECT_TRUE(torch::equal(env.buffer(Buffer::kEpisode), torch::tensor({0, 1, 0, 1}, torch::kInt32)));
+  for (int k = 4; k <= 20; ++k) {  // envs 0, 2 finish at steps 8 and 16, envs 1, 3 at 11 and 19
+    step_all();
+    check("at step " + std::to_string(k));
+    const int done_kept = k % 8 == 0, done_reset = (k - 3) % 8 == 0;
+    EXPECT_TRUE(torch::equal(env.done(), torch::tensor({done_kept, done_reset, done_kept, done_reset}, torch::kUInt8)))
+        << "step " << k;
+  }
+  EXPECT_TRUE(torch::equal(env.buffer(Buffer::kEpisodesDone), torch::tensor({2, 2, 2, 2}, torch::kInt32)));
+  // An all-False mask changes nothing; a uint8 mask selects by nonzero entries.
+  const auto before = snapshot(env);
+  env.reset(torch::zeros({4}, torch::kUInt8));
+  EXPECT_EQ(first_difference(before, snapshot(env)), "");
+  env.reset(torch::tensor({0, 0, 7, 0}, torch::kUInt8));
+  EXPECT_EQ(env.buffer(Buffer::kT)[2].item<int>(), 0);
+  EXPECT_EQ(env.buffer(Buffer::kEpisode)[2].item<int>(), before[static_cast<int>(Buffer::kEpisode)][2].item<int>() + 1);
+  EXPECT_EQ(env.buffer(Buffer::kT)[0].item<int>(), before[static_cast<int>(Buffer::kT)][0].item<int>());
+}
+
+TEST(PartialReset, ABadMaskIsAnErrorAndChangesNothing) {
+  VecEnv env(EnvConfig{}, 3, 1);
+  env.baseline_actions(kBaselineRS);
+  env.step();
+  const auto before = snapshot(env);
+  auto expect_error = [&](const torch::Tensor& mask, const std::string& needle, bool type_error) {
+    try {
+      env.reset(mask);
+      ADD_FAILURE() << "no error for " << needle;
+    } catch (const TypeError& e) {
+      EXPECT_TRUE(type_error) << e.what();
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    } catch (const ValueError& e) {
+      EXPECT_FALSE(type_error) << e.what();
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+    EXPECT_EQ(first_difference(before, snapshot(env)), "") << needle;
+  };
+  expect_error(torch::ones({3}, torch::kFloat32), "dtype is Float", true);
+  expect_error(torch::ones({4}, torch::kBool), "shape [4], expected [3]", false);
+  expect_error(torch::ones({3, 1}, torch::kBool), "shape [3, 1]", false);
+  expect_error(torch::Tensor(), "undefined", true);
+}
+
 TEST(Spawn, DistinctCellsConnectedByDefaultUniformOnRequest) {
   EnvConfig c = small_config(write_map("open16", open_rows(16, 16)), 5, 1, 2, 3.0);
   VecEnv conn(c, 64, 1);

@@ -14,8 +14,9 @@ namespace galopp {
 class Backend {
  public:
   virtual ~Backend() = default;
-  // Explicit reset of every environment (episode counters already advanced by the caller).
-  virtual void reset(const EnvDims& d, const EnvPtrs& p, void* stream) = 0;
+  // Explicit reset of every environment, or of those with mask[e] != 0 when mask (device
+  // memory, [E] uint8) is given (episode counters already advanced by the caller).
+  virtual void reset(const EnvDims& d, const EnvPtrs& p, const uint8_t* mask, void* stream) = 0;
   // One step of every environment with p.actions. The CPU backend requires valid actions
   // (checked by VecEnv); the CUDA backend skips environments with an invalid action and
   // records the first in its error word.

@@ -10,10 +10,12 @@ class CpuBackend final : public Backend {
  public:
   explicit CpuBackend(int num_threads) : pool_(num_threads) {}
 
-  void reset(const EnvDims& d, const EnvPtrs& p, void*) override {
+  void reset(const EnvDims& d, const EnvPtrs& p, const uint8_t* mask, void*) override {
     pool_.parallel_for(d.num_envs, [&](int begin, int end) {
       EnvScratch s;
-      for (int e = begin; e < end; ++e) reset_env(SerialPar{}, EnvView{d, p, e}, s, true);
+      for (int e = begin; e < end; ++e) {
+        if (mask == nullptr || mask[e] != 0) reset_env(SerialPar{}, EnvView{d, p, e}, s, true);
+      }
     });
   }
 

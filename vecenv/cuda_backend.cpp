@@ -26,7 +26,9 @@ class CudaBackend final : public Backend {
     kernel_ = choose_cuda_step_kernel(name);
   }
 
-  void reset(const EnvDims& d, const EnvPtrs& p, void* stream) override { launch_reset(d, p, stream); }
+  void reset(const EnvDims& d, const EnvPtrs& p, const uint8_t* mask, void* stream) override {
+    launch_reset(d, p, mask, stream);
+  }
   void step(const EnvDims& d, const EnvPtrs& p, void* stream) override {
     launch_step(kernel_, d, p, error_word_, stream);
   }

@@ -18,6 +18,12 @@ void* current_cuda_stream(int device_index);  // vecenv/cuda_stream.cpp
 
 namespace {
 
+std::string shape_string(const torch::Tensor& t) {
+  std::string shape;
+  for (auto n : t.sizes()) shape += (shape.empty() ? "" : ", ") + std::to_string(n);
+  return "[" + shape + "]";
+}
+
 struct BufferSpec {
   Buffer id;
   const char* name;
@@ -221,10 +227,34 @@ void VecEnv::reset() {
   restart_episodes();
 }
 
+void VecEnv::reset(const torch::Tensor& mask) {
+  if (!mask.defined()) throw TypeError("reset: mask is an undefined tensor");
+  if (mask.scalar_type() != torch::kBool && mask.scalar_type() != torch::kUInt8) {
+    throw TypeError(std::string("reset: mask dtype is ") + c10::toString(mask.scalar_type()) +
+                    ", expected bool or uint8");
+  }
+  if (mask.device() != device_) {
+    throw ValueError("reset: mask is on " + mask.device().str() + ", the env is on " + device_.str());
+  }
+  if (mask.dim() != 1 || mask.size(0) != dims_.num_envs) {
+    throw ValueError("reset: mask has shape " + shape_string(mask) + ", expected [" +
+                     std::to_string(dims_.num_envs) + "]");
+  }
+  const c10::DeviceGuard guard(device_);
+  if (!started_) {  // the first reset starts episode 0 everywhere: nothing to select
+    restart_episodes();
+    return;
+  }
+  // Nonzero entries select (a uint8 mask may hold any value).
+  const torch::Tensor selected = mask.ne(0).to(torch::kUInt8);
+  buffer(Buffer::kEpisode).add_(selected);
+  backend_->reset(dims_, pointers(actions().data_ptr<int32_t>()), selected.data_ptr<uint8_t>(), stream());
+}
+
 void VecEnv::restart_episodes() {
   const c10::DeviceGuard guard(device_);  // kernels and allocations on this env's device
   started_ = true;
-  backend_->reset(dims_, pointers(actions().data_ptr<int32_t>()), stream());
+  backend_->reset(dims_, pointers(actions().data_ptr<int32_t>()), nullptr, stream());
 }
 
 void VecEnv::check_actions(const torch::Tensor& actions) const {
@@ -236,9 +266,7 @@ void VecEnv::check_actions(const torch::Tensor& actions) const {
     throw ValueError("step: actions are on " + actions.device().str() + ", the env is on " + device_.str());
   }
   if (actions.dim() != 2 || actions.size(0) != dims_.num_envs || actions.size(1) != dims_.num_agents) {
-    std::string shape;
-    for (auto s : actions.sizes()) shape += (shape.empty() ? "" : ", ") + std::to_string(s);
-    throw ValueError("step: actions shape is [" + shape + "], expected [" + std::to_string(dims_.num_envs) + ", " +
+    throw ValueError("step: actions shape is " + shape_string(actions) + ", expected [" + std::to_string(dims_.num_envs) + ", " +
                      std::to_string(dims_.num_agents) + "]");
   }
   if (!actions.is_contiguous()) throw ValueError("step: actions must be contiguous");

@@ -56,6 +56,12 @@ class VecEnv {
 
   // Resets every environment to a new episode (episode counters advance after the first).
   void reset();
+  // Resets the environments where mask (bool or uint8 [E] on the env's device) is set: each
+  // starts its next episode (its counter advances by one), exactly as the same env of a
+  // full reset would; the others are untouched and go on with their episodes. Episodes then
+  // end at different steps (each env keeps its own t). Reads the mask on the device: no
+  // host copy, no synchronisation.
+  void reset(const torch::Tensor& mask);
   // Restarts every environment at the start of its current episode counter (Buffer::kEpisode)
   // without advancing it: resuming from a checkpoint taken at an episode boundary.
   void restart_episodes();

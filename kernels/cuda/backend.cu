@@ -76,9 +76,10 @@ struct BlockPar {
 
 // Mapping: block per environment (grid = E), kThreads threads striding over agents, cells
 // and observation pixels; the env's scratch in shared memory.
-__global__ void __launch_bounds__(kThreads) reset_kernel(EnvDims d, EnvPtrs p) {
+__global__ void __launch_bounds__(kThreads) reset_kernel(EnvDims d, EnvPtrs p, const uint8_t* mask) {
   __shared__ EnvScratch s;
   __shared__ typename BlockPar<kThreads>::Reducer::TempStorage reduce_storage;
+  if (mask != nullptr && mask[blockIdx.x] == 0) return;  // the whole block leaves: no barrier is skipped
   reset_env(BlockPar<kThreads>{&reduce_storage}, EnvView{d, p, static_cast<int>(blockIdx.x)}, s, true);
 }
 
@@ -200,8 +201,8 @@ CudaStepKernel choose_cuda_step_kernel(const std::string& name) {
   return k;
 }
 
-void launch_reset(const EnvDims& d, const EnvPtrs& p, void* stream) {
-  reset_kernel<<<d.num_envs, kThreads, 0, static_cast<cudaStream_t>(stream)>>>(d, p);
+void launch_reset(const EnvDims& d, const EnvPtrs& p, const uint8_t* mask, void* stream) {
+  reset_kernel<<<d.num_envs, kThreads, 0, static_cast<cudaStream_t>(stream)>>>(d, p, mask);
   check_launch("reset_kernel");
 }
 

@@ -24,8 +24,9 @@ struct CudaStepKernel {
 // them otherwise), with the staged kernels' shared-memory limit set on the current device.
 CudaStepKernel choose_cuda_step_kernel(const std::string& name);
 
-// Explicit reset of every environment (episode counters already advanced by the caller).
-void launch_reset(const EnvDims& d, const EnvPtrs& p, void* stream);
+// Explicit reset of every environment, or of those with mask[e] != 0 when mask (device,
+// [E] uint8) is not null (episode counters already advanced by the caller).
+void launch_reset(const EnvDims& d, const EnvPtrs& p, const uint8_t* mask, void* stream);
 // One step of every environment with p.actions. An env with an invalid action is not
 // stepped; the first one found is recorded in error_word (device memory [4] int32: flag,
 // env, agent, value). A staged kernel runs its global-memory twin when the images do not

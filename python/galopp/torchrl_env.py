@@ -27,21 +27,27 @@ in the group with the per-agent keys rather than at the root. For GAE over the p
 reward, expand done/terminated to [E, N, 1] as TorchRL's multi-agent tutorials do (see
 examples/torchrl_mappo.py).
 
-Lock-step episodes. The C++ VecEnv resets all its envs together and resets an env by
-itself at t == T (the finished episode's last observation kept in final_*). All envs
-therefore truncate together every T steps. GaloppEnv counts the steps of the episode on
-the host, so it knows, without reading the device, that the T-th step returns the
-final_* buffers as ("next", ...) observations; the reset TorchRL then asks for returns the
-first observation of the new episode, which the C++ env has already drawn. ``_reset``
-accepts:
-  - no "_reset" mask, or an all-True one: every env starts a new episode (nothing to do
-    right after a truncation or a seed: the buffers already hold a fresh episode);
+Episodes and resets. The C++ VecEnv resets an env by itself at t == T (the finished
+episode's last observation kept in final_*), so its regular buffers already hold the first
+observation of the next episode when TorchRL asks for the reset. Every env starts in
+lock-step: all truncate together every T steps, GaloppEnv counts the steps on the host and
+knows, without reading the device, that the T-th step returns the final_* buffers as the
+("next", ...) observations. ``_reset`` takes TorchRL's "_reset" mask ([E] or [E, 1] bool):
+  - no mask, or an all-True one: every env starts a new episode (nothing to do for an env
+    whose buffers already hold a fresh one: right after its truncation, a reset or a seed);
   - an all-False mask: nothing is reset;
-  - a mask that selects some envs only: ValueError, since the C++ VecEnv cannot reset a
-    subset (and under lock-step episodes TorchRL never asks for one).
+  - a mask that selects some envs: those start their next episode (``VecEnv.reset(mask)``,
+    on the device), the others go on. Episodes then end at different steps, and each step
+    returns, per env, the final_* buffers where it truncated and the regular ones elsewhere,
+    merged on the device (``torch.where`` into buffers the wrapper owns) until an all-True
+    reset brings every env back to the start of an episode. An env the mask selects right
+    after its own truncation is not reset again (its new episode has just started).
+Reading the mask costs one host read per reset (TorchRL's collectors read the done flags on
+the host before each reset anyway); a step reads nothing back.
 
 Zero copies. With ``zero_copy=True`` every tensor of the TensorDicts returned by reset and
-step is one of the env's buffers or a view of it (reward: an expanded view of the [E]
+step is one of the env's buffers or a view of it (after a partial reset, the merged
+observations of a step are the wrapper's own buffers, rewritten by every step) (reward: an expanded view of the [E]
 team reward; done: a bool view of the uint8 done buffer; terminated: a constant False
 tensor the wrapper owns). The next step overwrites them in place, so the data is only
 valid until then, and the root ("agents", "observation") of a stepped TensorDict already
@@ -105,7 +111,9 @@ class GaloppEnv(EnvBase):
                                      self._galopp_threads)
         v = self.vecenv
         self._E, self._N, self._T = v.num_envs, v.num_agents, v.episode_length
-        self._episode_t = 0  # steps of the running episode (the same in every env: lock-step)
+        self._episode_t = 0  # steps of the running episode while every env is in lock-step
+        self._lockstep = True  # False after a partial reset, until an all-True one
+        self._merged = None  # per-env choice of final_* or regular outputs (allocated on the first partial reset)
         b = v.buffers()
         self._vec_buffers = b
         self._action_buffer = v.actions  # int32 [E, N], the env's own action buffer
@@ -187,34 +195,63 @@ class GaloppEnv(EnvBase):
             self.vecenv.step(action.to(torch.int32))  # wrong shape or device: the C++ error
         else:
             self.vecenv.step(action)  # int32: read in place; any other dtype: the C++ TypeError
+        if not self._lockstep:
+            return self._out(self._merge_finished(), with_reward_done=True)
         self._episode_t += 1
         if self._episode_t == self._T:  # every env truncates at this step (lock-step episodes)
             self._episode_t = 0
             return self._out(self._final_views, with_reward_done=True)
         return self._out(self._views, with_reward_done=True)
 
+    def _merge_finished(self):
+        # Where an env truncated at this step its final_* buffers, elsewhere the regular ones.
+        done = self._vec_buffers["done"].view(torch.bool)
+        for key, out in self._merged.items():
+            torch.where(done.view((self._E,) + (1,) * (out.dim() - 1)), self._final_views[key], self._views[key],
+                        out=out)
+        return self._merged
+
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         mask = tensordict.get("_reset", None) if tensordict is not None else None
         if mask is not None:
+            if mask.numel() != self._E or mask.shape[0] != self._E:
+                raise ValueError(f"GaloppEnv: '_reset' mask of shape {list(mask.shape)}, expected [{self._E}] or "
+                                 f"[{self._E}, 1]")
+            mask = mask.reshape(self._E).to(device=self.device, dtype=torch.bool)
             selected = int(mask.sum())  # reset only: reads the mask on the host
             if selected == 0:
                 return self._out(self._views, with_reward_done=False)
-            if selected != self._E:
-                raise ValueError(
-                    f"GaloppEnv: reset of {selected} of {self._E} envs: the C++ VecEnv resets all its envs "
-                    f"together (episodes run in lock-step and truncate together at t = T = {self._T}); "
-                    "pass no '_reset' mask or an all-True one"
-                )
+            if selected == self._E:
+                mask = None
         try:
             self.vecenv.check_errors()  # CUDA: an invalid action recorded on the device
         except ValueError:
             self.vecenv.reset()  # the envs that were not stepped are back in lock-step
-            self._episode_t = 0
+            self._episode_t, self._lockstep = 0, True
             raise
-        if self._episode_t > 0:  # else the buffers already hold a fresh episode (after T steps or a seed)
-            self.vecenv.reset()
-            self._episode_t = 0
+        if self._lockstep:
+            if self._episode_t == 0:
+                pass  # every env already holds a fresh episode (after T steps, a reset or a seed)
+            elif mask is None:
+                self.vecenv.reset()
+                self._episode_t = 0
+            else:
+                self.vecenv.reset(mask)
+                self._start_partial_episodes()
+        else:
+            # An env holds a fresh episode when its t is 0 (reset) or it truncated at the last step.
+            b = self._vec_buffers
+            fresh = (b["t"] == 0) | b["done"].view(torch.bool)
+            selected = ~fresh if mask is None else mask & ~fresh
+            self.vecenv.reset(selected)
+            if mask is None:  # every env is at the start of an episode again
+                self._episode_t, self._lockstep = 0, True
         return self._out(self._views, with_reward_done=False)
+
+    def _start_partial_episodes(self):
+        self._lockstep = False
+        if self._merged is None:
+            self._merged = {key: torch.empty_like(view) for key, view in self._final_views.items()}
 
     def _set_seed(self, seed: int | None) -> None:
         if seed is None:

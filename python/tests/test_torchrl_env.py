@@ -190,10 +190,9 @@ def test_reset_masks():
     td = env.reset(carrier)
     assert torch.equal(td["agents", "observation"], ref.buffer("obs"))
     assert torch.equal(env.vecenv.buffer("obs"), ref.buffer("obs"))
-    # Some envs only: the C++ VecEnv cannot; a clear error and the env is unchanged.
-    mask[1] = True
-    with pytest.raises(ValueError, match="reset of 1 of 4 envs"):
-        env.reset(TensorDict({"_reset": mask}, batch_size=(E,)))
+    # A mask of the wrong shape: a clear error, the env unchanged.
+    with pytest.raises(ValueError, match=r"'_reset' mask of shape \[4, 2\]"):
+        env.reset(TensorDict({"_reset": torch.ones((E, 2), dtype=torch.bool)}, batch_size=(E,)))
     env.step(action_td(env, a))
     ref.step(a.to(torch.int32))
     assert torch.equal(env.vecenv.buffer("obs"), ref.buffer("obs"))
@@ -209,3 +208,59 @@ def test_reset_masks():
     # Right after a truncation the C++ env has already drawn the next episode: reset() returns it.
     ref_after = env.vecenv.buffer("obs").clone()
     assert torch.equal(env.reset()["agents", "observation"], ref_after)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_partial_resets_then_a_rollout_equal_the_vecenv_stepped_directly(device):
+    """A '_reset' mask that selects envs 1 and 3 mid-episode starts their next episodes (as
+    VecEnv.reset(mask)); the rollout after it, where envs truncate at different steps and
+    TorchRL resets each as it finishes, equals the VecEnv stepped directly."""
+    E, N, warm = 4, 3, 5
+    env = GaloppEnv(small(), num_envs=E, device=device, seed=6)
+    ref = galopp.VecEnv(small(), E, device, 6)
+    gen = torch.Generator().manual_seed(2)
+    td = env.reset()
+    for _ in range(warm):
+        a = torch.randint(0, 5, (E, N), generator=gen).to(device)
+        td = env.step_mdp(env.step(action_td(env, a)))
+        ref.step(a.to(torch.int32))
+    mask = torch.tensor([False, True, False, True], device=device)
+    td.set("_reset", mask.view(E, 1))
+    td = env.reset(td)
+    ref.reset(mask)
+    assert torch.equal(td["agents", "observation"], ref.buffer("obs"))
+    assert torch.equal(ref.buffer("t").cpu(), torch.tensor([warm, 0, warm, 0], dtype=torch.int32))
+
+    def policy(x):
+        x.set(("agents", "action"), torch.randint(0, 5, (E, N), generator=gen).to(device))
+        return x
+
+    steps = 2 * T + 3
+    data = env.rollout(steps, policy, auto_reset=False, tensordict=td, break_when_any_done=False)
+    assert data.batch_size == (E, steps)
+    partial = 0
+    for t in range(steps):
+        step = data[:, t]
+        assert torch.equal(step["agents", "observation"], ref.buffer("obs")), t
+        assert torch.equal(step["agents", "state"], ref.buffer("state")), t
+        b = ref.step(step["agents", "action"].to(torch.int32))
+        done = b["done"].bool()
+        partial += int(bool(done.any()) and not bool(done.all()))
+        for key, buf in (("observation", "obs"), ("state", "state"), ("adjacency", "adjacency")):
+            shape = (E,) + (1,) * (b[buf].dim() - 1)
+            want = torch.where(done.view(shape), b["final_" + buf], b[buf])
+            assert torch.equal(step["next", "agents", key], want), (t, key)
+        want = torch.where(done.view(E, 1), b["final_localized"], b["localized"])
+        assert torch.equal(step["next", "agents", "localized"].squeeze(-1), want), t
+        assert torch.equal(step["next", "agents", "reward"], b["reward"].view(E, 1, 1).expand(E, N, 1)), t
+        assert torch.equal(step["next", "done"].squeeze(-1), done), t
+    # Envs 0 and 2 truncate at T - warm, 2T - warm steps in; envs 1 and 3 at T and 2T.
+    assert partial == 4
+    assert torch.equal(data["next", "done"].squeeze(-1).sum(1).cpu(), torch.tensor([2, 2, 2, 2]))
+    # An all-True reset brings every env back to the start of an episode (lock-step again).
+    env.reset()
+    ref.reset(~(ref.buffer("done").bool() | (ref.buffer("t") == 0)))
+    assert torch.equal(env.vecenv.buffer("obs"), ref.buffer("obs"))
+    for t in range(T):
+        td = env.step(action_td(env, torch.zeros((E, N), dtype=torch.int64, device=device)))
+        assert bool(td["next", "done"].all()) == (t == T - 1) and bool(td["next", "done"].any()) == (t == T - 1)
