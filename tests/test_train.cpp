@@ -620,6 +620,78 @@ TEST(Network, ConcatActorInputReadsEmbeddingAndGraphVector) {
   EXPECT_TRUE(torch::allclose(x, logits.select(1, 0), 1e-4, 1e-5));
 }
 
+// blocked_moves reads the four cells beside the centre of each agent's local map: -1
+// (an obstacle or off the grid) blocks that move; stay is never blocked.
+TEST(Network, BlockedMovesComeFromTheLocalMap) {
+  auto obs = torch::rand({1, 2, 2, 11, 11});  // free cells read [0, 1]; the centre is (5, 5)
+  obs[0][0][0][4][5] = -1.0f;                 // agent 0: the cell above is blocked
+  obs[0][0][0][5][6] = -1.0f;                 // and the one to the right
+  obs[0][0][1].fill_(-1.0f);                  // the mini-map plays no part
+  obs[0][1][0][6][5] = -1.0f;                 // agent 1: the cell below
+  obs[0][1][0][3][5] = -1.0f;                 // two rows up: not a neighbour
+  obs[0][1][0][4][4] = -1.0f;                 // diagonal: not a neighbour
+  const auto blocked = GaloppNetImpl::blocked_moves(obs);
+  EXPECT_TRUE(torch::equal(blocked, torch::tensor({0, 1, 0, 0, 1, 0, 0, 1, 0, 0}, torch::kBool).view({1, 2, 5})));
+  NetShape shape{2, 11, 15, 15, 100, false};
+  shape.mask_blocked = true;
+  GaloppNet net(shape);
+  torch::NoGradGuard no_grad;
+  const auto st = torch::rand({1, 2, 6});
+  const auto adj = torch::zeros({1, 2, 2}, torch::kUInt8);
+  const auto logits = net->policy_logits(obs, st, adj);
+  const auto p = torch::softmax(logits, -1);
+  EXPECT_EQ(p.masked_select(blocked).abs().max().item<float>(), 0.0f);
+  EXPECT_NEAR(p.sum(-1).min().item<float>(), 1.0f, 1e-6);
+  // p log p is 0, not NaN, for a blocked move: the entropy stays finite.
+  EXPECT_TRUE(torch::isfinite(-(p * torch::log_softmax(logits, -1)).sum(-1)).all().item<bool>());
+  // Unblocked moves keep the network's own logits.
+  const auto raw = net->actor_logits(net->embed(obs, st), adj);
+  EXPECT_TRUE(torch::equal(logits.masked_select(~blocked), raw.masked_select(~blocked)));
+  EXPECT_TRUE(torch::equal(net->forward(obs, st, adj).logits, logits));
+}
+
+// action_mask: blocked: neither the trained nor the exported policy (argmax or sampled) ever
+// sends a move into an obstacle or off the grid, checked against the map itself; without the
+// mask the same setting does send such moves.
+TEST(Trainer, ActionMaskNeverSendsABlockedMove) {
+  torch::set_num_threads(1);
+  auto blocked_sent = [](const std::string& mask) {
+    const std::string dir = temp_dir("mask_" + mask);
+    TrainConfig cfg = tiny_train(dir);
+    cfg.action_mask = mask;
+    Trainer t(tiny_env(), cfg);
+    for (int k = 0; k < 2; ++k) EXPECT_TRUE(std::isfinite(t.update().entropy));
+    t.export_policy(dir + "/policy.pt");
+    GaloppNet loaded = load_policy(dir + "/policy.pt", torch::kCPU);
+    EXPECT_EQ(loaded->shape().mask_blocked, mask == "blocked");
+    int64_t blocked = 0;
+    for (bool sampled : {false, true}) {
+      VecEnv env(tiny_env(), 16, 3);
+      PolicyFn policy = learned_policy(loaded, sampled);
+      const MapPool& pool = env.pool();
+      for (int step = 0; step < 60; ++step) {
+        policy(env);
+        auto pos = env.buffer(Buffer::kPosition).accessor<int32_t, 3>();
+        auto act = env.actions().accessor<int32_t, 2>();
+        auto map_id = env.buffer(Buffer::kMapId).accessor<int32_t, 1>();
+        for (int e = 0; e < 16; ++e) {
+          for (int i = 0; i < 2; ++i) {
+            static const int dr[] = {0, -1, 1, 0, 0}, dc[] = {0, 0, 0, -1, 1};
+            const int r = pos[e][i][0] + dr[act[e][i]], c = pos[e][i][1] + dc[act[e][i]];
+            const bool off = r < 0 || c < 0 || r >= pool.height || c >= pool.width;
+            blocked += act[e][i] != 0 &&
+                       (off || pool.obstacles[(static_cast<size_t>(map_id[e]) * pool.height + r) * pool.width + c]);
+          }
+        }
+        env.step();
+      }
+    }
+    return blocked;
+  };
+  EXPECT_EQ(blocked_sent("blocked"), 0);
+  EXPECT_GT(blocked_sent("none"), 0);  // the check can see a blocked move
+}
+
 // A policy exported with actor_input: concat loads back as the same function.
 TEST(Trainer, ConcatPolicyExportsAndLoads) {
   torch::set_num_threads(1);

@@ -12,10 +12,12 @@
 namespace galopp {
 
 namespace {
-// What load_policy needs to rebuild the network: [N, g, H, W, T, shared_actor, actor_concat].
+// What load_policy needs to rebuild the network:
+// [N, g, H, W, T, shared_actor, actor_concat, mask_blocked].
 torch::Tensor shape_tensor(const NetShape& s) {
   return torch::tensor({int64_t(s.num_agents), int64_t(s.window), int64_t(s.height), int64_t(s.width),
-                        int64_t(s.episode_length), int64_t(s.shared_actor), int64_t(s.actor_concat)},
+                        int64_t(s.episode_length), int64_t(s.shared_actor), int64_t(s.actor_concat),
+                        int64_t(s.mask_blocked)},
                        torch::kInt64);
 }
 }  // namespace
@@ -151,6 +153,7 @@ GaloppNet load_policy(const std::string& path, const torch::Device& device) {
   s.episode_length = static_cast<int>(shape[4].item<int64_t>());
   s.shared_actor = shape[5].item<int64_t>() != 0;
   s.actor_concat = shape.numel() > 6 && shape[6].item<int64_t>() != 0;  // absent in older files
+  s.mask_blocked = shape.numel() > 7 && shape[7].item<int64_t>() != 0;  // absent in older files
   GaloppNet net(s);
   archive.read("model", model);
   net->load(model);

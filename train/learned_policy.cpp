@@ -12,7 +12,7 @@ PolicyFn learned_policy(GaloppNet net, bool sampled) {
                        std::to_string(net->shape().window) + "; the env has N = " + std::to_string(env.num_agents()) +
                        ", g = " + std::to_string(env.dims().window));
     }
-    const auto logits = net->actor_logits(net->embed(env.obs(), env.state()), env.adjacency());
+    const auto logits = net->policy_logits(env.obs(), env.state(), env.adjacency());
     if (!sampled) {
       env.actions().copy_(logits.argmax(-1));
       return;

@@ -76,7 +76,8 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
                  cfg_.shared_actor,
                  cfg_.conv != "direct",  // auto: dense, measured faster on both backends
                  cfg_.gcn_mix == "broadcast" || (cfg_.gcn_mix == "auto" && !device_.is_cuda()),
-                 cfg_.actor_input == "concat"};
+                 cfg_.actor_input == "concat",
+                 cfg_.action_mask == "blocked"};
   net_ = GaloppNet(shape);
   net_->to(device_);
   if (dist_) {  // same seed gives the same initialization; make it certain

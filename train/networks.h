@@ -29,6 +29,10 @@ struct NetShape {
   // the GraphNet vector", 2 x 38 inputs at l = 7) instead of the GCN output alone (its
   // table's 38 inputs). See the train key actor_input.
   bool actor_concat = false;
+  // Blocked moves (into an obstacle or off the grid) get zero probability: the actor reads
+  // them from its own local map, where the four cells beside the centre read -1 (SPEC 8).
+  // Stay is never blocked. See the train key action_mask.
+  bool mask_blocked = false;
 };
 
 // A convolution as a dense matrix. For a layer with kernel k, stride s, padding p on a
@@ -75,6 +79,15 @@ class GaloppNetImpl : public torch::nn::Module {
   // Centralized critic on embeddings: [B].
   torch::Tensor critic_value(const torch::Tensor& emb);
   PolicyOutput forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adjacency);
+  // The actors' logits (masked as shape().mask_blocked says), without the critic.
+  torch::Tensor policy_logits(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adjacency);
+
+  // bool [B, N, 5]: the moves the local maps of obs [B, N, 2, g, g] show blocked (stay never).
+  static torch::Tensor blocked_moves(const torch::Tensor& obs);
+  // Logits of the blocked moves set to kMaskedLogit when shape().mask_blocked, else logits.
+  torch::Tensor mask_logits(const torch::Tensor& logits, const torch::Tensor& obs) const;
+  // Finite, so that p log p stays 0 for a blocked move (exp underflows to 0 exactly).
+  static constexpr float kMaskedLogit = -1e9f;
 
   // D^-1/2 (A + I) D^-1/2 from uint8 [B, N, N] (float [B, N, N]).
   static torch::Tensor normalized_adjacency(const torch::Tensor& adjacency);
