@@ -692,6 +692,63 @@ TEST(Trainer, ActionMaskNeverSendsABlockedMove) {
   EXPECT_GT(blocked_sent("none"), 0);  // the check can see a blocked move
 }
 
+// last_actions: the env's action buffer (the actions of the last step), stay where an
+// episode has just started: after the reset, and at the auto-reset of the T-th step.
+TEST(Network, LastActionsAreTheLastStepsWithStayAtAnEpisodeStart) {
+  VecEnv env(tiny_env(), 3, 2);
+  env.actions().fill_(3);  // written, not stepped: the episode has not started moving
+  EXPECT_EQ(last_actions(env).abs().max().item<int>(), 0);
+  for (int t = 1; t <= tiny_env().episode_length; ++t) {
+    env.actions().copy_(torch::randint(0, 5, {3, 2}, torch::kInt32));
+    const auto sent = env.actions().clone();
+    env.step();
+    if (t < tiny_env().episode_length) {
+      EXPECT_TRUE(torch::equal(last_actions(env), sent)) << t;
+    } else {  // the auto-reset's first observation: a new episode
+      EXPECT_EQ(last_actions(env).abs().max().item<int>(), 0);
+    }
+  }
+}
+
+// actor_last_action: 5 more actor inputs, the one-hot last action; the logits depend on it,
+// a network that reads it refuses to run without it, and an exported policy keeps it.
+TEST(Trainer, LastActionInputChangesTheLogitsAndExports) {
+  torch::set_num_threads(1);
+  NetShape shape{2, 11, 15, 15, 20, false};
+  shape.last_action = true;
+  GaloppNet net(shape);
+  const int d = net->embedding_size();
+  EXPECT_EQ(net->named_parameters()["agent1.weight"].sizes().vec(), (std::vector<int64_t>{2, d + 5, 500}));
+  auto obs = torch::rand({4, 2, 2, 11, 11}), st = torch::rand({4, 2, 6});
+  auto adj = torch::ones({4, 2, 2}, torch::kUInt8) - torch::eye(2, torch::kUInt8);
+  {
+    torch::NoGradGuard no_grad;
+    const auto stay = net->policy_logits(obs, st, adj, torch::zeros({4, 2}, torch::kInt32));
+    const auto left = net->policy_logits(obs, st, adj, torch::full({4, 2}, 3, torch::kInt32));
+    EXPECT_FALSE(torch::allclose(stay, left));
+    EXPECT_THROW(net->policy_logits(obs, st, adj), std::invalid_argument);
+  }
+
+  const std::string dir = temp_dir("last_action");
+  TrainConfig cfg = tiny_train(dir);
+  cfg.actor_last_action = true;
+  Trainer t(tiny_env(), cfg);
+  for (int k = 0; k < 2; ++k) EXPECT_TRUE(std::isfinite(t.update().policy_loss));
+  t.export_policy(dir + "/policy.pt");
+  GaloppNet loaded = load_policy(dir + "/policy.pt", torch::kCPU);
+  EXPECT_TRUE(loaded->shape().last_action);
+  torch::NoGradGuard no_grad;
+  const auto last = torch::randint(0, 5, {4, 2}, torch::kInt32);
+  EXPECT_TRUE(torch::allclose(t.net()->forward(obs, st, adj, last).logits, loaded->forward(obs, st, adj, last).logits,
+                              1e-4, 1e-5));
+  VecEnv env(tiny_env(), 4, 1);
+  PolicyFn policy = learned_policy(loaded, false);
+  for (int k = 0; k < 25; ++k) {  // across an episode's end
+    policy(env);
+    env.step();
+  }
+}
+
 // A policy exported with actor_input: concat loads back as the same function.
 TEST(Trainer, ConcatPolicyExportsAndLoads) {
   torch::set_num_threads(1);

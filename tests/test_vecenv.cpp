@@ -18,6 +18,24 @@ class Scenario : public ::testing::Test {
   EnvConfig cfg(int n, int k) { return small_config(write_map("open12", open_rows(12, 12)), n, k, 2, 3.0); }
 };
 
+// call() must throw TypeError (type_error) or ValueError with needle in its message and
+// leave every buffer of env as it was (SPEC 11).
+template <class Call>
+void expect_error_changes_nothing(const VecEnv& env, Call call, const std::string& needle, bool type_error) {
+  const auto before = snapshot(env);
+  try {
+    call();
+    ADD_FAILURE() << "no error for " << needle;
+  } catch (const TypeError& e) {
+    EXPECT_TRUE(type_error) << e.what();
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+  } catch (const ValueError& e) {
+    EXPECT_FALSE(type_error) << e.what();
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(first_difference(before, snapshot(env)), "") << needle;
+}
+
 TEST_F(Scenario, DecayFovResetAndUnlocalizedAuxiliaryChangesNothing) {
   VecEnv env(cfg(2, 1), 1, 0);
   place(env, 0, {{2, 2}, {9, 9}});  // far apart: the auxiliary is unlocalized
@@ -504,19 +522,8 @@ TEST(PartialReset, ABadMaskIsAnErrorAndChangesNothing) {
   VecEnv env(EnvConfig{}, 3, 1);
   env.baseline_actions(kBaselineRS);
   env.step();
-  const auto before = snapshot(env);
   auto expect_error = [&](const torch::Tensor& mask, const std::string& needle, bool type_error) {
-    try {
-      env.reset(mask);
-      ADD_FAILURE() << "no error for " << needle;
-    } catch (const TypeError& e) {
-      EXPECT_TRUE(type_error) << e.what();
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
-    } catch (const ValueError& e) {
-      EXPECT_FALSE(type_error) << e.what();
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
-    }
-    EXPECT_EQ(first_difference(before, snapshot(env)), "") << needle;
+    expect_error_changes_nothing(env, [&] { env.reset(mask); }, needle, type_error);
   };
   expect_error(torch::ones({3}, torch::kFloat32), "dtype is Float", true);
   expect_error(torch::ones({4}, torch::kBool), "shape [4], expected [3]", false);
@@ -686,19 +693,8 @@ TEST(BadInput, ActionsAreCheckedAndAFailedStepChangesNothing) {
     env.baseline_actions(kBaselineRS);
     env.step();
   }
-  const auto before = snapshot(env);
   auto expect_error = [&](const torch::Tensor& a, const std::string& needle, bool type_error) {
-    try {
-      env.step(a);
-      ADD_FAILURE() << "no error for " << needle;
-    } catch (const TypeError& e) {
-      EXPECT_TRUE(type_error) << e.what();
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
-    } catch (const ValueError& e) {
-      EXPECT_FALSE(type_error) << e.what();
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
-    }
-    EXPECT_EQ(first_difference(before, snapshot(env)), "") << needle;
+    expect_error_changes_nothing(env, [&] { env.step(a); }, needle, type_error);
   };
   auto good = torch::zeros({3, 4}, torch::kInt32);
   auto bad = good.clone();

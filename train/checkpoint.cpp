@@ -13,11 +13,11 @@ namespace galopp {
 
 namespace {
 // What load_policy needs to rebuild the network:
-// [N, g, H, W, T, shared_actor, actor_concat, mask_blocked].
+// [N, g, H, W, T, shared_actor, actor_concat, mask_blocked, last_action].
 torch::Tensor shape_tensor(const NetShape& s) {
   return torch::tensor({int64_t(s.num_agents), int64_t(s.window), int64_t(s.height), int64_t(s.width),
                         int64_t(s.episode_length), int64_t(s.shared_actor), int64_t(s.actor_concat),
-                        int64_t(s.mask_blocked)},
+                        int64_t(s.mask_blocked), int64_t(s.last_action)},
                        torch::kInt64);
 }
 }  // namespace
@@ -154,6 +154,7 @@ GaloppNet load_policy(const std::string& path, const torch::Device& device) {
   s.shared_actor = shape[5].item<int64_t>() != 0;
   s.actor_concat = shape.numel() > 6 && shape[6].item<int64_t>() != 0;  // absent in older files
   s.mask_blocked = shape.numel() > 7 && shape[7].item<int64_t>() != 0;  // absent in older files
+  s.last_action = shape.numel() > 8 && shape[8].item<int64_t>() != 0;
   GaloppNet net(s);
   archive.read("model", model);
   net->load(model);

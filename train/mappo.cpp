@@ -19,6 +19,7 @@
 
 #include "train/device.h"
 #include "train/eval_marks.h"
+#include "train/learned_policy.h"
 #include "train/profiling.h"
 #include "vecenv/errors.h"
 #include "vecenv/files.h"
@@ -77,7 +78,8 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
                  cfg_.conv != "direct",  // auto: dense, measured faster on both backends
                  cfg_.gcn_mix == "broadcast" || (cfg_.gcn_mix == "auto" && !device_.is_cuda()),
                  cfg_.actor_input == "concat",
-                 cfg_.action_mask == "blocked"};
+                 cfg_.action_mask == "blocked",
+                 cfg_.actor_last_action};
   net_ = GaloppNet(shape);
   net_->to(device_);
   if (dist_) {  // same seed gives the same initialization; make it certain
@@ -107,6 +109,7 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
   state_ = torch::zeros({K, E, N, kStateDim}, f32);
   adj_ = torch::zeros({K, E, N, N}, torch::dtype(torch::kUInt8).device(device_));
   actions_ = torch::zeros({K, E, N}, torch::dtype(torch::kInt64).device(device_));
+  if (cfg_.actor_last_action) last_ = torch::zeros({K, E, N}, torch::dtype(torch::kInt32).device(device_));
   logp_ = torch::zeros({K, E, N}, f32);
   values_ = torch::zeros({K, E}, f32);
   raw_values_ = torch::zeros({K, E}, f32);
@@ -142,9 +145,10 @@ torch::Tensor Trainer::sample_actions(const torch::Tensor& logits) {
   return (logits + env_->policy_noise()).argmax(-1);
 }
 
-PolicyOutput Trainer::policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj) {
+PolicyOutput Trainer::policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj,
+                                     const torch::Tensor& last_action) {
   AutocastScope autocast(bf16_);
-  const auto out = net_->forward(obs, state, adj);
+  const auto out = net_->forward(obs, state, adj, last_action);
   return {out.logits.to(torch::kFloat32), out.value.to(torch::kFloat32)};
 }
 
@@ -162,7 +166,8 @@ void Trainer::rollout_inference(int k) {
   obs_[k].copy_(env_->obs());
   state_[k].copy_(env_->state());
   adj_[k].copy_(env_->adjacency());
-  const auto out = policy_forward(obs_[k], state_[k], adj_[k]);
+  if (cfg_.actor_last_action) last_[k].copy_(last_actions(*env_));
+  const auto out = policy_forward(obs_[k], state_[k], adj_[k], cfg_.actor_last_action ? last_[k] : torch::Tensor());
   const auto a = sample_actions(out.logits);
   actions_[k].copy_(a);
   logp_[k].copy_(torch::log_softmax(out.logits, -1).gather(-1, a.unsqueeze(-1)).squeeze(-1));
@@ -358,7 +363,8 @@ void Trainer::learn_minibatch(const torch::Tensor& idx, double weight) {
     const auto state = state_.view({n, N, kStateDim}), adj = adj_.view({n, N, N});
     const auto act = actions_.view({n, N}), old_logp = logp_.view({n, N});
     const auto old_values = raw_values_.view({n}), targets = targets_.view({n});
-    const auto out = policy_forward(obs_mb, state.index_select(0, idx), adj.index_select(0, idx));
+    const auto last = cfg_.actor_last_action ? last_.view({n, N}).index_select(0, idx) : torch::Tensor();
+    const auto out = policy_forward(obs_mb, state.index_select(0, idx), adj.index_select(0, idx), last);
     const auto logp_all = torch::log_softmax(out.logits, -1);
     const auto logp = logp_all.gather(-1, act.index_select(0, idx).unsqueeze(-1)).squeeze(-1);
     const auto entropy = -(logp_all.exp() * logp_all).sum(-1);

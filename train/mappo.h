@@ -93,7 +93,8 @@ class Trainer {
   void learn(UpdateLog& log);
   torch::Tensor sample_actions(const torch::Tensor& logits);
   // The network under the precision setting (bf16 autocast on CUDA), outputs in float32.
-  PolicyOutput policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj);
+  PolicyOutput policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj,
+                              const torch::Tensor& last_action = {});
   torch::Tensor critic_forward(const torch::Tensor& obs, const torch::Tensor& state);
   double current_lr() const;
   double current_entropy_coef() const;
@@ -130,6 +131,7 @@ class Trainer {
   int64_t episode_step_ = 0;     // steps into the current (lock-step) episode of every env
   // Rollout storage [K, E, ...] on the device.
   torch::Tensor obs_, state_, adj_, actions_, logp_, values_, raw_values_, rewards_, dones_, final_values_;
+  torch::Tensor last_;  // [K, E, N] int32 the last actions the actors read (actor_last_action)
   torch::Tensor advantages_, returns_, targets_;
   // Learning-phase state at fixed addresses: minibatch indices, learning rate, loss sums,
   // first non-finite minibatch, minibatch counter.

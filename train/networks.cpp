@@ -78,7 +78,7 @@ GaloppNetImpl::GaloppNetImpl(const NetShape& shape) : shape_(shape) {
   }
   const int d = embedding_size_;
   gcn = register_module("gcn", nn::Linear(d, d));
-  const int actor_in = shape.actor_concat ? 2 * d : d;
+  const int actor_in = (shape.actor_concat ? 2 * d : d) + (shape.last_action ? 5 : 0);
   if (shape.shared_actor) {
     actor1 = register_module("actor1", nn::Linear(actor_in, 500));
     actor2 = register_module("actor2", nn::Linear(500, 256));
@@ -129,10 +129,15 @@ torch::Tensor GaloppNetImpl::normalized_adjacency(const torch::Tensor& adjacency
   return inv_sqrt_deg.unsqueeze(-1) * a * inv_sqrt_deg.unsqueeze(-2);
 }
 
-torch::Tensor GaloppNetImpl::actor_logits(const torch::Tensor& emb, const torch::Tensor& adjacency) {
+torch::Tensor GaloppNetImpl::actor_logits(const torch::Tensor& emb, const torch::Tensor& adjacency,
+                                          const torch::Tensor& last_action) {
   const auto a = normalized_adjacency(adjacency);  // [B, N, N]; emb [B, N, F]
   auto h = gcn(shape_.broadcast_mix ? (a.unsqueeze(-1) * emb.unsqueeze(-3)).sum(-2) : torch::bmm(a, emb));
   if (shape_.actor_concat) h = torch::cat({emb, h}, -1);
+  if (shape_.last_action) {
+    if (!last_action.defined()) throw std::invalid_argument("actor_logits: this network reads the last actions");
+    h = torch::cat({h, torch::one_hot(last_action.to(torch::kLong), 5).to(h.scalar_type())}, -1);
+  }
   if (shape_.shared_actor) {
     h = torch::relu(actor1(h));
     h = torch::relu(actor2(h));
@@ -150,14 +155,14 @@ torch::Tensor GaloppNetImpl::critic_value(const torch::Tensor& emb) {
 }
 
 PolicyOutput GaloppNetImpl::forward(const torch::Tensor& obs, const torch::Tensor& state,
-                                    const torch::Tensor& adjacency) {
+                                    const torch::Tensor& adjacency, const torch::Tensor& last_action) {
   const auto emb = embed(obs, state);
-  return {mask_logits(actor_logits(emb, adjacency), obs), critic_value(emb)};
+  return {mask_logits(actor_logits(emb, adjacency, last_action), obs), critic_value(emb)};
 }
 
 torch::Tensor GaloppNetImpl::policy_logits(const torch::Tensor& obs, const torch::Tensor& state,
-                                           const torch::Tensor& adjacency) {
-  return mask_logits(actor_logits(embed(obs, state), adjacency), obs);
+                                           const torch::Tensor& adjacency, const torch::Tensor& last_action) {
+  return mask_logits(actor_logits(embed(obs, state), adjacency, last_action), obs);
 }
 
 torch::Tensor GaloppNetImpl::blocked_moves(const torch::Tensor& obs) {

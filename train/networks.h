@@ -33,6 +33,10 @@ struct NetShape {
   // them from its own local map, where the four cells beside the centre read -1 (SPEC 8).
   // Stay is never blocked. See the train key action_mask.
   bool mask_blocked = false;
+  // The actors also read each agent's own last action, one-hot (5 more inputs; stay at an
+  // episode's first step): a memory of one step, so that a policy can tell a move that
+  // undoes the last from one that goes on. See the train key actor_last_action.
+  bool last_action = false;
 };
 
 // A convolution as a dense matrix. For a layer with kernel k, stride s, padding p on a
@@ -74,13 +78,17 @@ class GaloppNetImpl : public torch::nn::Module {
 
   // [B, N, 2, g, g] float, [B, N, 6] raw state -> [B, N, feat + 6]
   torch::Tensor embed(const torch::Tensor& obs, const torch::Tensor& state);
-  // Actor logits from embeddings and the uint8 adjacency [B, N, N].
-  torch::Tensor actor_logits(const torch::Tensor& emb, const torch::Tensor& adjacency);
+  // Actor logits from embeddings and the uint8 adjacency [B, N, N]; last_action [B, N]
+  // (integer, 0..4) is read when shape().last_action, else ignored.
+  torch::Tensor actor_logits(const torch::Tensor& emb, const torch::Tensor& adjacency,
+                             const torch::Tensor& last_action = {});
   // Centralized critic on embeddings: [B].
   torch::Tensor critic_value(const torch::Tensor& emb);
-  PolicyOutput forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adjacency);
+  PolicyOutput forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adjacency,
+                       const torch::Tensor& last_action = {});
   // The actors' logits (masked as shape().mask_blocked says), without the critic.
-  torch::Tensor policy_logits(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adjacency);
+  torch::Tensor policy_logits(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adjacency,
+                              const torch::Tensor& last_action = {});
 
   // bool [B, N, 5]: the moves the local maps of obs [B, N, 2, g, g] show blocked (stay never).
   static torch::Tensor blocked_moves(const torch::Tensor& obs);

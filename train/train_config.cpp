@@ -34,6 +34,7 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_BOOL(C, shared_actor),
       GALOPP_KEY_CHOICE(C, actor_input, "gcn", "concat"),
       GALOPP_KEY_CHOICE(C, action_mask, "none", "blocked"),
+      GALOPP_KEY_BOOL(C, actor_last_action),
       GALOPP_KEY_CHOICE(C, precision, "fp32", "tf32", "bf16"),
       GALOPP_KEY_BOOL(C, cudnn_benchmark),
       GALOPP_KEY_CHOICE(C, conv, "auto", "direct", "dense"),
