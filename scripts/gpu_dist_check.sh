@@ -76,7 +76,10 @@ fi
 if want tests; then
   timeout 70 "$BUILD/tests/test_train" --gtest_filter='TrainerCuda.*:Distributed.*' > "$W/test_train_cuda.log" 2>&1
   status "test_train TrainerCuda.*" "rc=$? $(grep -cE '^\[       OK' "$W/test_train_cuda.log") ok, $(grep -cE '^\[  FAILED  \] [A-Z]' "$W/test_train_cuda.log") failed [$(elapsed)]"
-  GALOPP_DIFF_STEPS=${DIFF_STEPS:-300} timeout 110 "$BUILD/tests/test_cuda" > "$W/test_cuda.log" 2>&1
+  # The CUDA tests live in test_vecenv (tests/test_cuda.cpp): the differential at DIFF_STEPS,
+  # the kernel variants, the partial reset, the error word and graph capture.
+  GALOPP_DIFF_STEPS=${DIFF_STEPS:-300} GALOPP_DIFF_THREADS=8 timeout 150 "$BUILD/tests/test_vecenv" \
+    --gtest_filter='Cuda.*:*Differential*' > "$W/test_cuda.log" 2>&1
   status "test_cuda (differential, guards)" "rc=$? $(grep -cE '^\[       OK' "$W/test_cuda.log") ok, $(grep -cE '^\[  FAILED  \] [A-Z]' "$W/test_cuda.log") failed [$(elapsed)]"
 fi
 
