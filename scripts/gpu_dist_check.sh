@@ -18,14 +18,15 @@ W=/tmp/galopp_dist_work
 rm -rf "$W"; mkdir -p "$W" "$FINAL_OUT"
 trap 'tar -czf "$FINAL_OUT/dist_check_logs.tar.gz" -C "$W" --exclude="*.pt" . 2>/dev/null; cp "$W/summary.txt" "$FINAL_OUT/" 2>/dev/null' EXIT
 [ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
-BUILD=${BUILD:-build-gpu}
+BUILD=${BUILD:-build-dist}  # its own tree: a build-gpu of scripts/gpu_sweep.sh has tests and Python off
 want() { [[ ",${STAGES:-tests,pytest,nccl}," == *",$1,"* ]]; }
 status() { printf '%-44s %s\n' "$1" "$2" | tee -a "$W/summary.txt"; }
 T0=$(date +%s)
 elapsed() { echo "$(( $(date +%s) - T0 )) s"; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$W/gpu.txt"
 
-if cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DGALOPP_CUDA=ON > "$W/cmake.log" 2>&1 &&
+if cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DGALOPP_CUDA=ON -DGALOPP_BUILD_TESTS=ON \
+     -DGALOPP_BUILD_PYTHON=ON > "$W/cmake.log" 2>&1 &&
    cmake --build "$BUILD" -j 16 ${TARGETS:+--target $TARGETS} > "$W/build.log" 2>&1; then
   status build "ok [$(elapsed)] $(grep -o 'NCCL process groups [a-z]*' "$W/cmake.log")"
 else

@@ -46,6 +46,16 @@ Collective::Collective(c10::intrusive_ptr<c10d::ProcessGroup> group, int local_r
   if (!group_) throw ValueError("distributed: no process group");
   rank_ = group_->getRank();
   world_ = group_->getSize();
+  for (const auto& d : group_->getDeviceTypes()) {
+    has_cpu_ = has_cpu_ || d.is_cpu();
+    has_cuda_ = has_cuda_ || d.is_cuda();
+  }
+  if (!has_cpu_ && !has_cuda_) throw ValueError("distributed: the process group has neither a CPU nor a CUDA backend");
+}
+
+torch::Tensor Collective::on_group_device(const torch::Tensor& bucket) const {
+  if ((bucket.is_cpu() && has_cpu_) || (bucket.is_cuda() && has_cuda_)) return bucket;
+  return has_cuda_ ? bucket.to(torch::Device(torch::kCUDA, local_rank_)) : bucket.cpu();
 }
 
 Collective::~Collective() = default;
@@ -85,7 +95,7 @@ void Collective::unflatten(const torch::Tensor& flat, std::vector<torch::Tensor>
 
 void Collective::all_reduce_sum(std::vector<torch::Tensor>& tensors) {
   if (tensors.empty()) return;
-  std::vector<torch::Tensor> bucket = {flatten(tensors)};
+  std::vector<torch::Tensor> bucket = {on_group_device(flatten(tensors))};
   c10d::AllreduceOptions opts;
   opts.reduceOp = c10d::ReduceOp::SUM;
   wait(group_->getBackend(bucket[0].device().type())->allreduce(bucket, opts), "all_reduce");
@@ -94,7 +104,7 @@ void Collective::all_reduce_sum(std::vector<torch::Tensor>& tensors) {
 
 void Collective::broadcast(std::vector<torch::Tensor>& tensors, int root) {
   if (tensors.empty()) return;
-  std::vector<torch::Tensor> bucket = {flatten(tensors)};
+  std::vector<torch::Tensor> bucket = {on_group_device(flatten(tensors))};
   c10d::BroadcastOptions opts;
   opts.rootRank = root;
   wait(group_->getBackend(bucket[0].device().type())->broadcast(bucket, opts), "broadcast");

@@ -35,7 +35,9 @@ class Collective {
   int world_size() const { return world_; }
   int local_rank() const { return local_rank_; }
   // In place: every tensor becomes the sum over ranks. One flat bucket on the first tensor's
-  // device (no host copy for CUDA tensors), in their dtype (float64 when they differ).
+  // device (no host copy for CUDA tensors), in their dtype (float64 when they differ). A
+  // device type the group has no backend for (host statistics on an NCCL group, which
+  // reduces CUDA tensors only) goes through the one it has: cuda:local_rank, or the CPU.
   void all_reduce_sum(std::vector<torch::Tensor>& tensors);
   // In place: every rank gets root's values (one flat bucket).
   void broadcast(std::vector<torch::Tensor>& tensors, int root = 0);
@@ -44,8 +46,11 @@ class Collective {
   void wait(const c10::intrusive_ptr<c10d::Work>& work, const char* op) const;
   torch::Tensor flatten(const std::vector<torch::Tensor>& tensors) const;
   static void unflatten(const torch::Tensor& flat, std::vector<torch::Tensor>& tensors);
+  // The bucket on a device type the group reduces.
+  torch::Tensor on_group_device(const torch::Tensor& bucket) const;
   c10::intrusive_ptr<c10d::ProcessGroup> group_;
   int rank_, world_, local_rank_;
+  bool has_cpu_ = false, has_cuda_ = false;  // the group's backends
 };
 
 // The rank variables torchrun sets (RANK, WORLD_SIZE, LOCAL_RANK, MASTER_ADDR, MASTER_PORT).
