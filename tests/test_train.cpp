@@ -1,6 +1,7 @@
 // Trainer: GAE, the PPO loss, graph normalization, network shapes and gradients,
 // checkpoints, determinism and exact resume, and a short run that must beat RS.
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <fstream>
 #include <iterator>
 #include <map>
@@ -791,6 +792,51 @@ TEST(Trainer, LinearEntropyScheduleChangesTheObjective) {
   EXPECT_NE(linear[0], constant0[0]);
   // Later updates diverge from the constant-5 run as the coefficient decays.
   EXPECT_NE(linear.back(), constant5.back());
+}
+
+// keep_best: policy.pt is the policy of the mark with the best argmax R_avg on the validation
+// episodes (env seed validation_seed): best.json names a mark, the exported policy scores
+// exactly its validation R_avg, which is at least the final state's (a run without keep_best
+// trains the same trajectory, since the validation draws on no training randomness).
+TEST(Trainer, KeepBestExportsTheBestValidatedMark) {
+  torch::set_num_threads(1);
+  auto run = [](const std::string& name, bool keep) {
+    const std::string dir = temp_dir(name);
+    TrainConfig cfg = tiny_train(dir);
+    cfg.total_env_steps = 4 * 10 * 16;
+    cfg.eval_every = 80;
+    cfg.eval_mark_episodes = 4;
+    cfg.keep_best = keep;
+    cfg.validation_seed = 5;
+    Trainer t(tiny_env(), cfg);
+    t.train(false, false);
+    return dir;
+  };
+  const std::string best = run("keep_best_on", true), last = run("keep_best_off", false);
+  auto validation_r = [](const std::string& policy) {
+    EvalOptions opt;
+    opt.episodes = 4;
+    opt.seed = 5;
+    opt.num_threads = 1;
+    opt.progress = false;
+    return evaluate(tiny_env(), "galopp", learned_policy(load_policy(policy, torch::kCPU), false), opt)
+        .episode_return.mean;
+  };
+  std::ifstream in(best + "/best.json");
+  const auto j = nlohmann::json::parse(in);
+  const int64_t steps = j.at("env_steps").get<int64_t>();
+  EXPECT_EQ(steps % 80 == 0 || steps == 4 * 10 * 16, true) << steps;
+  EXPECT_DOUBLE_EQ(validation_r(best + "/policy.pt"), j.at("validation_r_avg").get<double>());
+  EXPECT_DOUBLE_EQ(validation_r(best + "/policy_best.pt"), j.at("validation_r_avg").get<double>());
+  EXPECT_GE(validation_r(best + "/policy.pt"), validation_r(last + "/policy.pt"));
+  EXPECT_FALSE(file_exists(last + "/best.json"));
+  // keep_best needs marks, and validation episodes other than the evaluation's.
+  TrainConfig bad = tiny_train(temp_dir("keep_best_bad"));
+  bad.keep_best = true;
+  EXPECT_THROW(bad.validate("test"), ValueError);
+  bad.eval_every = 80;
+  bad.validation_seed = 0;
+  EXPECT_THROW(bad.validate("test"), ValueError);
 }
 
 // eval_every writes evals.csv: a GS reference row, then argmax and sampled rows at each

@@ -17,7 +17,11 @@ const char* kHeader =
 
 EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const torch::Device& device,
                      int64_t resume_env_steps)
-    : env_cfg_(env_cfg), path_(cfg.run_dir + "/evals.csv"), every_(cfg.eval_every), total_(cfg.total_env_steps) {
+    : env_cfg_(env_cfg),
+      validation_seed_(static_cast<uint64_t>(cfg.validation_seed)),
+      path_(cfg.run_dir + "/evals.csv"),
+      every_(cfg.eval_every),
+      total_(cfg.total_env_steps) {
   if (every_ <= 0) return;
   opt_.episodes = cfg.eval_mark_episodes > 0 ? cfg.eval_mark_episodes : std::max(1, cfg.eval_episodes);
   opt_.device = device;
@@ -64,6 +68,12 @@ void EvalMarks::evaluate(GaloppNet net, int64_t env_steps, double train_seconds)
   append(galopp::evaluate(env_cfg_, "galopp", learned_policy(net, false), opt_), env_steps, train_seconds);
   append(galopp::evaluate(env_cfg_, "galopp-sampled", learned_policy(net, true), opt_), env_steps, train_seconds);
   last_mark_ = env_steps;
+}
+
+double EvalMarks::validate(GaloppNet net) const {
+  EvalOptions opt = opt_;
+  opt.seed = validation_seed_;
+  return galopp::evaluate(env_cfg_, "galopp", learned_policy(net, false), opt).episode_return.mean;
 }
 
 void EvalMarks::append(const EvalMetrics& m, int64_t env_steps, double train_seconds) {

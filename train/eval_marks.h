@@ -23,6 +23,9 @@ class EvalMarks {
   bool due(int64_t env_steps) const;
   // Evaluates net (argmax and sampled) at env_steps and appends their rows.
   void evaluate(GaloppNet net, int64_t env_steps, double train_seconds);
+  // keep_best: argmax R_avg of net on the validation episodes (env seed validation_seed, as
+  // many episodes as a mark), written to no file.
+  double validate(GaloppNet net) const;
   // The training seconds of the last kept mark (a resumed run continues the count).
   double resumed_train_seconds() const { return resumed_seconds_; }
 
@@ -30,6 +33,7 @@ class EvalMarks {
   void append(const EvalMetrics& m, int64_t env_steps, double train_seconds);
   EnvConfig env_cfg_;
   EvalOptions opt_;
+  uint64_t validation_seed_ = 1;
   std::string path_;
   int64_t every_ = 0, total_ = 0, last_mark_ = 0;
   double resumed_seconds_ = 0;

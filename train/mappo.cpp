@@ -11,12 +11,16 @@
 #include <c10/core/DeviceGuard.h>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <fstream>
+#include <limits>
 #include <optional>
 
+#include "train/checkpoint.h"
 #include "train/device.h"
 #include "train/eval_marks.h"
 #include "train/learned_policy.h"
@@ -540,6 +544,12 @@ UpdateLog Trainer::traced_update() {
   return galopp::traced_update([&] { return update(); }, cfg_.run_dir, device_.is_cuda(), is_main_process());
 }
 
+void Trainer::load_parameters(GaloppNet other) {
+  torch::NoGradGuard no_grad;
+  auto src = other->named_parameters();
+  for (auto& p : net_->named_parameters()) p.value().copy_(src[p.key()]);
+}
+
 bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, double time_limit_s) {
   const c10::DeviceGuard guard(device_);  // a rank on cuda:LOCAL_RANK, a run on cuda:1
   const auto started = std::chrono::steady_clock::now();
@@ -560,6 +570,16 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
   std::optional<EvalMarks> marks;
   if (main && cfg_.eval_every > 0) marks.emplace(env_cfg_, cfg_, device_, resume ? env_steps_ : -1);
   double marks_s = 0;
+  // keep_best: the best validated mark so far (kept across a resume in best.json).
+  const std::string best_policy = cfg_.run_dir + "/policy_best.pt", best_json = cfg_.run_dir + "/best.json";
+  double best_r = -std::numeric_limits<double>::infinity();
+  int64_t best_steps = -1;
+  if (main && cfg_.keep_best && resume && file_exists(best_json) && file_exists(best_policy)) {
+    std::ifstream in(best_json);
+    const auto j = nlohmann::json::parse(in);
+    best_r = j.at("validation_r_avg").get<double>();
+    best_steps = j.at("env_steps").get<int64_t>();
+  }
   auto seconds_since = [](std::chrono::steady_clock::time_point t) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
   };
@@ -578,6 +598,18 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
     if (marks && marks->due(env_steps_)) {
       const auto t0 = std::chrono::steady_clock::now();
       marks->evaluate(net_, env_steps_, marks->resumed_train_seconds() + seconds_since(train_started) - marks_s);
+      if (cfg_.keep_best) {
+        const double r = marks->validate(net_);
+        if (r > best_r) {
+          best_r = r;
+          best_steps = env_steps_;
+          export_policy(best_policy);
+          atomic_write_text(best_json, nlohmann::json{{"env_steps", best_steps}, {"validation_r_avg", best_r},
+                                                      {"validation_seed", cfg_.validation_seed}}
+                                               .dump() +
+                                           "\n");
+        }
+      }
       marks_s += seconds_since(t0);
     }
     if (boundary && time_limit_s > 0 &&
@@ -592,7 +624,14 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
                cfg_.total_env_steps);
   }
   if (main && episode_step_ == 0) save_checkpoint(ckpt);
-  if (main && (timed_out || env_steps_ >= cfg_.total_env_steps)) export_policy(cfg_.run_dir + "/policy.pt");
+  if (main && (timed_out || env_steps_ >= cfg_.total_env_steps)) {
+    if (cfg_.keep_best && best_steps >= 0) {  // the checkpoint above keeps the last state for a resume
+      load_parameters(load_policy(best_policy, device_));
+      fmt::print(stderr, "keep_best: the policy of the mark at {} env-steps (validation argmax R_avg {:.6g}, seed {})\n",
+                 best_steps, best_r, cfg_.validation_seed);
+    }
+    export_policy(cfg_.run_dir + "/policy.pt");
+  }
   return timed_out;
 }
 

@@ -78,6 +78,9 @@ class Trainer {
   void load_checkpoint(const std::string& path);
   // The policy alone (network shape and weights), for evaluation, the executor and Python.
   void export_policy(const std::string& path);
+  // The parameters of other (a network of the same shape, e.g. a loaded policy) into the
+  // trainer's network.
+  void load_parameters(GaloppNet other);
 
   GaloppNet& net() { return net_; }
   torch::optim::Adam& optimizer() { return *optimizer_; }

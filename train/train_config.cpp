@@ -53,6 +53,12 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_INT(C, eval_episodes),
       GALOPP_KEY_INT64(C, eval_every),
       GALOPP_KEY_INT(C, eval_mark_episodes),
+      GALOPP_KEY_BOOL(C, keep_best),
+      {"validation_seed",
+       [](C& c, const std::string& v, const std::string& s) {
+         c.validation_seed = config::parse_int64("validation_seed", v, s);
+       },
+       [](const C& c) { return std::to_string(c.validation_seed); }},
       GALOPP_KEY_CHOICE(C, tensorboard, "auto", "on", "off"),
       GALOPP_KEY_BOOL(C, profile),
       GALOPP_KEY_INT(C, trace_update),
@@ -104,6 +110,13 @@ void TrainConfig::validate(const std::string& source) const {
   check_range("eval_every", static_cast<double>(eval_every), 0, 1e13, source);
   check_range("eval_mark_episodes", eval_mark_episodes, 0, 1 << 20, source);
   check_range("trace_update", trace_update, 0, 1 << 30, source);
+  if (keep_best && eval_every <= 0) {
+    throw ValueError(source + ": keep_best selects among the marks of eval_every, which is 0: set eval_every > 0");
+  }
+  if (keep_best && validation_seed <= 0) {
+    throw ValueError("validation_seed = " + std::to_string(validation_seed) + config::where(source) +
+                     ": must be > 0 (env seed 0 is the final evaluation's episodes, which must not choose the policy)");
+  }
   if (cuda_graph == "all" && adam != "fused") {
     throw ValueError(
         source + ": cuda_graph: all captures the optimizer step too and needs adam: fused (got adam: " + adam + ")");

@@ -65,6 +65,10 @@ struct TrainConfig {
   int64_t eval_every = 0;              // > 0: evaluate argmax and sampled every this many env-steps during
                                        // training (run_dir/evals.csv, GS on the same episodes as reference)
   int eval_mark_episodes = 0;          // episodes of each such evaluation (0: eval_episodes)
+  bool keep_best = false;              // at each mark also evaluate argmax on validation episodes (env seed
+                                       // validation_seed) and keep the policy of the best mark: policy.pt
+                                       // and the final evaluation use it (the checkpoint keeps the last state)
+  int64_t validation_seed = 1;         // env seed of those episodes; never the evaluation's seed 0
   std::string tensorboard = "auto";    // TensorBoard scalars in run_dir while the run goes (python3 -m
                                        // galopp.tensorboard, started and stopped by galopp train): on,
                                        // off, or auto (on when python3 can import the follower; no wait)
