@@ -23,6 +23,8 @@ train:
   entropy_coef: 0.01
   entropy_schedule: constant
   actor_input: gcn
+  action_mask: none
+  actor_last_action: false
   device: cuda
   run_dir: runs/open_room_long
   checkpoint_every_episodes: 20

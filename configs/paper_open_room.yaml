@@ -21,5 +21,7 @@ train:
   entropy_coef: 0.01
   entropy_schedule: constant
   actor_input: gcn
+  action_mask: none
+  actor_last_action: false
   run_dir: runs/paper_open_room
   eval_episodes: 100

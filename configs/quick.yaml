@@ -1,6 +1,7 @@
 # Quick preset: a small map and a short run that a 2-core laptop trains in minutes, with the
 # recipe of docs/results/learning_h100 (8 epochs, lr 2e-3, entropy annealed to 0, actors reading
-# [embedding, GCN]); measured on 2 cores in docs/results/quick_cpu.
+# [embedding, GCN]) with the blocked-move mask and the last-action input of
+# docs/results/learning_h100_session8; measured on 2 cores in docs/results/quick_cpu.
 env:
   map: small_room
   num_agents: 2
@@ -19,6 +20,8 @@ train:
   entropy_schedule: linear
   entropy_coef_final: 0.0
   actor_input: concat
+  action_mask: blocked
+  actor_last_action: true
   gamma: 0.99
   gae_lambda: 0.95
   run_dir: runs/quick

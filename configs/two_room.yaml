@@ -1,6 +1,7 @@
 # The paper's two_room setting: 1 anchor + 2 auxiliaries (its two_room team), l = 7 (15 x 15), rho = 20, Delta = 1,
 # Rmax = 400, T = 1000, decentralized maps, connected spawn; budget 30,000 episodes x 1000 steps,
-# trained with the recipe of docs/results/learning_h100 (the train defaults, docs/TRAINING.md).
+# trained with the recipe of docs/results/learning_h100 plus the blocked-move mask and the last-action
+# input of docs/results/learning_h100_session8 (the train defaults, docs/TRAINING.md).
 env:
   map: two_room
   num_agents: 3
@@ -20,6 +21,8 @@ train:
   entropy_schedule: linear
   entropy_coef_final: 0.0
   actor_input: concat
+  action_mask: blocked
+  actor_last_action: true
   gamma: 0.99
   gae_lambda: 0.95
   eval_every: 2500000

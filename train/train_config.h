@@ -36,10 +36,10 @@ struct TrainConfig {
   bool shared_actor = false;           // one actor for all agents instead of per-agent actors
   std::string actor_input = "concat";  // concat ([embedding, GCN output], as the paper's text says) or gcn
                                        // (the paper's table: the GCN output alone, 38 at l = 7)
-  bool actor_last_action = false;      // the actors also read their own last action, one-hot (stay at an
+  bool actor_last_action = true;       // the actors also read their own last action, one-hot (stay at an
                                        // episode's first step): one step of memory against 2-cycles
-  std::string action_mask = "none";    // blocked: moves into an obstacle or off the grid (read from each
-                                       // agent's local map) get zero probability; none: all five actions
+  std::string action_mask = "blocked";  // blocked: moves into an obstacle or off the grid (read from each
+                                        // agent's local map) get zero probability; none: all five actions
   std::string precision = "tf32";      // CUDA matmuls: fp32, tf32 (tensor cores, fp32 storage) or
                                        // bf16 (autocast of the network; losses in fp32); CPU: fp32
   std::string cuda_graph = "rollout";  // CUDA graphs: off, rollout (each rollout step's inference and env
