@@ -766,7 +766,9 @@ TEST(Trainer, ConcatPolicyExportsAndLoads) {
   torch::NoGradGuard no_grad;
   // The trainer's net runs dense convolutions (conv: auto on the CPU), the loaded one torch's:
   // the same function up to float rounding.
-  EXPECT_TRUE(torch::allclose(t.net()->forward(obs, st, adj).logits, loaded->forward(obs, st, adj).logits, 1e-4, 1e-5));
+  const auto last = torch::randint(0, 5, {2, 2}, torch::kInt32);  // the default actors read their last action
+  EXPECT_TRUE(torch::allclose(t.net()->forward(obs, st, adj, last).logits, loaded->forward(obs, st, adj, last).logits,
+                              1e-4, 1e-5));
 }
 
 // entropy_schedule: linear moves the coefficient from entropy_coef to entropy_coef_final:
