@@ -5,6 +5,7 @@
 #include <fstream>
 #include <iterator>
 #include <map>
+#include <memory>
 #include <sstream>
 
 #include "tests/test_errors.h"
@@ -621,6 +622,25 @@ TEST(Network, ConcatActorInputReadsEmbeddingAndGraphVector) {
   EXPECT_TRUE(torch::allclose(x, logits.select(1, 0), 1e-4, 1e-5));
 }
 
+// A tiny trainer with set applied to its config, after two updates (each with a finite
+// entropy), and its policy exported to and loaded back from the run dir.
+struct ExportedRun {
+  std::unique_ptr<Trainer> trainer;
+  GaloppNet loaded{nullptr};
+};
+template <class Set>
+ExportedRun train_and_export(const std::string& name, Set set) {
+  const std::string dir = temp_dir(name);
+  TrainConfig cfg = tiny_train(dir);
+  set(cfg);
+  ExportedRun run;
+  run.trainer = std::make_unique<Trainer>(tiny_env(), cfg);
+  for (int k = 0; k < 2; ++k) EXPECT_TRUE(std::isfinite(run.trainer->update().entropy));
+  run.trainer->export_policy(dir + "/policy.pt");
+  run.loaded = load_policy(dir + "/policy.pt", torch::kCPU);
+  return run;
+}
+
 // blocked_moves reads the four cells beside the centre of each agent's local map: -1
 // (an obstacle or off the grid) blocks that move; stay is never blocked.
 TEST(Network, BlockedMovesComeFromTheLocalMap) {
@@ -657,13 +677,7 @@ TEST(Network, BlockedMovesComeFromTheLocalMap) {
 TEST(Trainer, ActionMaskNeverSendsABlockedMove) {
   torch::set_num_threads(1);
   auto blocked_sent = [](const std::string& mask) {
-    const std::string dir = temp_dir("mask_" + mask);
-    TrainConfig cfg = tiny_train(dir);
-    cfg.action_mask = mask;
-    Trainer t(tiny_env(), cfg);
-    for (int k = 0; k < 2; ++k) EXPECT_TRUE(std::isfinite(t.update().entropy));
-    t.export_policy(dir + "/policy.pt");
-    GaloppNet loaded = load_policy(dir + "/policy.pt", torch::kCPU);
+    GaloppNet loaded = train_and_export("mask_" + mask, [&](TrainConfig& c) { c.action_mask = mask; }).loaded;
     EXPECT_EQ(loaded->shape().mask_blocked, mask == "blocked");
     int64_t blocked = 0;
     for (bool sampled : {false, true}) {
@@ -730,13 +744,9 @@ TEST(Trainer, LastActionInputChangesTheLogitsAndExports) {
     EXPECT_THROW(net->policy_logits(obs, st, adj), std::invalid_argument);
   }
 
-  const std::string dir = temp_dir("last_action");
-  TrainConfig cfg = tiny_train(dir);
-  cfg.actor_last_action = true;
-  Trainer t(tiny_env(), cfg);
-  for (int k = 0; k < 2; ++k) EXPECT_TRUE(std::isfinite(t.update().policy_loss));
-  t.export_policy(dir + "/policy.pt");
-  GaloppNet loaded = load_policy(dir + "/policy.pt", torch::kCPU);
+  const ExportedRun run = train_and_export("last_action", [](TrainConfig& c) { c.actor_last_action = true; });
+  Trainer& t = *run.trainer;
+  GaloppNet loaded = run.loaded;
   EXPECT_TRUE(loaded->shape().last_action);
   torch::NoGradGuard no_grad;
   const auto last = torch::randint(0, 5, {4, 2}, torch::kInt32);
