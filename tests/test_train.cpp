@@ -1,11 +1,11 @@
 // Trainer: GAE, the PPO loss, graph normalization, network shapes and gradients,
 // checkpoints, determinism and exact resume, and a short run that must beat RS.
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 #include <fstream>
 #include <iterator>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "tests/test_errors.h"

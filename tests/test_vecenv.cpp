@@ -523,7 +523,8 @@ TEST(PartialReset, ABadMaskIsAnErrorAndChangesNothing) {
   env.baseline_actions(kBaselineRS);
   env.step();
   auto expect_error = [&](const torch::Tensor& mask, const std::string& needle, bool type_error) {
-    expect_error_changes_nothing(env, [&] { env.reset(mask); }, needle, type_error);
+    expect_error_changes_nothing(
+        env, [&] { env.reset(mask); }, needle, type_error);
   };
   expect_error(torch::ones({3}, torch::kFloat32), "dtype is Float", true);
   expect_error(torch::ones({4}, torch::kBool), "shape [4], expected [3]", false);
@@ -694,7 +695,8 @@ TEST(BadInput, ActionsAreCheckedAndAFailedStepChangesNothing) {
     env.step();
   }
   auto expect_error = [&](const torch::Tensor& a, const std::string& needle, bool type_error) {
-    expect_error_changes_nothing(env, [&] { env.step(a); }, needle, type_error);
+    expect_error_changes_nothing(
+        env, [&] { env.step(a); }, needle, type_error);
   };
   auto good = torch::zeros({3, 4}, torch::kInt32);
   auto bad = good.clone();

@@ -15,10 +15,10 @@ namespace {
 // What load_policy needs to rebuild the network:
 // [N, g, H, W, T, shared_actor, actor_concat, mask_blocked, last_action].
 torch::Tensor shape_tensor(const NetShape& s) {
-  return torch::tensor({int64_t(s.num_agents), int64_t(s.window), int64_t(s.height), int64_t(s.width),
-                        int64_t(s.episode_length), int64_t(s.shared_actor), int64_t(s.actor_concat),
-                        int64_t(s.mask_blocked), int64_t(s.last_action)},
-                       torch::kInt64);
+  return torch::tensor(
+      {int64_t(s.num_agents), int64_t(s.window), int64_t(s.height), int64_t(s.width), int64_t(s.episode_length),
+       int64_t(s.shared_actor), int64_t(s.actor_concat), int64_t(s.mask_blocked), int64_t(s.last_action)},
+      torch::kInt64);
 }
 }  // namespace
 

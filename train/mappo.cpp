@@ -604,7 +604,8 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
           best_r = r;
           best_steps = env_steps_;
           export_policy(best_policy);
-          atomic_write_text(best_json, nlohmann::json{{"env_steps", best_steps}, {"validation_r_avg", best_r},
+          atomic_write_text(best_json, nlohmann::json{{"env_steps", best_steps},
+                                                      {"validation_r_avg", best_r},
                                                       {"validation_seed", cfg_.validation_seed}}
                                                .dump() +
                                            "\n");
@@ -627,7 +628,8 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
   if (main && (timed_out || env_steps_ >= cfg_.total_env_steps)) {
     if (cfg_.keep_best && best_steps >= 0) {  // the checkpoint above keeps the last state for a resume
       load_parameters(load_policy(best_policy, device_));
-      fmt::print(stderr, "keep_best: the policy of the mark at {} env-steps (validation argmax R_avg {:.6g}, seed {})\n",
+      fmt::print(stderr,
+                 "keep_best: the policy of the mark at {} env-steps (validation argmax R_avg {:.6g}, seed {})\n",
                  best_steps, best_r, cfg_.validation_seed);
     }
     export_policy(cfg_.run_dir + "/policy.pt");

@@ -166,14 +166,14 @@ torch::Tensor GaloppNetImpl::policy_logits(const torch::Tensor& obs, const torch
 }
 
 torch::Tensor GaloppNetImpl::blocked_moves(const torch::Tensor& obs) {
-  const int64_t c = obs.size(-1) / 2;  // the centre of the odd window g = 2l + 1
+  const int64_t c = obs.size(-1) / 2;   // the centre of the odd window g = 2l + 1
   const auto local = obs.select(2, 0);  // [B, N, g, g]
   auto cell = [&](int64_t r, int64_t col) { return local.select(-2, r).select(-1, col); };
   // Actions: 0 stay, 1 up (r-1), 2 down (r+1), 3 left (c-1), 4 right (c+1). Free cells read
   // [0, 1], obstacles and cells off the grid -1.
   const auto stay = torch::zeros_like(cell(c, c), torch::kBool);
-  return torch::stack({stay, cell(c - 1, c) < -0.5, cell(c + 1, c) < -0.5, cell(c, c - 1) < -0.5, cell(c, c + 1) < -0.5},
-                      -1);
+  return torch::stack(
+      {stay, cell(c - 1, c) < -0.5, cell(c + 1, c) < -0.5, cell(c, c - 1) < -0.5, cell(c, c + 1) < -0.5}, -1);
 }
 
 torch::Tensor GaloppNetImpl::mask_logits(const torch::Tensor& logits, const torch::Tensor& obs) const {

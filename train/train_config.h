@@ -33,28 +33,28 @@ struct TrainConfig {
   int epochs = 8;
   int minibatches = 4;
   // Network.
-  bool shared_actor = false;           // one actor for all agents instead of per-agent actors
-  std::string actor_input = "concat";  // concat ([embedding, GCN output], as the paper's text says) or gcn
-                                       // (the paper's table: the GCN output alone, 38 at l = 7)
-  bool actor_last_action = true;       // the actors also read their own last action, one-hot (stay at an
-                                       // episode's first step): one step of memory against 2-cycles
+  bool shared_actor = false;            // one actor for all agents instead of per-agent actors
+  std::string actor_input = "concat";   // concat ([embedding, GCN output], as the paper's text says) or gcn
+                                        // (the paper's table: the GCN output alone, 38 at l = 7)
+  bool actor_last_action = true;        // the actors also read their own last action, one-hot (stay at an
+                                        // episode's first step): one step of memory against 2-cycles
   std::string action_mask = "blocked";  // blocked: moves into an obstacle or off the grid (read from each
                                         // agent's local map) get zero probability; none: all five actions
-  std::string precision = "tf32";      // CUDA matmuls: fp32, tf32 (tensor cores, fp32 storage) or
-                                       // bf16 (autocast of the network; losses in fp32); CPU: fp32
-  std::string cuda_graph = "rollout";  // CUDA graphs: off, rollout (each rollout step's inference and env
-                                       // step) or all (also the learning minibatch; needs adam: fused)
-  std::string adam = "foreach";        // foreach (multi-tensor, equal to torch::optim::Adam to the bit) or
-                                       // fused (one kernel, lr and steps on the device; graph-capturable)
-  std::string conv = "auto";           // direct (torch's convolution: cuDNN on CUDA), dense (each layer as
-                                       // one GEMM with a matrix built from its kernel; same function and
-                                       // parameters, see DenseConv in train/networks.h) or auto: dense
-                                       // (measured faster on the CPU and on an H100, docs/PERF.md)
-  std::string gcn_mix = "auto";        // the graph convolution's A_hat x H: bmm (B tiny N x N GEMMs),
-                                       // broadcast (a broadcast product summed over neighbours; the
-                                       // same function) or auto: broadcast on the CPU (the op alone measured
-                                       // 1.15-4x faster; end to end within noise), bmm on CUDA (not measured)
-  bool cudnn_benchmark = true;         // CUDA: let cuDNN time its algorithms for each shape (process-wide)
+  std::string precision = "tf32";       // CUDA matmuls: fp32, tf32 (tensor cores, fp32 storage) or
+                                        // bf16 (autocast of the network; losses in fp32); CPU: fp32
+  std::string cuda_graph = "rollout";   // CUDA graphs: off, rollout (each rollout step's inference and env
+                                        // step) or all (also the learning minibatch; needs adam: fused)
+  std::string adam = "foreach";         // foreach (multi-tensor, equal to torch::optim::Adam to the bit) or
+                                        // fused (one kernel, lr and steps on the device; graph-capturable)
+  std::string conv = "auto";            // direct (torch's convolution: cuDNN on CUDA), dense (each layer as
+                                        // one GEMM with a matrix built from its kernel; same function and
+                                        // parameters, see DenseConv in train/networks.h) or auto: dense
+                                        // (measured faster on the CPU and on an H100, docs/PERF.md)
+  std::string gcn_mix = "auto";         // the graph convolution's A_hat x H: bmm (B tiny N x N GEMMs),
+                                        // broadcast (a broadcast product summed over neighbours; the
+                                        // same function) or auto: broadcast on the CPU (the op alone measured
+                                        // 1.15-4x faster; end to end within noise), bmm on CUDA (not measured)
+  bool cudnn_benchmark = true;          // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
   std::string device = "auto";  // auto (cuda when available), cpu, cuda

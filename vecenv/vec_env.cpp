@@ -237,8 +237,8 @@ void VecEnv::reset(const torch::Tensor& mask) {
     throw ValueError("reset: mask is on " + mask.device().str() + ", the env is on " + device_.str());
   }
   if (mask.dim() != 1 || mask.size(0) != dims_.num_envs) {
-    throw ValueError("reset: mask has shape " + shape_string(mask) + ", expected [" +
-                     std::to_string(dims_.num_envs) + "]");
+    throw ValueError("reset: mask has shape " + shape_string(mask) + ", expected [" + std::to_string(dims_.num_envs) +
+                     "]");
   }
   const c10::DeviceGuard guard(device_);
   if (!started_) {  // the first reset starts episode 0 everywhere: nothing to select
@@ -266,8 +266,8 @@ void VecEnv::check_actions(const torch::Tensor& actions) const {
     throw ValueError("step: actions are on " + actions.device().str() + ", the env is on " + device_.str());
   }
   if (actions.dim() != 2 || actions.size(0) != dims_.num_envs || actions.size(1) != dims_.num_agents) {
-    throw ValueError("step: actions shape is " + shape_string(actions) + ", expected [" + std::to_string(dims_.num_envs) + ", " +
-                     std::to_string(dims_.num_agents) + "]");
+    throw ValueError("step: actions shape is " + shape_string(actions) + ", expected [" +
+                     std::to_string(dims_.num_envs) + ", " + std::to_string(dims_.num_agents) + "]");
   }
   if (!actions.is_contiguous()) throw ValueError("step: actions must be contiguous");
   if (device_.is_cpu()) {
