@@ -84,6 +84,7 @@ struct Options {
   std::vector<std::string> stall;        // "drone:t"
   std::vector<std::string> jump;         // "drone:t:dx,dy,dz"
   std::vector<std::string> low_battery;  // "drone:t:volts"
+  std::vector<std::string> lose_lands;   // "drone:count"
   std::string command_log;
 };
 
@@ -115,6 +116,7 @@ struct Drone {
   Eigen::Vector3d jump = Eigen::Vector3d::Zero();
   double low_battery_after_s = -1, low_battery_v = 0;
   bool low_battery_logged = false;
+  int lands_to_lose = 0;  // land commands still to be lost on the way (--lose-lands)
   std::map<uint8_t, LogBlock> blocks;
   std::vector<uint8_t> params{1, 2, 1, 0};
   int64_t external_positions = 0;
@@ -201,6 +203,13 @@ class Simulator {
         throw std::invalid_argument("--low-battery '" + s + "': expected drone:seconds:volts with volts in [0, 5)");
       drones_[i].low_battery_after_s = t;
       drones_[i].low_battery_v = v;
+    }
+    for (const auto& s : opt_.lose_lands) {
+      int i, n;
+      if (std::sscanf(s.c_str(), "%d:%d", &i, &n) != 2 || i < 0 || i >= opt_.drones || n < 0)
+        throw std::invalid_argument("--lose-lands '" + s + "': expected drone:count with drone in 0.." +
+                                    std::to_string(opt_.drones - 1));
+      drones_[i].lands_to_lose = n;
     }
     if (!opt_.start.empty()) {
       std::stringstream ss(opt_.start);
@@ -380,6 +389,11 @@ class Simulator {
         return;
       case kHlLand:
       case kHlLand2:
+        if (d.lands_to_lose > 0) {  // lost on the way: the drone never sees it
+          --d.lands_to_lose;
+          event(d, "land_lost", f);
+          return;
+        }
         event(d, "land", f);
         if (d.mode != Mode::kFlying) return;
         d.landing = true;
@@ -501,6 +515,8 @@ int main(int argc, char** argv) {
   app.add_option("--low-battery", o.low_battery,
                  "'drone:seconds:volts': its battery reads at most that voltage from that long after its first "
                  "takeoff");
+  app.add_option("--lose-lands", o.lose_lands,
+                 "'drone:count': the drone's first count land commands are lost on the way (every copy counts)");
   app.add_option("--command-log", o.command_log, "Write every high-level command and landing as JSON lines");
   CLI11_PARSE(app, argc, argv);
   std::signal(SIGINT, galopp::hw::on_signal);

@@ -270,10 +270,18 @@ void Executor::land_all(bool emergency) {
   // 2. Land, lowest layer first: nobody descends through a hovering drone's downwash.
   for (int i = 0; i < n; ++i) {
     if (!flying_[i]) continue;
-    for (int r = 0; r < repeats; ++r) drones_[i]->land(opt_.arena.origin_m.z(), lim.land_duration_s);
-    const bool down = wait(lim.land_duration_s + lim.arrival_timeout_s, [&] {
-      return silent(i) || accepted_[i].z() - opt_.arena.origin_m.z() < lim.landed_height_m;
-    });
+    // Every copy of a land can be lost on a lossy link (seen at 20% loss: the drone still
+    // at flight height after the wait): land again, up to kLandAttempts times, before
+    // giving up on it.
+    constexpr int kLandAttempts = 3;
+    bool down = false;
+    for (int attempt = 0; attempt < kLandAttempts && !down && !silent(i); ++attempt) {
+      if (attempt > 0) note(fmt::format("drone {} not down yet at z = {:.3f}: land again", i, accepted_[i].z()));
+      for (int r = 0; r < repeats; ++r) drones_[i]->land(opt_.arena.origin_m.z(), lim.land_duration_s);
+      down = wait(lim.land_duration_s + lim.arrival_timeout_s, [&] {
+        return silent(i) || accepted_[i].z() - opt_.arena.origin_m.z() < lim.landed_height_m;
+      });
+    }
     if (silent(i)) {
       result_.silent_drones.push_back(i);
       note(fmt::format("drone {} is silent: land sent blind (no stop: it may still be in the air)", i));
@@ -284,8 +292,8 @@ void Executor::land_all(bool emergency) {
       for (int r = 0; r < repeats + 1; ++r) drones_[i]->stop();
     } else {
       drones_[i]->land(opt_.arena.origin_m.z(), lim.land_duration_s);
-      note(fmt::format("drone {} not down after {:.1f} s at z = {:.3f}", i, lim.land_duration_s + lim.arrival_timeout_s,
-                       accepted_[i].z()));
+      note(fmt::format("drone {} not down after {} lands of {:.1f} s each at z = {:.3f}", i, kLandAttempts,
+                       lim.land_duration_s + lim.arrival_timeout_s, accepted_[i].z()));
     }
     flying_[i] = false;
   }

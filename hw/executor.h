@@ -91,7 +91,9 @@ struct FlightResult {
   std::vector<LegRecord> legs;
   double abort_s = -1;         // since the start of the flight
   double landed_s = -1;        // every answering drone on the ground
-  double landing_bound_s = 0;  // the stated bound on landed_s - abort_s
+  double landing_bound_s = 0;  // the stated bound on landed_s - abort_s when the land commands arrive;
+                               // each land sent again (every copy lost) adds land_duration_s +
+                               // arrival_timeout_s for that drone (at most 2 more per drone)
   std::vector<int> silent_drones;
   int64_t rejected_readings = 0;
   int go_to_sent = 0, go_to_refused = 0;

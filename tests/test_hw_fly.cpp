@@ -17,6 +17,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <fstream>
 #include <sstream>
 #include <thread>
@@ -267,6 +268,29 @@ TEST(Fly, GoToOutsideTheGeofenceIsNeverSent) {
     }
   EXPECT_GT(go_tos, 0);
   expect_all_landed(sim, {0, 1, 2});
+}
+
+// Every copy of drone 1's first land is lost on the way: the executor sees it still at flight
+// height, lands it again, and cuts its motors once it is down (before, it gave up after one
+// wait and left the motors idling; seen under 20% packet loss).
+TEST(Fly, ALostLandIsSentAgainAndTheMotorsStop) {
+  const int port = 19960;
+  ExecutorOptions o = options(port);
+  CfSim sim(port, "lost_land", {"--lose-lands", "1:" + std::to_string(o.limits.command_copies)});
+  o.steps = 20;
+  Executor exec(three_drones(), baseline_policy(kBaselineGS), o);
+  const FlightResult r = exec.run();
+  ASSERT_TRUE(r.completed) << r.abort_reason;
+  expect_all_landed(sim, {0, 1, 2});
+  std::vector<std::string> commands;
+  for (const auto& e : sim.events())
+    if (e["drone"] == 1 && e.contains("command")) commands.push_back(e["event"]);
+  EXPECT_EQ(std::count(commands.begin(), commands.end(), "land_lost"), o.limits.command_copies);
+  const auto first_land = std::find(commands.begin(), commands.end(), "land");
+  ASSERT_NE(first_land, commands.end());
+  EXPECT_LT(std::find(commands.begin(), commands.end(), "land_lost"), first_land);  // lost, then sent again
+  ASSERT_FALSE(commands.empty());
+  EXPECT_EQ(commands.back(), "stop");
 }
 
 TEST(Fly, LowBatteryLandsEveryone) {
