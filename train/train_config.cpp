@@ -54,11 +54,7 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_INT64(C, eval_every),
       GALOPP_KEY_INT(C, eval_mark_episodes),
       GALOPP_KEY_BOOL(C, keep_best),
-      {"validation_seed",
-       [](C& c, const std::string& v, const std::string& s) {
-         c.validation_seed = config::parse_int64("validation_seed", v, s);
-       },
-       [](const C& c) { return std::to_string(c.validation_seed); }},
+      GALOPP_KEY_INT64(C, validation_seed),
       GALOPP_KEY_CHOICE(C, tensorboard, "auto", "on", "off"),
       GALOPP_KEY_BOOL(C, profile),
       GALOPP_KEY_INT(C, trace_update),

@@ -240,11 +240,7 @@ void VecEnv::reset(const torch::Tensor& mask) {
     throw ValueError("reset: mask has shape " + shape_string(mask) + ", expected [" + std::to_string(dims_.num_envs) +
                      "]");
   }
-  const c10::DeviceGuard guard(device_);
-  if (!started_) {  // the first reset starts episode 0 everywhere: nothing to select
-    restart_episodes();
-    return;
-  }
+  const c10::DeviceGuard guard(device_);  // the constructor's reset has started every env
   // Nonzero entries select (a uint8 mask may hold any value).
   const torch::Tensor selected = mask.ne(0).to(torch::kUInt8);
   buffer(Buffer::kEpisode).add_(selected);

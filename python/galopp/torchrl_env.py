@@ -46,10 +46,10 @@ Reading the mask costs one host read per reset (TorchRL's collectors read the do
 the host before each reset anyway); a step reads nothing back.
 
 Zero copies. With ``zero_copy=True`` every tensor of the TensorDicts returned by reset and
-step is one of the env's buffers or a view of it (after a partial reset, the merged
-observations of a step are the wrapper's own buffers, rewritten by every step) (reward: an expanded view of the [E]
+step is one of the env's buffers or a view of it (reward: an expanded view of the [E]
 team reward; done: a bool view of the uint8 done buffer; terminated: a constant False
-tensor the wrapper owns). The next step overwrites them in place, so the data is only
+tensor the wrapper owns; after a partial reset, a step's merged observations are buffers the
+wrapper owns, rewritten by every step). The next step overwrites them in place, so the data is only
 valid until then, and the root ("agents", "observation") of a stepped TensorDict already
 holds the new observation. That suits loops that consume each step before the next (the
 bench, a hand-written learner); it does not suit TorchRL's ``rollout()`` and collectors,
