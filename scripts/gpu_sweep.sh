@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Sweeps on the GPU machine in one device-tool call (docs/TRAINING.md, "Sweeps"):
-#   scripts/gpu_sweep.sh build                      # configure + build the galopp binary only
+#   scripts/gpu_sweep.sh build                      # configure + build the galopp binary only, then mps
+#   scripts/gpu_sweep.sh mps                        # start the MPS daemon for the trainers (MPS=1)
 #   scripts/gpu_sweep.sh run NAME [sweep.py args]   # one sweep into /tmp/sweeps/NAME; its
 #                                                   # summary, results and logs into $OUT
 # Several trainers share the GPU as processes; with MPS=1 (default) the script starts the
@@ -23,6 +24,9 @@ case "${1:-}" in
       tail -30 "$OUT/build.log"; exit 1
     fi
     echo "build: $(( $(date +%s) - t0 )) s"
+    "$0" mps
+    ;;
+  mps)  # start the MPS daemon (MPS=1, the default) and check it with $BUILD/galopp
     if [ "${MPS:-1}" = 1 ] && command -v nvidia-cuda-mps-control >/dev/null; then
       export CUDA_MPS_PIPE_DIRECTORY=/tmp/mps_pipe CUDA_MPS_LOG_DIRECTORY=/tmp/mps_log
       mkdir -p "$CUDA_MPS_PIPE_DIRECTORY" "$CUDA_MPS_LOG_DIRECTORY"
@@ -54,5 +58,5 @@ case "${1:-}" in
       (cd /tmp/sweeps && find "$name" -name policy.pt | tar -czf "$OUT/policies_$name.tar.gz" -T -)
     fi
     ;;
-  *) echo "usage: $0 build | run NAME [sweep.py args]"; exit 2 ;;
+  *) echo "usage: $0 build | mps | run NAME [sweep.py args]"; exit 2 ;;
 esac

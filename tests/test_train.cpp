@@ -784,6 +784,88 @@ TEST(Trainer, ConcatPolicyExportsAndLoads) {
 // entropy_schedule: linear moves the coefficient from entropy_coef to entropy_coef_final:
 // with a large start and 0 at the end, the first update's loss differs from a constant
 // schedule's at 0 only through the entropy term, and the last update's weight is ~0.
+TEST(ValueNorm, WindowZeroIsTheMomentsOfEveryReturnAndAWindowFollowsTheLastBatches) {
+  const auto a = torch::tensor({1.0, 2.0, 4.0, 9.0}, torch::kFloat64), b = torch::tensor({20.0, 22.0, 27.0});
+  ValueNorm all, ema;
+  all.init(torch::kCPU);
+  ema.init(torch::kCPU);
+  all.update(a);
+  all.update(b);
+  const auto ab = torch::cat({a, b.to(torch::kFloat64)});
+  EXPECT_NEAR(all.mean.item<double>(), ab.mean().item<double>(), 1e-3);  // the 1e-4 initial count
+  EXPECT_NEAR(all.var.item<double>(), ab.var(/*unbiased=*/false).item<double>(), 1e-2);
+  // A window: the first batch sets the moments, each later one weighs 1/W.
+  const int W = 4;
+  ema.update(a, nullptr, W);
+  EXPECT_NEAR(ema.mean.item<double>(), 4.0, 1e-12);
+  EXPECT_NEAR(ema.var.item<double>(), a.var(false).item<double>(), 1e-12);
+  ema.update(b, nullptr, W);
+  const double w = 1.0 / W, bm = b.mean().item<double>(), bv = b.to(torch::kFloat64).var(false).item<double>();
+  const double av = a.var(false).item<double>();
+  EXPECT_NEAR(ema.mean.item<double>(), (1 - w) * 4.0 + w * bm, 1e-12);
+  // The variance of the mixture of the two distributions, weights 1 - w and w.
+  const double m = (1 - w) * 4.0 + w * bm;
+  EXPECT_NEAR(ema.var.item<double>(), (1 - w) * (av + 16.0) + w * (bv + bm * bm) - m * m, 1e-9);
+  // After many batches of b the moments are b's, where the run's moments still hold a.
+  for (int k = 0; k < 200; ++k) ema.update(b, nullptr, W);
+  EXPECT_NEAR(ema.mean.item<double>(), bm, 1e-9);
+  EXPECT_NEAR(ema.var.item<double>(), bv, 1e-9);
+}
+
+TEST(Network, RescaledCriticOutputIsScaleTimesOutputPlusShift) {
+  torch::manual_seed(3);
+  NetShape shape;
+  shape.num_agents = 3;
+  shape.window = 11;
+  GaloppNet net(shape);
+  const auto emb = torch::randn({5, 3, net->embedding_size()});
+  const auto before = net->critic_value(emb).detach();
+  net->rescale_critic_output(torch::tensor(0.25, torch::kFloat64), torch::tensor(-3.0, torch::kFloat64));
+  EXPECT_TRUE(torch::allclose(net->critic_value(emb).detach(), 0.25 * before - 3.0, 1e-5, 1e-5));
+}
+
+// With lr 0 nothing but the value normalizer and PopArt's rescale changes the critic: with
+// popart its denormalized predictions stay those of before the update, without they jump
+// with the normalizer's moments (the first update moves them from mean 0, variance 1).
+TEST(Trainer, PopArtKeepsTheDenormalizedPredictions) {
+  torch::set_num_threads(1);
+  for (const bool popart : {true, false}) {
+    TrainConfig cfg = tiny_train(temp_dir(std::string("popart_") + (popart ? "on" : "off")));
+    cfg.lr = 0.0;
+    cfg.lr_schedule = "constant";
+    cfg.value_norm_window = 2;
+    cfg.popart = popart;
+    Trainer t(tiny_env(), cfg);
+    const auto obs = t.env().obs().clone(), state = t.env().state().clone();
+    auto value = [&] {
+      torch::NoGradGuard no_grad;
+      return t.value_norm().denormalize(t.net()->critic_value(t.net()->embed(obs, state)));
+    };
+    for (int u = 0; u < 3; ++u) {
+      const auto before = value();
+      const double mean_before = t.value_norm().mean.item<double>();
+      t.update();
+      EXPECT_NE(t.value_norm().mean.item<double>(), mean_before) << "update " << u;
+      const double diff = (value() - before).abs().max().item<double>(), scale = before.abs().max().item<double>();
+      if (popart) {
+        EXPECT_LT(diff, 1e-4 * std::max(1.0, scale)) << "update " << u;
+      } else if (u == 0) {
+        EXPECT_GT(diff, 1e-2 * std::max(1.0, scale)) << "update " << u;
+      }
+    }
+  }
+}
+
+TEST(Config, PopArtNeedsTheValueNormalizer) {
+  TrainConfig t;
+  t.value_norm = false;
+  t.popart = true;
+  EXPECT_NE(error_of([&] { t.validate("test"); }).find("popart"), std::string::npos);
+  t.popart = false;
+  t.value_norm_window = -1;
+  EXPECT_NE(error_of([&] { t.validate("test"); }).find("value_norm_window"), std::string::npos);
+}
+
 TEST(Trainer, LinearEntropyScheduleChangesTheObjective) {
   torch::set_num_threads(1);
   auto first_entropy_loss = [](const std::string& schedule, double coef) {

@@ -307,7 +307,7 @@ void ValueNorm::init(const torch::Device& device) {
   count = torch::full({}, 1e-4, opt);
 }
 
-void ValueNorm::update(const torch::Tensor& x, Collective* dist) {
+void ValueNorm::update(const torch::Tensor& x, Collective* dist, int window) {
   const auto xd = x.to(torch::kFloat64);
   double n = static_cast<double>(xd.numel());
   torch::Tensor batch_mean = xd.mean(), batch_var = xd.var(/*unbiased=*/false);
@@ -320,9 +320,14 @@ void ValueNorm::update(const torch::Tensor& x, Collective* dist) {
   }
   const auto total = count + n;
   const auto delta = batch_mean - mean;
-  // In place: the rollout's CUDA graphs read these tensors at fixed addresses.
-  const auto new_mean = mean + delta * n / total;
-  const auto new_var = (var * count + batch_var * n + delta.pow(2) * count * n / total) / total;
+  // The weight of the new batch: its share of every sample so far, or 1/window (1 for the
+  // first batch, whose moments replace the initial ones).
+  const auto w = window > 0 ? torch::where(count < 1.0, torch::ones_like(count), torch::full_like(count, 1.0 / window))
+                            : n / total;
+  // In place: the rollout's CUDA graphs read these tensors at fixed addresses. The mixture's
+  // variance: (1 - w) var + w batch_var + w (1 - w) delta^2.
+  const auto new_mean = mean + delta * w;
+  const auto new_var = (1.0 - w) * var + w * batch_var + w * (1.0 - w) * delta.pow(2);
   mean.copy_(new_mean);
   var.copy_(new_var);
   count.copy_(total);
@@ -438,6 +443,23 @@ std::vector<torch::Tensor> Trainer::rank_minibatches(std::vector<double>& shares
 
 bool Trainer::use_learn_graph() const { return use_graphs() && cfg_.cuda_graph == "all" && !dist_; }
 
+void Trainer::update_value_norm() {
+  const bool moving = cfg_.value_norm_window > 0 || cfg_.popart;
+  torch::Tensor old_mean, old_std;
+  if (moving) old_mean = value_norm_.mean.clone(), old_std = (value_norm_.var + 1e-8).sqrt();
+  value_norm_.update(returns_, dist_.get(), cfg_.value_norm_window);
+  if (!moving) return;
+  const auto new_std = (value_norm_.var + 1e-8).sqrt();
+  // The rollout's predictions in the new units, for the value clip: the clip bounds the move
+  // away from the prediction the rollout made, not from its number in the old units.
+  raw_values_.copy_(value_norm_.normalize(values_));
+  if (cfg_.popart) {
+    // new output = (old_std * output + old_mean - new_mean) / new_std: the same denormalized value.
+    torch::NoGradGuard no_grad;
+    net_->rescale_critic_output(old_std / new_std, (old_mean - value_norm_.mean) / new_std);
+  }
+}
+
 void Trainer::learn(UpdateLog& log) {
   net_->train();
   const double lr = current_lr();
@@ -449,7 +471,7 @@ void Trainer::learn(UpdateLog& log) {
   check_finite(rewards_, "rewards of the rollout");
   check_finite(values_, "value predictions of the rollout");
   check_finite(logp_, "action log-probabilities of the rollout");
-  if (cfg_.value_norm) value_norm_.update(returns_, dist_.get());
+  if (cfg_.value_norm) update_value_norm();
   targets_.copy_(cfg_.value_norm ? value_norm_.normalize(returns_) : returns_);
   {
     const auto var_ret = returns_.var();

@@ -44,13 +44,17 @@ PpoLoss ppo_loss(const torch::Tensor& logp, const torch::Tensor& old_logp, const
                  const torch::Tensor& values, const torch::Tensor& old_values, const torch::Tensor& targets,
                  const torch::Tensor& entropy, const TrainConfig& cfg, const torch::Tensor& entropy_coef = {});
 
-// Running mean and variance of returns (parallel Welford); the critic learns normalized
-// returns and the trainer denormalizes its predictions for GAE.
+// Running mean and variance of returns; the critic learns normalized returns and the
+// trainer denormalizes its predictions for GAE. window 0: the moments of every return so far
+// (parallel Welford); window W > 0: an exponential moving average that gives each new batch
+// weight 1/W (the first batch sets the moments), so that the moments follow the returns of the
+// last ~W updates: in lock-step episodes a batch holds one phase of the episode, and against
+// the moments of the whole run its returns differ by ~1e-3 normalized units.
 struct ValueNorm {
   torch::Tensor mean, var, count;  // float64 scalars on the device
   void init(const torch::Device& device);
   // With a collective, the batch moments are those of all ranks' x together.
-  void update(const torch::Tensor& x, Collective* dist = nullptr);
+  void update(const torch::Tensor& x, Collective* dist = nullptr, int window = 0);
   torch::Tensor normalize(const torch::Tensor& x) const;
   torch::Tensor denormalize(const torch::Tensor& x) const;
 };
@@ -83,6 +87,7 @@ class Trainer {
   void load_parameters(GaloppNet other);
 
   GaloppNet& net() { return net_; }
+  const ValueNorm& value_norm() const { return value_norm_; }
   torch::optim::Adam& optimizer() { return *optimizer_; }
   VecEnv& env() { return *env_; }
   int64_t env_steps() const { return env_steps_; }
@@ -94,6 +99,10 @@ class Trainer {
  private:
   void collect_rollout(UpdateLog& log);
   void learn(UpdateLog& log);
+  // Adds this rollout's returns to the value normalizer; with a window or popart, also
+  // re-expresses the rollout's predictions in the new units (and with popart rescales the
+  // critic's output layer so that its denormalized predictions are unchanged).
+  void update_value_norm();
   torch::Tensor sample_actions(const torch::Tensor& logits);
   // The network under the precision setting (bf16 autocast on CUDA), outputs in float32.
   PolicyOutput policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj,

@@ -154,6 +154,13 @@ torch::Tensor GaloppNetImpl::critic_value(const torch::Tensor& emb) {
   return critic3(h).squeeze(-1);
 }
 
+void GaloppNetImpl::rescale_critic_output(const torch::Tensor& scale, const torch::Tensor& shift) {
+  torch::NoGradGuard no_grad;
+  const auto s = scale.to(critic3->weight.scalar_type()), b = shift.to(critic3->bias.scalar_type());
+  critic3->weight.mul_(s);
+  critic3->bias.mul_(s).add_(b);
+}
+
 PolicyOutput GaloppNetImpl::forward(const torch::Tensor& obs, const torch::Tensor& state,
                                     const torch::Tensor& adjacency, const torch::Tensor& last_action) {
   const auto emb = embed(obs, state);

@@ -84,6 +84,9 @@ class GaloppNetImpl : public torch::nn::Module {
                              const torch::Tensor& last_action = {});
   // Centralized critic on embeddings: [B].
   torch::Tensor critic_value(const torch::Tensor& emb);
+  // In place, without autograd: the critic's output becomes scale * output + shift (scalar
+  // tensors on the weights' device), by rescaling its last layer (PopArt's preservation).
+  void rescale_critic_output(const torch::Tensor& scale, const torch::Tensor& shift);
   PolicyOutput forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adjacency,
                        const torch::Tensor& last_action = {});
   // The actors' logits (masked as shape().mask_blocked says), without the critic.

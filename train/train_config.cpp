@@ -19,6 +19,8 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_DOUBLE(C, gae_lambda),
       GALOPP_KEY_DOUBLE(C, reward_scale),
       GALOPP_KEY_BOOL(C, value_norm),
+      GALOPP_KEY_INT(C, value_norm_window),
+      GALOPP_KEY_BOOL(C, popart),
       GALOPP_KEY_BOOL(C, advantage_norm),
       GALOPP_KEY_DOUBLE(C, lr),
       GALOPP_KEY_CHOICE(C, lr_schedule, "linear", "constant"),
@@ -80,6 +82,10 @@ void TrainConfig::validate(const std::string& source) const {
   check_range("gamma", gamma, 0.0, 1.0, source);
   check_range("gae_lambda", gae_lambda, 0.0, 1.0, source);
   check_range("reward_scale", reward_scale, 0.0, 1e6, source);
+  check_range("value_norm_window", value_norm_window, 0, 1 << 30, source);
+  if (popart && !value_norm) {
+    throw ValueError(source + ": popart rescales the critic's output for the value normalizer; it needs value_norm: true");
+  }
   check_range("lr", lr, 0.0, 1.0, source);
   check_range("clip", clip, 1e-6, 10.0, source);
   check_range("value_clip", value_clip, 0.0, 1e6, source);

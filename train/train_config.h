@@ -19,6 +19,10 @@ struct TrainConfig {
   double gae_lambda = 0.95;    // 1.0 gives the paper's G - V
   double reward_scale = 0.0;   // reward multiplier; 0: 1 / (free cells), i.e. reward = -mean staleness
   bool value_norm = true;      // critic learns normalized returns (running mean/std)
+  int value_norm_window = 0;   // 0: the moments of every return of the run; W > 0: an exponential
+                               // moving average over about W updates (weight 1/W for each new batch)
+  bool popart = false;         // when the normalizer's moments change, rescale the critic's output
+                               // layer so that its denormalized predictions stay the same (PopArt)
   bool advantage_norm = true;  // per-minibatch advantage normalization
   // PPO.
   double lr = 2e-3;
