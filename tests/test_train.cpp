@@ -1,6 +1,7 @@
 // Trainer: GAE, the PPO loss, graph normalization, network shapes and gradients,
 // checkpoints, determinism and exact resume, and a short run that must beat RS.
 #include <gtest/gtest.h>
+#include <cmath>
 #include <fstream>
 #include <iterator>
 #include <map>
@@ -13,6 +14,7 @@
 #include "train/checkpoint.h"
 #include "train/device.h"
 #include "train/distributed.h"
+#include "train/eval_marks.h"
 #include "train/learned_policy.h"
 #include "train/mappo.h"
 #include "vecenv/errors.h"
@@ -892,6 +894,28 @@ TEST(Trainer, LinearEntropyScheduleChangesTheObjective) {
 // episodes (env seed validation_seed): best.json names a mark, the exported policy scores
 // exactly its validation R_avg, which is at least the final state's (a run without keep_best
 // trains the same trajectory, since the validation draws on no training randomness).
+// The two patterns seen on the GPU: a later mark within the noise of the best replaces it
+// (open_room seed 2, docs/results/learning_h200_session9); one beyond it does not (two_room
+// seed 2's last mark, docs/results/learning_h100_session8).
+TEST(KeepBest, KeepsTheLatestMarkWithinTheNoiseOfTheBest) {
+  KeepBest k;
+  EXPECT_TRUE(k.offer({5, -4.20, 0.10}));
+  EXPECT_TRUE(k.offer({10, -2.45, 0.05}));  // a new best
+  EXPECT_TRUE(k.offer({15, -2.24, 0.04}));  // a new best
+  EXPECT_TRUE(k.offer({20, -2.30, 0.04}));  // 1.1 standard errors below the best: kept
+  EXPECT_EQ(k.kept.env_steps, 20);
+  EXPECT_EQ(k.best.env_steps, 15);
+  EXPECT_FALSE(k.offer({25, -2.86, 0.10}));  // 5.8 standard errors below: not kept
+  EXPECT_EQ(k.kept.env_steps, 20);
+  EXPECT_DOUBLE_EQ(k.kept.r, -2.30);
+  // With no noise the rule is the maximum: an equal later mark is kept, a worse one is not.
+  KeepBest exact;
+  EXPECT_TRUE(exact.offer({1, -3.0, 0.0}));
+  EXPECT_TRUE(exact.offer({2, -3.0, 0.0}));
+  EXPECT_FALSE(exact.offer({3, -3.1, 0.0}));
+  EXPECT_EQ(exact.kept.env_steps, 2);
+}
+
 TEST(Trainer, KeepBestExportsTheBestValidatedMark) {
   torch::set_num_threads(1);
   auto run = [](const std::string& name, bool keep) {
@@ -907,22 +931,32 @@ TEST(Trainer, KeepBestExportsTheBestValidatedMark) {
     return dir;
   };
   const std::string best = run("keep_best_on", true), last = run("keep_best_off", false);
-  auto validation_r = [](const std::string& policy) {
+  auto validation = [](const std::string& policy) {
     EvalOptions opt;
     opt.episodes = 4;
     opt.seed = 5;
     opt.num_threads = 1;
     opt.progress = false;
-    return evaluate(tiny_env(), "galopp", learned_policy(load_policy(policy, torch::kCPU), false), opt)
-        .episode_return.mean;
+    const auto m = evaluate(tiny_env(), "galopp", learned_policy(load_policy(policy, torch::kCPU), false), opt);
+    return std::make_pair(m.episode_return.mean, m.episode_return.std / 2.0);  // se over 4 episodes
   };
   std::ifstream in(best + "/best.json");
   const auto j = nlohmann::json::parse(in);
-  const int64_t steps = j.at("env_steps").get<int64_t>();
-  EXPECT_EQ(steps % 80 == 0 || steps == 4 * 10 * 16, true) << steps;
-  EXPECT_DOUBLE_EQ(validation_r(best + "/policy.pt"), j.at("validation_r_avg").get<double>());
-  EXPECT_DOUBLE_EQ(validation_r(best + "/policy_best.pt"), j.at("validation_r_avg").get<double>());
-  EXPECT_GE(validation_r(best + "/policy.pt"), validation_r(last + "/policy.pt"));
+  const int64_t steps = j.at("env_steps").get<int64_t>(), final_steps = 4 * 10 * 16;
+  EXPECT_EQ(steps % 80 == 0 || steps == final_steps, true) << steps;
+  const auto kept = validation(best + "/policy.pt"), last_mark = validation(last + "/policy.pt");
+  EXPECT_DOUBLE_EQ(kept.first, j.at("validation_r_avg").get<double>());
+  EXPECT_DOUBLE_EQ(validation(best + "/policy_best.pt").first, j.at("validation_r_avg").get<double>());
+  // The rule: the kept mark is within the tolerance of the best; a kept mark before the last
+  // means the last fell beyond it.
+  const double best_r = j.at("best_validation_r_avg").get<double>(), best_se = j.at("best_validation_se").get<double>();
+  EXPECT_GE(best_r, kept.first);
+  EXPECT_LE(best_r - kept.first, kKeepBestTolerance * std::hypot(best_se, kept.second) + 1e-9);
+  if (steps == final_steps) {
+    EXPECT_DOUBLE_EQ(kept.first, last_mark.first);
+  } else {
+    EXPECT_GT(best_r - last_mark.first, kKeepBestTolerance * std::hypot(best_se, last_mark.second));
+  }
   EXPECT_FALSE(file_exists(last + "/best.json"));
   // keep_best needs marks, and validation episodes other than the evaluation's.
   TrainConfig bad = tiny_train(temp_dir("keep_best_bad"));

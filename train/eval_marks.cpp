@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
 #include <fstream>
 #include <sstream>
 
@@ -70,10 +71,18 @@ void EvalMarks::evaluate(GaloppNet net, int64_t env_steps, double train_seconds)
   last_mark_ = env_steps;
 }
 
-double EvalMarks::validate(GaloppNet net) const {
+EvalMarks::Validation EvalMarks::validate(GaloppNet net) const {
   EvalOptions opt = opt_;
   opt.seed = validation_seed_;
-  return galopp::evaluate(env_cfg_, "galopp", learned_policy(net, false), opt).episode_return.mean;
+  const auto m = galopp::evaluate(env_cfg_, "galopp", learned_policy(net, false), opt);
+  return {m.episode_return.mean, m.episode_return.std / std::sqrt(std::max(1, m.episodes))};
+}
+
+bool KeepBest::offer(const Mark& m) {
+  if (best.env_steps < 0 || m.r > best.r) best = m;
+  const bool keep = best.r - m.r <= kKeepBestTolerance * std::sqrt(best.se * best.se + m.se * m.se);
+  if (keep) kept = m;
+  return keep;
 }
 
 void EvalMarks::append(const EvalMetrics& m, int64_t env_steps, double train_seconds) {

@@ -594,13 +594,15 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
   double marks_s = 0;
   // keep_best: the best validated mark so far (kept across a resume in best.json).
   const std::string best_policy = cfg_.run_dir + "/policy_best.pt", best_json = cfg_.run_dir + "/best.json";
-  double best_r = -std::numeric_limits<double>::infinity();
-  int64_t best_steps = -1;
+  KeepBest keep;
   if (main && cfg_.keep_best && resume && file_exists(best_json) && file_exists(best_policy)) {
     std::ifstream in(best_json);
     const auto j = nlohmann::json::parse(in);
-    best_r = j.at("validation_r_avg").get<double>();
-    best_steps = j.at("env_steps").get<int64_t>();
+    // A best.json of before the rule (eighth session) has the kept mark alone: it is the best.
+    keep.kept = {j.at("env_steps").get<int64_t>(), j.at("validation_r_avg").get<double>(),
+                 j.value("validation_se", 0.0)};
+    keep.best = {j.value("best_env_steps", keep.kept.env_steps), j.value("best_validation_r_avg", keep.kept.r),
+                 j.value("best_validation_se", keep.kept.se)};
   }
   auto seconds_since = [](std::chrono::steady_clock::time_point t) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
@@ -621,17 +623,19 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
       const auto t0 = std::chrono::steady_clock::now();
       marks->evaluate(net_, env_steps_, marks->resumed_train_seconds() + seconds_since(train_started) - marks_s);
       if (cfg_.keep_best) {
-        const double r = marks->validate(net_);
-        if (r > best_r) {
-          best_r = r;
-          best_steps = env_steps_;
-          export_policy(best_policy);
-          atomic_write_text(best_json, nlohmann::json{{"env_steps", best_steps},
-                                                      {"validation_r_avg", best_r},
-                                                      {"validation_seed", cfg_.validation_seed}}
-                                               .dump() +
-                                           "\n");
-        }
+        const auto v = marks->validate(net_);
+        if (keep.offer({env_steps_, v.r, v.se})) export_policy(best_policy);
+        // best.json: the kept mark, the best one, and the rule between them (eval_marks.h).
+        atomic_write_text(best_json, nlohmann::json{{"env_steps", keep.kept.env_steps},
+                                                    {"validation_r_avg", keep.kept.r},
+                                                    {"validation_se", keep.kept.se},
+                                                    {"best_env_steps", keep.best.env_steps},
+                                                    {"best_validation_r_avg", keep.best.r},
+                                                    {"best_validation_se", keep.best.se},
+                                                    {"tolerance_se", kKeepBestTolerance},
+                                                    {"validation_seed", cfg_.validation_seed}}
+                                             .dump() +
+                                         "\n");
       }
       marks_s += seconds_since(t0);
     }
@@ -648,11 +652,13 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
   }
   if (main && episode_step_ == 0) save_checkpoint(ckpt);
   if (main && (timed_out || env_steps_ >= cfg_.total_env_steps)) {
-    if (cfg_.keep_best && best_steps >= 0) {  // the checkpoint above keeps the last state for a resume
+    if (cfg_.keep_best && keep.kept.env_steps >= 0) {  // the checkpoint above keeps the last state for a resume
       load_parameters(load_policy(best_policy, device_));
       fmt::print(stderr,
-                 "keep_best: the policy of the mark at {} env-steps (validation argmax R_avg {:.6g}, seed {})\n",
-                 best_steps, best_r, cfg_.validation_seed);
+                 "keep_best: the policy of the mark at {} env-steps (validation argmax R_avg {:.6g} +- {:.3g}, "
+                 "seed {}; the best mark: {} env-steps, {:.6g} +- {:.3g})\n",
+                 keep.kept.env_steps, keep.kept.r, keep.kept.se, cfg_.validation_seed, keep.best.env_steps,
+                 keep.best.r, keep.best.se);
     }
     export_policy(cfg_.run_dir + "/policy.pt");
   }
