@@ -23,6 +23,11 @@ train:
   actor_input: concat
   action_mask: blocked
   actor_last_action: true
+  # The critic's moving normalizer with PopArt and the validated mark: on an H100/H200 every seed
+  # gained (+15.4% to +15.9% over GS against +10.5% to +12.6% without; docs/results/learning_h200_session9).
+  popart: true
+  value_norm_window: 10
+  keep_best: true
   gamma: 0.99
   gae_lambda: 0.95
   eval_every: 2500000
