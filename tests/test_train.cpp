@@ -868,6 +868,37 @@ TEST(Config, PopArtNeedsTheValueNormalizer) {
   EXPECT_NE(error_of([&] { t.validate("test"); }).find("value_norm_window"), std::string::npos);
 }
 
+// stagger_episodes: env e starts at time e T / E, so its first episode is shorter and the
+// envs finish at their own steps; the log's return is the mean of the finished ones'.
+TEST(Trainer, StaggeredEpisodesFinishAtTheirOwnSteps) {
+  torch::set_num_threads(1);
+  TrainConfig cfg = tiny_train(temp_dir("stagger"));
+  cfg.stagger_episodes = true;  // T = 20, E = 4, K = 10: starts at 0, 5, 10, 15
+  Trainer t(tiny_env(), cfg);
+  EXPECT_TRUE(torch::equal(t.env().buffer(Buffer::kT).to(torch::kInt64), torch::tensor({0, 5, 10, 15}, torch::kInt64)));
+  const UpdateLog first = t.update();  // 10 steps: the envs started at 10 and 15 finish
+  EXPECT_TRUE(torch::equal(t.env().buffer(Buffer::kEpisodesDone).to(torch::kInt64),
+                           torch::tensor({0, 0, 1, 1}, torch::kInt64)));
+  const auto stats = t.env().buffer(Buffer::kEpisodeStats);
+  // The env counts time, not steps since the start: a shortened episode ends at t = T too
+  // (its per-step statistics are divided by T; its return is the sum of its own steps).
+  EXPECT_EQ(stats[2][kStatLength].item<double>(), 20);
+  EXPECT_EQ(stats[3][kStatLength].item<double>(), 20);
+  EXPECT_EQ(first.episodes, 1);
+  EXPECT_NEAR(first.episode_return, 0.5 * (stats[2][kStatReturn].item<double>() + stats[3][kStatReturn].item<double>()),
+              1e-6 * std::abs(first.episode_return));
+  const UpdateLog second = t.update();  // steps 11-20: the envs started at 0 and 5 finish
+  EXPECT_TRUE(torch::equal(t.env().buffer(Buffer::kEpisodesDone).to(torch::kInt64),
+                           torch::tensor({1, 1, 1, 1}, torch::kInt64)));
+  EXPECT_EQ(second.episodes, 1);
+  // Without it every env finishes at step 20, in the second update.
+  TrainConfig lock = tiny_train(temp_dir("lockstep"));
+  Trainer l(tiny_env(), lock);
+  EXPECT_EQ(l.update().episodes, 0);
+  EXPECT_EQ(l.env().buffer(Buffer::kEpisodesDone).sum().item<int64_t>(), 0);
+  EXPECT_EQ(l.update().episodes, 1);
+}
+
 TEST(Trainer, LinearEntropyScheduleChangesTheObjective) {
   torch::set_num_threads(1);
   auto first_entropy_loss = [](const std::string& schedule, double coef) {

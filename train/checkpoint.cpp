@@ -125,6 +125,9 @@ void Trainer::load_checkpoint(const std::string& path) {
   env_->buffer(Buffer::kEpisode).fill_(episode.item<int64_t>());
   env_->buffer(Buffer::kEpisodesDone).fill_(episodes_done.item<int64_t>());
   env_->restart_episodes();
+  // Staggered starts again: a resumed run's envs restart their episodes, spread as at the start
+  // (so a staggered run's resume is not bit-exact: the running episodes are not saved).
+  if (cfg_.stagger_episodes) stagger_episode_starts();
   episode_step_ = 0;
 }
 

@@ -72,6 +72,8 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
     at::globalContext().setBenchmarkCuDNN(cfg_.cudnn_benchmark);
   }
   env_ = std::make_unique<VecEnv>(env_cfg_, local_envs_, cfg_.seed, device_, cfg_.num_threads, rank * local_envs_);
+  env_offset_ = static_cast<int64_t>(rank) * local_envs_;
+  if (cfg_.stagger_episodes) stagger_episode_starts();
   const EnvDims& d = env_->dims();
   NetShape shape{d.num_agents,
                  d.window,
@@ -183,6 +185,33 @@ void Trainer::rollout_inference(int k) {
 void Trainer::rollout_env_step(int k) {
   env_->step();
   rewards_[k].copy_(env_->reward() * reward_scale_);
+  if (cfg_.stagger_episodes) dones_[k].copy_(env_->done());  // envs finish at their own steps
+}
+
+void Trainer::stagger_episode_starts() {
+  const int64_t T = env_cfg_.episode_length, E = cfg_.num_envs;
+  const auto g = torch::arange(env_offset_, env_offset_ + local_envs_, torch::kInt64);
+  env_->buffer(Buffer::kT).copy_((g * T / E).to(torch::kInt32));
+}
+
+void Trainer::finish_staggered_rollout(UpdateLog& log) {
+  const auto fv = critic_forward(env_->buffer(Buffer::kFinalObs), env_->buffer(Buffer::kFinalState));
+  final_values_.copy_(dones_ * (cfg_.value_norm ? value_norm_.denormalize(fv) : fv).unsqueeze(0));
+  const auto finished = std::get<0>(dones_.max(0)).to(torch::kFloat64);  // [E]: an episode ended in this rollout
+  const auto stats = env_->buffer(Buffer::kEpisodeStats);                // [E, 6]: each env's last finished one
+  auto sums = torch::cat({(stats * finished.unsqueeze(1)).sum(0), finished.sum().unsqueeze(0)});
+  if (dist_) {
+    std::vector<torch::Tensor> s = {sums};
+    dist_->all_reduce_sum(s);
+    sums = s[0];
+  }
+  const auto h = sums.cpu();
+  const double count = h[kNumStats].item<double>();
+  if (count > 0) {
+    log.episodes = 1;  // the mean over the envs that finished: one row of the log
+    log.episode_return = h[kStatReturn].item<double>() / count;
+    log.disconnection_pct = h[kStatDisconnected].item<double>() / count;
+  }
 }
 
 bool Trainer::use_graphs() const {
@@ -222,7 +251,9 @@ void Trainer::collect_rollout(UpdateLog& log) {
       rollout_graphs_.replay(2 * k + 1);
       log.env_s += clock.lap();
     }
-    if (++episode_step_ == T) {  // every env finishes now: episodes run in lock step
+    if (++episode_step_ == T && cfg_.stagger_episodes) {
+      episode_step_ = 0;  // the phase of the run's schedule (checkpoints), not of any env's episode
+    } else if (episode_step_ == T) {  // every env finishes now: episodes run in lock step
       episode_step_ = 0;
       dones_[k].fill_(1.0f);
       final_values_[k].copy_(value_of(env_->buffer(Buffer::kFinalObs), env_->buffer(Buffer::kFinalState)));
@@ -235,15 +266,16 @@ void Trainer::collect_rollout(UpdateLog& log) {
       returns += stats[kStatReturn].item<double>();
       disconnection += stats[kStatDisconnected].item<double>();
       ++log.episodes;
-    } else {
+    } else if (!cfg_.stagger_episodes) {
       dones_[k].zero_();
       final_values_[k].zero_();
     }
   }
+  if (cfg_.stagger_episodes) finish_staggered_rollout(log);
   const auto last_value = value_of(env_->obs(), env_->state());
   advantages_.copy_(compute_gae(rewards_, values_, dones_, final_values_, last_value, cfg_.gamma, cfg_.gae_lambda));
   returns_.copy_(advantages_ + values_);
-  if (log.episodes > 0) {
+  if (log.episodes > 0 && !cfg_.stagger_episodes) {
     log.episode_return = returns / log.episodes;
     log.disconnection_pct = disconnection / log.episodes;
   }

@@ -103,6 +103,13 @@ class Trainer {
   // re-expresses the rollout's predictions in the new units (and with popart rescales the
   // critic's output layer so that its denormalized predictions are unchanged).
   void update_value_norm();
+  // stagger_episodes: after a reset of every env (the start, a resume), env e (global index g
+  // of E in all) starts at time g T / E, so that its first episode has T - g T / E steps.
+  void stagger_episode_starts();
+  // stagger_episodes: the end of a rollout whose envs finish at different steps: final values
+  // from each env's last finished episode (at most one per rollout, since K <= T) and the
+  // finished episodes' statistics.
+  void finish_staggered_rollout(UpdateLog& log);
   torch::Tensor sample_actions(const torch::Tensor& logits);
   // The network under the precision setting (bf16 autocast on CUDA), outputs in float32.
   PolicyOutput policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj,
@@ -129,6 +136,7 @@ class Trainer {
   TrainConfig cfg_;
   std::shared_ptr<Collective> dist_;
   int local_envs_ = 0;
+  int64_t env_offset_ = 0;  // global index of this rank's env 0
   torch::Device device_;
   std::unique_ptr<VecEnv> env_;
   GaloppNet net_{nullptr};

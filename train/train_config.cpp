@@ -15,6 +15,7 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_INT64(C, total_env_steps),
       GALOPP_KEY_INT(C, num_envs),
       GALOPP_KEY_INT(C, rollout_steps),
+      GALOPP_KEY_BOOL(C, stagger_episodes),
       GALOPP_KEY_DOUBLE(C, gamma),
       GALOPP_KEY_DOUBLE(C, gae_lambda),
       GALOPP_KEY_DOUBLE(C, reward_scale),

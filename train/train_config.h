@@ -14,6 +14,8 @@ struct TrainConfig {
   int64_t total_env_steps = 30000000;  // paper: 30,000 episodes x 1000 steps
   int num_envs = 4096;                 // E environments stepped together
   int rollout_steps = 25;              // K steps per env per update; must divide T
+  bool stagger_episodes = false;       // env e's first episode is shortened to T - e T / E steps, so that
+                                       // the envs' episodes are spread over all phases instead of lock step
   // Returns and advantages.
   double gamma = 0.99;
   double gae_lambda = 0.95;    // 1.0 gives the paper's G - V
