@@ -163,6 +163,11 @@ torch::Tensor Trainer::critic_forward(const torch::Tensor& obs, const torch::Ten
   return net_->critic_value(net_->embed(obs, state)).to(torch::kFloat32);
 }
 
+torch::Tensor Trainer::value(const torch::Tensor& obs, const torch::Tensor& state) {
+  const auto v = critic_forward(obs, state);
+  return cfg_.value_norm ? value_norm_.denormalize(v) : v;
+}
+
 // ---------------------------------------------------------------------------------------
 // 2. The rollout
 // ---------------------------------------------------------------------------------------
@@ -195,8 +200,8 @@ void Trainer::stagger_episode_starts() {
 }
 
 void Trainer::finish_staggered_rollout(UpdateLog& log) {
-  const auto fv = critic_forward(env_->buffer(Buffer::kFinalObs), env_->buffer(Buffer::kFinalState));
-  final_values_.copy_(dones_ * (cfg_.value_norm ? value_norm_.denormalize(fv) : fv).unsqueeze(0));
+  const auto fv = value(env_->buffer(Buffer::kFinalObs), env_->buffer(Buffer::kFinalState));
+  final_values_.copy_(dones_ * fv.unsqueeze(0));
   const auto finished = std::get<0>(dones_.max(0)).to(torch::kFloat64);  // [E]: an episode ended in this rollout
   const auto stats = env_->buffer(Buffer::kEpisodeStats);                // [E, 6]: each env's last finished one
   auto sums = torch::cat({(stats * finished.unsqueeze(1)).sum(0), finished.sum().unsqueeze(0)});
@@ -224,10 +229,6 @@ void Trainer::collect_rollout(UpdateLog& log) {
   net_->eval();
   PhaseClock clock{cfg_.profile, device_.is_cuda()};
   const int T = env_cfg_.episode_length;
-  auto value_of = [&](const torch::Tensor& obs, const torch::Tensor& state) {
-    const auto v = critic_forward(obs, state);
-    return cfg_.value_norm ? value_norm_.denormalize(v) : v;
-  };
   double returns = 0, disconnection = 0;
   // With cuda_graph, this process's first update runs eagerly as warm-up, also after a
   // resume (cuDNN's algorithm search and first allocations must not happen inside a
@@ -251,12 +252,12 @@ void Trainer::collect_rollout(UpdateLog& log) {
       rollout_graphs_.replay(2 * k + 1);
       log.env_s += clock.lap();
     }
-    if (++episode_step_ == T && cfg_.stagger_episodes) {
-      episode_step_ = 0;  // the phase of the run's schedule (checkpoints), not of any env's episode
-    } else if (episode_step_ == T) {  // every env finishes now: episodes run in lock step
-      episode_step_ = 0;
+    const bool boundary = ++episode_step_ == T;  // the run's episode clock: checkpoints fall on it
+    if (boundary) episode_step_ = 0;
+    if (cfg_.stagger_episodes) continue;  // dones came from the env; final values at the rollout's end
+    if (boundary) {                       // every env finishes now: episodes run in lock step
       dones_[k].fill_(1.0f);
-      final_values_[k].copy_(value_of(env_->buffer(Buffer::kFinalObs), env_->buffer(Buffer::kFinalState)));
+      final_values_[k].copy_(value(env_->buffer(Buffer::kFinalObs), env_->buffer(Buffer::kFinalState)));
       auto stats = env_->buffer(Buffer::kEpisodeStats).mean(0).cpu();
       if (dist_) {  // mean over every rank's envs (equal shards)
         std::vector<torch::Tensor> s = {stats};
@@ -266,13 +267,13 @@ void Trainer::collect_rollout(UpdateLog& log) {
       returns += stats[kStatReturn].item<double>();
       disconnection += stats[kStatDisconnected].item<double>();
       ++log.episodes;
-    } else if (!cfg_.stagger_episodes) {
+    } else {
       dones_[k].zero_();
       final_values_[k].zero_();
     }
   }
   if (cfg_.stagger_episodes) finish_staggered_rollout(log);
-  const auto last_value = value_of(env_->obs(), env_->state());
+  const auto last_value = value(env_->obs(), env_->state());
   advantages_.copy_(compute_gae(rewards_, values_, dones_, final_values_, last_value, cfg_.gamma, cfg_.gae_lambda));
   returns_.copy_(advantages_ + values_);
   if (log.episodes > 0 && !cfg_.stagger_episodes) {
@@ -478,7 +479,10 @@ bool Trainer::use_learn_graph() const { return use_graphs() && cfg_.cuda_graph =
 void Trainer::update_value_norm() {
   const bool moving = cfg_.value_norm_window > 0 || cfg_.popart;
   torch::Tensor old_mean, old_std;
-  if (moving) old_mean = value_norm_.mean.clone(), old_std = (value_norm_.var + 1e-8).sqrt();
+  if (moving) {
+    old_mean = value_norm_.mean.clone();
+    old_std = (value_norm_.var + 1e-8).sqrt();
+  }
   value_norm_.update(returns_, dist_.get(), cfg_.value_norm_window);
   if (!moving) return;
   const auto new_std = (value_norm_.var + 1e-8).sqrt();

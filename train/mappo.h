@@ -115,6 +115,8 @@ class Trainer {
   PolicyOutput policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj,
                               const torch::Tensor& last_action = {});
   torch::Tensor critic_forward(const torch::Tensor& obs, const torch::Tensor& state);
+  // The critic's prediction in return units (denormalized when value_norm).
+  torch::Tensor value(const torch::Tensor& obs, const torch::Tensor& state);
   double current_lr() const;
   double current_entropy_coef() const;
   // The rollout's step k: inference (observations into the buffers, the policy, the
