@@ -23,8 +23,10 @@ train:
   actor_input: concat
   action_mask: blocked
   actor_last_action: true
-  # The critic's moving normalizer with PopArt and the validated mark: on an H100/H200 every seed
-  # gained (+15.4% to +15.9% over GS against +10.5% to +12.6% without; docs/results/learning_h200_session9).
+  # The critic's moving normalizer with PopArt and the validated mark: on an H200 every seed gained
+  # (argmax +15.4% to +15.9% over GS against +10.5% to +12.6% without on an H100, 30M env-steps, seeds 1-3;
+  # docs/results/learning_h200_session9). That run kept the best mark; keep_best's rule is now the
+  # latest mark within 2 standard errors of the best (not yet run on the GPU).
   popart: true
   value_norm_window: 10
   keep_best: true
