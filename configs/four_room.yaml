@@ -1,7 +1,8 @@
 # The paper's four_room setting: 2 anchors + 2 auxiliaries, l = 7 (15 x 15), rho = 20, Delta = 1,
 # Rmax = 400, T = 1000, decentralized maps, connected spawn; budget 30,000 episodes x 1000 steps,
 # trained with the recipe of docs/results/learning_h100 plus the blocked-move mask and the last-action
-# input of docs/results/learning_h100_session8 (the train defaults, docs/TRAINING.md).
+# input of docs/results/learning_h100_session8 (the train defaults, docs/TRAINING.md), with
+# staggered episodes (docs/results/learning_h100_session10).
 env:
   map: four_room
   num_agents: 4
@@ -23,13 +24,10 @@ train:
   actor_input: concat
   action_mask: blocked
   actor_last_action: true
-  # The critic's moving normalizer with PopArt and the validated mark: on an H200 every seed gained
-  # (argmax +15.4% to +15.9% over GS against +10.5% to +12.6% without on an H100, 30M env-steps, seeds 1-3;
-  # docs/results/learning_h200_session9). That run kept the best mark; keep_best's rule is now the
-  # latest mark within 2 standard errors of the best (not yet run on the GPU).
-  popart: true
-  value_norm_window: 10
-  keep_best: true
+  # Staggered episodes: on an H100 every map and seed beat GS by >= 8 standard errors, argmax and
+  # sampled (open_room +29.4%, two_room +16.2%, four_room +17.2% mean of seeds 1-3, 30M env-steps;
+  # docs/results/learning_h100_session10). Lock step (false) gave 8/9 seeds.
+  stagger_episodes: true
   gamma: 0.99
   gae_lambda: 0.95
   eval_every: 2500000
