@@ -4,6 +4,8 @@
 #   scripts/gpu_sweep.sh mps                        # start the MPS daemon for the trainers (MPS=1)
 #   scripts/gpu_sweep.sh run NAME [sweep.py args]   # one sweep into /tmp/sweeps/NAME; its
 #                                                   # summary, results and logs into $OUT
+#   scripts/gpu_sweep.sh solo MAP [SEEDS] [LIMIT]   # configs/MAP.yaml alone on the card (no MPS),
+#                                                   # one seed at a time: time to quality (sweep solo_MAP)
 # Several trainers share the GPU as processes; with MPS=1 (default) the script starts the
 # CUDA MPS daemon first so that their kernels run concurrently, and falls back to plain
 # time-slicing when MPS does not start. SWEEP_LIMIT (seconds, default 540) bounds a sweep.
@@ -41,7 +43,7 @@ case "${1:-}" in
     ;;
   run)
     name=$2; shift 2
-    if [ "$(cat /tmp/mps_state 2>/dev/null)" = on ]; then
+    if [ "${MPS:-1}" = 1 ] && [ "$(cat /tmp/mps_state 2>/dev/null)" = on ]; then
       export CUDA_MPS_PIPE_DIRECTORY=/tmp/mps_pipe CUDA_MPS_LOG_DIRECTORY=/tmp/mps_log
     fi
     dir=/tmp/sweeps/$name
@@ -58,5 +60,10 @@ case "${1:-}" in
       (cd /tmp/sweeps && find "$name" -name policy.pt | tar -czf "$OUT/policies_$name.tar.gz" -T -)
     fi
     ;;
-  *) echo "usage: $0 build | mps | run NAME [sweep.py args]"; exit 2 ;;
+  solo)  # the map config as it ships, nothing else on the GPU, its policies kept
+    map=$2 seeds=${3:-1}
+    MPS=0 KEEP_POLICIES=1 SWEEP_LIMIT=${4:-${SWEEP_LIMIT:-540}} "$0" run "solo_$map" --config "configs/$map.yaml" \
+      --seeds "$seeds" --parallel 1 --variant "def="
+    ;;
+  *) echo "usage: $0 build | mps | run NAME [sweep.py args] | solo MAP [SEEDS] [LIMIT]"; exit 2 ;;
 esac
