@@ -72,7 +72,6 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
     at::globalContext().setBenchmarkCuDNN(cfg_.cudnn_benchmark);
   }
   env_ = std::make_unique<VecEnv>(env_cfg_, local_envs_, cfg_.seed, device_, cfg_.num_threads, rank * local_envs_);
-  env_offset_ = static_cast<int64_t>(rank) * local_envs_;
   if (cfg_.stagger_episodes) stagger_episode_starts();
   const EnvDims& d = env_->dims();
   NetShape shape{d.num_agents,
@@ -194,8 +193,8 @@ void Trainer::rollout_env_step(int k) {
 }
 
 void Trainer::stagger_episode_starts() {
-  const int64_t T = env_cfg_.episode_length, E = cfg_.num_envs;
-  const auto g = torch::arange(env_offset_, env_offset_ + local_envs_, torch::kInt64);
+  const int64_t T = env_cfg_.episode_length, E = cfg_.num_envs, first = env_->dims().env_offset;
+  const auto g = torch::arange(first, first + local_envs_, torch::kInt64);  // the envs' global indices
   env_->buffer(Buffer::kT).copy_((g * T / E).to(torch::kInt32));
 }
 

@@ -138,7 +138,6 @@ class Trainer {
   TrainConfig cfg_;
   std::shared_ptr<Collective> dist_;
   int local_envs_ = 0;
-  int64_t env_offset_ = 0;  // global index of this rank's env 0
   torch::Device device_;
   std::unique_ptr<VecEnv> env_;
   GaloppNet net_{nullptr};
