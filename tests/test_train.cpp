@@ -1156,6 +1156,35 @@ TEST(Trainer, RewardScaleZeroNeedsMapsOfOneFreeCellCount) {
   EXPECT_EQ(error_of([&] { Trainer t(env, cfg); }), "");
 }
 
+// reward_tail_coef: the learner's reward gains c x (free cells) x the stalest cell's R, which at
+// step k of a fresh episode is an integer in [-(k + 1), 0] (Delta = 1); the env's reward, the
+// logged return and the trajectory (same seed) are unchanged.
+TEST(Trainer, RewardTailCoefAddsTheStalestCell) {
+  torch::set_num_threads(1);
+  TrainConfig cfg = tiny_train(temp_dir("tail0"));
+  Trainer plain(tiny_env(), cfg);
+  cfg.run_dir = temp_dir("tail1");
+  cfg.reward_tail_coef = 0.5;
+  Trainer tail(tiny_env(), cfg);
+  const auto log0 = plain.update();
+  const auto log1 = tail.update();
+  EXPECT_DOUBLE_EQ(log0.episode_return, log1.episode_return);
+  EXPECT_TRUE(torch::equal(plain.env().buffer(Buffer::kPenalty), tail.env().buffer(Buffer::kPenalty)));
+  // reward_scale 0 is 1 / free cells, so the term is c x the stalest cell's R.
+  const auto worst = (tail.rollout_rewards() - plain.rollout_rewards()) / 0.5;  // [K, E]
+  const int64_t K = cfg.rollout_steps;
+  const auto k1 = torch::arange(1, K + 1, torch::kFloat32).unsqueeze(1);
+  EXPECT_TRUE((worst <= 1e-4).all().item<bool>());
+  EXPECT_TRUE((worst >= -k1 - 1e-4).all().item<bool>());
+  EXPECT_LT((worst - worst.round()).abs().max().item<float>(), 1e-3);
+  EXPECT_LT(worst.min().item<float>(), -0.5);  // some cell is stale: the term is there
+  EXPECT_FALSE(error_of([&] {
+                 TrainConfig bad;
+                 bad.reward_tail_coef = -1;
+                 bad.validate("t.yaml");
+               }).empty());
+}
+
 // --resume: a checkpoint of another env config, team or env count is refused, naming both
 // values; the same setting loads.
 TEST(Trainer, ResumeRefusesAnotherEnvConfigTeamOrEnvCount) {

@@ -18,6 +18,7 @@
 #include <cmath>
 #include <fstream>
 #include <limits>
+#include <numeric>
 #include <optional>
 
 #include "train/checkpoint.h"
@@ -105,6 +106,8 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
                      " free cells: set reward_scale (e.g. 1 / the mean free-cell count)");
   }
   reward_scale_ = cfg_.reward_scale > 0 ? cfg_.reward_scale : 1.0 / free_cells.front();
+  const double mean_free = std::accumulate(free_cells.begin(), free_cells.end(), 0.0) / free_cells.size();
+  tail_scale_ = cfg_.reward_tail_coef * mean_free * reward_scale_;
   const int64_t per_update = static_cast<int64_t>(cfg_.num_envs) * cfg_.rollout_steps;
   total_updates_ = std::max<int64_t>(1, (cfg_.total_env_steps + per_update - 1) / per_update);
 
@@ -189,6 +192,10 @@ void Trainer::rollout_inference(int k) {
 void Trainer::rollout_env_step(int k) {
   env_->step();
   rewards_[k].copy_(env_->reward() * reward_scale_);
+  if (tail_scale_ > 0) {  // reward_tail_coef: the stalest cell, reward_tail_coef x free cells times over
+    // An env that has just finished holds its next episode's fresh map here: no term at that step.
+    rewards_[k].add_(std::get<0>(env_->buffer(Buffer::kPenalty).flatten(1).min(1)), tail_scale_);
+  }
   if (cfg_.stagger_episodes) dones_[k].copy_(env_->done());  // envs finish at their own steps
 }
 

@@ -91,6 +91,8 @@ class Trainer {
   torch::optim::Adam& optimizer() { return *optimizer_; }
   VecEnv& env() { return *env_; }
   int64_t env_steps() const { return env_steps_; }
+  // The last rollout's learner rewards [K, E]: the env's, times reward_scale, plus the tail term.
+  const torch::Tensor& rollout_rewards() const { return rewards_; }
   int64_t updates() const { return updates_; }
   const TrainConfig& config() const { return cfg_; }
   torch::Device device() const { return device_; }
@@ -146,6 +148,7 @@ class Trainer {
   at::Generator gen_;
   ValueNorm value_norm_;
   double reward_scale_ = 1.0;
+  double tail_scale_ = 0.0;  // reward_tail_coef x mean free cells x reward_scale
   bool bf16_ = false;  // autocast the network to bf16 (precision: bf16 on CUDA)
   int64_t env_steps_ = 0, updates_ = 0, total_updates_ = 0;
   int64_t process_updates_ = 0;  // updates run by this process (the graphs' warm-up count)

@@ -19,6 +19,7 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_DOUBLE(C, gamma),
       GALOPP_KEY_DOUBLE(C, gae_lambda),
       GALOPP_KEY_DOUBLE(C, reward_scale),
+      GALOPP_KEY_DOUBLE(C, reward_tail_coef),
       GALOPP_KEY_BOOL(C, value_norm),
       GALOPP_KEY_INT(C, value_norm_window),
       GALOPP_KEY_BOOL(C, popart),
@@ -83,6 +84,7 @@ void TrainConfig::validate(const std::string& source) const {
   check_range("gamma", gamma, 0.0, 1.0, source);
   check_range("gae_lambda", gae_lambda, 0.0, 1.0, source);
   check_range("reward_scale", reward_scale, 0.0, 1e6, source);
+  check_range("reward_tail_coef", reward_tail_coef, 0.0, 100.0, source);
   check_range("value_norm_window", value_norm_window, 0, 1 << 30, source);
   if (popart && !value_norm) {
     throw ValueError(source + ": popart rescales the critic's output for the value normalizer; it needs value_norm: true");

@@ -20,6 +20,9 @@ struct TrainConfig {
   double gamma = 0.99;
   double gae_lambda = 0.95;    // 1.0 gives the paper's G - V
   double reward_scale = 0.0;   // reward multiplier; 0: 1 / (free cells), i.e. reward = -mean staleness
+  double reward_tail_coef = 0.0;  // > 0: the learner's reward also holds this times (free cells) times the
+                                  // env's most negative R (its stalest cell); the env's reward, the logs
+                                  // and every evaluation stay the paper's
   bool value_norm = true;      // critic learns normalized returns (running mean/std)
   int value_norm_window = 0;   // 0: the moments of every return of the run; W > 0: an exponential
                                // moving average over about W updates (weight 1/W for each new batch)
