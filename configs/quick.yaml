@@ -22,6 +22,9 @@ train:
   actor_input: concat
   action_mask: blocked
   actor_last_action: true
+  # The stalest cell in the learner's reward: on 3 seeds R_avg level with the defaults, and no cell left
+  # unseen longer than GS leaves one, argmax and sampled (docs/results/quick_cpu, "The unseen cell").
+  reward_tail_coef: 0.01
   gamma: 0.99
   gae_lambda: 0.95
   run_dir: runs/quick
