@@ -63,19 +63,22 @@ def main():
             if name == "galopp" and w is not None and t % args.every == 0 and t < T - 1:
                 print(f"t {t:4d} actions {actions[w].tolist()} from {before[w].tolist()} to "
                       f"{b['position'][w].tolist()} localized {b['localized'][w].tolist()} reward {float(b['reward'][w]):.0f}")
+        exact = env.buffer("episode_stats")[:, 4].clone()  # the env's own worst staleness (SPEC 13), last step included
         order = ret.argsort()
         worst = [(int(i), round(float(ret[i]))) for i in order[:5]]
         print(f"{name}: mean R_avg {float(ret.mean()):.6g}; worst 5 (episode, R): {worst}")
         if args.staleness:
             # Which cell, reached when, and when it was seen again.
-            for e in stale.argsort(descending=True)[:5].tolist():
+            for e in exact.argsort(descending=True, stable=True)[:5].tolist():
                 t, r, c = where[e].tolist()
                 again = "never" if seen_by[e] < 0 else f"at t {int(seen_by[e])}"
-                print(f"  episode {e}: staleness {float(stale[e]):.0f} at cell ({r}, {c}), t {t}; fresh again {again}")
+                # The last step is not traced (its buffers hold the next episode): exact may be 1 more.
+                print(f"  episode {e}: staleness {float(exact[e]):.0f} (cell ({r}, {c}) at {float(stale[e]):.0f} at t {t}; "
+                      f"fresh again {again})")
             if gs_worst is None:
-                gs_worst = float(stale.max())
-            print(f"  worst staleness over episodes: {float(stale.max()):.0f}; episodes above GS's worst "
-                  f"({gs_worst:.0f}): {int((stale > gs_worst).sum())}")
+                gs_worst = float(exact.max())
+            print(f"  worst staleness over episodes: {float(exact.max()):.0f}; episodes above GS's worst "
+                  f"({gs_worst:.0f}): {int((exact > gs_worst).sum())}")
 
 
 if __name__ == "__main__":
