@@ -493,6 +493,7 @@ TEST(TrainerCuda, GraphedRunEqualsEager) {
     cfg.cuda_graph = graph;
     cfg.adam = adam;
     cfg.precision = "fp32";
+    cfg.reward_tail_coef = 0.01;  // its reduction over the penalty map is captured with the env step
     Trainer t(tiny_env(), cfg);
     Run r;
     for (int k = 0; k < 5; ++k) r.logs.push_back(t.update());  // 5 updates x 10 steps: 2 episode ends
