@@ -71,3 +71,28 @@ def test_an_invalid_config_fails_alone_with_its_message(tmp_path):
         assert "epochs" in got[("bad", seed)]["error"] and "0" in got[("bad", seed)]["error"]
     # Other seeds give other runs.
     assert got[("good", 1)]["galopp-sampled_r_avg"] != got[("good", 2)]["galopp-sampled_r_avg"]
+
+
+def test_worst_episodes_reads_the_evaluations_episodes(tmp_path):
+    """scripts/worst_episodes.py replays the evaluation's episodes: its mean R_avg and worst
+    staleness per policy are the run's eval.json's (argmax, sampled and GS)."""
+    run = tmp_path / "run"
+    train = [str(BINARY), "train", "--config", str(ROOT / "configs" / "quick.yaml"), "--quiet",
+             *[a for kv in TINY[1::2] if not kv.startswith("eval_every") for a in ("--set", kv)],
+             "--set", "eval_every=0", "--set", "tensorboard=off", "--set", f"run_dir={run}"]
+    r = subprocess.run(train, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    evals = {x["policy"]: x for x in json.loads((run / "eval.json").read_text())["results"]}
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(BINARY.parent / "python"), str(ROOT / "python")]))
+    for sampled, name in ((False, "galopp"), (True, "galopp-sampled")):
+        cmd = [sys.executable, str(ROOT / "scripts" / "worst_episodes.py"), str(run), "--episodes", "4", "--staleness"]
+        r = subprocess.run(cmd + (["--sampled"] if sampled else []), capture_output=True, text=True, timeout=600,
+                           env=env)
+        assert r.returncode == 0, r.stderr
+        blocks = r.stdout.split("galopp: ")
+        assert len(blocks) == 2, r.stdout
+        for block, policy in ((blocks[0], "gs"), (blocks[1], name)):
+            mean = float(block.split("mean R_avg ")[1].split(";")[0])
+            worst = float(block.split("worst staleness over episodes: ")[1].split(";")[0])
+            assert mean == pytest.approx(evals[policy]["episode_return"]["mean"], rel=1e-5), (policy, r.stdout)
+            assert worst == evals[policy]["worst_staleness_max"], (policy, r.stdout)
