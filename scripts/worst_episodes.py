@@ -27,7 +27,7 @@ def main():
     ap.add_argument("--trace", type=int, default=None, help="print this episode step by step")
     ap.add_argument("--every", type=int, default=1, help="with --trace: every this many steps")
     ap.add_argument("--staleness", action="store_true",
-                    help="per policy, the episodes with the worst staleness: where the cell is, when, where the agents were")
+                    help="per policy, the episodes with the worst staleness: which cell, when, when it was seen again")
     args = ap.parse_args()
     if args.episodes > 1024:
         ap.error("--episodes: at most 1024 (one round of the evaluation)")
@@ -38,7 +38,7 @@ def main():
     gs_worst = None
     for name in ("gs", "galopp"):  # GS first: its worst staleness is the bar
         env = galopp.VecEnv(cfg, E, "cpu", args.seed)
-        T = env.episode_length
+        T, W = env.episode_length, env.buffer("penalty").shape[2]
         ret = torch.zeros(E, dtype=torch.float64)
         stale = torch.zeros(E)                        # max over steps and cells of -R
         where = torch.zeros(E, 3, dtype=torch.int64)  # (t, row, col) where it was reached
@@ -54,7 +54,6 @@ def main():
                 m, idx = s.max(1)
                 up = m > stale
                 stale = torch.where(up, m, stale)
-                W = b["penalty"].shape[2]
                 where[up] = torch.stack([torch.full_like(idx, t), idx // W, idx % W], 1)[up]
                 seen_by[up] = -1
                 fresh = s.gather(1, (where[:, 1] * W + where[:, 2]).unsqueeze(1)).squeeze(1) == 0

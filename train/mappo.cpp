@@ -192,7 +192,7 @@ void Trainer::rollout_inference(int k) {
 void Trainer::rollout_env_step(int k) {
   env_->step();
   rewards_[k].copy_(env_->reward() * reward_scale_);
-  if (tail_scale_ > 0) {  // reward_tail_coef: the stalest cell, reward_tail_coef x free cells times over
+  if (tail_scale_ > 0) {  // reward_tail_coef: the stalest cell's R, weighted as c x (free cells) cells
     // An env that has just finished holds its next episode's fresh map here: no term at that step.
     rewards_[k].add_(std::get<0>(env_->buffer(Buffer::kPenalty).flatten(1).min(1)), tail_scale_);
   }
