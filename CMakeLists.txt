@@ -102,22 +102,11 @@ endif()
 
 # train: networks, MAPPO, checkpoints.
 # mappo.cpp is the algorithm; the machinery it calls is in the files beside it.
-add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/denormals.cpp train/cuda_graphs.cpp
+add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/cuda_graphs.cpp
                                 train/optimizers.cpp train/device.cpp train/profiling.cpp train/checkpoint.cpp
                                 train/run_log.cpp train/learned_policy.cpp train/eval_marks.cpp train/distributed.cpp
                                 train/tensorboard_follower.cpp)
 target_link_libraries(galopp_train PUBLIC galopp_vecenv)
-# train/denormals.cpp sets a register on every thread of ATen's OpenMP pool: its parallel
-# region (at::parallel_for, inline in ATen's headers) must be compiled with OpenMP and run in
-# the libgomp that torch itself loads (the pip wheel's torch/lib/libgomp.so.1).
-find_library(GALOPP_TORCH_GOMP NAMES libgomp.so.1 gomp PATHS "${TORCH_INSTALL_PREFIX}/lib" NO_DEFAULT_PATH)
-if(GALOPP_TORCH_GOMP)
-  target_link_libraries(galopp_train PRIVATE ${GALOPP_TORCH_GOMP})
-else()
-  find_package(OpenMP REQUIRED COMPONENTS CXX)
-  target_link_libraries(galopp_train PRIVATE OpenMP::OpenMP_CXX)
-endif()
-set_source_files_properties(train/denormals.cpp PROPERTIES COMPILE_OPTIONS -fopenmp)
 # CPU ranks started by `--nproc-per-node` run `python3 -m galopp.distributed` from this build.
 set_source_files_properties(train/distributed.cpp PROPERTIES COMPILE_DEFINITIONS
                             GALOPP_PYTHON_DIR="${CMAKE_CURRENT_BINARY_DIR}/python")

@@ -1,6 +1,5 @@
 // Trainer: GAE, the PPO loss, graph normalization, network shapes and gradients,
 // checkpoints, determinism and exact resume, and a short run that must beat RS.
-#include <ATen/Parallel.h>
 #include <gtest/gtest.h>
 #include <cmath>
 #include <fstream>
@@ -8,13 +7,11 @@
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
-#include <set>
 #include <sstream>
 
 #include "tests/test_errors.h"
 #include "tests/test_util.h"
 #include "train/checkpoint.h"
-#include "train/denormals.h"
 #include "train/device.h"
 #include "train/distributed.h"
 #include "train/eval_marks.h"
@@ -1158,35 +1155,6 @@ TEST(Trainer, RewardScaleZeroNeedsMapsOfOneFreeCellCount) {
   expect_all_in(error_of([&] { Trainer t(env, cfg); }), {"reward_scale", "random"});
   cfg.reward_scale = 0.01;
   EXPECT_EQ(error_of([&] { Trainer t(env, cfg); }), "");
-}
-
-// FlushDenormals: inside the guard a subnormal operand reads as 0 on the calling thread and in
-// a torch op large enough to run on every thread of ATen's pool; outside it subnormals survive.
-TEST(Trainer, FlushDenormalsHoldsOnEveryPoolThreadAndIsRestored) {
-#if !(defined(__x86_64__) || defined(__i386__))
-  GTEST_SKIP() << "MXCSR is x86 only";
-#endif
-  const int threads = at::get_num_threads();
-  at::set_num_threads(2);
-  const float sub = 1e-39F;  // subnormal: below FLT_MIN (1.18e-38)
-  const int64_t n = 1 << 22;  // far above ATen's grain (32,768): split over the pool's threads
-  // x * 1 is 0 under DAZ (the operand reads as 0) or FTZ (the result is written as 0).
-  auto survivors = [&] {
-    volatile float x = sub, one = 1.0F;
-    const bool main_thread = (x * one) != 0.0F;
-    return torch::full({n}, sub).mul(1.0F).count_nonzero().item<int64_t>() + (main_thread ? 1 : 0);
-  };
-  EXPECT_EQ(survivors(), n + 1) << "subnormals before the guard";
-  {
-    const FlushDenormals guard(true);
-    EXPECT_EQ(survivors(), 0) << "subnormals inside the guard";
-  }
-  EXPECT_EQ(survivors(), n + 1) << "subnormals after the guard";
-  {
-    const FlushDenormals off(false);
-    EXPECT_EQ(survivors(), n + 1) << "a disabled guard";
-  }
-  at::set_num_threads(threads);
 }
 
 // reward_tail_coef: the learner's reward gains c x (free cells) x the stalest cell's R, which at

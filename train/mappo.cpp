@@ -22,7 +22,6 @@
 #include <optional>
 
 #include "train/checkpoint.h"
-#include "train/denormals.h"
 #include "train/device.h"
 #include "train/eval_marks.h"
 #include "train/learned_policy.h"
@@ -504,7 +503,6 @@ void Trainer::update_value_norm() {
 }
 
 void Trainer::learn(UpdateLog& log) {
-  const FlushDenormals ftz(cfg_.flush_denormals && !device_.is_cuda());
   net_->train();
   const double lr = current_lr();
   for (auto& group : optimizer_->param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);

@@ -45,7 +45,6 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_CHOICE(C, gcn_mix, "auto", "bmm", "broadcast"),
       GALOPP_KEY_CHOICE(C, cuda_graph, "off", "rollout", "all"),
       GALOPP_KEY_CHOICE(C, adam, "foreach", "fused"),
-      GALOPP_KEY_BOOL(C, flush_denormals),
       {"seed",
        [](C& c, const std::string& v, const std::string& s) {
          c.seed = static_cast<uint64_t>(config::parse_int64("seed", v, s));

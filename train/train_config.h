@@ -55,8 +55,6 @@ struct TrainConfig {
                                         // step) or all (also the learning minibatch; needs adam: fused)
   std::string adam = "foreach";         // foreach (multi-tensor, equal to torch::optim::Adam to the bit) or
                                         // fused (one kernel, lr and steps on the device; graph-capturable)
-  bool flush_denormals = true;          // CPU learner: subnormal floats read and written as 0 (FTZ + DAZ on
-                                        // every intra-op thread, only while it runs; train/denormals.h)
   std::string conv = "auto";            // direct (torch's convolution: cuDNN on CUDA), dense (each layer as
                                         // one GEMM with a matrix built from its kernel; same function and
                                         // parameters, see DenseConv in train/networks.h) or auto: dense
