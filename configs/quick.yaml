@@ -1,5 +1,5 @@
 # Quick preset: a small map and a short run that a 2-core laptop trains in minutes, with the
-# recipe of docs/results/learning_h100 (8 epochs, lr 2e-3, entropy annealed to 0, actors reading
+# recipe of docs/results/learning_h100 (lr 2e-3, entropy annealed to 0, actors reading
 # [embedding, GCN]) with the blocked-move mask and the last-action input of
 # docs/results/learning_h100_session8; measured on 2 cores in docs/results/quick_cpu.
 env:
@@ -13,7 +13,9 @@ train:
   total_env_steps: 640000
   num_envs: 32
   rollout_steps: 50
-  epochs: 8
+  # 6 epochs, not the recipe's 8: the same quality on 3 seeds in 23% less time on 2 cores
+  # (docs/results/quick_cpu, "Fewer epochs").
+  epochs: 6
   minibatches: 4
   lr: 0.002
   entropy_coef: 0.01
