@@ -16,6 +16,10 @@ train:
   # 6 epochs, not the recipe's 8: the same quality on 3 seeds in 23% less time on 2 cores
   # (docs/results/quick_cpu, "Fewer epochs").
   epochs: 6
+  # Staggered episodes (as the map configs): over seeds 1-6 argmax beats GS by >= 7.6 standard
+  # errors on every seed with no waiting episode; in lock step it waited on seed 6 (z 1.5)
+  # (docs/results/quick_cpu, "Fewer epochs").
+  stagger_episodes: true
   minibatches: 4
   lr: 0.002
   entropy_coef: 0.01
