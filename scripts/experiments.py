@@ -271,6 +271,52 @@ def copy_row(st: Study, c: Configuration, donor_study: str, row: dict, out: Path
         f.write(json.dumps(r) + "\n")
 
 
+def run_config(run_dir: Path) -> dict:
+    """A trained run's resolved config (its config.yaml: every env and train key), flat."""
+    doc = yaml.safe_load((run_dir / "config.yaml").read_text()) or {}
+    return {k: str(v) for sec in ("env", "train") for k, v in (doc.get(sec) or {}).items()}
+
+
+def import_runs(studies: list[Study], seeds: list[int], sets: list[str], out: Path, sources: list[Path]) -> int:
+    """Rows of runs trained outside the suite (scripts/sweep.py output folders, e.g. the
+    GPU sweeps of docs/results/learning_*) become the cells whose configuration they are.
+    A run matches a configuration when every key of its config_key (the file's keys, the
+    overrides and --set) has that value in the run's own config.yaml, and its seed is one
+    asked for; the run folder is copied to OUT/<study>/runs/, the row keeps `donor` =
+    "import:<source>/<variant>". Cells already done are kept. Returns the rows imported."""
+    import shutil
+    n = 0
+    for st in studies:
+        have = {(r["variant"], r["seed"]) for r in sweep.load_rows(out / st.name / "results.jsonl")
+                if r["status"] == "ok"}
+        for c in st.configurations:
+            want = json.loads(config_key(c, sets))
+            for src in sources:
+                for r in sweep.load_rows(src / "results.jsonl"):
+                    if r["status"] != "ok" or r["seed"] not in seeds or (c.label, r["seed"]) in have:
+                        continue
+                    run = src / "runs" / Path(r["run_dir"]).name
+                    if not (run / "config.yaml").exists():
+                        continue
+                    got = {k: _norm(v) for k, v in run_config(run).items()}
+                    if any(got.get(k) != v for k, v in want.items()):
+                        continue
+                    dest = out / st.name / "runs" / f"{c.label}__s{r['seed']}"
+                    if dest.exists():
+                        shutil.rmtree(dest)
+                    shutil.copytree(run, dest, ignore=shutil.ignore_patterns("*.pt"))
+                    row = dict(r, variant=c.label, overrides=" ".join(c.overrides), run_dir=str(dest),
+                               config_key=config_key(c, sets), config=c.config, study=st.name,
+                               donor=f"import:{src}/{r['variant']}")
+                    (out / st.name).mkdir(parents=True, exist_ok=True)
+                    with open(out / st.name / "results.jsonl", "a") as f:
+                        f.write(json.dumps(row) + "\n")
+                    have.add((c.label, r["seed"]))
+                    n += 1
+                    print(f"experiments: imported {st.name}/{c.label} seed {r['seed']} from {run}", flush=True)
+    return n
+
+
 def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, time_limit: float, quiet: bool,
                 max_runs: int = 0) -> bool:
     owners, followers, copies = plan(studies, seeds, sets, out)
@@ -546,6 +592,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--render-steps", type=int, default=None, help="trajectories: steps rendered (default T - 1)")
     ap.add_argument("--render-every", type=int, default=5, help="trajectories: one GIF frame every this many steps")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--import-runs", default="",
+                    help="comma-separated sweep folders whose runs fill the cells of their configuration "
+                         "(matched on config.yaml with the same --set; nothing is trained for those cells)")
     a = ap.parse_args(argv)
     SMOKE = a.smoke
     if a.smoke:  # torch's CPU threads spin against each other in concurrent small runs (7x slower)
@@ -561,6 +610,13 @@ def main(argv: list[str] | None = None) -> int:
     command = "scripts/experiments.py " + " ".join(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))
 
     trained = [s for s in studies if s.configurations]
+    if a.import_runs:
+        sources = [Path(x) for x in a.import_runs.split(",") if x]
+        for src in sources:
+            if not (src / "results.jsonl").exists():
+                raise SystemExit(f"experiments: --import-runs {src}: no results.jsonl there")
+        n = import_runs(trained, seeds, sets, out, sources)
+        print(f"experiments: {n} runs imported from {', '.join(map(str, sources))}")
     owners, followers, copies = plan(trained, seeds, sets, out)
     configs = sum(len(s.configurations) for s in trained)
     print(f"experiments: {len(trained)} studies, {configs} configurations x {len(seeds)} seeds = "

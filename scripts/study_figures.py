@@ -159,7 +159,12 @@ def bars_figure(doc: dict, path: Path) -> list[Path]:
     labels = [c["label"] for c in doc["configurations"]]
     k, unit = scale_of([a.mean for a in r.values()])
     width = 0.8 / len(ORDER)
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
+    # The middle panel leaves RS and RSEC out: they score 20-30x worse than GS and GALOPP,
+    # which the left panel's scale then hides.
+    zoom = [p for p in ORDER if p not in ("rs", "rsec")]
+    kz, unit_z = scale_of([r[(c, p)].mean for (c, p) in r if p in zoom])
+    wz = 0.8 / len(zoom)
+    fig, (ax1, axz, ax2) = plt.subplots(1, 3, figsize=(15, 4.6), layout="constrained")
     for j, p in enumerate(ORDER):
         name, color, _ = POLICY_STYLE[p]
         xs = [i + (j - (len(ORDER) - 1) / 2) * width for i, c in enumerate(labels) if (c, p) in r]
@@ -168,7 +173,14 @@ def bars_figure(doc: dict, path: Path) -> list[Path]:
                 capsize=2, color=color, label=name)
         ax2.bar(xs, [d[(c, p)].mean for c in cs if (c, p) in d], width * 0.95,
                 yerr=pct_err([d[(c, p)] for c in cs if (c, p) in d]), capsize=2, color=color, label=name)
-    for ax in (ax1, ax2):
+        if p in zoom:
+            jz = zoom.index(p)
+            xz = [i + (jz - (len(zoom) - 1) / 2) * wz for i, c in enumerate(labels) if (c, p) in r]
+            axz.bar(xz, [r[(c, p)].mean / kz for c in cs], wz * 0.95, yerr=[r[(c, p)].std / kz for c in cs],
+                    capsize=2, color=color, label=name)
+    axz.set_ylabel(r_label(unit_z))
+    axz.set_title("GALOPP and GS only (RS, RSEC off this scale)", fontsize=9)
+    for ax in (ax1, axz, ax2):
         ax.set_xticks(range(len(labels)))
         ax.set_xticklabels(labels)
         ax.set_xlabel(doc["x_label"])

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 ROOT = Path(__file__).resolve().parents[2]
 BINARY = Path(os.environ.get("GALOPP_BINARY", ROOT / "build" / "galopp"))
@@ -130,6 +131,52 @@ def test_a_smoke_suite_writes_every_cell_and_resumes(tmp_path):
             assert (out / name / f).stat().st_size > 0
 
 
+@pytest.mark.skipif(not (SMOKE_RESULTS / "baselines" / "results.jsonl").exists(),
+                    reason=f"no committed smoke results under {SMOKE_RESULTS}")
+def test_runs_trained_outside_the_suite_fill_only_the_cells_of_their_exact_configuration(tmp_path):
+    # The committed smoke runs stand for sweeps trained elsewhere: baselines/ holds two_room
+    # and four_room, comm_range/ the open_room config (rho = 20 is the file's value). They
+    # were trained before the configs gained keys (action_mask, ...), so as committed they
+    # match nothing; `fresh` is a copy whose config.yaml says the current configs' values.
+    stale = ",".join(str(SMOKE_RESULTS / s) for s in ("baselines", "comm_range"))
+    fresh = tmp_path / "src"
+    for s in ("baselines", "comm_range"):
+        shutil.copytree(SMOKE_RESULTS / s, fresh / s)
+    st = experiments.BY_NAME["baselines"]
+    for cfg in fresh.glob("*/runs/*/config.yaml"):
+        doc = yaml.safe_load(cfg.read_text())
+        c = next(c for c in st.configurations if c.label == doc["env"]["map"])
+        for k, v in json.loads(experiments.config_key(c, experiments.SMOKE_SETS)).items():
+            if k not in doc["env"] and k not in doc["train"]:
+                doc["train"][k] = v
+        cfg.write_text(yaml.safe_dump(doc))
+    sources = ",".join(str(fresh / s) for s in ("baselines", "comm_range"))
+    out = tmp_path / "studies"
+    base = ["--smoke", "--only", "baselines", "--seeds", "1,2", "--out", str(out), "--estimate"]
+    r = run_script("experiments.py", *base, "--import-runs", stale)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "0 runs imported" in r.stdout and "6 runs to train here" in r.stdout
+    r = run_script("experiments.py", *base, "--import-runs", sources)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "6 runs imported" in r.stdout and "0 runs to train here" in r.stdout
+    rows = {(x["variant"], x["seed"]): x for x in experiments.sweep.load_rows(out / "baselines" / "results.jsonl")}
+    assert set(rows) == {(m, s) for m in ("open_room", "two_room", "four_room") for s in (1, 2)}
+    assert rows[("open_room", 1)]["donor"].endswith("comm_range/rho20")
+    assert rows[("two_room", 2)]["donor"].startswith("import:")
+    run = out / "baselines" / "runs" / "open_room__s1"
+    assert (run / "config.yaml").exists() and (run / "evals.csv").exists() and not list(run.glob("*.pt"))
+    assert rows[("open_room", 1)]["run_dir"] == str(run)
+    # Importing again changes nothing; a different --set matches none of the runs.
+    r = run_script("experiments.py", *base, "--import-runs", sources)
+    assert "0 runs imported" in r.stdout and "0 runs to train here" in r.stdout
+    r = run_script("experiments.py", *base[:-2], str(tmp_path / "other"), "--estimate", "--set", "lr=0.001",
+                   "--import-runs", sources)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "0 runs imported" in r.stdout and "6 runs to train here" in r.stdout
+    r = run_script("experiments.py", *base, "--import-runs", str(tmp_path / "nowhere"))
+    assert r.returncode != 0 and "no results.jsonl" in r.stderr
+
+
 def committed_tables():
     return sorted(SMOKE_RESULTS.glob("*/table.json"))
 
@@ -203,6 +250,26 @@ def test_the_report_is_built_from_complete_results_and_fails_naming_a_missing_on
     assert "team/N3K2 seed 1 gs" in r.stderr
     assert "comm_range/figure.png" in r.stderr
     assert not report.exists()
+
+
+@pytest.mark.skipif(not committed_tables(), reason=f"no committed smoke results under {SMOKE_RESULTS}")
+def test_a_partial_report_holds_only_the_named_studies_and_still_fails_on_their_gaps(tmp_path):
+    out = tmp_path / "studies"
+    shutil.copytree(SMOKE_RESULTS / "baselines", out / "baselines")
+    report = tmp_path / "REPORT.md"
+    r = run_script("report.py", "--out", str(out), "--report", str(report))
+    assert r.returncode == 1 and "comm_range/table.json" in r.stderr  # the full report wants all seven
+    r = run_script("report.py", "--out", str(out), "--report", str(report), "--only", "baselines")
+    assert r.returncode == 0, r.stderr
+    text = report.read_text()
+    assert "## 6. GALOPP against RS, RSEC and GS" in text and text.count("**Finding:**") == 1
+    assert "Partial report: only baselines" in text and "## 1." not in text
+    (out / "baselines" / "figure.png").unlink()
+    report.unlink()
+    r = run_script("report.py", "--out", str(out), "--report", str(report), "--only", "baselines")
+    assert r.returncode == 1 and "baselines/figure.png" in r.stderr and not report.exists()
+    r = run_script("report.py", "--out", str(out), "--report", str(report), "--only", "nosuch")
+    assert r.returncode == 1 and "no such study" in r.stderr
 
 
 # ---- the render -----------------------------------------------------------------------------
