@@ -20,7 +20,8 @@ trap 'tar -czf "$FINAL_OUT/dist_check_logs.tar.gz" -C "$W" --exclude="*.pt" . 2>
 [ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
 BUILD=${BUILD:-build-dist}  # its own tree: a build-gpu of scripts/gpu_sweep.sh has tests and Python off
 want() { [[ ",${STAGES:-tests,pytest,nccl}," == *",$1,"* ]]; }
-status() { printf '%-44s %s\n' "$1" "$2" | tee -a "$W/summary.txt"; }
+# Each line also lands in $FINAL_OUT at once: a call cut off by its limit still returns them.
+status() { printf '%-44s %s\n' "$1" "$2" | tee -a "$W/summary.txt" "$FINAL_OUT/summary_live.txt"; }
 T0=$(date +%s)
 elapsed() { echo "$(( $(date +%s) - T0 )) s"; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$W/gpu.txt"
