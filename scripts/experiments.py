@@ -30,6 +30,7 @@ import json
 import math
 import os
 import shlex
+import shutil
 import subprocess
 import sys
 import time
@@ -264,17 +265,15 @@ def plan(studies: list[Study], seeds: list[int], sets: list[str], out: Path):
     return owners, followers, copies
 
 
-def copy_row(st: Study, c: Configuration, donor_study: str, row: dict, out: Path) -> None:
-    r = dict(row, variant=c.label, overrides=" ".join(c.overrides), donor=f"{donor_study}/{row['variant']}")
+def append_row(st: Study, row: dict, out: Path) -> None:
     (out / st.name).mkdir(parents=True, exist_ok=True)
     with sweep._WRITE_LOCK, open(out / st.name / "results.jsonl", "a") as f:
-        f.write(json.dumps(r) + "\n")
+        f.write(json.dumps(row) + "\n")
 
 
-def run_config(run_dir: Path) -> dict:
-    """A trained run's resolved config (its config.yaml: every env and train key), flat."""
-    doc = yaml.safe_load((run_dir / "config.yaml").read_text()) or {}
-    return {k: str(v) for sec in ("env", "train") for k, v in (doc.get(sec) or {}).items()}
+def copy_row(st: Study, c: Configuration, donor_study: str, row: dict, out: Path) -> None:
+    append_row(st, dict(row, variant=c.label, overrides=" ".join(c.overrides),
+                        donor=f"{donor_study}/{row['variant']}"), out)
 
 
 def import_runs(studies: list[Study], seeds: list[int], sets: list[str], out: Path, sources: list[Path]) -> int:
@@ -284,36 +283,33 @@ def import_runs(studies: list[Study], seeds: list[int], sets: list[str], out: Pa
     overrides and --set) has that value in the run's own config.yaml, and its seed is one
     asked for; the run folder is copied to OUT/<study>/runs/, the row keeps `donor` =
     "import:<source>/<variant>". Cells already done are kept. Returns the rows imported."""
-    import shutil
+    runs = []  # (source, row, run folder, its resolved config normalized), read once
+    for src in sources:
+        for r in sweep.load_rows(src / "results.jsonl"):
+            run = src / "runs" / Path(r["run_dir"]).name
+            if r["status"] == "ok" and r["seed"] in seeds and (run / "config.yaml").exists():
+                env, train = config_sections(str((run / "config.yaml").resolve()))
+                runs.append((src, r, run, {k: _norm(v) for k, v in {**env, **train}.items()}))
     n = 0
     for st in studies:
         have = {(r["variant"], r["seed"]) for r in sweep.load_rows(out / st.name / "results.jsonl")
                 if r["status"] == "ok"}
         for c in st.configurations:
-            want = json.loads(config_key(c, sets))
-            for src in sources:
-                for r in sweep.load_rows(src / "results.jsonl"):
-                    if r["status"] != "ok" or r["seed"] not in seeds or (c.label, r["seed"]) in have:
-                        continue
-                    run = src / "runs" / Path(r["run_dir"]).name
-                    if not (run / "config.yaml").exists():
-                        continue
-                    got = {k: _norm(v) for k, v in run_config(run).items()}
-                    if any(got.get(k) != v for k, v in want.items()):
-                        continue
-                    dest = out / st.name / "runs" / f"{c.label}__s{r['seed']}"
-                    if dest.exists():
-                        shutil.rmtree(dest)
-                    shutil.copytree(run, dest, ignore=shutil.ignore_patterns("*.pt"))
-                    row = dict(r, variant=c.label, overrides=" ".join(c.overrides), run_dir=str(dest),
-                               config_key=config_key(c, sets), config=c.config, study=st.name,
-                               donor=f"import:{src}/{r['variant']}")
-                    (out / st.name).mkdir(parents=True, exist_ok=True)
-                    with open(out / st.name / "results.jsonl", "a") as f:
-                        f.write(json.dumps(row) + "\n")
-                    have.add((c.label, r["seed"]))
-                    n += 1
-                    print(f"experiments: imported {st.name}/{c.label} seed {r['seed']} from {run}", flush=True)
+            key = config_key(c, sets)
+            want = json.loads(key)
+            for src, r, run, got in runs:
+                if (c.label, r["seed"]) in have or any(got.get(k) != v for k, v in want.items()):
+                    continue
+                dest = out / st.name / "runs" / f"{c.label}__s{r['seed']}"
+                if dest.exists():
+                    shutil.rmtree(dest)
+                shutil.copytree(run, dest, ignore=shutil.ignore_patterns("*.pt"))
+                append_row(st, dict(r, variant=c.label, overrides=" ".join(c.overrides), run_dir=str(dest),
+                                    config_key=key, config=c.config, study=st.name,
+                                    donor=f"import:{src}/{r['variant']}"), out)
+                have.add((c.label, r["seed"]))
+                n += 1
+                print(f"experiments: imported {st.name}/{c.label} seed {r['seed']} from {run}", flush=True)
     return n
 
 
@@ -594,7 +590,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--import-runs", default="",
                     help="comma-separated sweep folders whose runs fill the cells of their configuration "
-                         "(matched on config.yaml with the same --set; nothing is trained for those cells)")
+                         "(matched on config.yaml with the same --set; nothing is trained for those cells; "
+                         "with --estimate too, which then shows what is left to train)")
     a = ap.parse_args(argv)
     SMOKE = a.smoke
     if a.smoke:  # torch's CPU threads spin against each other in concurrent small runs (7x slower)

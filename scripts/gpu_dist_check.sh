@@ -15,13 +15,13 @@ cd "$(dirname "$0")/.."
 export TORCH_CUDA_ARCH_LIST=9.0 OMP_NUM_THREADS=4
 FINAL_OUT=${OUT:-/tmp/galopp_dist_check}
 W=/tmp/galopp_dist_work
-rm -rf "$W"; mkdir -p "$W" "$FINAL_OUT"
-trap 'tar -czf "$FINAL_OUT/dist_check_logs.tar.gz" -C "$W" --exclude="*.pt" . 2>/dev/null; cp "$W/summary.txt" "$FINAL_OUT/" 2>/dev/null' EXIT
+rm -rf "$W"; mkdir -p "$W" "$FINAL_OUT"; rm -f "$FINAL_OUT/summary.txt"
+trap 'cp "$FINAL_OUT/summary.txt" "$W/" 2>/dev/null; tar -czf "$FINAL_OUT/dist_check_logs.tar.gz" -C "$W" --exclude="*.pt" . 2>/dev/null' EXIT
 [ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
 BUILD=${BUILD:-build-dist}  # its own tree: a build-gpu of scripts/gpu_sweep.sh has tests and Python off
 want() { [[ ",${STAGES:-tests,pytest,nccl}," == *",$1,"* ]]; }
-# Each line also lands in $FINAL_OUT at once: a call cut off by its limit still returns them.
-status() { printf '%-44s %s\n' "$1" "$2" | tee -a "$W/summary.txt" "$FINAL_OUT/summary_live.txt"; }
+# The summary is written in $FINAL_OUT line by line: a call cut off by its limit still returns it.
+status() { printf '%-44s %s\n' "$1" "$2" | tee -a "$FINAL_OUT/summary.txt"; }
 T0=$(date +%s)
 elapsed() { echo "$(( $(date +%s) - T0 )) s"; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$W/gpu.txt"
@@ -51,7 +51,7 @@ if want nccl; then
   timeout 60 torchrun --standalone --nproc-per-node 1 -m galopp.distributed train "${common[@]}" \
     --set run_dir="$W/pynccl" > "$W/pynccl.log" 2>&1
   status "NCCL world 1 (python, cpu:gloo,cuda:nccl)" "rc=$? [$(elapsed)]"
-  python3 - "$W" <<'PY' | tee -a "$W/summary.txt"
+  python3 - "$W" <<'PY' | tee -a "$FINAL_OUT/summary.txt"
 import csv, sys, os
 import galopp
 w = sys.argv[1]

@@ -152,32 +152,33 @@ def team_figure(doc: dict, path: Path) -> list[Path]:
     return save(fig, path, legend_from=ax1)
 
 
+def grouped_bars(ax, labels: list[str], policies: list[str], agg: dict, scale: float = 1.0, err=None) -> None:
+    """One bar per policy at each configuration of `labels` (agg: (configuration, policy) ->
+    Agg); error bars one std, or err(aggs) where given."""
+    width = 0.8 / len(policies)
+    for j, p in enumerate(policies):
+        name, color, _ = POLICY_STYLE[p]
+        cs = [c for c in labels if (c, p) in agg]
+        xs = [labels.index(c) + (j - (len(policies) - 1) / 2) * width for c in cs]
+        aggs = [agg[(c, p)] for c in cs]
+        ax.bar(xs, [a.mean / scale for a in aggs], width * 0.95,
+               yerr=err(aggs) if err else [a.std / scale for a in aggs], capsize=2, color=color, label=name)
+
+
 def bars_figure(doc: dict, path: Path) -> list[Path]:
     """Grouped bars: x = configuration, one bar per policy (R_avg), and disconnection %."""
     r = experiments.aggregate(doc, "r_avg")
     d = experiments.aggregate(doc, "disconnection_pct")
     labels = [c["label"] for c in doc["configurations"]]
     k, unit = scale_of([a.mean for a in r.values()])
-    width = 0.8 / len(ORDER)
     # The middle panel leaves RS and RSEC out: they score 20-30x worse than GS and GALOPP,
     # which the left panel's scale then hides.
     zoom = [p for p in ORDER if p not in ("rs", "rsec")]
-    kz, unit_z = scale_of([r[(c, p)].mean for (c, p) in r if p in zoom])
-    wz = 0.8 / len(zoom)
+    kz, unit_z = scale_of([a.mean for (c, p), a in r.items() if p in zoom])
     fig, (ax1, axz, ax2) = plt.subplots(1, 3, figsize=(15, 4.6), layout="constrained")
-    for j, p in enumerate(ORDER):
-        name, color, _ = POLICY_STYLE[p]
-        xs = [i + (j - (len(ORDER) - 1) / 2) * width for i, c in enumerate(labels) if (c, p) in r]
-        cs = [c for c in labels if (c, p) in r]
-        ax1.bar(xs, [r[(c, p)].mean / k for c in cs], width * 0.95, yerr=[r[(c, p)].std / k for c in cs],
-                capsize=2, color=color, label=name)
-        ax2.bar(xs, [d[(c, p)].mean for c in cs if (c, p) in d], width * 0.95,
-                yerr=pct_err([d[(c, p)] for c in cs if (c, p) in d]), capsize=2, color=color, label=name)
-        if p in zoom:
-            jz = zoom.index(p)
-            xz = [i + (jz - (len(zoom) - 1) / 2) * wz for i, c in enumerate(labels) if (c, p) in r]
-            axz.bar(xz, [r[(c, p)].mean / kz for c in cs], wz * 0.95, yerr=[r[(c, p)].std / kz for c in cs],
-                    capsize=2, color=color, label=name)
+    grouped_bars(ax1, labels, ORDER, r, k)
+    grouped_bars(axz, labels, zoom, r, kz)
+    grouped_bars(ax2, labels, ORDER, d, err=pct_err)
     axz.set_ylabel(r_label(unit_z))
     axz.set_title("GALOPP and GS only (RS, RSEC off this scale)", fontsize=9)
     for ax in (ax1, axz, ax2):
