@@ -59,20 +59,20 @@ def params(run):
     return galopp.load_policy(os.path.join(w, run, "policy.pt"), "cpu").parameters()
 def per_update(run):
     rows = list(csv.DictReader(open(os.path.join(w, run, "progress.csv"))))
+    step = int(rows[0]["env_steps"])
     rows = [r for r in rows if int(r["update"]) >= 4]  # after the warm-up and graph capture
-    step = int(rows[1]["env_steps"]) - int(rows[0]["env_steps"])
-    return sum(step / float(r["sps"]) for r in rows) / len(rows), len(rows)
+    if not rows:
+        return "per update: under 4 updates"
+    return f"per update {sum(step / float(r['sps']) for r in rows) / len(rows) * 1e3:.1f} ms (mean of {len(rows)})"
 base = params("none")
 for run in ("none2", "nccl", "torchrun", "pynccl"):
     try:
         p = params(run)
         d = max(float((p[k] - base[k]).abs().max()) for k in base)
-        s, n = per_update(run)
-        print(f"{run:10s} max |param - none| = {d:.3g}; per update {s*1e3:.1f} ms (mean of {n})")
+        print(f"{run:10s} max |param - none| = {d:.3g}; {per_update(run)}")
     except Exception as e:  # noqa: BLE001
         print(f"{run:10s} missing: {e}")
-s, n = per_update("none")
-print(f"{'none':10s} per update {s*1e3:.1f} ms (mean of {n})")
+print(f"{'none':10s} {per_update('none')}")
 PY
 fi
 if want tests; then

@@ -347,16 +347,18 @@ void ValueNorm::init(const torch::Device& device) {
 }
 
 void ValueNorm::update(const torch::Tensor& x, Collective* dist, int window) {
+  // The batch's moments from its sums, with ranks summed over every rank: one formula with
+  // and without ranks, so that a group of one learns to the bit what one process learns.
   const auto xd = x.to(torch::kFloat64);
   double n = static_cast<double>(xd.numel());
-  torch::Tensor batch_mean = xd.mean(), batch_var = xd.var(/*unbiased=*/false);
+  std::vector<torch::Tensor> m = {xd.sum(), xd.pow(2).sum()};
   if (dist) {
-    std::vector<torch::Tensor> m = {xd.sum(), xd.pow(2).sum(), torch::tensor(n, xd.options())};
+    m.push_back(torch::tensor(n, xd.options()));
     dist->all_reduce_sum(m);
     n = m[2].item<double>();
-    batch_mean = m[0] / n;
-    batch_var = m[1] / n - batch_mean.pow(2);
   }
+  const auto batch_mean = m[0] / n;
+  const auto batch_var = (m[1] / n - batch_mean.pow(2)).clamp_min(0.0);
   const auto total = count + n;
   const auto delta = batch_mean - mean;
   // The weight of the new batch: its share of every sample so far, or 1/window (1 for the
@@ -391,16 +393,18 @@ void Trainer::learn_minibatch(const torch::Tensor& idx, double weight) {
   const EnvDims& d = env_->dims();
   const int64_t n = static_cast<int64_t>(cfg_.rollout_steps) * local_envs_, N = d.num_agents;
   auto adv = advantages_.view({n}).index_select(0, idx);
-  if (cfg_.advantage_norm && dist_) {  // moments of the global minibatch, on the device
+  if (cfg_.advantage_norm) {
+    // Moments of the (global) minibatch from its sums, on the device; with ranks the sums are
+    // every rank's. One formula with and without ranks, so that a group of one learns to the
+    // bit what one process learns (a two-pass mean and std here would differ in the last bits,
+    // and PPO's Adam steps amplify that to different weights within a few updates).
+    const auto a = adv.to(torch::kFloat64);
     std::vector<torch::Tensor> m = {
-        torch::stack({adv.sum(), adv.pow(2).sum(), torch::full({}, static_cast<double>(adv.numel()), adv.options())})
-            .to(torch::kFloat64)};
-    dist_->all_reduce_sum(m);
+        torch::stack({a.sum(), a.pow(2).sum(), torch::full({}, static_cast<double>(a.numel()), a.options())})};
+    if (dist_) dist_->all_reduce_sum(m);
     const auto cnt = m[0][2], mean = m[0][0] / cnt;
     const auto var = (m[0][1] - cnt * mean * mean) / (cnt - 1).clamp_min(1.0);
-    adv = ((adv - mean) / (var.clamp_min(0.0).sqrt() + 1e-8)).to(torch::kFloat32);
-  } else if (cfg_.advantage_norm) {
-    adv = (adv - adv.mean()) / (adv.std() + 1e-8);
+    adv = ((a - mean) / (var.clamp_min(0.0).sqrt() + 1e-8)).to(torch::kFloat32);
   }
   optimizer_->zero_grad();
   // A rank with none of this minibatch's samples contributes zero gradients and losses.

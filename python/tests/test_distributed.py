@@ -72,6 +72,19 @@ def test_torchrun_starts_gloo_ranks(tmp_path):
     assert diff < 1e-5 * max(1.0, scale)
 
 
+def test_a_group_of_one_learns_to_the_bit_what_one_process_learns(tmp_path):
+    """A process group of one rank (Gloo here, NCCL in scripts/gpu_dist_check.sh) adds only
+    identity collectives: its moments use the formula of one process, so 12 updates of 8
+    Adam steps end with the same parameters to the bit (two formulas of the same moments
+    differ in the last bits, and the Adam steps amplify that within a few updates)."""
+    run([CLI] + train_args(tmp_path / "single", 4, 960))
+    run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "1",
+         "-m", "galopp.distributed"] + train_args(tmp_path / "group", 4, 960))
+    diff, scale = max_difference(tmp_path / "single", tmp_path / "group")
+    assert scale > 0.01
+    assert diff == 0.0, f"a group of one after 12 updates: max |param difference| = {diff}"
+
+
 def test_resume_with_another_number_of_ranks(tmp_path):
     run([CLI] + train_args(tmp_path / "single", 4, 480))
     # Two ranks stop after the first episode boundary past 160 env-steps; one process finishes.
