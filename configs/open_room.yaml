@@ -28,6 +28,12 @@ train:
   # sampled (open_room +29.4%, two_room +16.2%, four_room +17.2% mean of seeds 1-3, 30M env-steps;
   # docs/results/learning_h100_session10). Lock step (false) gave 8/9 seeds.
   stagger_episodes: true
+  # The stalest cell in the learner's reward: on an H200, seeds 1-3 at 30M env-steps, the argmax
+  # policy's worst staleness over 100 episodes is 117 / 89 / 233 against GS's 323 (without it:
+  # 275 / 400 / 334 in docs/results/learning_h100_session10), at the same gain over GS (+29.1%
+  # mean, z 36-48); 0.03 leaves a cell unseen all episode on 2 of 3 seeds
+  # (docs/results/learning_h200_session15).
+  reward_tail_coef: 0.01
   gamma: 0.99
   gae_lambda: 0.95
   eval_every: 2500000

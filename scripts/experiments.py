@@ -281,7 +281,8 @@ def import_runs(studies: list[Study], seeds: list[int], sets: list[str], out: Pa
     GPU sweeps of docs/results/learning_*) become the cells whose configuration they are.
     A run matches a configuration when every key of its config_key (the file's keys, the
     overrides and --set) has that value in the run's own config.yaml, and its seed is one
-    asked for; the run folder is copied to OUT/<study>/runs/, the row keeps `donor` =
+    asked for; the run folder is copied to OUT/<study>/runs/ without weights (but for the
+    policy.pt of the trajectories study's source, which it renders), the row keeps `donor` =
     "import:<source>/<variant>". Cells already done are kept. Returns the rows imported."""
     runs = []  # (source, row, run folder, its resolved config normalized), read once
     for src in sources:
@@ -303,7 +304,9 @@ def import_runs(studies: list[Study], seeds: list[int], sets: list[str], out: Pa
                 dest = out / st.name / "runs" / f"{c.label}__s{r['seed']}"
                 if dest.exists():
                     shutil.rmtree(dest)
-                shutil.copytree(run, dest, ignore=shutil.ignore_patterns("*.pt"))
+                keep = {"policy.pt"} if st.name == TRAJECTORY_SOURCE else set()
+                shutil.copytree(run, dest, ignore=lambda _, names, keep=keep: [
+                    x for x in names if x.endswith(".pt") and x not in keep])
                 append_row(st, dict(r, variant=c.label, overrides=" ".join(c.overrides), run_dir=str(dest),
                                     config_key=key, config=c.config, study=st.name,
                                     donor=f"import:{src}/{r['variant']}"), out)

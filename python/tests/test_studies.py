@@ -150,6 +150,9 @@ def test_runs_trained_outside_the_suite_fill_only_the_cells_of_their_exact_confi
             if k not in doc["env"] and k not in doc["train"]:
                 doc["train"][k] = v
         cfg.write_text(yaml.safe_dump(doc))
+    # Weights stay behind, but for the policy.pt that the trajectories study renders.
+    for name in ("policy.pt", "checkpoint.pt"):
+        (fresh / "comm_range" / "runs" / "rho20__s1" / name).write_bytes(b"weights")
     sources = ",".join(str(fresh / s) for s in ("baselines", "comm_range"))
     out = tmp_path / "studies"
     base = ["--smoke", "--only", "baselines", "--seeds", "1,2", "--out", str(out), "--estimate"]
@@ -164,7 +167,9 @@ def test_runs_trained_outside_the_suite_fill_only_the_cells_of_their_exact_confi
     assert rows[("open_room", 1)]["donor"].endswith("comm_range/rho20")
     assert rows[("two_room", 2)]["donor"].startswith("import:")
     run = out / "baselines" / "runs" / "open_room__s1"
-    assert (run / "config.yaml").exists() and (run / "evals.csv").exists() and not list(run.glob("*.pt"))
+    assert (run / "config.yaml").exists() and (run / "evals.csv").exists()
+    assert [p.name for p in run.glob("*.pt")] == ["policy.pt"]
+    assert not list((out / "baselines" / "runs" / "two_room__s1").glob("*.pt"))
     assert rows[("open_room", 1)]["run_dir"] == str(run)
     # Importing again changes nothing; a different --set matches none of the runs.
     r = run_script("experiments.py", *base, "--import-runs", sources)
