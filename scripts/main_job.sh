@@ -8,7 +8,13 @@
 #   scripts/main_job.sh [--baselines-only]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/install_deps.sh
+# GALOPP_SKIP_INSTALL=1: a machine that has every dependency but no package access (the
+# device tool's GPU machine has no apt and no internet, and no OpenCV, which the build skips).
+if [ "${GALOPP_SKIP_INSTALL:-0}" = 1 ]; then
+  echo "main_job: GALOPP_SKIP_INSTALL=1: nothing installed"
+else
+  scripts/install_deps.sh
+fi
 scripts/build.sh
 BUILD=${BUILD:-build}
 device=cpu
