@@ -69,7 +69,8 @@ for run in ("none2", "nccl", "torchrun", "pynccl"):
     try:
         p = params(run)
         d = max(float((p[k] - base[k]).abs().max()) for k in base)
-        print(f"{run:10s} max |param - none| = {d:.3g}; {per_update(run)}")
+        verdict = "equal to the bit" if d == 0 else "DIFFERS"
+        print(f"{run:10s} max |param - none| = {d:.3g} ({verdict}); {per_update(run)}")
     except Exception as e:  # noqa: BLE001
         print(f"{run:10s} missing: {e}")
 print(f"{'none':10s} {per_update('none')}")
