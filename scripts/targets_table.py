@@ -13,9 +13,15 @@ row per run:
 Reads only the result files; trains nothing.
 """
 import argparse
-import json
+import importlib.util
 import sys
 from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+_spec = importlib.util.spec_from_file_location("sweep", ROOT / "scripts" / "sweep.py")
+sweep = importlib.util.module_from_spec(_spec)
+sys.modules.setdefault("sweep", sweep)
+_spec.loader.exec_module(sweep)
 
 
 def rows_of(spec: str) -> tuple[str, list[dict]]:
@@ -24,8 +30,8 @@ def rows_of(spec: str) -> tuple[str, list[dict]]:
     results = Path(path) / "results.jsonl"
     if not label or not results.exists():
         raise SystemExit(f"targets_table: {spec}: expected LABEL=SWEEP[:VARIANT] with SWEEP/results.jsonl")
-    rows = [json.loads(x) for x in results.read_text().splitlines() if x.strip()]
-    rows = [r for r in rows if r.get("status") == "ok" and (not variant or r["variant"] == variant)]
+    # One row per (variant, seed), as the sweep's own summary reads them (a resumed run's last).
+    rows = [r for r in sweep.load_rows(results) if r["status"] == "ok" and (not variant or r["variant"] == variant)]
     if not rows:
         raise SystemExit(f"targets_table: {spec}: no finished run{' of ' + variant if variant else ''}")
     return label, sorted(rows, key=lambda r: r["seed"])

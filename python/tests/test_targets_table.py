@@ -40,6 +40,13 @@ def test_each_target_is_checked_per_run(tmp_path):
     assert "64000" not in text and "0.06M, 30 s" in lines[0] and lines[0].endswith("| - |")
 
 
+def test_a_resumed_run_counts_once(tmp_path):
+    failed = dict(row(1), status="failed")
+    sweep = write(tmp_path, [failed, row(1, zs=2.0), row(1)])
+    text, misses = targets_table.table([f"q={sweep}"], None)
+    assert len([x for x in text.splitlines() if x.startswith("| q")]) == 1 and misses == 0
+
+
 def test_a_missing_sweep_or_variant_fails_with_its_name(tmp_path):
     with pytest.raises(SystemExit, match="nowhere"):
         targets_table.table([f"x={tmp_path / 'nowhere'}"], None)
