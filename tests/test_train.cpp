@@ -1227,6 +1227,62 @@ TEST(Trainer, ResumeRefusesAnotherEnvConfigTeamOrEnvCount) {
                 {"num_envs"});
 }
 
+// hidden1 / hidden2 set the widths of the actors' and the critic's hidden layers (the paper's
+// 500 and 256 by default); an exported policy keeps them, a resume with other widths is refused
+// naming both, and a width of 0 is refused by the config.
+TEST(Trainer, HiddenWidthsShapeTheLayersAndTravelWithThePolicy) {
+  torch::set_num_threads(1);
+  const auto sizes = [](GaloppNet& n) {
+    std::map<std::string, std::vector<int64_t>> m;
+    for (const auto& p : n->named_parameters()) m[p.key()] = p.value().sizes().vec();
+    return m;
+  };
+  GaloppNet paper(NetShape{2, 11, 15, 15, 20, false});
+  EXPECT_EQ(sizes(paper)["agent2.weight"], (std::vector<int64_t>{2, 500, 256}));
+  EXPECT_EQ(sizes(paper)["critic2.weight"], (std::vector<int64_t>{256, 500}));
+  const ExportedRun run = train_and_export("hidden", [](TrainConfig& c) {
+    c.hidden1 = 24;
+    c.hidden2 = 12;
+  });
+  auto trained = run.trainer->net();
+  GaloppNet loaded = run.loaded;
+  EXPECT_EQ(loaded->shape().hidden1, 24);
+  EXPECT_EQ(loaded->shape().hidden2, 12);
+  const auto m = sizes(loaded);
+  EXPECT_EQ(m.at("agent1.weight")[2], 24);
+  EXPECT_EQ(m.at("agent2.weight"), (std::vector<int64_t>{2, 24, 12}));
+  EXPECT_EQ(m.at("agent3.weight"), (std::vector<int64_t>{2, 12, 5}));
+  EXPECT_EQ(m.at("critic1.weight")[0], 24);
+  EXPECT_EQ(m.at("critic3.weight"), (std::vector<int64_t>{1, 12}));
+  for (const auto& p : trained->named_parameters()) {
+    EXPECT_TRUE(torch::equal(p.value().cpu(), loaded->named_parameters()[p.key()])) << p.key();
+  }
+  // A checkpoint of the 24 / 12 run does not resume into the paper's widths.
+  const std::string dir = temp_dir("hidden_resume");
+  TrainConfig narrow = tiny_train(dir);
+  narrow.hidden1 = 24;
+  narrow.hidden2 = 12;
+  {
+    Trainer t(tiny_env(), narrow);
+    t.update();
+    t.update();  // an episode boundary
+    t.save_checkpoint(dir + "/checkpoint.pt");
+  }
+  expect_all_in(error_of([&] {
+                  Trainer wide(tiny_env(), tiny_train(temp_dir("hidden_resume_wide")));
+                  wide.load_checkpoint(dir + "/checkpoint.pt");
+                }),
+                {"hidden1", "24", "500"});
+  EXPECT_EQ(error_of([&] {
+              Trainer same(tiny_env(), narrow);
+              same.load_checkpoint(dir + "/checkpoint.pt");
+            }),
+            "");
+  TrainConfig zero = tiny_train(temp_dir("hidden_zero"));
+  zero.hidden2 = 0;
+  expect_all_in(error_of([&] { zero.validate("t.yaml"); }), {"hidden2", "t.yaml"});
+}
+
 // A policy of another team size or window is refused when it first acts, naming both.
 TEST(Trainer, PolicyOfAnotherTeamOrWindowIsRefused) {
   torch::set_num_threads(1);

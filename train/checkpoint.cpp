@@ -13,11 +13,12 @@ namespace galopp {
 
 namespace {
 // What load_policy needs to rebuild the network:
-// [N, g, H, W, T, shared_actor, actor_concat, mask_blocked, last_action].
+// [N, g, H, W, T, shared_actor, actor_concat, mask_blocked, last_action, hidden1, hidden2].
 torch::Tensor shape_tensor(const NetShape& s) {
   return torch::tensor(
       {int64_t(s.num_agents), int64_t(s.window), int64_t(s.height), int64_t(s.width), int64_t(s.episode_length),
-       int64_t(s.shared_actor), int64_t(s.actor_concat), int64_t(s.mask_blocked), int64_t(s.last_action)},
+       int64_t(s.shared_actor), int64_t(s.actor_concat), int64_t(s.mask_blocked), int64_t(s.last_action),
+       int64_t(s.hidden1), int64_t(s.hidden2)},
       torch::kInt64);
 }
 }  // namespace
@@ -94,6 +95,17 @@ void Trainer::load_checkpoint(const std::string& path) {
                           std::to_string(run_shape[i]));
       }
     }
+    // The hidden widths (absent in older files: the paper's 500 and 256).
+    const int64_t saved_hidden[] = {shape.numel() > 10 ? shape[9].item<int64_t>() : 500,
+                                    shape.numel() > 10 ? shape[10].item<int64_t>() : 256};
+    const int64_t run_hidden[] = {s.hidden1, s.hidden2};
+    const char* hidden_names[] = {"hidden1", "hidden2"};
+    for (int i = 0; i < 2; ++i) {
+      if (saved_hidden[i] != run_hidden[i]) {
+        refuse_checkpoint(path, std::string("network ") + hidden_names[i], std::to_string(saved_hidden[i]),
+                          std::to_string(run_hidden[i]));
+      }
+    }
     const auto saved_envs = yaml_lines(train_yaml.toStringRef())["num_envs"];
     if (saved_envs != std::to_string(cfg_.num_envs)) {
       refuse_checkpoint(path, "num_envs", saved_envs, std::to_string(cfg_.num_envs));
@@ -158,6 +170,10 @@ GaloppNet load_policy(const std::string& path, const torch::Device& device) {
   s.actor_concat = shape.numel() > 6 && shape[6].item<int64_t>() != 0;  // absent in older files
   s.mask_blocked = shape.numel() > 7 && shape[7].item<int64_t>() != 0;  // absent in older files
   s.last_action = shape.numel() > 8 && shape[8].item<int64_t>() != 0;
+  if (shape.numel() > 10) {  // absent in older files: the paper's 500 and 256
+    s.hidden1 = static_cast<int>(shape[9].item<int64_t>());
+    s.hidden2 = static_cast<int>(shape[10].item<int64_t>());
+  }
   GaloppNet net(s);
   archive.read("model", model);
   net->load(model);

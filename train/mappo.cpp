@@ -85,7 +85,9 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
                  cfg_.gcn_mix == "broadcast" || (cfg_.gcn_mix == "auto" && !device_.is_cuda()),
                  cfg_.actor_input == "concat",
                  cfg_.action_mask == "blocked",
-                 cfg_.actor_last_action};
+                 cfg_.actor_last_action,
+                 cfg_.hidden1,
+                 cfg_.hidden2};
   net_ = GaloppNet(shape);
   net_->to(device_);
   if (dist_) {  // same seed gives the same initialization; make it certain

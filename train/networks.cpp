@@ -79,18 +79,23 @@ GaloppNetImpl::GaloppNetImpl(const NetShape& shape) : shape_(shape) {
   const int d = embedding_size_;
   gcn = register_module("gcn", nn::Linear(d, d));
   const int actor_in = (shape.actor_concat ? 2 * d : d) + (shape.last_action ? 5 : 0);
-  if (shape.shared_actor) {
-    actor1 = register_module("actor1", nn::Linear(actor_in, 500));
-    actor2 = register_module("actor2", nn::Linear(500, 256));
-    actor3 = register_module("actor3", nn::Linear(256, 5));
-  } else {
-    agent1 = register_module("agent1", AgentLinear(shape.num_agents, actor_in, 500));
-    agent2 = register_module("agent2", AgentLinear(shape.num_agents, 500, 256));
-    agent3 = register_module("agent3", AgentLinear(shape.num_agents, 256, 5));
+  if (shape.hidden1 < 1 || shape.hidden2 < 1) {
+    throw ValueError("GaloppNet: hidden widths must be >= 1, got " + std::to_string(shape.hidden1) + " and " +
+                     std::to_string(shape.hidden2));
   }
-  critic1 = register_module("critic1", nn::Linear(d, 500));
-  critic2 = register_module("critic2", nn::Linear(500, 256));
-  critic3 = register_module("critic3", nn::Linear(256, 1));
+  const int h1 = shape.hidden1, h2 = shape.hidden2;
+  if (shape.shared_actor) {
+    actor1 = register_module("actor1", nn::Linear(actor_in, h1));
+    actor2 = register_module("actor2", nn::Linear(h1, h2));
+    actor3 = register_module("actor3", nn::Linear(h2, 5));
+  } else {
+    agent1 = register_module("agent1", AgentLinear(shape.num_agents, actor_in, h1));
+    agent2 = register_module("agent2", AgentLinear(shape.num_agents, h1, h2));
+    agent3 = register_module("agent3", AgentLinear(shape.num_agents, h2, 5));
+  }
+  critic1 = register_module("critic1", nn::Linear(d, h1));
+  critic2 = register_module("critic2", nn::Linear(h1, h2));
+  critic3 = register_module("critic3", nn::Linear(h2, 1));
 }
 
 torch::Tensor GaloppNetImpl::normalize_state(const torch::Tensor& state) const {

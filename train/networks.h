@@ -5,6 +5,7 @@
 //   Actor    38-500-256-5, ReLU, softmax; per agent ("individual actor networks") or shared;
 //            with actor_concat it reads [embedding, GCN output]: 76-500-256-5
 //   Critic   38-500-256-1 on the mean over agents of the ConvNet embeddings (centralized)
+//   (500 and 256 are NetShape::hidden1 and hidden2: the paper's widths by default)
 // The flatten size is derived from the window g, so l = 5, 6, 7 all work.
 #pragma once
 
@@ -37,6 +38,9 @@ struct NetShape {
   // episode's first step): a memory of one step, so that a policy can tell a move that
   // undoes the last from one that goes on. See the train key actor_last_action.
   bool last_action = false;
+  // The widths of the two hidden layers of every actor and of the critic (the paper's table:
+  // 500 and 256). See the train keys hidden1 and hidden2.
+  int hidden1 = 500, hidden2 = 256;
 };
 
 // A convolution as a dense matrix. For a layer with kernel k, stride s, padding p on a

@@ -39,6 +39,8 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_CHOICE(C, actor_input, "gcn", "concat"),
       GALOPP_KEY_CHOICE(C, action_mask, "none", "blocked"),
       GALOPP_KEY_BOOL(C, actor_last_action),
+      GALOPP_KEY_INT(C, hidden1),
+      GALOPP_KEY_INT(C, hidden2),
       GALOPP_KEY_CHOICE(C, precision, "fp32", "tf32", "bf16"),
       GALOPP_KEY_BOOL(C, cudnn_benchmark),
       GALOPP_KEY_CHOICE(C, conv, "auto", "direct", "dense"),
@@ -109,6 +111,8 @@ void TrainConfig::validate(const std::string& source) const {
                      std::to_string(num_envs) + " = " + std::to_string(batch) +
                      " (the remainder would be left out of every epoch)");
   }
+  check_range("hidden1", hidden1, 1, 1 << 16, source);
+  check_range("hidden2", hidden2, 1, 1 << 16, source);
   check_range("num_threads", num_threads, 0, 4096, source);
   check_range("checkpoint_every_episodes", checkpoint_every_episodes, 0, 1 << 30, source);
   check_range("eval_episodes", eval_episodes, 0, 1 << 20, source);

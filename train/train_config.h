@@ -47,6 +47,8 @@ struct TrainConfig {
                                         // (the paper's table: the GCN output alone, 38 at l = 7)
   bool actor_last_action = true;        // the actors also read their own last action, one-hot (stay at an
                                         // episode's first step): one step of memory against 2-cycles
+  int hidden1 = 500;                    // widths of the two hidden layers of every actor and of the critic
+  int hidden2 = 256;                    // (the paper's table: 500 and 256)
   std::string action_mask = "blocked";  // blocked: moves into an obstacle or off the grid (read from each
                                         // agent's local map) get zero probability; none: all five actions
   std::string precision = "tf32";       // CUDA matmuls: fp32, tf32 (tensor cores, fp32 storage) or
