@@ -28,6 +28,11 @@ train:
   actor_input: concat
   action_mask: blocked
   actor_last_action: true
+  # Narrower hidden layers than the paper's 500 and 256 (every map config keeps those): on this
+  # 15 x 15 map with 2 agents, 8 of 8 seeds meet targets 1 and 2 with 128 and 64, and learning
+  # costs ~0.35 s per update on 2 cores instead of ~0.9 (docs/results/quick_cpu, "Narrower layers").
+  hidden1: 128
+  hidden2: 64
   # The stalest cell in the learner's reward: on 3 seeds R_avg level with the defaults, and no cell left
   # unseen longer than GS leaves one, argmax and sampled (docs/results/quick_cpu, "The unseen cell").
   reward_tail_coef: 0.01
