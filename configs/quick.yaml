@@ -29,8 +29,9 @@ train:
   action_mask: blocked
   actor_last_action: true
   # Narrower hidden layers than the paper's 500 and 256 (every map config keeps those): on this
-  # 15 x 15 map with 2 agents, 8 of 8 seeds meet targets 1 and 2 with 128 and 64, and learning
-  # costs ~0.35 s per update on 2 cores instead of ~0.9 (docs/results/quick_cpu, "Narrower layers").
+  # 15 x 15 map with 2 agents, targets 1 and 2 hold on 11 of 12 seeds with 128 and 64 (one
+  # seed's argmax loops in 1 of 100 episodes), and the main job's learning costs 0.19 s per
+  # update on 2 cores instead of 0.78-0.9 s (docs/results/quick_cpu, "Narrower layers").
   hidden1: 128
   hidden2: 64
   # The stalest cell in the learner's reward: on 3 seeds R_avg level with the defaults, and no cell left
