@@ -28,7 +28,7 @@ mkdir -p "$out"
 report="$out/report_${device}.md"
 run_dir=runs/main_${device}
 {
-  echo "# galopp report ($(date -u +%Y-%m-%d), commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown), device $device)"
+  echo "# galopp report ($(date -u +%Y-%m-%d), commit $(git rev-parse --short HEAD 2>/dev/null || cut -c1-7 .galopp_commit 2>/dev/null || echo unknown), device $device)"
   echo
 } > "$report"
 if [ "${1:-}" != --baselines-only ]; then
