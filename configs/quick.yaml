@@ -29,7 +29,7 @@ train:
   action_mask: blocked
   actor_last_action: true
   # Narrower hidden layers than the paper's 500 and 256 (every map config keeps those): on this
-  # 15 x 15 map with 2 agents, targets 1 and 2 hold on 11 of 12 seeds with 128 and 64 (one
+  # 15 x 15 map with 2 agents, targets 1 and 2 hold on 15 of 16 seeds with 128 and 64 (one
   # seed's argmax loops in 1 of 100 episodes), and the main job's learning costs 0.19 s per
   # update on 2 cores instead of 0.78-0.9 s (docs/results/quick_cpu, "Narrower layers").
   hidden1: 128
