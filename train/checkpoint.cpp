@@ -15,11 +15,32 @@ namespace {
 // What load_policy needs to rebuild the network:
 // [N, g, H, W, T, shared_actor, actor_concat, mask_blocked, last_action, hidden1, hidden2].
 torch::Tensor shape_tensor(const NetShape& s) {
-  return torch::tensor(
-      {int64_t(s.num_agents), int64_t(s.window), int64_t(s.height), int64_t(s.width), int64_t(s.episode_length),
-       int64_t(s.shared_actor), int64_t(s.actor_concat), int64_t(s.mask_blocked), int64_t(s.last_action),
-       int64_t(s.hidden1), int64_t(s.hidden2)},
-      torch::kInt64);
+  return torch::tensor({int64_t(s.num_agents), int64_t(s.window), int64_t(s.height), int64_t(s.width),
+                        int64_t(s.episode_length), int64_t(s.shared_actor), int64_t(s.actor_concat),
+                        int64_t(s.mask_blocked), int64_t(s.last_action), int64_t(s.hidden1), int64_t(s.hidden2)},
+                       torch::kInt64);
+}
+
+// The inverse of shape_tensor. Entries absent in older files keep NetShape's defaults (no
+// actor_concat, mask_blocked, last_action; the paper's hidden widths).
+NetShape shape_of(const torch::Tensor& t) {
+  const torch::Tensor shape = t.cpu();
+  const auto at = [&](int64_t i) { return shape[i].item<int64_t>(); };
+  NetShape s;
+  s.num_agents = static_cast<int>(at(0));
+  s.window = static_cast<int>(at(1));
+  s.height = static_cast<int>(at(2));
+  s.width = static_cast<int>(at(3));
+  s.episode_length = static_cast<int>(at(4));
+  s.shared_actor = at(5) != 0;
+  s.actor_concat = shape.numel() > 6 && at(6) != 0;
+  s.mask_blocked = shape.numel() > 7 && at(7) != 0;
+  s.last_action = shape.numel() > 8 && at(8) != 0;
+  if (shape.numel() > 10) {
+    s.hidden1 = static_cast<int>(at(9));
+    s.hidden2 = static_cast<int>(at(10));
+  }
+  return s;
 }
 }  // namespace
 
@@ -85,25 +106,18 @@ void Trainer::load_checkpoint(const std::string& path) {
     }
     torch::Tensor shape;
     archive.read("shape", shape);
-    shape = shape.cpu();
-    const auto& s = net_->shape();
-    const int64_t run_shape[] = {s.num_agents, s.window, s.height, s.width, s.episode_length, int(s.shared_actor)};
-    const char* names[] = {"num_agents", "window", "height", "width", "episode_length", "shared_actor"};
-    for (int i = 0; i < 6; ++i) {
-      if (shape[i].item<int64_t>() != run_shape[i]) {
-        refuse_checkpoint(path, std::string("network ") + names[i], std::to_string(shape[i].item<int64_t>()),
+    const NetShape saved = shape_of(shape), &s = net_->shape();
+    const int64_t saved_shape[] = {saved.num_agents, saved.window,         saved.height,
+                                   saved.width,      saved.episode_length, int(saved.shared_actor),
+                                   saved.hidden1,    saved.hidden2};
+    const int64_t run_shape[] = {s.num_agents,        s.window,  s.height, s.width, s.episode_length,
+                                 int(s.shared_actor), s.hidden1, s.hidden2};
+    const char* names[] = {"num_agents",     "window",       "height",  "width",
+                           "episode_length", "shared_actor", "hidden1", "hidden2"};
+    for (int i = 0; i < 8; ++i) {
+      if (saved_shape[i] != run_shape[i]) {
+        refuse_checkpoint(path, std::string("network ") + names[i], std::to_string(saved_shape[i]),
                           std::to_string(run_shape[i]));
-      }
-    }
-    // The hidden widths (absent in older files: the paper's 500 and 256).
-    const int64_t saved_hidden[] = {shape.numel() > 10 ? shape[9].item<int64_t>() : 500,
-                                    shape.numel() > 10 ? shape[10].item<int64_t>() : 256};
-    const int64_t run_hidden[] = {s.hidden1, s.hidden2};
-    const char* hidden_names[] = {"hidden1", "hidden2"};
-    for (int i = 0; i < 2; ++i) {
-      if (saved_hidden[i] != run_hidden[i]) {
-        refuse_checkpoint(path, std::string("network ") + hidden_names[i], std::to_string(saved_hidden[i]),
-                          std::to_string(run_hidden[i]));
       }
     }
     const auto saved_envs = yaml_lines(train_yaml.toStringRef())["num_envs"];
@@ -159,22 +173,7 @@ GaloppNet load_policy(const std::string& path, const torch::Device& device) {
   archive.load_from(path, device);
   torch::Tensor shape;
   archive.read("shape", shape);
-  shape = shape.cpu();
-  NetShape s;
-  s.num_agents = static_cast<int>(shape[0].item<int64_t>());
-  s.window = static_cast<int>(shape[1].item<int64_t>());
-  s.height = static_cast<int>(shape[2].item<int64_t>());
-  s.width = static_cast<int>(shape[3].item<int64_t>());
-  s.episode_length = static_cast<int>(shape[4].item<int64_t>());
-  s.shared_actor = shape[5].item<int64_t>() != 0;
-  s.actor_concat = shape.numel() > 6 && shape[6].item<int64_t>() != 0;  // absent in older files
-  s.mask_blocked = shape.numel() > 7 && shape[7].item<int64_t>() != 0;  // absent in older files
-  s.last_action = shape.numel() > 8 && shape[8].item<int64_t>() != 0;
-  if (shape.numel() > 10) {  // absent in older files: the paper's 500 and 256
-    s.hidden1 = static_cast<int>(shape[9].item<int64_t>());
-    s.hidden2 = static_cast<int>(shape[10].item<int64_t>());
-  }
-  GaloppNet net(s);
+  GaloppNet net(shape_of(shape));
   archive.read("model", model);
   net->load(model);
   net->to(device);
