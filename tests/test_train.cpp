@@ -935,17 +935,50 @@ TEST(KeepBest, KeepsTheLatestMarkWithinTheNoiseOfTheBest) {
   EXPECT_TRUE(k.offer({10, -2.45, 0.05}));  // a new best
   EXPECT_TRUE(k.offer({15, -2.24, 0.04}));  // a new best
   EXPECT_TRUE(k.offer({20, -2.30, 0.04}));  // 1.1 standard errors below the best: kept
-  EXPECT_EQ(k.kept.env_steps, 20);
-  EXPECT_EQ(k.best.env_steps, 15);
+  EXPECT_EQ(k.kept().env_steps, 20);
+  EXPECT_EQ(k.best().env_steps, 15);
   EXPECT_FALSE(k.offer({25, -2.86, 0.10}));  // 5.8 standard errors below: not kept
-  EXPECT_EQ(k.kept.env_steps, 20);
-  EXPECT_DOUBLE_EQ(k.kept.r, -2.30);
+  EXPECT_EQ(k.kept().env_steps, 20);
+  EXPECT_DOUBLE_EQ(k.kept().r, -2.30);
   // With no noise the rule is the maximum: an equal later mark is kept, a worse one is not.
   KeepBest exact;
   EXPECT_TRUE(exact.offer({1, -3.0, 0.0}));
   EXPECT_TRUE(exact.offer({2, -3.0, 0.0}));
   EXPECT_FALSE(exact.offer({3, -3.1, 0.0}));
-  EXPECT_EQ(exact.kept.env_steps, 2);
+  EXPECT_EQ(exact.kept().env_steps, 2);
+}
+
+// keep_best_guard: the seed-11 pattern of the CPU preset (docs/results/quick_cpu): a clean mark,
+// then later marks that loop in an episode and so have a wide standard error that puts them
+// within the noise of the best. The plain rule keeps the looping last mark; the guard keeps the
+// clean one, and before any mark has passed, it chooses among all of them.
+TEST(KeepBest, TheGuardKeepsOnlyPassedMarksOnceOneHasPassed) {
+  const std::vector<KeepBest::Mark> marks = {{64, -66.0, 0.6, false},  // before any passed: kept
+                                             {128, -33.9, 0.6, false},
+                                             {384, -30.8, 0.25, true},  // the first to pass: kept
+                                             {448, -36.8, 3.8, false},  // looping, within the noise
+                                             {512, -33.3, 0.4, true},   // passed, beyond the noise
+                                             {640, -32.9, 2.8, false}};
+  KeepBest plain, guard;
+  std::vector<int64_t> plain_kept, guard_kept;
+  for (const auto& m : marks) {
+    KeepBest::Mark unguarded = m;
+    unguarded.passed = true;  // without the guard every mark passes
+    plain.offer(unguarded);
+    const int64_t before = guard.kept().env_steps;
+    const bool changed = guard.offer(m);
+    EXPECT_EQ(changed, guard.kept().env_steps == m.env_steps) << m.env_steps;  // one exported policy holds it
+    if (!changed) EXPECT_EQ(guard.kept().env_steps, before);
+    plain_kept.push_back(plain.kept().env_steps);
+    guard_kept.push_back(guard.kept().env_steps);
+  }
+  EXPECT_EQ(plain_kept, (std::vector<int64_t>{64, 128, 384, 448, 448, 640}));
+  EXPECT_EQ(guard_kept, (std::vector<int64_t>{64, 128, 384, 384, 384, 384}));
+  EXPECT_EQ(guard.all.kept.env_steps, 640);  // the plain rule's track goes on beside
+  // The test itself: target 2 on the validation episodes, against GS's mean and worst staleness.
+  EXPECT_TRUE(passes_guard(-75.0, 48, -50.0, 48));   // at 1.5 x GS and GS's staleness: passes
+  EXPECT_FALSE(passes_guard(-75.1, 30, -50.0, 48));  // one episode beyond 1.5 x GS
+  EXPECT_FALSE(passes_guard(-40.0, 49, -50.0, 48));  // a cell left unseen longer than GS leaves one
 }
 
 TEST(Trainer, KeepBestExportsTheBestValidatedMark) {
@@ -990,12 +1023,114 @@ TEST(Trainer, KeepBestExportsTheBestValidatedMark) {
     EXPECT_GT(best_r - last_mark.first, kKeepBestTolerance * std::hypot(best_se, last_mark.second));
   }
   EXPECT_FALSE(file_exists(last + "/best.json"));
+  EXPECT_FALSE(j.at("guard").get<bool>());
   // keep_best needs marks, and validation episodes other than the evaluation's.
   TrainConfig bad = tiny_train(temp_dir("keep_best_bad"));
   bad.keep_best = true;
   EXPECT_THROW(bad.validate("test"), ValueError);
   bad.eval_every = 80;
   bad.validation_seed = 0;
+  EXPECT_THROW(bad.validate("test"), ValueError);
+}
+
+// keep_best_guard in a run: validation.csv holds GS's row and one row per mark with the guard's
+// verdict computed from its numbers; policy.pt is the kept mark's, which passed wherever any mark
+// passed; validation_episodes sets the rows' episode count; a resume keeps the rows up to its
+// checkpoint and ends with the same choice as the run without a break.
+TEST(Trainer, KeepBestGuardChoosesAmongMarksThatPassTargetTwo) {
+  torch::set_num_threads(1);
+  const int64_t total = 4 * 10 * 16;
+  auto config = [&](const std::string& dir) {
+    TrainConfig cfg = tiny_train(dir);
+    cfg.total_env_steps = total;
+    cfg.eval_every = 80;
+    cfg.eval_mark_episodes = 2;
+    cfg.keep_best = true;
+    cfg.keep_best_guard = true;
+    cfg.validation_seed = 5;
+    cfg.validation_episodes = 6;
+    return cfg;
+  };
+  const std::string dir = temp_dir("keep_best_guard");
+  {
+    Trainer t(tiny_env(), config(dir));
+    t.train(false, false);
+  }
+  struct Row {
+    int64_t steps;
+    std::string policy;
+    int episodes;
+    double r, worst_return, worst_staleness;
+    bool passed;
+  };
+  auto rows_of = [](const std::string& path) {
+    std::ifstream in(path);
+    std::string line;
+    std::vector<Row> rows;
+    std::getline(in, line);
+    EXPECT_EQ(line, "env_steps,policy,episodes,r_avg,r_se,worst_return,worst_staleness_max,passed");
+    while (std::getline(in, line)) {
+      std::istringstream f(line);
+      std::vector<std::string> v;
+      for (std::string x; std::getline(f, x, ',');) v.push_back(x);
+      EXPECT_EQ(v.size(), 8u) << line;
+      if (v.size() != 8u) continue;
+      rows.push_back({std::stoll(v[0]), v[1], std::stoi(v[2]), std::stod(v[3]), std::stod(v[5]), std::stod(v[6]),
+                      v[7] == "1"});
+    }
+    return rows;
+  };
+  const auto rows = rows_of(dir + "/validation.csv");
+  ASSERT_EQ(rows.size(), 1u + total / 80) << dir;
+  const Row gs = rows[0];
+  EXPECT_EQ(gs.policy, "gs");
+  bool any_passed = false;
+  for (size_t i = 1; i < rows.size(); ++i) {
+    EXPECT_EQ(rows[i].policy, "galopp");
+    EXPECT_EQ(rows[i].steps, static_cast<int64_t>(80 * i));
+    EXPECT_EQ(rows[i].episodes, 6);
+    EXPECT_EQ(rows[i].passed, passes_guard(rows[i].worst_return, rows[i].worst_staleness, gs.r, gs.worst_staleness))
+        << rows[i].steps;
+    any_passed = any_passed || rows[i].passed;
+  }
+  std::ifstream in(dir + "/best.json");
+  const auto j = nlohmann::json::parse(in);
+  EXPECT_TRUE(j.at("guard").get<bool>());
+  EXPECT_EQ(j.at("passed").get<bool>(), any_passed);
+  const int64_t kept = j.at("env_steps").get<int64_t>();
+  const auto row = std::find_if(rows.begin(), rows.end(), [&](const Row& r) { return r.steps == kept; });
+  ASSERT_NE(row, rows.end()) << kept;
+  EXPECT_EQ(row->passed, any_passed);
+  // policy.pt is that mark's policy: it scores the row's numbers on the validation episodes.
+  EvalOptions opt;
+  opt.episodes = 6;
+  opt.seed = 5;
+  opt.num_threads = 1;
+  opt.progress = false;
+  const auto m = evaluate(tiny_env(), "galopp", learned_policy(load_policy(dir + "/policy.pt", torch::kCPU), false), opt);
+  EXPECT_NEAR(m.episode_return.mean, row->r, 1e-5 * std::abs(row->r));
+  EXPECT_EQ(m.worst_staleness_max, row->worst_staleness);
+  // Stopped at 6 of 16 updates and resumed: the same rows and the same choice.
+  const std::string split = temp_dir("keep_best_guard_resume");
+  {
+    Trainer t(tiny_env(), config(split));
+    t.train(false, false, 4 * 10 * 6);
+  }
+  {
+    Trainer t(tiny_env(), config(split));
+    t.train(true, false);
+  }
+  const auto resumed = rows_of(split + "/validation.csv");
+  ASSERT_EQ(resumed.size(), rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) {
+    EXPECT_EQ(resumed[i].steps, rows[i].steps);
+    EXPECT_EQ(resumed[i].passed, rows[i].passed) << rows[i].steps;
+  }
+  std::ifstream in2(split + "/best.json");
+  EXPECT_EQ(nlohmann::json::parse(in2).at("env_steps").get<int64_t>(), kept);
+  // The guard needs keep_best.
+  TrainConfig bad = config(temp_dir("keep_best_guard_bad"));
+  bad.keep_best = false;
   EXPECT_THROW(bad.validate("test"), ValueError);
 }
 

@@ -4,7 +4,9 @@
 
 #include <cmath>
 #include <fstream>
+#include <functional>
 #include <sstream>
+#include <vector>
 
 #include "train/learned_policy.h"
 #include "vecenv/files.h"
@@ -14,13 +16,47 @@ namespace galopp {
 namespace {
 const char* kHeader =
     "env_steps,train_seconds,policy,episodes,r_avg,r_std,worst_staleness_max,disconnection_pct,eval_seconds\n";
+const char* kValidationHeader = "env_steps,policy,episodes,r_avg,r_se,worst_return,worst_staleness_max,passed\n";
+
+// The rows of a marks file (header first, env_steps in the first column, policy in column
+// policy_column) up to resume_env_steps: a resumed run drops the rows written after its
+// checkpoint. Calls row(env_steps, policy, fields) for each row kept; torn lines are dropped.
+std::string rows_up_to(const std::string& path, const char* header, int64_t resume_env_steps, int policy_column,
+                       const std::function<void(int64_t, const std::string&, const std::vector<std::string>&)>& row) {
+  std::string kept = header;
+  if (resume_env_steps < 0 || !file_exists(path)) return kept;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("env_steps,", 0) == 0 || line.empty()) continue;
+    std::istringstream text(line);
+    std::vector<std::string> fields;
+    for (std::string f; std::getline(text, f, ',');) fields.push_back(f);
+    if (static_cast<int>(fields.size()) <= policy_column) continue;
+    int64_t s = 0;
+    try {
+      s = std::stoll(fields[0]);
+    } catch (const std::exception&) {
+      continue;  // a torn line
+    }
+    if (s > resume_env_steps) continue;
+    kept += line + "\n";
+    row(s, fields[policy_column], fields);
+  }
+  return kept;
+}
 }  // namespace
+
+bool passes_guard(double worst_return, double worst_staleness, double gs_mean_return, double gs_worst_staleness) {
+  return worst_return >= kGuardLoopFactor * gs_mean_return && worst_staleness <= gs_worst_staleness;
+}
 
 EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const torch::Device& device,
                      int64_t resume_env_steps)
     : env_cfg_(env_cfg),
-      validation_seed_(static_cast<uint64_t>(cfg.validation_seed)),
+      guard_(cfg.keep_best_guard),
       path_(cfg.run_dir + "/evals.csv"),
+      validation_path_(cfg.run_dir + "/validation.csv"),
       every_(cfg.eval_every),
       total_(cfg.total_env_steps) {
   if (every_ <= 0) return;
@@ -28,36 +64,32 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
   opt_.device = device;
   opt_.num_threads = cfg.num_threads;
   opt_.progress = false;
+  validation_opt_ = opt_;
+  validation_opt_.seed = static_cast<uint64_t>(cfg.validation_seed);
+  if (cfg.validation_episodes > 0) validation_opt_.episodes = cfg.validation_episodes;
   // Keep the rows up to the resumed mark (written before an interruption: later ones go).
-  std::string kept = kHeader;
   bool have_reference = false;
-  if (resume_env_steps >= 0 && file_exists(path_)) {
-    std::ifstream in(path_);
-    std::string line;
-    while (std::getline(in, line)) {
-      if (line.rfind("env_steps,", 0) == 0 || line.empty()) continue;
-      std::istringstream fields(line);
-      std::string steps, seconds, policy;
-      if (!std::getline(fields, steps, ',') || !std::getline(fields, seconds, ',') ||
-          !std::getline(fields, policy, ','))
-        continue;
-      int64_t s = 0;
-      try {
-        s = std::stoll(steps);
-      } catch (const std::exception&) {
-        continue;  // a torn line
-      }
-      if (s > resume_env_steps) continue;
-      kept += line + "\n";
-      if (policy == "gs") have_reference = true;
-      if (s > 0) {
-        last_mark_ = std::max(last_mark_, s);
-        resumed_seconds_ = std::max(resumed_seconds_, std::stod(seconds));
-      }
-    }
-  }
+  const std::string kept =
+      rows_up_to(path_, kHeader, resume_env_steps, 2, [&](int64_t s, const std::string& policy, const auto& f) {
+        if (policy == "gs") have_reference = true;
+        if (s > 0) {
+          last_mark_ = std::max(last_mark_, s);
+          resumed_seconds_ = std::max(resumed_seconds_, std::stod(f[1]));
+        }
+      });
   atomic_write_text(path_, kept);
   if (!have_reference) append(galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), opt_), 0, 0.0);
+  if (!cfg.keep_best) return;
+  // GS on the validation episodes, the guard's reference (deterministic: a resumed run scores it again).
+  bool have_gs = false;
+  atomic_write_text(validation_path_, rows_up_to(validation_path_, kValidationHeader, resume_env_steps, 1,
+                                                 [&](int64_t, const std::string& policy, const auto&) {
+                                                   have_gs = have_gs || policy == "gs";
+                                                 }));
+  const auto gs = galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), validation_opt_);
+  gs_validation_ = {gs.episode_return.mean, gs.episode_return.std / std::sqrt(std::max(1, gs.episodes)),
+                    gs.episode_return_min, gs.worst_staleness_max, true};
+  if (!have_gs) append_validation(gs_validation_, 0, "gs");
 }
 
 bool EvalMarks::due(int64_t env_steps) const {
@@ -71,18 +103,34 @@ void EvalMarks::evaluate(GaloppNet net, int64_t env_steps, double train_seconds)
   last_mark_ = env_steps;
 }
 
-EvalMarks::Validation EvalMarks::validate(GaloppNet net) const {
-  EvalOptions opt = opt_;
-  opt.seed = validation_seed_;
-  const auto m = galopp::evaluate(env_cfg_, "galopp", learned_policy(net, false), opt);
-  return {m.episode_return.mean, m.episode_return.std / std::sqrt(std::max(1, m.episodes))};
+EvalMarks::Validation EvalMarks::validate(GaloppNet net, int64_t env_steps) {
+  const auto m = galopp::evaluate(env_cfg_, "galopp", learned_policy(net, false), validation_opt_);
+  Validation v{m.episode_return.mean, m.episode_return.std / std::sqrt(std::max(1, m.episodes)),
+               m.episode_return_min, m.worst_staleness_max, true};
+  if (guard_) {
+    v.passed = passes_guard(v.worst_return, v.worst_staleness, gs_validation_.r, gs_validation_.worst_staleness);
+  }
+  append_validation(v, env_steps, "galopp");
+  return v;
 }
 
-bool KeepBest::offer(const Mark& m) {
+bool KeepBest::Track::offer(const Mark& m) {
   if (best.env_steps < 0 || m.r > best.r) best = m;
   const bool keep = best.r - m.r <= kKeepBestTolerance * std::sqrt(best.se * best.se + m.se * m.se);
   if (keep) kept = m;
   return keep;
+}
+
+bool KeepBest::offer(const Mark& m) {
+  const bool kept_all = all.offer(m);
+  const bool kept_guarded = m.passed && guarded.offer(m);
+  return guarded.kept.env_steps >= 0 ? kept_guarded : kept_all;
+}
+
+void EvalMarks::append_validation(const Validation& v, int64_t env_steps, const char* policy) const {
+  std::ofstream(validation_path_, std::ios::app)
+      << fmt::format("{},{},{},{:.6g},{:.6g},{:.6g},{:.6g},{}\n", env_steps, policy, validation_opt_.episodes, v.r,
+                     v.se, v.worst_return, v.worst_staleness, v.passed ? 1 : 0);
 }
 
 void EvalMarks::append(const EvalMetrics& m, int64_t env_steps, double train_seconds) {

@@ -24,21 +24,26 @@ class EvalMarks {
   bool due(int64_t env_steps) const;
   // Evaluates net (argmax and sampled) at env_steps and appends their rows.
   void evaluate(GaloppNet net, int64_t env_steps, double train_seconds);
-  // keep_best: argmax R_avg of net on the validation episodes (env seed validation_seed, as
-  // many episodes as a mark) and its standard error, written to no file.
+  // keep_best: argmax R_avg of net on the validation episodes (env seed validation_seed,
+  // validation_episodes of them, else as many as a mark) with its standard error, the worst
+  // episode and the worst staleness; passed: keep_best_guard's test against GS on the same
+  // episodes (always true without the guard). One row per call in run_dir/validation.csv.
   struct Validation {
-    double r = 0, se = 0;
+    double r = 0, se = 0, worst_return = 0, worst_staleness = 0;
+    bool passed = true;
   };
-  Validation validate(GaloppNet net) const;
+  Validation validate(GaloppNet net, int64_t env_steps);
   // The training seconds of the last kept mark (a resumed run continues the count).
   double resumed_train_seconds() const { return resumed_seconds_; }
 
  private:
   void append(const EvalMetrics& m, int64_t env_steps, double train_seconds);
+  void append_validation(const Validation& v, int64_t env_steps, const char* policy) const;
   EnvConfig env_cfg_;
-  EvalOptions opt_;
-  uint64_t validation_seed_ = 1;
-  std::string path_;
+  EvalOptions opt_, validation_opt_;
+  bool guard_ = false;
+  Validation gs_validation_;  // GS on the validation episodes (keep_best_guard's reference)
+  std::string path_, validation_path_;
   int64_t every_ = 0, total_ = 0, last_mark_ = 0;
   double resumed_seconds_ = 0;
 };
@@ -51,15 +56,32 @@ class EvalMarks {
 // A later mark is trained longer with a smaller learning rate and entropy; it gives way only
 // to a mark that is better beyond the noise.
 constexpr double kKeepBestTolerance = 2.0;
+// keep_best_guard's test (issue 15's target 2 on the validation episodes): no episode worse than
+// kGuardLoopFactor x GS's mean R_avg, and a worst staleness no higher than GS's. On the CPU quick
+// preset a policy that loops in 1 of 100 episodes passed the plain rule (its looping marks are
+// within the noise of the best: the loops widen their own standard error).
+constexpr double kGuardLoopFactor = 1.5;
+bool passes_guard(double worst_return, double worst_staleness, double gs_mean_return, double gs_worst_staleness);
 class KeepBest {
  public:
-  // The state of a run so far (best: the highest validation R_avg; kept: the mark kept).
   struct Mark {
     int64_t env_steps = -1;
     double r = 0, se = 0;
+    bool passed = true;  // keep_best_guard's test (true without the guard)
   };
-  Mark best, kept;
-  // Takes a new mark; true when it becomes the kept one (its policy is to be exported).
+  // The rule among a set of marks (best: the highest validation R_avg; kept: the mark kept).
+  struct Track {
+    Mark best, kept;
+    bool offer(const Mark& m);  // true when m becomes the kept one
+  };
+  // guarded: the marks that passed; all: every mark. The rule in force is guarded's once a mark
+  // has passed, all's before.
+  Track guarded, all;
+  const Track& in_force() const { return guarded.kept.env_steps >= 0 ? guarded : all; }
+  const Mark& kept() const { return in_force().kept; }
+  const Mark& best() const { return in_force().best; }
+  // Takes a new mark; true when it becomes the kept one (its policy is to be exported). The kept
+  // mark changes only to the mark offered, so one exported policy always holds it.
   bool offer(const Mark& m);
 };
 

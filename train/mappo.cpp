@@ -643,14 +643,29 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
   // keep_best: the best validated mark so far (kept across a resume in best.json).
   const std::string best_policy = cfg_.run_dir + "/policy_best.pt", best_json = cfg_.run_dir + "/best.json";
   KeepBest keep;
+  auto track_json = [](const KeepBest::Track& t) {
+    return nlohmann::json{{"env_steps", t.kept.env_steps}, {"validation_r_avg", t.kept.r},
+                          {"validation_se", t.kept.se},    {"best_env_steps", t.best.env_steps},
+                          {"best_validation_r_avg", t.best.r}, {"best_validation_se", t.best.se}};
+  };
+  auto track_of = [](const nlohmann::json& j) {
+    KeepBest::Track t;
+    // A best.json of before the rule (eighth session) has the kept mark alone: it is the best.
+    t.kept = {j.at("env_steps").get<int64_t>(), j.at("validation_r_avg").get<double>(), j.value("validation_se", 0.0)};
+    t.best = {j.value("best_env_steps", t.kept.env_steps), j.value("best_validation_r_avg", t.kept.r),
+              j.value("best_validation_se", t.kept.se)};
+    return t;
+  };
   if (main && cfg_.keep_best && resume && file_exists(best_json) && file_exists(best_policy)) {
     std::ifstream in(best_json);
     const auto j = nlohmann::json::parse(in);
-    // A best.json of before the rule (eighth session) has the kept mark alone: it is the best.
-    keep.kept = {j.at("env_steps").get<int64_t>(), j.at("validation_r_avg").get<double>(),
-                 j.value("validation_se", 0.0)};
-    keep.best = {j.value("best_env_steps", keep.kept.env_steps), j.value("best_validation_r_avg", keep.kept.r),
-                 j.value("best_validation_se", keep.kept.se)};
+    // Both tracks where the file has them (keep_best_guard, fifteenth issue), else the one rule
+    // it records: without the guard every mark passes, so the tracks are equal.
+    keep.all = track_of(j.contains("all") ? j.at("all") : j);
+    keep.guarded = j.contains("guarded") ? (j.at("guarded").at("env_steps").get<int64_t>() >= 0
+                                                ? track_of(j.at("guarded"))
+                                                : KeepBest::Track{})
+                                         : keep.all;
   }
   auto seconds_since = [](std::chrono::steady_clock::time_point t) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
@@ -671,19 +686,18 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
       const auto t0 = std::chrono::steady_clock::now();
       marks->evaluate(net_, env_steps_, marks->resumed_train_seconds() + seconds_since(train_started) - marks_s);
       if (cfg_.keep_best) {
-        const auto v = marks->validate(net_);
-        if (keep.offer({env_steps_, v.r, v.se})) export_policy(best_policy);
-        // best.json: the kept mark, the best one, and the rule between them (eval_marks.h).
-        atomic_write_text(best_json, nlohmann::json{{"env_steps", keep.kept.env_steps},
-                                                    {"validation_r_avg", keep.kept.r},
-                                                    {"validation_se", keep.kept.se},
-                                                    {"best_env_steps", keep.best.env_steps},
-                                                    {"best_validation_r_avg", keep.best.r},
-                                                    {"best_validation_se", keep.best.se},
-                                                    {"tolerance_se", kKeepBestTolerance},
-                                                    {"validation_seed", cfg_.validation_seed}}
-                                             .dump() +
-                                         "\n");
+        const auto v = marks->validate(net_, env_steps_);
+        if (keep.offer({env_steps_, v.r, v.se, v.passed})) export_policy(best_policy);
+        // best.json: the kept mark and the best one of the rule in force (eval_marks.h), and
+        // both of keep_best_guard's tracks for a resume.
+        auto j = track_json(keep.in_force());
+        j["tolerance_se"] = kKeepBestTolerance;
+        j["validation_seed"] = cfg_.validation_seed;
+        j["guard"] = cfg_.keep_best_guard;
+        j["passed"] = keep.guarded.kept.env_steps >= 0;
+        j["guarded"] = track_json(keep.guarded);
+        j["all"] = track_json(keep.all);
+        atomic_write_text(best_json, j.dump() + "\n");
       }
       marks_s += seconds_since(t0);
     }
@@ -700,13 +714,17 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
   }
   if (main && episode_step_ == 0) save_checkpoint(ckpt);
   if (main && (timed_out || env_steps_ >= cfg_.total_env_steps)) {
-    if (cfg_.keep_best && keep.kept.env_steps >= 0) {  // the checkpoint above keeps the last state for a resume
+    if (cfg_.keep_best && keep.kept().env_steps >= 0) {  // the checkpoint above keeps the last state for a resume
       load_parameters(load_policy(best_policy, device_));
       fmt::print(stderr,
                  "keep_best: the policy of the mark at {} env-steps (validation argmax R_avg {:.6g} +- {:.3g}, "
-                 "seed {}; the best mark: {} env-steps, {:.6g} +- {:.3g})\n",
-                 keep.kept.env_steps, keep.kept.r, keep.kept.se, cfg_.validation_seed, keep.best.env_steps,
-                 keep.best.r, keep.best.se);
+                 "seed {}; the best mark: {} env-steps, {:.6g} +- {:.3g}){}\n",
+                 keep.kept().env_steps, keep.kept().r, keep.kept().se, cfg_.validation_seed, keep.best().env_steps,
+                 keep.best().r, keep.best().se,
+                 !cfg_.keep_best_guard ? ""
+                 : keep.guarded.kept.env_steps >= 0
+                     ? "; it passed keep_best_guard"
+                     : "; no mark passed keep_best_guard (validation.csv), so it was chosen among all marks");
     }
     export_policy(cfg_.run_dir + "/policy.pt");
   }

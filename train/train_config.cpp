@@ -61,6 +61,8 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_INT(C, eval_mark_episodes),
       GALOPP_KEY_BOOL(C, keep_best),
       GALOPP_KEY_INT64(C, validation_seed),
+      GALOPP_KEY_INT(C, validation_episodes),
+      GALOPP_KEY_BOOL(C, keep_best_guard),
       GALOPP_KEY_CHOICE(C, tensorboard, "auto", "on", "off"),
       GALOPP_KEY_BOOL(C, profile),
       GALOPP_KEY_INT(C, trace_update),
@@ -118,7 +120,11 @@ void TrainConfig::validate(const std::string& source) const {
   check_range("eval_episodes", eval_episodes, 0, 1 << 20, source);
   check_range("eval_every", static_cast<double>(eval_every), 0, 1e13, source);
   check_range("eval_mark_episodes", eval_mark_episodes, 0, 1 << 20, source);
+  check_range("validation_episodes", validation_episodes, 0, 1 << 20, source);
   check_range("trace_update", trace_update, 0, 1 << 30, source);
+  if (keep_best_guard && !keep_best) {
+    throw ValueError(source + ": keep_best_guard restricts keep_best's choice of marks, which is off: set keep_best: true");
+  }
   if (keep_best && eval_every <= 0) {
     throw ValueError(source + ": keep_best selects among the marks of eval_every, which is 0: set eval_every > 0");
   }

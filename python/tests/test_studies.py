@@ -277,6 +277,32 @@ def test_a_partial_report_holds_only_the_named_studies_and_still_fails_on_their_
     assert r.returncode == 1 and "no such study" in r.stderr
 
 
+@pytest.mark.skipif(not committed_tables(), reason=f"no committed smoke results under {SMOKE_RESULTS}")
+def test_a_report_takes_a_study_from_another_folder_and_names_it(tmp_path):
+    # Study 6 of another budget lives in its own folder: --from baselines=DIR takes it from
+    # there; the section names the folder, and a gap there is named with the folder's path.
+    out, other = tmp_path / "studies", tmp_path / "studies_30m"
+    shutil.copytree(SMOKE_RESULTS, out)
+    shutil.move(str(out / "baselines"), str(other / "baselines"))
+    report = tmp_path / "REPORT.md"
+    r = run_script("report.py", "--out", str(out), "--report", str(report))
+    assert r.returncode == 1 and "studies/baselines/table.json" in r.stderr
+    r = run_script("report.py", "--out", str(out), "--report", str(report), "--from", f"baselines={other}")
+    assert r.returncode == 0, r.stderr
+    text = report.read_text()
+    assert text.count("**Finding:**") == 7
+    assert "--from baselines=studies_30m" in text
+    sec6 = text[text.index("## 6."):text.index("## 7.")]
+    assert "results: `studies_30m/baselines/`" in sec6 and "(studies_30m/baselines/figure.png)" in sec6
+    assert "results: `studies/comm_range/`" in text
+    report.unlink()
+    (other / "baselines" / "figure.png").unlink()
+    r = run_script("report.py", "--out", str(out), "--report", str(report), "--from", f"baselines={other}")
+    assert r.returncode == 1 and "studies_30m/baselines/figure.png" in r.stderr and not report.exists()
+    r = run_script("report.py", "--out", str(out), "--report", str(report), "--from", "nosuch=x")
+    assert r.returncode == 1 and "no such study" in r.stderr
+
+
 # ---- the render -----------------------------------------------------------------------------
 
 def close(pixel, rgb, tol=14):
