@@ -1128,10 +1128,13 @@ TEST(Trainer, KeepBestGuardChoosesAmongMarksThatPassTargetTwo) {
   }
   std::ifstream in2(split + "/best.json");
   EXPECT_EQ(nlohmann::json::parse(in2).at("env_steps").get<int64_t>(), kept);
-  // The guard needs keep_best.
-  TrainConfig bad = config(temp_dir("keep_best_guard_bad"));
-  bad.keep_best = false;
-  EXPECT_THROW(bad.validate("test"), ValueError);
+  // Without keep_best the guard has nothing to choose (no effect, no validation.csv), so that
+  // `--set keep_best=false` on the quick preset turns both off; bad counts are refused.
+  TrainConfig off = config(temp_dir("keep_best_guard_off"));
+  off.keep_best = false;
+  EXPECT_NO_THROW(off.validate("test"));
+  off.validation_episodes = -1;
+  EXPECT_THROW(off.validate("test"), ValueError);
 }
 
 // eval_every writes evals.csv: a GS reference row, then argmax and sampled rows at each

@@ -84,7 +84,8 @@ struct TrainConfig {
   bool keep_best_guard = false;        // keep_best chooses among the marks whose validation passes issue
                                        // 15's target 2 against GS on the same episodes (no episode worse
                                        // than 1.5 x GS's mean, worst staleness at most GS's) once one has;
-                                       // before that, among all marks (train/eval_marks.h)
+                                       // before that, among all marks (train/eval_marks.h); no effect
+                                       // without keep_best
   std::string tensorboard = "auto";    // TensorBoard scalars in run_dir while the run goes (python3 -m
                                        // galopp.tensorboard, started and stopped by galopp train): on,
                                        // off, or auto (on when python3 can import the follower; no wait)
