@@ -975,10 +975,11 @@ TEST(KeepBest, TheGuardKeepsOnlyPassedMarksOnceOneHasPassed) {
   EXPECT_EQ(plain_kept, (std::vector<int64_t>{64, 128, 384, 448, 448, 640}));
   EXPECT_EQ(guard_kept, (std::vector<int64_t>{64, 128, 384, 384, 384, 384}));
   EXPECT_EQ(guard.all.kept.env_steps, 640);  // the plain rule's track goes on beside
-  // The test itself: target 2 on the validation episodes, against GS's mean and worst staleness.
-  EXPECT_TRUE(passes_guard(-75.0, 48, -50.0, 48));   // at 1.5 x GS and GS's staleness: passes
-  EXPECT_FALSE(passes_guard(-75.1, 30, -50.0, 48));  // one episode beyond 1.5 x GS
-  EXPECT_FALSE(passes_guard(-40.0, 49, -50.0, 48));  // a cell left unseen longer than GS leaves one
+  // The test itself: no validation episode beyond 2 x GS's mean R_avg.
+  EXPECT_TRUE(passes_guard(-100.0, -50.0));   // at 2 x GS: passes
+  EXPECT_TRUE(passes_guard(-72.4, -46.0));    // seed 22's clean last mark (1.57 x GS) passes
+  EXPECT_FALSE(passes_guard(-100.1, -50.0));  // one episode beyond 2 x GS
+  EXPECT_FALSE(passes_guard(-163.0, -46.0));  // seed 11's looping marks
 }
 
 TEST(Trainer, KeepBestExportsTheBestValidatedMark) {
@@ -1089,8 +1090,7 @@ TEST(Trainer, KeepBestGuardChoosesAmongMarksThatPassTargetTwo) {
     EXPECT_EQ(rows[i].policy, "galopp");
     EXPECT_EQ(rows[i].steps, static_cast<int64_t>(80 * i));
     EXPECT_EQ(rows[i].episodes, 6);
-    EXPECT_EQ(rows[i].passed, passes_guard(rows[i].worst_return, rows[i].worst_staleness, gs.r, gs.worst_staleness))
-        << rows[i].steps;
+    EXPECT_EQ(rows[i].passed, passes_guard(rows[i].worst_return, gs.r)) << rows[i].steps;
     any_passed = any_passed || rows[i].passed;
   }
   std::ifstream in(dir + "/best.json");

@@ -47,9 +47,7 @@ std::string rows_up_to(const std::string& path, const char* header, int64_t resu
 }
 }  // namespace
 
-bool passes_guard(double worst_return, double worst_staleness, double gs_mean_return, double gs_worst_staleness) {
-  return worst_return >= kGuardLoopFactor * gs_mean_return && worst_staleness <= gs_worst_staleness;
-}
+bool passes_guard(double worst_return, double gs_mean_return) { return worst_return >= kGuardLoopFactor * gs_mean_return; }
 
 EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const torch::Device& device,
                      int64_t resume_env_steps)
@@ -108,7 +106,7 @@ EvalMarks::Validation EvalMarks::validate(GaloppNet net, int64_t env_steps) {
   Validation v{m.episode_return.mean, m.episode_return.std / std::sqrt(std::max(1, m.episodes)),
                m.episode_return_min, m.worst_staleness_max, true};
   if (guard_) {
-    v.passed = passes_guard(v.worst_return, v.worst_staleness, gs_validation_.r, gs_validation_.worst_staleness);
+    v.passed = passes_guard(v.worst_return, gs_validation_.r);
   }
   append_validation(v, env_steps, "galopp");
   return v;

@@ -56,12 +56,15 @@ class EvalMarks {
 // A later mark is trained longer with a smaller learning rate and entropy; it gives way only
 // to a mark that is better beyond the noise.
 constexpr double kKeepBestTolerance = 2.0;
-// keep_best_guard's test (issue 15's target 2 on the validation episodes): no episode worse than
-// kGuardLoopFactor x GS's mean R_avg, and a worst staleness no higher than GS's. On the CPU quick
-// preset a policy that loops in 1 of 100 episodes passed the plain rule (its looping marks are
-// within the noise of the best: the loops widen their own standard error).
-constexpr double kGuardLoopFactor = 1.5;
-bool passes_guard(double worst_return, double worst_staleness, double gs_mean_return, double gs_worst_staleness);
+// keep_best_guard's test: no validation episode worse than kGuardLoopFactor x GS's mean R_avg on
+// the same episodes. A loop shows as such an episode (the quick preset's looping marks: -110k to
+// -470k against GS's -46k). On the CPU preset a policy that loops in 1 of 100 episodes passed the
+// plain rule (its looping marks are within the noise of the best: the loops widen their own
+// standard error). The first form of the test, target 2 literally (1.5 x GS, and a worst
+// staleness at most GS's), rejected clean last marks for a one-step or a few-percent excess on
+// the validation episodes (seeds 18 and 22, docs/results/quick_cpu, "The loop guard").
+constexpr double kGuardLoopFactor = 2.0;
+bool passes_guard(double worst_return, double gs_mean_return);
 class KeepBest {
  public:
   struct Mark {

@@ -81,11 +81,10 @@ struct TrainConfig {
                                        // and the final evaluation use it (the checkpoint keeps the last state)
   int64_t validation_seed = 1;         // env seed of those episodes; never the evaluation's seed 0
   int validation_episodes = 0;         // episodes of each validation (0: as many as a mark's evaluation)
-  bool keep_best_guard = false;        // keep_best chooses among the marks whose validation passes issue
-                                       // 15's target 2 against GS on the same episodes (no episode worse
-                                       // than 1.5 x GS's mean, worst staleness at most GS's) once one has;
-                                       // before that, among all marks (train/eval_marks.h); no effect
-                                       // without keep_best
+  bool keep_best_guard = false;        // keep_best chooses among the marks with no validation episode
+                                       // worse than 2 x GS's mean on the same episodes (a loop) once
+                                       // one has; before that, among all marks (train/eval_marks.h);
+                                       // no effect without keep_best
   std::string tensorboard = "auto";    // TensorBoard scalars in run_dir while the run goes (python3 -m
                                        // galopp.tensorboard, started and stopped by galopp train): on,
                                        // off, or auto (on when python3 can import the follower; no wait)
