@@ -44,10 +44,9 @@ train:
   eval_every: 64000
   eval_mark_episodes: 50
   # The marks' policies are validated on 200 other episodes (env seed 1), and the run keeps the
-  # latest mark within the noise of the best among those that pass target 2 there (no episode
-  # worse than 1.5 x GS, no cell left unseen longer than GS leaves one): seed 11's last marks loop
-  # in 1 of 100 episodes and the guard keeps its 384k mark instead; seeds 1-16: targets 1 and 2
-  # on every seed, 15 of them keep their last mark (docs/results/quick_cpu, "The loop guard").
+  # latest mark within the noise of the best among those with no validation episode worse than
+  # 2 x GS's mean (a loop): seed 11's last marks loop in 1 of 100 episodes and the guard keeps
+  # its 384k mark instead (docs/results/quick_cpu, "The loop guard").
   keep_best: true
   keep_best_guard: true
   validation_episodes: 200
