@@ -319,7 +319,8 @@ def build(out: Path, report: Path, only: list[str] | None = None, froms: dict[st
     if calls:
         wall = sum(c.get("wall_seconds", 0) for c in calls)
         cards = sorted({c.get("card", "?") for c in calls})
-        lines += [f"Compute: {len(calls)} call{'s' if len(calls) != 1 else ''} of `experiments.py`, {wall / 60:.1f} min of wall time in all, "
+        plural = "s" if len(calls) != 1 else ""
+        lines += [f"Compute: {len(calls)} call{plural} of `experiments.py`, {wall / 60:.1f} min of wall time in all, "
                   f"on {', '.join(cards)} (`calls.jsonl` of "
                   f"{', '.join(f'`{rel(d)}/`' for d in used if (d / 'calls.jsonl').exists())}).", ""]
     lines += ["Protocol: each configuration is trained once per seed with the recipe (docs/TRAINING.md) and "

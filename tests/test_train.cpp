@@ -1107,7 +1107,8 @@ TEST(Trainer, KeepBestGuardChoosesAmongMarksThatPassTargetTwo) {
   opt.seed = 5;
   opt.num_threads = 1;
   opt.progress = false;
-  const auto m = evaluate(tiny_env(), "galopp", learned_policy(load_policy(dir + "/policy.pt", torch::kCPU), false), opt);
+  const auto kept_policy = learned_policy(load_policy(dir + "/policy.pt", torch::kCPU), false);
+  const auto m = evaluate(tiny_env(), "galopp", kept_policy, opt);
   EXPECT_NEAR(m.episode_return.mean, row->r, 1e-5 * std::abs(row->r));
   EXPECT_EQ(m.worst_staleness_max, row->worst_staleness);
   // Stopped at 6 of 16 updates and resumed: the same rows and the same choice.

@@ -47,7 +47,9 @@ std::string rows_up_to(const std::string& path, const char* header, int64_t resu
 }
 }  // namespace
 
-bool passes_guard(double worst_return, double gs_mean_return) { return worst_return >= kGuardLoopFactor * gs_mean_return; }
+bool passes_guard(double worst_return, double gs_mean_return) {
+  return worst_return >= kGuardLoopFactor * gs_mean_return;
+}
 
 EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const torch::Device& device,
                      int64_t resume_env_steps)
@@ -78,12 +80,14 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
   atomic_write_text(path_, kept);
   if (!have_reference) append(galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), opt_), 0, 0.0);
   if (!cfg.keep_best) return;
-  // GS on the validation episodes, the guard's reference (deterministic: a resumed run scores it again).
+  // GS on the validation episodes: the file's reference row, and the guard's reference (scored
+  // again on a resume: the guard compares with the exact value, not the row's rounding).
   bool have_gs = false;
   atomic_write_text(validation_path_, rows_up_to(validation_path_, kValidationHeader, resume_env_steps, 1,
                                                  [&](int64_t, const std::string& policy, const auto&) {
                                                    have_gs = have_gs || policy == "gs";
                                                  }));
+  if (have_gs && !guard_) return;  // the row is there and nothing else needs GS
   const auto gs = galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), validation_opt_);
   gs_validation_ = {gs.episode_return.mean, gs.episode_return.std / std::sqrt(std::max(1, gs.episodes)),
                     gs.episode_return_min, gs.worst_staleness_max, true};
@@ -105,9 +109,7 @@ EvalMarks::Validation EvalMarks::validate(GaloppNet net, int64_t env_steps) {
   const auto m = galopp::evaluate(env_cfg_, "galopp", learned_policy(net, false), validation_opt_);
   Validation v{m.episode_return.mean, m.episode_return.std / std::sqrt(std::max(1, m.episodes)),
                m.episode_return_min, m.worst_staleness_max, true};
-  if (guard_) {
-    v.passed = passes_guard(v.worst_return, gs_validation_.r);
-  }
+  if (guard_) v.passed = passes_guard(v.worst_return, gs_validation_.r);
   append_validation(v, env_steps, "galopp");
   return v;
 }

@@ -80,7 +80,8 @@ class KeepBest {
   // guarded: the marks that passed; all: every mark. The rule in force is guarded's once a mark
   // has passed, all's before.
   Track guarded, all;
-  const Track& in_force() const { return guarded.kept.env_steps >= 0 ? guarded : all; }
+  bool any_passed() const { return guarded.kept.env_steps >= 0; }
+  const Track& in_force() const { return any_passed() ? guarded : all; }
   const Mark& kept() const { return in_force().kept; }
   const Mark& best() const { return in_force().best; }
   // Takes a new mark; true when it becomes the kept one (its policy is to be exported). The kept

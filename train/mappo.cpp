@@ -659,13 +659,11 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
   if (main && cfg_.keep_best && resume && file_exists(best_json) && file_exists(best_policy)) {
     std::ifstream in(best_json);
     const auto j = nlohmann::json::parse(in);
-    // Both tracks where the file has them (keep_best_guard, fifteenth issue), else the one rule
-    // it records: without the guard every mark passes, so the tracks are equal.
+    // Both tracks where the file has them (keep_best_guard, seventeenth session; an empty track
+    // is written with env_steps -1), else the one rule it records: without the guard every mark
+    // passes, so the tracks are equal.
     keep.all = track_of(j.contains("all") ? j.at("all") : j);
-    keep.guarded = j.contains("guarded") ? (j.at("guarded").at("env_steps").get<int64_t>() >= 0
-                                                ? track_of(j.at("guarded"))
-                                                : KeepBest::Track{})
-                                         : keep.all;
+    keep.guarded = j.contains("guarded") ? track_of(j.at("guarded")) : keep.all;
   }
   auto seconds_since = [](std::chrono::steady_clock::time_point t) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
@@ -694,7 +692,7 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
         j["tolerance_se"] = kKeepBestTolerance;
         j["validation_seed"] = cfg_.validation_seed;
         j["guard"] = cfg_.keep_best_guard;
-        j["passed"] = keep.guarded.kept.env_steps >= 0;
+        j["passed"] = keep.any_passed();
         j["guarded"] = track_json(keep.guarded);
         j["all"] = track_json(keep.all);
         atomic_write_text(best_json, j.dump() + "\n");
@@ -722,7 +720,7 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
                  keep.kept().env_steps, keep.kept().r, keep.kept().se, cfg_.validation_seed, keep.best().env_steps,
                  keep.best().r, keep.best().se,
                  !cfg_.keep_best_guard ? ""
-                 : keep.guarded.kept.env_steps >= 0
+                 : keep.any_passed()
                      ? "; it passed keep_best_guard"
                      : "; no mark passed keep_best_guard (validation.csv), so it was chosen among all marks");
     }

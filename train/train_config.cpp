@@ -123,8 +123,8 @@ void TrainConfig::validate(const std::string& source) const {
   check_range("validation_episodes", validation_episodes, 0, 1 << 20, source);
   check_range("trace_update", trace_update, 0, 1 << 30, source);
   if (keep_best && eval_every <= 0) {
-    throw ValueError(source +
-                     ": keep_best selects among the marks of eval_every, which is 0: set eval_every > 0 or keep_best: false");
+    throw ValueError(source + ": keep_best selects among the marks of eval_every, which is 0: set eval_every > 0 " +
+                     "or keep_best: false");
   }
   if (keep_best && validation_seed <= 0) {
     throw ValueError("validation_seed = " + std::to_string(validation_seed) + config::where(source) +

@@ -78,7 +78,8 @@ def test_worst_episodes_reads_the_evaluations_episodes(tmp_path):
     staleness per policy are the run's eval.json's (argmax, sampled and GS)."""
     run = tmp_path / "run"
     train = [str(BINARY), "train", "--config", str(ROOT / "configs" / "quick.yaml"), "--quiet",
-             *TINY, "--set", "eval_every=0", "--set", "keep_best=false", "--set", "tensorboard=off", "--set", f"run_dir={run}"]  # the last --set wins
+             *TINY, "--set", "eval_every=0", "--set", "keep_best=false", "--set", "tensorboard=off",
+             "--set", f"run_dir={run}"]  # the last --set wins
     r = subprocess.run(train, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     evals = {x["policy"]: x for x in json.loads((run / "eval.json").read_text())["results"]}
