@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # The first device-tool call of a session (docs/STATUS.md, "The next GPU call"), in one script
 # so the call's command stays short and a successful start is used to the end:
-#   1. the NCCL group of one (scripts/gpu_dist_check.sh STAGES=nccl; it builds build-dist),
-#   2. the trainer's CUDA tests,
-#   3. the main job on the GPU (scripts/main_job.sh; the report under $OUT/report),
+#   1. the build (scripts/gpu_dist_check.sh STAGES=none: build-dist),
+#   2. the main job on the GPU (scripts/main_job.sh; the report under $OUT/report),
+#   3. the NCCL group of one (STAGES=nccl) and the trainer's CUDA tests, when 150 s are left,
 #   4. with the seconds left of CALL_LIMIT (default 570), studies 1-5 of seed STUDY_SEED
 #      (default 2; scripts/gpu_studies.sh, resumable, so a cut-off wave is trained again later).
 # Everything comes back under $OUT: summary.txt, *.log, report/, main_cuda_run.tar.gz,
@@ -14,17 +14,23 @@ O=${OUT:?OUT must name the folder that comes back}
 t0=$(date +%s)
 left() { echo $(( ${CALL_LIMIT:-570} - ($(date +%s) - t0) )); }
 export TORCH_CUDA_ARCH_LIST=9.0
-TARGETS="galopp _galopp test_train" STAGES=nccl OUT=$O bash scripts/gpu_dist_check.sh > "$O/dist.log" 2>&1
-cat "$O/summary.txt"
-echo "checks done at $(( $(date +%s) - t0 )) s"
-OMP_NUM_THREADS=4 timeout 80 build-dist/tests/test_train --gtest_filter='TrainerCuda.*' > "$O/trainer_cuda.log" 2>&1
-tail -3 "$O/trainer_cuda.log"
+# The build alone first (STAGES=none), so the main job, the call's first purpose, runs early.
+TARGETS="galopp _galopp test_train" STAGES=none OUT=$O/build bash scripts/gpu_dist_check.sh > "$O/build.log" 2>&1
+echo "build done at $(( $(date +%s) - t0 )) s"
 mkdir -p "$O/report"
 TARGETS="galopp _galopp" GALOPP_SKIP_INSTALL=1 BUILD=build-dist REPORT_DIR=$O/report \
   timeout "$(left)" bash scripts/main_job.sh > "$O/main_job.log" 2>&1
 echo "main job rc=$? done at $(( $(date +%s) - t0 )) s"
 tail -5 "$O/main_job.log"
 tar -czf "$O/main_cuda_run.tar.gz" --exclude=checkpoint.pt runs/main_cuda 2>/dev/null
+if [ "$(left)" -gt 150 ]; then
+  TARGETS="galopp _galopp test_train" STAGES=nccl OUT=$O timeout "$(( $(left) - 60 ))" \
+    bash scripts/gpu_dist_check.sh > "$O/dist.log" 2>&1
+  cat "$O/summary.txt"
+  echo "checks done at $(( $(date +%s) - t0 )) s"
+  OMP_NUM_THREADS=4 timeout 80 build-dist/tests/test_train --gtest_filter='TrainerCuda.*' > "$O/trainer_cuda.log" 2>&1
+  tail -3 "$O/trainer_cuda.log"
+fi
 L=$(( $(left) - 25 ))
 if [ "$L" -gt 90 ]; then
   OUT=$O BUILD=build-dist STUDIES_LIMIT=$L bash scripts/gpu_studies.sh \
