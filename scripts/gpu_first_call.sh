@@ -12,7 +12,8 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 O=${OUT:?OUT must name the folder that comes back}
 t0=$(date +%s)
-left() { echo $(( ${CALL_LIMIT:-570} - ($(date +%s) - t0) )); }
+# Seconds left of CALL_LIMIT, at least 1 (timeout 0 would mean no limit).
+left() { local l=$(( ${CALL_LIMIT:-570} - ($(date +%s) - t0) )); echo $(( l > 0 ? l : 1 )); }
 export TORCH_CUDA_ARCH_LIST=9.0
 # The build alone first (STAGES=none), so the main job, the call's first purpose, runs early.
 TARGETS="galopp _galopp test_train" STAGES=none OUT=$O/build bash scripts/gpu_dist_check.sh > "$O/build.log" 2>&1
