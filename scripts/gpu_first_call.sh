@@ -13,22 +13,23 @@ cd "$(dirname "$0")/.."
 O=${OUT:?OUT must name the folder that comes back}
 t0=$(date +%s)
 # Seconds left of CALL_LIMIT, at least 1 (timeout 0 would mean no limit).
-left() { local l=$(( ${CALL_LIMIT:-570} - ($(date +%s) - t0) )); echo $(( l > 0 ? l : 1 )); }
+since() { echo $(( $(date +%s) - t0 )); }
+left() { local l=$(( ${CALL_LIMIT:-570} - $(since) )); echo $(( l > 0 ? l : 1 )); }
 export TORCH_CUDA_ARCH_LIST=9.0
 # The build alone first (STAGES=none), so the main job, the call's first purpose, runs early.
 TARGETS="galopp _galopp test_train" STAGES=none OUT=$O/build bash scripts/gpu_dist_check.sh > "$O/build.log" 2>&1
-echo "build done at $(( $(date +%s) - t0 )) s"
+echo "build done at $(since) s"
 mkdir -p "$O/report"
 TARGETS="galopp _galopp" GALOPP_SKIP_INSTALL=1 BUILD=build-dist REPORT_DIR=$O/report \
   timeout "$(left)" bash scripts/main_job.sh > "$O/main_job.log" 2>&1
-echo "main job rc=$? done at $(( $(date +%s) - t0 )) s"
+echo "main job rc=$? done at $(since) s"
 tail -5 "$O/main_job.log"
 tar -czf "$O/main_cuda_run.tar.gz" --exclude=checkpoint.pt runs/main_cuda 2>/dev/null
 if [ "$(left)" -gt 150 ]; then
   TARGETS="galopp _galopp test_train" STAGES=nccl OUT=$O timeout "$(( $(left) - 60 ))" \
     bash scripts/gpu_dist_check.sh > "$O/dist.log" 2>&1
   cat "$O/summary.txt"
-  echo "checks done at $(( $(date +%s) - t0 )) s"
+  echo "checks done at $(since) s"
   OMP_NUM_THREADS=4 timeout 80 build-dist/tests/test_train --gtest_filter='TrainerCuda.*' > "$O/trainer_cuda.log" 2>&1
   tail -3 "$O/trainer_cuda.log"
 fi
@@ -40,4 +41,4 @@ if [ "$L" -gt 90 ]; then
 else
   echo "no time left for the studies ($L s)"
 fi
-echo "call done at $(( $(date +%s) - t0 )) s"
+echo "call done at $(since) s"

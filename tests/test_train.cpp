@@ -1038,7 +1038,7 @@ TEST(Trainer, KeepBestExportsTheBestValidatedMark) {
 // verdict computed from its numbers; policy.pt is the kept mark's, which passed wherever any mark
 // passed; validation_episodes sets the rows' episode count; a resume keeps the rows up to its
 // checkpoint and ends with the same choice as the run without a break.
-TEST(Trainer, KeepBestGuardChoosesAmongMarksThatPassTargetTwo) {
+TEST(Trainer, KeepBestGuardChoosesAmongMarksWithoutALoop) {
   torch::set_num_threads(1);
   const int64_t total = 4 * 10 * 16;
   auto config = [&](const std::string& dir) {
