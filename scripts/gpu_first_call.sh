@@ -35,7 +35,7 @@ if [ "$(left)" -gt 150 ]; then
 fi
 L=$(( $(left) - 25 ))
 if [ "$L" -gt 90 ]; then
-  OUT=$O BUILD=build-dist STUDIES_LIMIT=$L bash scripts/gpu_studies.sh \
+  OUT=$O BUILD=build-dist REUSE_BUILD=1 STUDIES_LIMIT=$L bash scripts/gpu_studies.sh \
     comm_range,sensing_range,map_sharing,obstacle_density,team \
     --seeds "${STUDY_SEED:-2}" --set total_env_steps=10000000 --max-runs 29 | tail -15
 else

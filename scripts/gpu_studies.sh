@@ -24,7 +24,13 @@ studies=${1:-all}
 [ "$studies" = all ] && studies=baselines,comm_range,sensing_range,map_sharing,obstacle_density,team
 t0=$(date +%s)
 # The build and the MPS daemon as scripts/gpu_sweep.sh sets them up (its state in /tmp/mps_state).
-OUT="$OUT" BUILD="$BUILD" bash scripts/gpu_sweep.sh build || exit 1
+# REUSE_BUILD=1 (scripts/gpu_first_call.sh, whose build of this tree came first in the same call)
+# starts only the daemon: no reconfigure, and $OUT/build.log is not overwritten.
+if [ "${REUSE_BUILD:-0}" = 1 ] && [ -x "$BUILD/galopp" ]; then
+  OUT="$OUT" BUILD="$BUILD" bash scripts/gpu_sweep.sh mps
+else
+  OUT="$OUT" BUILD="$BUILD" bash scripts/gpu_sweep.sh build || exit 1
+fi
 if [ "$(cat /tmp/mps_state 2>/dev/null)" = on ]; then
   export CUDA_MPS_PIPE_DIRECTORY=/tmp/mps_pipe CUDA_MPS_LOG_DIRECTORY=/tmp/mps_log
 fi
