@@ -17,7 +17,8 @@ since() { echo $(( $(date +%s) - t0 )); }
 left() { local l=$(( ${CALL_LIMIT:-570} - $(since) )); echo $(( l > 0 ? l : 1 )); }
 export TORCH_CUDA_ARCH_LIST=9.0
 # The build alone first (STAGES=none), so the main job, the call's first purpose, runs early.
-TARGETS="galopp _galopp test_train" STAGES=none OUT=$O/build bash scripts/gpu_dist_check.sh > "$O/build.log" 2>&1
+# BUILD_TARGETS="galopp _galopp" leaves test_train out, for a call too short for step 3.
+TARGETS="${BUILD_TARGETS:-galopp _galopp test_train}" STAGES=none OUT=$O/build bash scripts/gpu_dist_check.sh > "$O/build.log" 2>&1
 echo "build done at $(since) s"
 mkdir -p "$O/report"
 TARGETS="galopp _galopp" GALOPP_SKIP_INSTALL=1 BUILD=build-dist REPORT_DIR=$O/report \
