@@ -10,7 +10,8 @@ the sweep's runs would meet issue 15's targets 1 and 2 at that mark:
   difference is the unpaired sqrt(s_a^2/n + s_gs^2/n): larger than the paired one of the final
   evaluation, so a mark counted here as passing would pass there too;
 - argmax's worst staleness (max over the mark's episodes) at most GS's on the same episodes
-  (GS's row is the mark at env-step 0);
+  (GS's row is the mark at env-step 0): target 2's staleness half; its other half (no episode
+  worse than 1.5 x GS's mean) needs per-episode returns, which the marks do not keep;
 and the mean training seconds to the mark (marks included). The marks' episodes are fewer
 than the final evaluation's (eval_episodes), so a mark is a screen, not the target's proof.
 Reads only the result files; trains nothing.
@@ -71,7 +72,7 @@ def table(specs: list[str], variant: str | None = None) -> str:
                 gains.append(100.0 * (a["r_avg"] - gs["r_avg"]) / abs(gs["r_avg"]))
                 secs.append(a["train_seconds"])
             n = len(runs)
-            out.append(f"| {label or path} | {steps / 1e6:.1f}M | {sum(secs) / n:.0f} | {n} | {za}/{n} | {zs}/{n} "
+            out.append(f"| {label or path} | {steps / 1e6:.3g}M | {sum(secs) / n:.0f} | {n} | {za}/{n} | {zs}/{n} "
                        f"| {tail}/{n} | {both}/{n} | {min(gains):+.1f}..{max(gains):+.1f} |")
     return "\n".join(out)
 

@@ -33,8 +33,8 @@ def test_each_mark_counts_the_runs_that_meet_targets_1_and_2(tmp_path):
     run(tmp_path, "v__s2", [(1e6, 7, (-80, 50), (-80, 40)), (2e6, 12, (-80, 49), (-95, 40))])
     run(tmp_path, "w__s1", [(1e6, 9, (-200, 400), (-200, 400))])  # another variant: left out
     first, second = rows(marks_budget.table([f"m={tmp_path}"], "v"))
-    assert first[1:8] == ["1.0M", "6", "2", "1/2", "2/2", "1/2", "0/2"]  # s1 argmax z 2.5; s2 staleness 50 > 49
-    assert second[1:8] == ["2.0M", "11", "2", "2/2", "1/2", "2/2", "1/2"]  # s2 sampled z 2.5
+    assert first[1:8] == ["1M", "6", "2", "1/2", "2/2", "1/2", "0/2"]  # s1 argmax z 2.5; s2 staleness 50 > 49
+    assert second[1:8] == ["2M", "11", "2", "2/2", "1/2", "2/2", "1/2"]  # s2 sampled z 2.5
     assert first[8] == "+5.0..+20.0"
 
 
