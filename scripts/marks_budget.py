@@ -41,14 +41,18 @@ def z_vs(r: dict, gs: dict) -> float:
     return (r["r_avg"] - gs["r_avg"]) / se if se > 0 else math.inf * (r["r_avg"] - gs["r_avg"])
 
 
-def run_dirs(sweep: Path, variant: str | None) -> list[Path]:
+def run_dirs(sweep: Path, variant: str | None, who: str = "marks_budget") -> list[Path]:
+    """The run dirs with evals.csv of a sweep folder (SWEEP/runs/VARIANT__sSEED), or SWEEP itself
+    when it is one run dir; only VARIANT's runs when given. Fails naming the folder when none."""
     if (sweep / "evals.csv").exists():
         return [sweep]
-    runs = sorted(d for d in (sweep / "runs").iterdir() if (d / "evals.csv").exists()) if (sweep / "runs").is_dir() else []
+    runs = []
+    if (sweep / "runs").is_dir():
+        runs = sorted(d for d in (sweep / "runs").iterdir() if (d / "evals.csv").exists())
     if variant:
         runs = [d for d in runs if d.name.split("__s")[0] == variant]
     if not runs:
-        raise SystemExit(f"marks_budget: no runs with evals.csv under {sweep}")
+        raise SystemExit(f"{who}: no runs with evals.csv under {sweep}")
     return runs
 
 

@@ -6,7 +6,7 @@ GS's R_avg on the same episodes as a dashed line; one panel per sweep. PNG and S
     python3 scripts/plot_marks.py SWEEP_DIR|RUN_DIR [...] --out docs/results/x/curves [--variant NAME]
 """
 import argparse
-import csv
+import importlib.util
 from pathlib import Path
 
 import matplotlib
@@ -15,16 +15,20 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 
+_spec = importlib.util.spec_from_file_location("marks_budget", Path(__file__).resolve().parent / "marks_budget.py")
+marks_budget = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(marks_budget)
+
+
 def load(run_dir: Path):
     """GS's R_avg and {policy: [(env-steps in millions, R_avg)]} in the units of unit()."""
-    with open(run_dir / "evals.csv") as f:
-        rows = list(csv.DictReader(f))
-    gs = next(float(r["r_avg"]) for r in rows if r["policy"] == "gs")
+    gs_row, marks = marks_budget.read_marks(run_dir)
+    gs = gs_row["r_avg"]
     scale = unit(gs)[0]
     curves = {}
-    for r in rows:
-        if r["policy"] != "gs":
-            curves.setdefault(r["policy"], []).append((int(r["env_steps"]) / 1e6, float(r["r_avg"]) / scale))
+    for steps, by_policy in marks.items():
+        for policy, r in by_policy.items():
+            curves.setdefault(policy, []).append((steps / 1e6, r["r_avg"] / scale))
     return gs / scale, curves, unit(gs)
 
 
@@ -42,14 +46,7 @@ def main():
     a = p.parse_args()
     fig, axes = plt.subplots(1, len(a.sweeps), figsize=(5.2 * len(a.sweeps), 4.2), squeeze=False)
     for ax, sweep in zip(axes[0], a.sweeps):
-        if (sweep / "evals.csv").exists():  # a single run dir
-            runs = [sweep]
-        else:
-            runs = sorted(d for d in (sweep / "runs").iterdir() if (d / "evals.csv").exists())
-        if a.variant:
-            runs = [d for d in runs if d.name.split("__s")[0] == a.variant]
-        if not runs:
-            raise SystemExit(f"plot_marks: no runs with evals.csv under {sweep}/runs")
+        runs = marks_budget.run_dirs(sweep, a.variant, who="plot_marks")
         gs = None
         for i, run in enumerate(runs):
             gs, curves, (_, unit_name, suffix) = load(run)
