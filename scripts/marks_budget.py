@@ -7,12 +7,14 @@ Each mark is taken as if training had stopped there. Per sweep and mark it print
 the sweep's runs would meet issue 15's targets 1 and 2 at that mark:
 - beat GS by >= 3 standard errors, argmax and sampled. The marks keep each policy's mean and
   standard deviation over their episodes, not the episodes, so the standard error of the
-  difference is the unpaired sqrt(s_a^2/n + s_gs^2/n): larger than the paired one of the final
-  evaluation, so a mark counted here as passing would pass there too;
+  difference is the unpaired sqrt(s_a^2/n + s_gs^2/n), larger than the paired one wherever the
+  policies' returns on the same seeded episodes correlate positively: a conservative count on
+  the mark's own episodes, not a forecast of the final evaluation (other, more episodes);
 - argmax's worst staleness (max over the mark's episodes) at most GS's on the same episodes
   (GS's row is the mark at env-step 0): target 2's staleness half; its other half (no episode
   worse than 1.5 x GS's mean) needs per-episode returns, which the marks do not keep;
-and the mean training seconds to the mark (marks included). The marks' episodes are fewer
+and the mean training seconds to the mark (evals.csv's train_seconds: the marks' own
+evaluations not counted). The marks' episodes are fewer
 than the final evaluation's (eval_episodes), so a mark is a screen, not the target's proof.
 Reads only the result files; trains nothing.
 """
