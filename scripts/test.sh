@@ -1,13 +1,17 @@
 #!/usr/bin/env bash
 # The README's test command: installs what is missing, builds, runs every test (C++ with
 # ctest, Python with pytest). GPU tests skip without a GPU (run scripts/gpu_check.sh there).
+# Each step prints its seconds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/install_deps.sh
-scripts/build.sh
+step() { local t0=$SECONDS; "$@"; echo "test.sh: $1 took $(( SECONDS - t0 )) s"; }
+step scripts/install_deps.sh
+step scripts/build.sh
 BUILD=${BUILD:-build}
-(cd "$BUILD" && ctest --output-on-failure -j "$(nproc)")
+run_ctest() { (cd "$BUILD" && ctest --output-on-failure -j "$(nproc)"); }
+step run_ctest
+run_pytest() { PYTHONPATH="$BUILD/python:python" python3 -m pytest -q python/tests; }
 if [ -d python/tests ] && ls "$BUILD"/python/galopp/_galopp*.so >/dev/null 2>&1; then
-  PYTHONPATH="$BUILD/python:python" python3 -m pytest -q python/tests
+  step run_pytest
 fi
 echo "test.sh: all tests passed"

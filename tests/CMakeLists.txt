@@ -18,6 +18,9 @@ gtest_discover_tests(test_vecenv DISCOVERY_TIMEOUT 120)
 add_executable(test_train test_train.cpp)
 target_link_libraries(test_train PRIVATE galopp_train GTest::gtest_main)
 gtest_discover_tests(test_train DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
+# Properties of single discovered tests (after the discovery's include file, which defines them):
+# the long learning check starts first and carries the label sanitize.sh leaves out.
+set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_SOURCE_DIR}/test_properties.cmake)
 
 # Data-parallel training through the CLI launcher.
 # Data-parallel training (Gloo ranks through the Python module): python/tests/test_distributed.py.

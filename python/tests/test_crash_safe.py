@@ -16,10 +16,12 @@ import galopp
 
 CLI = os.environ.get("GALOPP_CLI", os.path.join(os.path.dirname(os.path.dirname(galopp.__file__)), "..", "galopp"))
 
-# 800 updates of 80 env-steps. Each run is killed after its log has gained 1 to 3 updates
+# 240 updates of 80 env-steps. Each run is killed after its log has gained 1 to 3 updates
 # (plus up to 50 ms, so kills land inside updates and checkpoint writes too): the kills are
-# sized by steps, not seconds, so 20 of them cannot finish the run on any machine speed.
-TOTAL_ENV_STEPS = 64000
+# sized by steps, not seconds, so 20 of them cannot finish the run on any machine speed (20 x
+# (3 + the updates of 50 ms) is far below 240 unless an update takes under 10 ms; one takes
+# ~170 ms on the 2-core machine).
+TOTAL_ENV_STEPS = 19200
 ARGS = ["--set", "map=small_room", "--set", "num_agents=2", "--set", "num_anchors=1", "--set", "sensing_range=5",
         "--set", "episode_length=20", "--set", "num_envs=8", "--set", "rollout_steps=10", "--set", "epochs=2",
         "--set", "minibatches=2", "--set", f"total_env_steps={TOTAL_ENV_STEPS}", "--set", "checkpoint_every_episodes=1",
