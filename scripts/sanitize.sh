@@ -21,5 +21,5 @@ export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 # check of 75 updates (352 s in the regular suite here, far longer instrumented: CI's run of
 # 2026-12-21 was cut at its 90 minutes with this test the only one left). The code it runs is
 # the code the short Trainer.* tests run, and those run here.
-(cd "$BUILD" && ctest --output-on-failure -j "$(nproc)" --timeout 1800 -LE 'hw_e2e|learning')
+(cd "$BUILD" && OMP_NUM_THREADS=${OMP_NUM_THREADS:-1} ctest --output-on-failure --stop-on-failure -j "$(nproc)" --timeout 1800 -LE 'hw_e2e|learning')
 echo "sanitize.sh: C++ suite clean under address,undefined"
