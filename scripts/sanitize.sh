@@ -6,8 +6,8 @@ cd "$(dirname "$0")/.."
 BUILD=${BUILD:-build-asan}
 gen=(); command -v ninja >/dev/null && gen=(-G Ninja)
 # -O1 -g1 (line tables: enough for the sanitizers' stack traces): the torch-heavy files compile
-# in about half the time of -O2 -g (mappo.cpp 140 s against 266 s on the 2-core machine), and
-# the suite's time is LibTorch's, which is not instrumented.
+# in about half the time of -O2 -g (mappo.cpp 140 s against 266 s on the 2-core machine); the
+# build was still 1,259 s of this script's 2,001 s there (2026-12-21).
 [ -f "$BUILD/CMakeCache.txt" ] || cmake -S . -B "$BUILD" "${gen[@]}" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
     -DGALOPP_SANITIZE=address,undefined -DGALOPP_CUDA=OFF -DGALOPP_BUILD_PYTHON=OFF
@@ -19,7 +19,7 @@ export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 # watchdogs are wall-clock bounds, which the sanitizers' slowdown would trip. So does the
 # label learning (tests/test_properties.cmake): Trainer.ShortRunBeatsRandomSearch, a learning
 # check of 75 updates (352 s in the regular suite here, far longer instrumented: CI's run of
-# 2026-12-21 was cut at its 90 minutes with this test the only one left). The code it runs is
+# the twenty-fifth session's submission was cut at its 90 minutes with this test the only one left). The code it runs is
 # the code the short Trainer.* tests run, and those run here.
 (cd "$BUILD" && OMP_NUM_THREADS=${OMP_NUM_THREADS:-1} ctest --output-on-failure --stop-on-failure -j "$(nproc)" --timeout 1800 -LE 'hw_e2e|learning')
 echo "sanitize.sh: C++ suite clean under address,undefined"
