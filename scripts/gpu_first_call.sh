@@ -6,19 +6,25 @@
 #   3. the NCCL group of one (STAGES=nccl) and the trainer's CUDA tests, when 150 s are left,
 #   4. with the seconds left of CALL_LIMIT (default 570), studies 1-5 of seed STUDY_SEED
 #      (default 2; scripts/gpu_studies.sh, resumable, so a cut-off wave is trained again later).
-# Everything comes back under $OUT: summary.txt, *.log, report/, main_cuda_run.tar.gz,
-# studies.tar.gz.
+# The device tool returns at most 8 files, so what comes back under $OUT is packed:
+# report.tar.gz (report/), main_cuda_run.tar.gz, studies.tar.gz, dist_check_logs.tar.gz and
+# logs.tar.gz (summary.txt, files.txt and every *.log, packed on exit).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 O=${OUT:?OUT must name the folder that comes back}
 t0=$(date +%s)
+pack_logs() {
+  cd "$O" || return; shopt -s nullglob; local f=(*.log *.txt)
+  [ "${#f[@]}" -gt 0 ] && tar -czf logs.tar.gz "${f[@]}" && rm -f "${f[@]}"
+}
+trap pack_logs EXIT
 # Seconds left of CALL_LIMIT, at least 1 (timeout 0 would mean no limit).
 since() { echo $(( $(date +%s) - t0 )); }
 left() { local l=$(( ${CALL_LIMIT:-570} - $(since) )); echo $(( l > 0 ? l : 1 )); }
 export TORCH_CUDA_ARCH_LIST=9.0
 # The build alone first (STAGES=none), so the main job, the call's first purpose, runs early.
 # BUILD_TARGETS="galopp _galopp" leaves test_train out, for a call too short for step 3.
-TARGETS="${BUILD_TARGETS:-galopp _galopp test_train}" STAGES=none OUT=$O/build bash scripts/gpu_dist_check.sh > "$O/build.log" 2>&1
+TARGETS="${BUILD_TARGETS:-galopp _galopp test_train}" STAGES=none OUT=/tmp/gpu_first_call_build bash scripts/gpu_dist_check.sh > "$O/build.log" 2>&1
 echo "build done at $(since) s"
 mkdir -p "$O/report"
 TARGETS="galopp _galopp" GALOPP_SKIP_INSTALL=1 BUILD=build-dist REPORT_DIR=$O/report \
@@ -26,6 +32,7 @@ TARGETS="galopp _galopp" GALOPP_SKIP_INSTALL=1 BUILD=build-dist REPORT_DIR=$O/re
 echo "main job rc=$? done at $(since) s"
 tail -5 "$O/main_job.log"
 tar -czf "$O/main_cuda_run.tar.gz" --exclude=checkpoint.pt runs/main_cuda 2>/dev/null
+tar -czf "$O/report.tar.gz" -C "$O" report && rm -rf "$O/report"
 if [ "$(left)" -gt 150 ]; then
   TARGETS="galopp _galopp test_train" STAGES=nccl OUT=$O timeout "$(( $(left) - 60 ))" \
     bash scripts/gpu_dist_check.sh > "$O/dist.log" 2>&1
