@@ -1034,6 +1034,32 @@ TEST(Trainer, KeepBestExportsTheBestValidatedMark) {
   EXPECT_THROW(bad.validate("test"), ValueError);
 }
 
+// The rows of a run's validation.csv (keep_best's), its header checked.
+struct ValidationRow {
+  int64_t steps;
+  std::string policy;
+  int episodes;
+  double r, worst_return, worst_staleness;
+  bool passed;
+};
+std::vector<ValidationRow> validation_rows(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::vector<ValidationRow> rows;
+  std::getline(in, line);
+  EXPECT_EQ(line, "env_steps,policy,episodes,r_avg,r_se,worst_return,worst_staleness_max,passed");
+  while (std::getline(in, line)) {
+    std::istringstream f(line);
+    std::vector<std::string> v;
+    for (std::string x; std::getline(f, x, ',');) v.push_back(x);
+    EXPECT_EQ(v.size(), 8u) << line;
+    if (v.size() != 8u) continue;
+    rows.push_back({std::stoll(v[0]), v[1], std::stoi(v[2]), std::stod(v[3]), std::stod(v[5]), std::stod(v[6]),
+                    v[7] == "1"});
+  }
+  return rows;
+}
+
 // keep_best_guard in a run: validation.csv holds GS's row and one row per mark with the guard's
 // verdict computed from its numbers; policy.pt is the kept mark's, which passed wherever any mark
 // passed; validation_episodes sets the rows' episode count; a resume keeps the rows up to its
@@ -1057,33 +1083,9 @@ TEST(Trainer, KeepBestGuardChoosesAmongMarksWithoutALoop) {
     Trainer t(tiny_env(), config(dir));
     t.train(false, false);
   }
-  struct Row {
-    int64_t steps;
-    std::string policy;
-    int episodes;
-    double r, worst_return, worst_staleness;
-    bool passed;
-  };
-  auto rows_of = [](const std::string& path) {
-    std::ifstream in(path);
-    std::string line;
-    std::vector<Row> rows;
-    std::getline(in, line);
-    EXPECT_EQ(line, "env_steps,policy,episodes,r_avg,r_se,worst_return,worst_staleness_max,passed");
-    while (std::getline(in, line)) {
-      std::istringstream f(line);
-      std::vector<std::string> v;
-      for (std::string x; std::getline(f, x, ',');) v.push_back(x);
-      EXPECT_EQ(v.size(), 8u) << line;
-      if (v.size() != 8u) continue;
-      rows.push_back({std::stoll(v[0]), v[1], std::stoi(v[2]), std::stod(v[3]), std::stod(v[5]), std::stod(v[6]),
-                      v[7] == "1"});
-    }
-    return rows;
-  };
-  const auto rows = rows_of(dir + "/validation.csv");
+  const auto rows = validation_rows(dir + "/validation.csv");
   ASSERT_EQ(rows.size(), 1u + total / 80) << dir;
-  const Row gs = rows[0];
+  const ValidationRow gs = rows[0];
   EXPECT_EQ(gs.policy, "gs");
   bool any_passed = false;
   for (size_t i = 1; i < rows.size(); ++i) {
@@ -1098,7 +1100,7 @@ TEST(Trainer, KeepBestGuardChoosesAmongMarksWithoutALoop) {
   EXPECT_TRUE(j.at("guard").get<bool>());
   EXPECT_EQ(j.at("passed").get<bool>(), any_passed);
   const int64_t kept = j.at("env_steps").get<int64_t>();
-  const auto row = std::find_if(rows.begin(), rows.end(), [&](const Row& r) { return r.steps == kept; });
+  const auto row = std::find_if(rows.begin(), rows.end(), [&](const ValidationRow& r) { return r.steps == kept; });
   ASSERT_NE(row, rows.end()) << kept;
   EXPECT_EQ(row->passed, any_passed);
   // policy.pt is that mark's policy: it scores the row's numbers on the validation episodes.
@@ -1121,7 +1123,7 @@ TEST(Trainer, KeepBestGuardChoosesAmongMarksWithoutALoop) {
     Trainer t(tiny_env(), config(split));
     t.train(true, false);
   }
-  const auto resumed = rows_of(split + "/validation.csv");
+  const auto resumed = validation_rows(split + "/validation.csv");
   ASSERT_EQ(resumed.size(), rows.size());
   for (size_t i = 0; i < rows.size(); ++i) {
     EXPECT_EQ(resumed[i].steps, rows[i].steps);
@@ -1136,6 +1138,54 @@ TEST(Trainer, KeepBestGuardChoosesAmongMarksWithoutALoop) {
   EXPECT_NO_THROW(off.validate("test"));
   off.validation_episodes = -1;
   EXPECT_THROW(off.validate("test"), ValueError);
+}
+
+// keep_best_guard_staleness, here without keep_best_guard: each mark's verdict is "worst validation
+// staleness at most GS's on the same episodes"; the young policy leaves cells staler than GS does on
+// some marks, which fail; policy.pt is a mark that passed wherever one did.
+TEST(Trainer, KeepBestGuardStalenessRejectsMarksStalerThanGS) {
+  EXPECT_TRUE(passes_staleness_guard(323.0, 323.0));   // GS's own worst: passes
+  EXPECT_TRUE(passes_staleness_guard(119.0, 323.0));   // the H100 run's 20M mark
+  EXPECT_FALSE(passes_staleness_guard(324.0, 323.0));  // one step staler than GS
+  EXPECT_FALSE(passes_staleness_guard(400.0, 323.0));  // a cell unseen all episode (rmax 400)
+  torch::set_num_threads(1);
+  EnvConfig env = tiny_env();
+  env.episode_length = 60;  // long enough for staleness to differ from policy to policy
+  const int64_t total = 4 * 10 * 16;
+  const std::string dir = temp_dir("keep_best_guard_staleness");
+  TrainConfig cfg = tiny_train(dir);
+  cfg.total_env_steps = total;
+  cfg.eval_every = 80;
+  cfg.eval_mark_episodes = 2;
+  cfg.keep_best = true;
+  cfg.keep_best_guard_staleness = true;
+  cfg.validation_seed = 5;
+  cfg.validation_episodes = 6;
+  EXPECT_NO_THROW(cfg.validate("test"));
+  {
+    Trainer t(env, cfg);
+    t.train(false, false);
+  }
+  const auto rows = validation_rows(dir + "/validation.csv");
+  ASSERT_EQ(rows.size(), 1u + total / 80) << dir;
+  const ValidationRow gs = rows[0];
+  EXPECT_EQ(gs.policy, "gs");
+  int passed = 0;
+  for (size_t i = 1; i < rows.size(); ++i) {
+    EXPECT_EQ(rows[i].passed, passes_staleness_guard(rows[i].worst_staleness, gs.worst_staleness))
+        << rows[i].steps << ": staleness " << rows[i].worst_staleness << " vs GS " << gs.worst_staleness;
+    passed += rows[i].passed ? 1 : 0;
+  }
+  EXPECT_LT(passed, static_cast<int>(rows.size()) - 1) << "no mark was staler than GS: the test shows nothing";
+  std::ifstream in(dir + "/best.json");
+  const auto j = nlohmann::json::parse(in);
+  EXPECT_TRUE(j.at("guard_staleness").get<bool>());
+  EXPECT_FALSE(j.at("guard").get<bool>());
+  EXPECT_EQ(j.at("passed").get<bool>(), passed > 0);
+  const int64_t kept = j.at("env_steps").get<int64_t>();
+  const auto row = std::find_if(rows.begin(), rows.end(), [&](const ValidationRow& r) { return r.steps == kept; });
+  ASSERT_NE(row, rows.end()) << kept;
+  EXPECT_EQ(row->passed, passed > 0);
 }
 
 // eval_every writes evals.csv: a GS reference row, then argmax and sampled rows at each

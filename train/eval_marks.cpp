@@ -51,10 +51,15 @@ bool passes_guard(double worst_return, double gs_mean_return) {
   return worst_return >= kGuardLoopFactor * gs_mean_return;
 }
 
+bool passes_staleness_guard(double worst_staleness, double gs_worst_staleness) {
+  return worst_staleness <= gs_worst_staleness;
+}
+
 EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const torch::Device& device,
                      int64_t resume_env_steps)
     : env_cfg_(env_cfg),
       guard_(cfg.keep_best_guard),
+      guard_staleness_(cfg.keep_best_guard_staleness),
       path_(cfg.run_dir + "/evals.csv"),
       validation_path_(cfg.run_dir + "/validation.csv"),
       every_(cfg.eval_every),
@@ -87,7 +92,7 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
                                                  [&](int64_t, const std::string& policy, const auto&) {
                                                    have_gs = have_gs || policy == "gs";
                                                  }));
-  if (have_gs && !guard_) return;  // the row is there and nothing else needs GS
+  if (have_gs && !guard_ && !guard_staleness_) return;  // the row is there and nothing else needs GS
   const auto gs = galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), validation_opt_);
   gs_validation_ = {gs.episode_return.mean, gs.episode_return.std / std::sqrt(std::max(1, gs.episodes)),
                     gs.episode_return_min, gs.worst_staleness_max, true};
@@ -110,6 +115,9 @@ EvalMarks::Validation EvalMarks::validate(GaloppNet net, int64_t env_steps) {
   Validation v{m.episode_return.mean, m.episode_return.std / std::sqrt(std::max(1, m.episodes)),
                m.episode_return_min, m.worst_staleness_max, true};
   if (guard_) v.passed = passes_guard(v.worst_return, gs_validation_.r);
+  if (guard_staleness_) {
+    v.passed = v.passed && passes_staleness_guard(v.worst_staleness, gs_validation_.worst_staleness);
+  }
   append_validation(v, env_steps, "galopp");
   return v;
 }

@@ -41,7 +41,7 @@ class EvalMarks {
   void append_validation(const Validation& v, int64_t env_steps, const char* policy) const;
   EnvConfig env_cfg_;
   EvalOptions opt_, validation_opt_;
-  bool guard_ = false;
+  bool guard_ = false, guard_staleness_ = false;
   Validation gs_validation_;  // GS on the validation episodes (keep_best_guard's reference)
   std::string path_, validation_path_;
   int64_t every_ = 0, total_ = 0, last_mark_ = 0;
@@ -65,6 +65,13 @@ constexpr double kKeepBestTolerance = 2.0;
 // the validation episodes (seeds 18 and 22, docs/results/quick_cpu, "The loop guard").
 constexpr double kGuardLoopFactor = 2.0;
 bool passes_guard(double worst_return, double gs_mean_return);
+// keep_best_guard_staleness's further test: the worst staleness of the validation episodes (max
+// over them) at most GS's on the same episodes, target 2's second half. It is for open_room,
+// whose argmax policy can leave a corner cell unseen for a whole episode without any episode
+// near 2 x GS: the thirtieth session's H100 run (docs/results/main_cuda_h100_session30) left
+// cells (25, 6) and (26, 4) unseen from the start in 2 of 100 episodes (worst staleness 400,
+// GS's 323) while its worst episode was 0.94 x GS's mean; its marks at 17.5M and 20M had 84 and 119.
+bool passes_staleness_guard(double worst_staleness, double gs_worst_staleness);
 class KeepBest {
  public:
   struct Mark {

@@ -692,6 +692,7 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
         j["tolerance_se"] = kKeepBestTolerance;
         j["validation_seed"] = cfg_.validation_seed;
         j["guard"] = cfg_.keep_best_guard;
+        j["guard_staleness"] = cfg_.keep_best_guard_staleness;
         j["passed"] = keep.any_passed();
         j["guarded"] = track_json(keep.guarded);
         j["all"] = track_json(keep.all);
@@ -719,10 +720,10 @@ bool Trainer::train(bool resume, bool progress, int64_t stop_at_env_steps, doubl
                  "seed {}; the best mark: {} env-steps, {:.6g} +- {:.3g}){}\n",
                  keep.kept().env_steps, keep.kept().r, keep.kept().se, cfg_.validation_seed, keep.best().env_steps,
                  keep.best().r, keep.best().se,
-                 !cfg_.keep_best_guard ? ""
+                 !(cfg_.keep_best_guard || cfg_.keep_best_guard_staleness) ? ""
                  : keep.any_passed()
-                     ? "; it passed keep_best_guard"
-                     : "; no mark passed keep_best_guard (validation.csv), so it was chosen among all marks");
+                     ? "; it passed the guard"
+                     : "; no mark passed the guard (validation.csv), so it was chosen among all marks");
     }
     export_policy(cfg_.run_dir + "/policy.pt");
   }

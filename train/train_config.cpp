@@ -63,6 +63,7 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_INT64(C, validation_seed),
       GALOPP_KEY_INT(C, validation_episodes),
       GALOPP_KEY_BOOL(C, keep_best_guard),
+      GALOPP_KEY_BOOL(C, keep_best_guard_staleness),
       GALOPP_KEY_CHOICE(C, tensorboard, "auto", "on", "off"),
       GALOPP_KEY_BOOL(C, profile),
       GALOPP_KEY_INT(C, trace_update),
