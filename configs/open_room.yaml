@@ -40,3 +40,14 @@ train:
   eval_mark_episodes: 50
   run_dir: runs/open_room
   eval_episodes: 100
+  # The staleness guard (docs/DECISIONS.md): the policy handed over is the latest mark within the
+  # noise of the best among those whose 100 validation episodes (env seed 1, not the evaluation's
+  # seed 0) have no episode worse than 2 x GS's mean and a worst staleness at most GS's. On an
+  # H100, seeds 1-6 at 30M: argmax worst staleness 84-203 against GS's 323 on 6 of 6 seeds; seed 1
+  # trains as the thirtieth session's main job did (the same marks) and without the guard hands
+  # over its 30M mark (worst staleness 400) instead of its 20M one (203)
+  # (docs/results/guard_h100_session31).
+  keep_best: true
+  keep_best_guard: true
+  keep_best_guard_staleness: true
+  validation_episodes: 100

@@ -86,8 +86,15 @@ class Study:
     configurations: list[Configuration]
 
 
+# The studies train the map configs' recipe as their seeds so far ran it (studies 1-5: seeds 1
+# and 2, fifteenth and thirty-first sessions; study 6 at 30M: seeds 1-3), before the staleness
+# guard joined configs/open_room.yaml (thirty-first session): the guard only chooses which mark
+# is handed over, and every seed of a study is to be trained alike.
+STUDY_OVERRIDES = ["keep_best=false"]
+
+
 def _open_room(label, overrides, params, smoke=()):
-    return Configuration(label, "configs/open_room.yaml", list(overrides), params, list(smoke))
+    return Configuration(label, "configs/open_room.yaml", list(overrides) + STUDY_OVERRIDES, params, list(smoke))
 
 
 def _random_map(density_pct: int) -> Configuration:
@@ -135,7 +142,8 @@ STUDIES: list[Study] = [
           "l = 7, rho = 20, decentralized maps",
           "GALOPP beats RS, RSEC and GS on every map; GS is the best baseline",
           "map", "map",
-          [Configuration(m, f"configs/{m}.yaml", [], {"map": m}) for m in ("open_room", "two_room", "four_room")]),
+          [Configuration(m, f"configs/{m}.yaml", list(STUDY_OVERRIDES), {"map": m})
+           for m in ("open_room", "two_room", "four_room")]),
     Study("trajectories", "Trajectories",
           "an evaluation episode (env seed 0, episode 0) of the baselines study's argmax policy of the first "
           "seed on each map, rendered; per agent the share of steps in each region of the map",
