@@ -1,0 +1,44 @@
+"""scripts/plot_guard.py: the staleness guard's figure from a sweep's result files."""
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+spec = importlib.util.spec_from_file_location("plot_guard", ROOT / "scripts" / "plot_guard.py")
+plot_guard = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(plot_guard)
+
+EVALS = "env_steps,train_seconds,policy,episodes,r_avg,r_std,worst_staleness_max,disconnection_pct,eval_seconds\n"
+VALIDATION = "env_steps,policy,episodes,r_avg,r_se,worst_return,worst_staleness_max,passed\n"
+
+
+def run(root: Path, name: str, marks, kept):
+    """marks: [(env_steps, validation staleness, marks staleness)]; GS's worst staleness 323 / 317."""
+    d = root / "runs" / name
+    d.mkdir(parents=True)
+    (d / "evals.csv").write_text(EVALS + "0,0,gs,50,-3e6,2e5,317,3,0.1\n" + "".join(
+        f"{s},{s / 1e5},galopp,50,-2e6,1e5,{m},0,0.1\n{s},{s / 1e5},galopp-sampled,50,-2e6,1e5,{m},0,0.1\n"
+        for s, _, m in marks))
+    (d / "validation.csv").write_text(VALIDATION + "0,gs,100,-3e6,2e4,-3.6e6,323,1\n" + "".join(
+        f"{s},galopp,100,-2e6,1e4,-2.5e6,{v},{int(v <= 323)}\n" for s, v, _ in marks))
+    (d / "best.json").write_text(json.dumps({"env_steps": kept}) + "\n")
+
+
+def test_one_panel_per_seed_written_as_png_and_svg(tmp_path):
+    run(tmp_path, "guard__s1", [(2_500_000, 400, 400), (5_000_000, 117, 119), (7_500_000, 400, 400)], 5_000_000)
+    run(tmp_path, "guard__s2", [(2_500_000, 150, 140), (5_000_000, 100, 90), (7_500_000, 95, 93)], 7_500_000)
+    run(tmp_path, "other__s1", [(2_500_000, 400, 400)], 2_500_000)
+    out = tmp_path / "fig"
+    plot_guard.main([str(tmp_path), "--out", str(out), "--variant", "guard"])
+    for ext in ("png", "svg"):
+        assert (tmp_path / f"fig.{ext}").stat().st_size > 1000
+    svg = (tmp_path / "fig.svg").read_text()
+    assert "guard__s1" in svg and "guard__s2" in svg and "other__s1" not in svg
+
+
+def test_a_sweep_without_validation_rows_is_refused(tmp_path):
+    (tmp_path / "runs" / "base__s1").mkdir(parents=True)
+    with pytest.raises(SystemExit, match="no run with a validation.csv"):
+        plot_guard.main([str(tmp_path), "--out", str(tmp_path / "fig")])
