@@ -325,7 +325,13 @@ def import_runs(studies: list[Study], seeds: list[int], sets: list[str], out: Pa
 
 
 def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, time_limit: float, quiet: bool,
-                max_runs: int = 0) -> bool:
+                max_runs: int = 0, deadline: float = 0) -> bool:
+    """Trains the cells not done yet (at most max_runs runs). deadline > 0 (seconds from the
+    start of the training): a run starts only if it is expected to end before it, so that a
+    call bounded from outside (scripts/gpu_studies.sh's timeout) still ends with its tables and
+    its calls.jsonl line; the runs left are the next call's. Expected: the longest wall time of
+    this call's finished runs, before any has finished the wave estimate (budget x parallel /
+    AGGREGATE_STEPS_PER_S)."""
     owners, followers, copies = plan(studies, seeds, sets, out)
     if max_runs > 0:  # the first max_runs runs this call; the next call resumes with the rest
         owners = dict(list(owners.items())[:max_runs])
@@ -345,9 +351,20 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
     print(f"experiments: {len(jobs)} runs to train, {len(followers)} shared with another study in this call, "
           f"{len(copies)} copied from earlier runs; {parallel} at a time", flush=True)
 
+    walls: list[float] = []
+
     def run(job):
         sw, j, key = job
+        if deadline > 0:
+            c = next(c for st in studies for c in st.configurations if c.label == j[0] and st.name == sw.out.name)
+            expected = max(walls) if walls else budget_of(c, sets) * max(1, parallel) / AGGREGATE_STEPS_PER_S
+            if time.time() - t0 + expected > deadline:
+                print(f"experiments: {sw.out.name}/{j[0]} seed {j[2]} not started: expected {expected:.0f} s, "
+                      f"{deadline - (time.time() - t0):.0f} s left before the deadline", flush=True)
+                return None
+        started = time.time()
         row = sw.run(j)
+        walls.append(time.time() - started)
         if row["status"] == "ok":
             for fst, fc, fseed, (ost, oc) in followers:
                 if (ost.name, oc.label, fseed) == (sw.out.name, j[0], j[2]):
@@ -356,17 +373,23 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
 
     t0 = time.time()
     with cf.ThreadPoolExecutor(max_workers=max(1, parallel)) as pool:
-        rows = list(pool.map(run, jobs))
+        results = list(pool.map(run, jobs))
     wall = time.time() - t0
+    rows = [r for r in results if r is not None]
+    skipped = len(results) - len(rows)
+    if skipped:
+        print(f"experiments: {skipped} runs not started before the deadline of {deadline:.0f} s: "
+              f"the next call's", flush=True)
     for sw in sweeps.values():
         sw.finish(wall, parallel)
     steps = sum(r.get("env_steps", 0) or 0 for r in rows)
-    print(f"experiments: {len(jobs)} runs in {wall:.0f} s: {steps / wall if jobs and wall > 0 else 0:,.0f} "
+    print(f"experiments: {len(rows)} runs in {wall:.0f} s: {steps / wall if rows and wall > 0 else 0:,.0f} "
           f"env-steps/s aggregate", flush=True)
-    if jobs:
-        log_call(out, {"studies": [s.name for s in studies], "runs": len(jobs), "parallel": parallel,
+    if rows:
+        log_call(out, {"studies": [s.name for s in studies], "runs": len(rows), "parallel": parallel,
                        "wall_seconds": round(wall, 1), "env_steps": steps,
-                       "failed": sum(r["status"] != "ok" for r in rows)})
+                       "failed": sum(r["status"] != "ok" for r in rows),
+                       **({"deadline_seconds": deadline, "not_started": skipped} if deadline > 0 else {})})
     return all(r["status"] == "ok" for r in rows)
 
 
@@ -594,6 +617,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--time-limit", type=float, default=0, help="per-run --time-limit seconds (0: none)")
     ap.add_argument("--max-runs", type=int, default=0,
                     help="train at most this many runs in this call (0: all); a later call resumes")
+    ap.add_argument("--deadline", type=float, default=0,
+                    help="seconds: start no run that is expected to end after this (0: none); the runs left "
+                         "are the next call's, as with --max-runs")
     ap.add_argument("--smoke", action="store_true", help="tiny CPU budgets (numbers mean nothing)")
     ap.add_argument("--estimate", action="store_true", help="print the runs and the GPU estimate, run nothing")
     ap.add_argument("--render-steps", type=int, default=None, help="trajectories: steps rendered (default T - 1)")
@@ -639,7 +665,7 @@ def main(argv: list[str] | None = None) -> int:
     if trained and owners and not Path(a.binary).exists():
         raise SystemExit(f"experiments: {a.binary} not found (build first: scripts/build.sh)")
     ok = run_studies(trained, seeds, sets, out, a.parallel, a.binary, a.time_limit, a.quiet,
-                                a.max_runs) if trained else True
+                     a.max_runs, a.deadline) if trained else True
     missing = []
     for st in trained:
         missing += write_table(st, seeds, out, command, sets)
@@ -647,8 +673,8 @@ def main(argv: list[str] | None = None) -> int:
         missing += run_trajectories(seeds, out, a.render_steps, a.render_every, command)
     for m in missing:
         print(f"experiments: missing {m}")
-    # With --max-runs, cells not run yet are the next call's work, not an error.
-    later = a.max_runs > 0 and all(m.endswith("(not run)") for m in missing)
+    # With --max-runs or --deadline, cells not run yet are the next call's work, not an error.
+    later = (a.max_runs > 0 or a.deadline > 0) and all(m.endswith("(not run)") for m in missing)
     print(f"experiments: tables in {out}/<study>/table.csv and table.json"
           + (f"; {len(missing)} cells missing" if missing else "")
           + ("; pass the same command again to train them" if missing and later else ""))

@@ -7,7 +7,8 @@
 # which travels with the working tree, so a fresh machine resumes where the last call
 # stopped), and tars RESULTS to $OUT/studies.tar.gz: everything but checkpoints and weights,
 # except the baselines study's policy.pt, which the trajectories study renders.
-# STUDIES_LIMIT (seconds, default 530) bounds the experiments so the call stays under ~9 minutes:
+# STUDIES_LIMIT (seconds, default 530) bounds the experiments so the call stays under ~9 minutes
+# (experiments.py --deadline starts no run it expects to end after STUDIES_LIMIT - 25 s):
 # one wave of 8 runs of 30M env-steps takes ~350 s on an H100 (688k env-steps/s aggregate).
 # Unpack the archive here with: tar -xzf <files_at>/studies.tar.gz -C docs/results
 set -uo pipefail
@@ -35,8 +36,12 @@ if [ "$(cat /tmp/mps_state 2>/dev/null)" = on ]; then
   export CUDA_MPS_PIPE_DIRECTORY=/tmp/mps_pipe CUDA_MPS_LOG_DIRECTORY=/tmp/mps_log
 fi
 t1=$(date +%s)
-PYTHONUNBUFFERED=1 timeout "${STUDIES_LIMIT:-530}" python3 scripts/experiments.py --only "$studies" \
-  --binary "$BUILD/galopp" --out "$RESULTS" --set device=cuda --parallel "$MAX_RUNS" --max-runs "$MAX_RUNS" "$@" \
+# --deadline: no run starts that is expected to end after STUDIES_LIMIT - 25 s, so the call ends by
+# itself with its tables and calls.jsonl line; the timeout stays as the backstop.
+limit=${STUDIES_LIMIT:-530}
+PYTHONUNBUFFERED=1 timeout "$limit" python3 scripts/experiments.py --only "$studies" \
+  --binary "$BUILD/galopp" --out "$RESULTS" --set device=cuda --parallel "$MAX_RUNS" --max-runs "$MAX_RUNS" \
+  --deadline $(( limit > 60 ? limit - 25 : limit )) "$@" \
   > "$OUT/experiments.log" 2>&1
 rc=$?
 echo "experiments --only $studies: rc=$rc in $(( $(date +%s) - t1 )) s (call so far $(( $(date +%s) - t0 )) s)"

@@ -131,6 +131,23 @@ def test_a_smoke_suite_writes_every_cell_and_resumes(tmp_path):
             assert (out / name / f).stat().st_size > 0
 
 
+@needs_binary
+def test_a_deadline_starts_no_run_that_would_end_after_it_and_the_call_still_writes_its_tables(tmp_path):
+    # A deadline shorter than any run's expected time: nothing starts, the cells are the next
+    # call's (rc 0, as with --max-runs), the tables name them, no calls.jsonl line (nothing ran).
+    out = tmp_path / "studies"
+    args = ["--smoke", "--only", "map_sharing", "--seeds", "1", "--parallel", "1", "--binary", str(BINARY),
+            "--out", str(out), "--deadline", "1e-9"]
+    r = run_script("experiments.py", *args, env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path)))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "2 runs not started before the deadline" in r.stdout, r.stdout
+    doc = json.loads((out / "map_sharing" / "table.json").read_text())
+    assert sorted(doc["missing"]) == ["map_sharing/centralized seed 1 (not run)",
+                                      "map_sharing/decentralized seed 1 (not run)"]
+    assert not (out / "calls.jsonl").exists()
+    assert not (out / "map_sharing" / "runs").exists() or not any((out / "map_sharing" / "runs").iterdir())
+
+
 @pytest.mark.skipif(not (SMOKE_RESULTS / "baselines" / "results.jsonl").exists(),
                     reason=f"no committed smoke results under {SMOKE_RESULTS}")
 def test_runs_trained_outside_the_suite_fill_only_the_cells_of_their_exact_configuration(tmp_path):
