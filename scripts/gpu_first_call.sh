@@ -3,7 +3,8 @@
 # so the call's command stays short and a successful start is used to the end:
 #   1. the build (scripts/gpu_dist_check.sh STAGES=none: build-dist),
 #   2. the main job on the GPU (scripts/main_job.sh; the report under $OUT/report),
-#   3. the NCCL group of one (STAGES=nccl) and the trainer's CUDA tests, when 150 s are left,
+#   3. the NCCL group of one (STAGES=nccl) and the trainer's CUDA tests, when 150 s are left
+#      (SKIP_CHECKS=1 leaves them out: they passed on an H100 in the thirtieth session),
 #   4. with the seconds left of CALL_LIMIT (default 570), studies 1-5 of seed STUDY_SEED
 #      (default 2; scripts/gpu_studies.sh, resumable, so a cut-off wave is trained again later).
 # The device tool returns at most 8 files, so what comes back under $OUT is packed:
@@ -33,7 +34,7 @@ echo "main job rc=$? done at $(since) s"
 tail -5 "$O/main_job.log"
 tar -czf "$O/main_cuda_run.tar.gz" --exclude=checkpoint.pt runs/main_cuda 2>/dev/null
 tar -czf "$O/report.tar.gz" -C "$O" report && rm -rf "$O/report"
-if [ "$(left)" -gt 150 ]; then
+if [ "${SKIP_CHECKS:-0}" != 1 ] && [ "$(left)" -gt 150 ]; then
   TARGETS="galopp _galopp test_train" STAGES=nccl OUT=$O timeout "$(( $(left) - 60 ))" \
     bash scripts/gpu_dist_check.sh > "$O/dist.log" 2>&1
   cat "$O/summary.txt"
