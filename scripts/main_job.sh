@@ -42,6 +42,21 @@ if [ "${1:-}" != --baselines-only ]; then
     echo
     cat "$out/.train_table.txt"
     echo
+    # keep_best (both presets): which mark the policy is, and whether it passed the guard.
+    if [ -f "$run_dir/best.json" ]; then
+      python3 - "$run_dir/best.json" "$config" <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1]))
+tests = [t for t, on in (("no validation episode beyond 2 x GS's mean", j.get("guard")),
+                         ("a worst staleness at most GS's", j.get("guard_staleness"))) if on]
+guard = (f"; it passed the guard ({' and '.join(tests)})" if j.get("passed")
+         else "; no mark passed the guard, so it was chosen among all marks") if tests else ""
+print(f"The policy is the training's mark at {j['env_steps']:,} env-steps, chosen by keep_best ({sys.argv[2]}) "
+      f"on validation episodes (env seed {j.get('validation_seed', 1)}, not the evaluation's 0): the latest mark "
+      f"within the noise of the best{guard} (validation.csv in the run dir).")
+print()
+PY
+    fi
   } >> "$report"
   cp "$run_dir/eval.json" "$out/galopp_eval_${device}.json"
   if [ -f "$run_dir/evals.csv" ]; then
