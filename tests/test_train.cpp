@@ -1060,6 +1060,21 @@ std::vector<ValidationRow> validation_rows(const std::string& path) {
   return rows;
 }
 
+// A tiny run with keep_best on: marks every 80 env-steps of 2 episodes, 6 validation episodes
+// (env seed 5), and the guard's two tests as asked.
+TrainConfig guarded_train(const std::string& dir, int64_t total, bool guard, bool staleness) {
+  TrainConfig cfg = tiny_train(dir);
+  cfg.total_env_steps = total;
+  cfg.eval_every = 80;
+  cfg.eval_mark_episodes = 2;
+  cfg.keep_best = true;
+  cfg.keep_best_guard = guard;
+  cfg.keep_best_guard_staleness = staleness;
+  cfg.validation_seed = 5;
+  cfg.validation_episodes = 6;
+  return cfg;
+}
+
 // keep_best_guard in a run: validation.csv holds GS's row and one row per mark with the guard's
 // verdict computed from its numbers; policy.pt is the kept mark's, which passed wherever any mark
 // passed; validation_episodes sets the rows' episode count; a resume keeps the rows up to its
@@ -1067,17 +1082,7 @@ std::vector<ValidationRow> validation_rows(const std::string& path) {
 TEST(Trainer, KeepBestGuardChoosesAmongMarksWithoutALoop) {
   torch::set_num_threads(1);
   const int64_t total = 4 * 10 * 16;
-  auto config = [&](const std::string& dir) {
-    TrainConfig cfg = tiny_train(dir);
-    cfg.total_env_steps = total;
-    cfg.eval_every = 80;
-    cfg.eval_mark_episodes = 2;
-    cfg.keep_best = true;
-    cfg.keep_best_guard = true;
-    cfg.validation_seed = 5;
-    cfg.validation_episodes = 6;
-    return cfg;
-  };
+  auto config = [&](const std::string& dir) { return guarded_train(dir, total, true, false); };
   const std::string dir = temp_dir("keep_best_guard");
   {
     Trainer t(tiny_env(), config(dir));
@@ -1153,14 +1158,7 @@ TEST(Trainer, KeepBestGuardStalenessRejectsMarksStalerThanGS) {
   env.episode_length = 60;  // long enough for staleness to differ from policy to policy
   const int64_t total = 4 * 10 * 16;
   const std::string dir = temp_dir("keep_best_guard_staleness");
-  TrainConfig cfg = tiny_train(dir);
-  cfg.total_env_steps = total;
-  cfg.eval_every = 80;
-  cfg.eval_mark_episodes = 2;
-  cfg.keep_best = true;
-  cfg.keep_best_guard_staleness = true;
-  cfg.validation_seed = 5;
-  cfg.validation_episodes = 6;
+  const TrainConfig cfg = guarded_train(dir, total, false, true);
   EXPECT_NO_THROW(cfg.validate("test"));
   {
     Trainer t(env, cfg);
