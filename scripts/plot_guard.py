@@ -35,12 +35,13 @@ def main(argv=None):
     if not runs:
         raise SystemExit(f"plot_guard: no run with a validation.csv under {a.sweep}/runs")
     cols = min(3, len(runs))
-    fig, axes = plt.subplots((len(runs) + cols - 1) // cols, cols, figsize=(4.2 * cols, 3.2 * ((len(runs) + cols - 1) // cols)),
-                             squeeze=False, sharey=True)
+    lines = (len(runs) + cols - 1) // cols
+    fig, axes = plt.subplots(lines, cols, figsize=(4.2 * cols, 3.2 * lines), squeeze=False, sharey=True)
     for ax, run in zip(axes.flat, runs):
         val, ev = run / "validation.csv", run / "evals.csv"
         kept = json.loads((run / "best.json").read_text())["env_steps"]
-        for path, label, colour in ((val, "validation (env seed 1)", "tab:blue"), (ev, "marks (env seed 0)", "tab:orange")):
+        for path, label, colour in ((val, "validation (env seed 1)", "tab:blue"),
+                                    (ev, "marks (env seed 0)", "tab:orange")):
             pts = [(s / 1e6, w) for s, w in rows(path, "galopp") if s > 0]
             ax.plot([x for x, _ in pts], [y for _, y in pts], "o-", ms=3, color=colour, label=f"argmax, {label}")
             ax.axhline(rows(path, "gs")[0][1], ls="--", color=colour, lw=1, label=f"GS, {label}")

@@ -1054,8 +1054,8 @@ std::vector<ValidationRow> validation_rows(const std::string& path) {
     for (std::string x; std::getline(f, x, ',');) v.push_back(x);
     EXPECT_EQ(v.size(), 8u) << line;
     if (v.size() != 8u) continue;
-    rows.push_back({std::stoll(v[0]), v[1], std::stoi(v[2]), std::stod(v[3]), std::stod(v[5]), std::stod(v[6]),
-                    v[7] == "1"});
+    rows.push_back(
+        {std::stoll(v[0]), v[1], std::stoi(v[2]), std::stod(v[3]), std::stod(v[5]), std::stod(v[6]), v[7] == "1"});
   }
   return rows;
 }

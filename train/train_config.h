@@ -85,10 +85,10 @@ struct TrainConfig {
                                        // worse than 2 x GS's mean on the same episodes (a loop) once
                                        // one has; before that, among all marks (train/eval_marks.h);
                                        // no effect without keep_best
-  bool keep_best_guard_staleness = false;  // keep_best's marks also fail the guard when their worst
-                                           // validation staleness (max over the episodes) is above
-                                           // GS's on the same episodes (issue 15's target 2; with or
-                                           // without keep_best_guard); no effect without keep_best
+  // keep_best_guard_staleness: keep_best's marks also fail the guard when their worst validation
+  // staleness (max over the episodes) is above GS's on the same episodes (issue 15's target 2;
+  // with or without keep_best_guard); no effect without keep_best.
+  bool keep_best_guard_staleness = false;
   std::string tensorboard = "auto";    // TensorBoard scalars in run_dir while the run goes (python3 -m
                                        // galopp.tensorboard, started and stopped by galopp train): on,
                                        // off, or auto (on when python3 can import the follower; no wait)
