@@ -329,9 +329,10 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
     """Trains the cells not done yet (at most max_runs runs). deadline > 0 (seconds from the
     start of the training): a run starts only if it is expected to end before it, so that a
     call bounded from outside (scripts/gpu_studies.sh's timeout) still ends with its tables and
-    its calls.jsonl line; the runs left are the next call's. Expected: the longest wall time of
-    this call's finished runs, before any has finished the wave estimate (budget x parallel /
-    AGGREGATE_STEPS_PER_S)."""
+    its calls.jsonl line; the runs left are the next call's. Expected: the run's budget at the
+    slowest rate (env-steps per wall second) of this call's finished runs, and never less than
+    the wave estimate (budget x parallel / AGGREGATE_STEPS_PER_S). A rate, not a wall time: the
+    first run to end is the shortest (fewer agents, a resumed run), not a typical one."""
     owners, followers, copies = plan(studies, seeds, sets, out)
     if max_runs > 0:  # the first max_runs runs this call; the next call resumes with the rest
         owners = dict(list(owners.items())[:max_runs])
@@ -351,20 +352,24 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
     print(f"experiments: {len(jobs)} runs to train, {len(followers)} shared with another study in this call, "
           f"{len(copies)} copied from earlier runs; {parallel} at a time", flush=True)
 
-    walls: list[float] = []
+    rates: list[float] = []  # env-steps per wall second of this call's finished runs
 
     def run(job):
         sw, j, key = job
         if deadline > 0:
             c = next(c for st in studies for c in st.configurations if c.label == j[0] and st.name == sw.out.name)
-            expected = max(walls) if walls else budget_of(c, sets) * max(1, parallel) / AGGREGATE_STEPS_PER_S
+            budget = budget_of(c, sets)
+            expected = budget * max(1, parallel) / AGGREGATE_STEPS_PER_S
+            if rates:
+                expected = max(expected, budget / min(rates))
             if time.time() - t0 + expected > deadline:
                 print(f"experiments: {sw.out.name}/{j[0]} seed {j[2]} not started: expected {expected:.0f} s, "
                       f"{deadline - (time.time() - t0):.0f} s left before the deadline", flush=True)
                 return None
         started = time.time()
         row = sw.run(j)
-        walls.append(time.time() - started)
+        if row["status"] == "ok" and row.get("env_steps") and time.time() > started:
+            rates.append(row["env_steps"] / (time.time() - started))
         if row["status"] == "ok":
             for fst, fc, fseed, (ost, oc) in followers:
                 if (ost.name, oc.label, fseed) == (sw.out.name, j[0], j[2]):

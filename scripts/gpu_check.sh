@@ -76,7 +76,7 @@ if [ "${SKIP_TRAIN:-0}" != 1 ] && want train; then
   for prec in ${PRECISIONS:-tf32 bf16 fp32}; do
     mkdir -p "$OUT/train_$prec"
     $(limit 40) "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
-      --set total_env_steps=${TRAIN_STEPS:-2457600} --set minibatches=8 --set precision=$prec --set profile=true \
+      --set keep_best=false --set total_env_steps=${TRAIN_STEPS:-2457600} --set minibatches=8 --set precision=$prec --set profile=true \
       --set trace_update=$([ $prec = tf32 ] && echo 3 || echo 0) \
       --set run_dir="$OUT/train_$prec" --no-eval --quiet > "$OUT/train_$prec.log" 2>&1
     status "train $prec (open_room, E=4096)" "rc=$? $(tail -1 "$OUT/train_$prec/progress.csv" | cut -d, -f1-3) [$(elapsed)]"
@@ -94,7 +94,7 @@ if [ "${SKIP_TRAIN:-0}" != 1 ] && want train; then
     mkdir -p "$OUT/trainv_$name"
     # shellcheck disable=SC2086
     $(limit ${TV_LIMIT:-40}) "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda --set num_envs=4096 \
-      --set total_env_steps=1638400 --set minibatches=8 --set precision=tf32 --set profile=true $args \
+      --set keep_best=false --set total_env_steps=1638400 --set minibatches=8 --set precision=tf32 --set profile=true $args \
       --set run_dir="$OUT/trainv_$name" --no-eval --quiet > "$OUT/trainv_$name.log" 2>&1
     # After warm-up: the mean per-update sps from update 4 on (the graphs are captured in update 2).
     mean=$(awk -F, 'NR > 1 && $1 >= 4 { s += $3; n++ } END { if (n) printf "%.0f over %d updates", s / n, n }' \

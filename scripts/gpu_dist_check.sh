@@ -37,7 +37,7 @@ export PYTHONPATH="$PWD/$BUILD/python:$PWD/python"
 
 if want nccl; then
   common=(--config configs/open_room.yaml --set device=cuda --set total_env_steps=${NCCL_STEPS:-2048000}
-          --set eval_every=0 --set tensorboard=off --no-eval --quiet)
+          --set eval_every=0 --set keep_best=false --set tensorboard=off --no-eval --quiet)
   rank1=(env WORLD_SIZE=1 RANK=0 LOCAL_RANK=0 MASTER_ADDR=127.0.0.1 GALOPP_FORCE_PROCESS_GROUP=1)
   timeout 45 "$BUILD/galopp" train "${common[@]}" --set run_dir="$W/none" > "$W/none.log" 2>&1
   status "no process group" "rc=$? [$(elapsed)]"

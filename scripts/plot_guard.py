@@ -30,17 +30,23 @@ def main(argv=None):
     ap.add_argument("--out", required=True, help="output path without extension")
     ap.add_argument("--variant", default=None, help="only this variant's runs")
     a = ap.parse_args(argv)
-    runs = sorted(p for p in (Path(a.sweep) / "runs").iterdir()
-                  if (p / "validation.csv").exists() and (a.variant is None or p.name.startswith(a.variant + "__")))
+    root = Path(a.sweep) / "runs"
+    if not root.is_dir():
+        raise SystemExit(f"plot_guard: {root}: no such folder (a sweep's output holds runs/)")
+    # A run has its validation rows and keep_best's choice once its first mark is done.
+    runs = sorted(p for p in root.iterdir()
+                  if (p / "validation.csv").exists() and (p / "best.json").exists()
+                  and (a.variant is None or p.name.startswith(a.variant + "__")))
     if not runs:
-        raise SystemExit(f"plot_guard: no run with a validation.csv under {a.sweep}/runs")
+        raise SystemExit(f"plot_guard: no run with a validation.csv and a best.json under {root}")
     cols = min(3, len(runs))
     lines = (len(runs) + cols - 1) // cols
     fig, axes = plt.subplots(lines, cols, figsize=(4.2 * cols, 3.2 * lines), squeeze=False, sharey=True)
     for ax, run in zip(axes.flat, runs):
         val, ev = run / "validation.csv", run / "evals.csv"
-        kept = json.loads((run / "best.json").read_text())["env_steps"]
-        for path, label, colour in ((val, "validation (env seed 1)", "tab:blue"),
+        best = json.loads((run / "best.json").read_text())
+        kept = best["env_steps"]
+        for path, label, colour in ((val, f"validation (env seed {best.get('validation_seed', 1)})", "tab:blue"),
                                     (ev, "marks (env seed 0)", "tab:orange")):
             pts = [(s / 1e6, w) for s, w in rows(path, "galopp") if s > 0]
             ax.plot([x for x, _ in pts], [y for _, y in pts], "o-", ms=3, color=colour, label=f"argmax, {label}")

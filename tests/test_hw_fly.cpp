@@ -464,6 +464,7 @@ TEST(Fly, TrainedPolicyHundredStepsMatchThePrediction) {
                    "--set",     "epochs=1",
                    "--set",     "minibatches=1",
                    "--set",     "device=cpu",
+                   "--set",     "keep_best=false",  // one mark: nothing to choose, no validations
                    "--set",     "run_dir=" + run,
                    "--no-eval", "--quiet"},
                   run + ".train.txt");

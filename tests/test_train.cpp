@@ -1184,6 +1184,35 @@ TEST(Trainer, KeepBestGuardStalenessRejectsMarksStalerThanGS) {
   const auto row = std::find_if(rows.begin(), rows.end(), [&](const ValidationRow& r) { return r.steps == kept; });
   ASSERT_NE(row, rows.end()) << kept;
   EXPECT_EQ(row->passed, passed > 0);
+  // A resume must score GS's reference again (this guard alone needs it). In 20-step episodes
+  // every policy leaves some cell unseen all episode (worst staleness 20, GS's too), so every
+  // mark passes; a resumed run whose reference were missing would fail its marks. Stopped at 6
+  // of 16 updates and resumed: the rows and the choice of the run without a break.
+  auto short_run = [&](const std::string& name, bool split) {
+    const std::string d = temp_dir(name);
+    if (split) {
+      Trainer t(tiny_env(), guarded_train(d, total, false, true));
+      t.train(false, false, 4 * 10 * 6);
+    }
+    Trainer t(tiny_env(), guarded_train(d, total, false, true));
+    t.train(split, false);
+    return d;
+  };
+  const std::string whole = short_run("keep_best_guard_staleness_whole", false);
+  const std::string split = short_run("keep_best_guard_staleness_split", true);
+  const auto whole_rows = validation_rows(whole + "/validation.csv");
+  const auto resumed = validation_rows(split + "/validation.csv");
+  ASSERT_EQ(resumed.size(), whole_rows.size());
+  ASSERT_EQ(whole_rows.size(), 1u + total / 80);
+  for (size_t i = 1; i < whole_rows.size(); ++i) {
+    EXPECT_TRUE(whole_rows[i].passed) << whole_rows[i].steps << ": " << whole_rows[i].worst_staleness << " vs GS "
+                                      << whole_rows[0].worst_staleness;
+    EXPECT_EQ(resumed[i].steps, whole_rows[i].steps);
+    EXPECT_EQ(resumed[i].passed, whole_rows[i].passed) << whole_rows[i].steps;
+  }
+  std::ifstream w(whole + "/best.json"), r(split + "/best.json");
+  EXPECT_EQ(nlohmann::json::parse(r).at("env_steps").get<int64_t>(),
+            nlohmann::json::parse(w).at("env_steps").get<int64_t>());
 }
 
 // eval_every writes evals.csv: a GS reference row, then argmax and sampled rows at each

@@ -26,8 +26,9 @@ class EvalMarks {
   void evaluate(GaloppNet net, int64_t env_steps, double train_seconds);
   // keep_best: argmax R_avg of net on the validation episodes (env seed validation_seed,
   // validation_episodes of them, else as many as a mark) with its standard error, the worst
-  // episode and the worst staleness; passed: keep_best_guard's test against GS on the same
-  // episodes (always true without the guard). One row per call in run_dir/validation.csv.
+  // episode and the worst staleness; passed: the guard's tests against GS on the same episodes
+  // (keep_best_guard's, keep_best_guard_staleness's: those switched on; true with neither). One
+  // row per call in run_dir/validation.csv.
   struct Validation {
     double r = 0, se = 0, worst_return = 0, worst_staleness = 0;
     bool passed = true;
@@ -77,7 +78,7 @@ class KeepBest {
   struct Mark {
     int64_t env_steps = -1;
     double r = 0, se = 0;
-    bool passed = true;  // keep_best_guard's test (true without the guard)
+    bool passed = true;  // the guard's tests (true without keep_best_guard and keep_best_guard_staleness)
   };
   // The rule among a set of marks (best: the highest validation R_avg; kept: the mark kept).
   struct Track {

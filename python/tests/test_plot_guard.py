@@ -23,7 +23,7 @@ def run(root: Path, name: str, marks, kept):
         for s, _, m in marks))
     (d / "validation.csv").write_text(VALIDATION + "0,gs,100,-3e6,2e4,-3.6e6,323,1\n" + "".join(
         f"{s},galopp,100,-2e6,1e4,-2.5e6,{v},{int(v <= 323)}\n" for s, v, _ in marks))
-    (d / "best.json").write_text(json.dumps({"env_steps": kept}) + "\n")
+    (d / "best.json").write_text(json.dumps({"env_steps": kept, "validation_seed": 1}) + "\n")
 
 
 def test_one_panel_per_seed_written_as_png_and_svg(tmp_path):
@@ -39,6 +39,10 @@ def test_one_panel_per_seed_written_as_png_and_svg(tmp_path):
 
 
 def test_a_sweep_without_validation_rows_is_refused(tmp_path):
+    with pytest.raises(SystemExit, match="no such folder"):
+        plot_guard.main([str(tmp_path), "--out", str(tmp_path / "fig")])
     (tmp_path / "runs" / "base__s1").mkdir(parents=True)
-    with pytest.raises(SystemExit, match="no run with a validation.csv"):
+    (tmp_path / "runs" / "cut__s1").mkdir(parents=True)  # validation rows, but cut before keep_best chose
+    (tmp_path / "runs" / "cut__s1" / "validation.csv").write_text(VALIDATION)
+    with pytest.raises(SystemExit, match="no run with a validation.csv and a best.json"):
         plot_guard.main([str(tmp_path), "--out", str(tmp_path / "fig")])
