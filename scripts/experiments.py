@@ -348,17 +348,15 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
                                     row_extra={}, threads=max(1, (os.cpu_count() or 1) // max(1, parallel)))
         sw = sweeps[k]
         sw.row_extra[c.label] = {"config_key": key, "config": c.config, "study": st.name}
-        jobs.append((sw, (c.label, c.overrides + (c.smoke if SMOKE else []), seed), key))
+        jobs.append((sw, (c.label, c.overrides + (c.smoke if SMOKE else []), seed), budget_of(c, sets)))
     print(f"experiments: {len(jobs)} runs to train, {len(followers)} shared with another study in this call, "
           f"{len(copies)} copied from earlier runs; {parallel} at a time", flush=True)
 
     rates: list[float] = []  # env-steps per wall second of this call's finished runs
 
     def run(job):
-        sw, j, key = job
+        sw, j, budget = job
         if deadline > 0:
-            c = next(c for st in studies for c in st.configurations if c.label == j[0] and st.name == sw.out.name)
-            budget = budget_of(c, sets)
             expected = budget * max(1, parallel) / AGGREGATE_STEPS_PER_S
             if rates:
                 expected = max(expected, budget / min(rates))
@@ -368,8 +366,9 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
                 return None
         started = time.time()
         row = sw.run(j)
-        if row["status"] == "ok" and row.get("env_steps") and time.time() > started:
-            rates.append(row["env_steps"] / (time.time() - started))
+        elapsed = time.time() - started
+        if row["status"] == "ok" and row.get("env_steps") and elapsed > 0:
+            rates.append(row["env_steps"] / elapsed)
         if row["status"] == "ok":
             for fst, fc, fseed, (ost, oc) in followers:
                 if (ost.name, oc.label, fseed) == (sw.out.name, j[0], j[2]):

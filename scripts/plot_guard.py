@@ -46,12 +46,14 @@ def main(argv=None):
         val, ev = run / "validation.csv", run / "evals.csv"
         best = json.loads((run / "best.json").read_text())
         kept = best["env_steps"]
-        for path, label, colour in ((val, f"validation (env seed {best.get('validation_seed', 1)})", "tab:blue"),
-                                    (ev, "marks (env seed 0)", "tab:orange")):
-            pts = [(s / 1e6, w) for s, w in rows(path, "galopp") if s > 0]
+        validation = rows(val, "galopp")
+        for marks, path, label, colour in (
+                (validation, val, f"validation (env seed {best.get('validation_seed', 1)})", "tab:blue"),
+                (rows(ev, "galopp"), ev, "marks (env seed 0)", "tab:orange")):
+            pts = [(s / 1e6, w) for s, w in marks if s > 0]
             ax.plot([x for x, _ in pts], [y for _, y in pts], "o-", ms=3, color=colour, label=f"argmax, {label}")
             ax.axhline(rows(path, "gs")[0][1], ls="--", color=colour, lw=1, label=f"GS, {label}")
-        k = [w for s, w in rows(val, "galopp") if s == kept]
+        k = [w for s, w in validation if s == kept]
         ax.plot([kept / 1e6], k, "o", ms=11, mfc="none", mec="black", label="kept mark")
         ax.set_title(run.name)
         ax.set_xlabel("env-steps (millions)")

@@ -43,7 +43,7 @@ class EvalMarks {
   EnvConfig env_cfg_;
   EvalOptions opt_, validation_opt_;
   bool guard_ = false, guard_staleness_ = false;
-  Validation gs_validation_;  // GS on the validation episodes (keep_best_guard's reference)
+  Validation gs_validation_;  // GS on the validation episodes (the guard's reference, both tests)
   std::string path_, validation_path_;
   int64_t every_ = 0, total_ = 0, last_mark_ = 0;
   double resumed_seconds_ = 0;
