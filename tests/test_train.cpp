@@ -549,6 +549,89 @@ TEST(TrainerCuda, GraphedRunResumes) {
   EXPECT_LT(max_difference(parameters_of(full), parameters_of(resumed)), 1e-5);
 }
 
+// EvalOptions::step_runner: evaluate() makes one runner per call and hands it every step (the
+// policy and the env's step), so a runner that runs them as given changes nothing, over
+// several rounds (episodes > max_envs) too.
+TEST(Evaluate, StepRunnerRunsEveryStepOnce) {
+  torch::set_num_threads(1);
+  EvalOptions opt;
+  opt.episodes = 3;
+  opt.max_envs = 2;  // two rounds of 2 envs
+  opt.progress = false;
+  opt.num_threads = 1;
+  const EnvConfig env = tiny_env();
+  const auto eager = evaluate(env, "gs", baseline_policy(kBaselineGS), opt);
+  int made = 0, steps = 0;
+  opt.step_runner = [&] {
+    ++made;
+    return StepRunner([&](const StepFn& step) {
+      ++steps;
+      step();
+    });
+  };
+  const auto run = evaluate(env, "gs", baseline_policy(kBaselineGS), opt);
+  EXPECT_EQ(made, 1);
+  EXPECT_EQ(steps, 2 * env.episode_length);
+  EXPECT_EQ(run.episodes, 3);
+  EXPECT_EQ(run.episode_return.mean, eager.episode_return.mean);
+  EXPECT_EQ(run.episode_return.std, eager.episode_return.std);
+  EXPECT_EQ(run.episode_return_min, eager.episode_return_min);
+  EXPECT_EQ(run.worst_staleness_max, eager.worst_staleness_max);
+  // A runner that skips its steps is seen: the episodes never move.
+  opt.step_runner = [] { return StepRunner([](const StepFn&) {}); };
+  EXPECT_NE(evaluate(env, "gs", baseline_policy(kBaselineGS), opt).episode_return.mean, eager.episode_return.mean);
+}
+
+// GraphedSteps without a GPU: the first call is the eager warm-up, the capture then fails
+// (no CUDA device, or a build without CUDA) and every step runs eagerly, with the reason kept.
+TEST(GraphedSteps, WithoutAGpuEveryStepRunsEagerly) {
+  if (torch::cuda::is_available()) GTEST_SKIP() << "a CUDA device is present: TrainerCuda.GraphedEvaluationEqualsEager";
+  GraphedSteps graphed;
+  int runs = 0;
+  for (int k = 0; k < 4; ++k) graphed([&] { ++runs; });
+  EXPECT_EQ(runs, 4);
+  EXPECT_FALSE(graphed.replaying());
+  EXPECT_NE(graphed.reason().find("capture failed"), std::string::npos) << graphed.reason();
+}
+
+// The marks' evaluations as one CUDA graph per evaluation (EvalMarks, cuda_graph != off): the
+// same episodes as eager evaluation to the bit, argmax and sampled (the sampled policy's noise
+// is the env's counter-based stream), with the graph replaying (a graph that replayed nothing
+// or stale addresses would change them). Skipped without a GPU.
+TEST(TrainerCuda, GraphedEvaluationEqualsEager) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device: runs on the GPU machine";
+  TrainConfig cfg = tiny_train(temp_dir("graph_eval"));
+  cfg.device = "cuda";
+  cfg.num_envs = 64;
+  cfg.precision = "fp32";
+  Trainer t(tiny_env(), cfg);
+  for (int k = 0; k < 2; ++k) t.update();
+  EvalOptions opt;
+  opt.episodes = 12;
+  opt.max_envs = 8;  // two rounds: the graph outlives the reset between them
+  opt.device = torch::Device(torch::kCUDA);
+  opt.progress = false;
+  for (const bool sampled : {false, true}) {
+    const std::string name = sampled ? "galopp-sampled" : "galopp";
+    opt.step_runner = nullptr;
+    const auto eager = evaluate(tiny_env(), name, learned_policy(t.net(), sampled), opt);
+    std::shared_ptr<GraphedSteps> last;
+    opt.step_runner = [&last] {
+      last = std::make_shared<GraphedSteps>();
+      auto g = last;
+      return StepRunner([g](const StepFn& step) { (*g)(step); });
+    };
+    const auto graphed = evaluate(tiny_env(), name, learned_policy(t.net(), sampled), opt);
+    ASSERT_TRUE(last);
+    EXPECT_TRUE(last->replaying()) << name << ": " << last->reason();
+    EXPECT_EQ(graphed.episode_return.mean, eager.episode_return.mean) << name;
+    EXPECT_EQ(graphed.episode_return.std, eager.episode_return.std) << name;
+    EXPECT_EQ(graphed.episode_return_min, eager.episode_return_min) << name;
+    EXPECT_EQ(graphed.worst_staleness_max, eager.worst_staleness_max) << name;
+    EXPECT_EQ(graphed.disconnection_pct.mean, eager.disconnection_pct.mean) << name;
+  }
+}
+
 // adam: fused is Adam too: the same run as adam: foreach within float rounding, and the
 // graph-only combination without it is refused.
 TEST(Trainer, FusedAdamTracksForeachAdam) {

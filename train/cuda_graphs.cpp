@@ -61,4 +61,18 @@ void CudaGraphs::clear() {}
 CudaGraphs::CudaGraphs() : graphs_(std::make_unique<Graphs>()) {}
 CudaGraphs::~CudaGraphs() = default;
 
+void GraphedSteps::operator()(const std::function<void()>& step) {
+  if (calls_++ == 0 || !reason_.empty()) return step();  // the warm-up, or eager after a failed capture
+  if (graphs_.empty()) {
+    try {
+      graphs_.capture(step);  // captured, not run: the replay below runs it
+    } catch (const std::exception& e) {
+      graphs_.clear();
+      reason_ = std::string("capture failed: ") + e.what();
+      return step();
+    }
+  }
+  graphs_.replay(0);
+}
+
 }  // namespace galopp

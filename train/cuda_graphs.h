@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <functional>
 #include <memory>
+#include <string>
 
 namespace galopp {
 
@@ -34,6 +35,24 @@ class CudaGraphs {
  private:
   struct Graphs;  // the at::cuda::CUDAGraph list and its pool
   std::unique_ptr<Graphs> graphs_;
+};
+
+// One repeated step as a graph (the evaluations' steps, vecenv/evaluate.h's StepRunner): the
+// first call runs the step eagerly (cuDNN's algorithm search and first allocations cannot
+// happen inside a capture), the second captures it and replays it, later calls replay it. The
+// step must keep the addresses of what it reads and writes from call to call and do no host
+// work that a replay would skip. When the capture fails (a build without CUDA, an operation
+// that cannot be captured) the step runs eagerly from then on and reason() says why.
+class GraphedSteps {
+ public:
+  void operator()(const std::function<void()>& step);
+  bool replaying() const { return !graphs_.empty(); }
+  const std::string& reason() const { return reason_; }  // empty unless a capture failed
+
+ private:
+  CudaGraphs graphs_;
+  int calls_ = 0;
+  std::string reason_;
 };
 
 }  // namespace galopp

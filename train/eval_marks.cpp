@@ -5,9 +5,11 @@
 #include <cmath>
 #include <fstream>
 #include <functional>
+#include <memory>
 #include <sstream>
 #include <vector>
 
+#include "train/cuda_graphs.h"
 #include "train/learned_policy.h"
 #include "vecenv/files.h"
 
@@ -69,6 +71,23 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
   opt_.device = device;
   opt_.num_threads = cfg.num_threads;
   opt_.progress = false;
+  EvalOptions baseline_opt = opt_;  // GS: eager (evaluated once per run)
+  // The learned policy's steps as one CUDA graph per evaluation, where the rollout has graphs
+  // (as Trainer::use_graphs): the marks and validations are ~1,000 short steps each, bound by
+  // launch overhead. A failed capture warns once and evaluates eagerly.
+  if (CudaGraphs::available() && device.is_cuda() && cfg.cuda_graph != "off" && cfg.precision != "bf16") {
+    auto warned = std::make_shared<bool>(false);
+    opt_.step_runner = [warned] {
+      auto graphed = std::make_shared<GraphedSteps>();
+      return StepRunner([graphed, warned](const StepFn& step) {
+        (*graphed)(step);
+        if (!graphed->reason().empty() && !*warned) {
+          *warned = true;
+          fmt::print(stderr, "eval marks: evaluating without CUDA graphs ({})\n", graphed->reason());
+        }
+      });
+    };
+  }
   validation_opt_ = opt_;
   validation_opt_.seed = static_cast<uint64_t>(cfg.validation_seed);
   if (cfg.validation_episodes > 0) validation_opt_.episodes = cfg.validation_episodes;
@@ -83,7 +102,7 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
         }
       });
   atomic_write_text(path_, kept);
-  if (!have_reference) append(galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), opt_), 0, 0.0);
+  if (!have_reference) append(galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), baseline_opt), 0, 0.0);
   if (!cfg.keep_best) return;
   // GS on the validation episodes: the file's reference row, and the guard's reference (scored
   // again on a resume: the guard compares with the exact value, not the row's rounding).
@@ -93,7 +112,9 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
                                                    have_gs = have_gs || policy == "gs";
                                                  }));
   if (have_gs && !guard_ && !guard_staleness_) return;  // the row is there and nothing else needs GS
-  const auto gs = galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), validation_opt_);
+  baseline_opt.seed = validation_opt_.seed;
+  baseline_opt.episodes = validation_opt_.episodes;
+  const auto gs = galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), baseline_opt);
   gs_validation_ = {gs.episode_return.mean, gs.episode_return.std / std::sqrt(std::max(1, gs.episodes)),
                     gs.episode_return_min, gs.worst_staleness_max, true};
   if (!have_gs) append_validation(gs_validation_, 0, "gs");

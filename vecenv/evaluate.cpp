@@ -44,11 +44,19 @@ EvalMetrics evaluate(const EnvConfig& config, const std::string& name, const Pol
   Progress progress("eval " + name, static_cast<int64_t>(rounds) * T * envs, "env-steps", opt.progress);
   std::vector<torch::Tensor> finished;
   const auto start = std::chrono::steady_clock::now();
+  const StepFn one_step = [&] {
+    policy(env);
+    env.step();
+  };
+  const StepRunner run = opt.step_runner ? opt.step_runner() : StepRunner();
   for (int round = 0; round < rounds; ++round) {
-    if (round > 0) env.reset();
+    if (round > 0) env.reset();  // in place: the buffers keep their addresses
     for (int t = 0; t < T; ++t) {
-      policy(env);
-      env.step();
+      if (run) {
+        run(one_step);
+      } else {
+        one_step();
+      }
       progress.update((static_cast<int64_t>(round) * T + t + 1) * envs);
     }
     env.check_errors();

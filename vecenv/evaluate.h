@@ -11,6 +11,12 @@
 
 namespace galopp {
 
+// One evaluation step's work (the policy, then the env's step), and what runs it: an empty
+// runner runs it as is; train/cuda_graphs.h's GraphedSteps captures it once as a CUDA graph
+// and replays it (the same kernels, without their launch overhead).
+using StepFn = std::function<void()>;
+using StepRunner = std::function<void(const StepFn&)>;
+
 struct EvalOptions {
   int episodes = 100;   // n
   int max_envs = 1024;  // environments stepped together; more episodes run in rounds
@@ -18,6 +24,9 @@ struct EvalOptions {
   int num_threads = 0;  // CPU threads (0: all cores)
   torch::Device device = torch::kCPU;
   bool progress = true;
+  // Makes the runner of one evaluation's steps, called once per evaluate() (a graph holds the
+  // addresses of that call's env); empty: every step runs eagerly.
+  std::function<StepRunner()> step_runner;
 };
 
 struct MeanStd {
