@@ -4,9 +4,11 @@
 #   1. the build (scripts/gpu_dist_check.sh STAGES=none: build-dist),
 #   2. the main job on the GPU (scripts/main_job.sh; the report under $OUT/report),
 #   3. the NCCL group of one (STAGES=nccl) and the trainer's CUDA tests, when 150 s are left
-#      (SKIP_CHECKS=1 leaves them out: they passed on an H100 in the thirtieth session),
+#      (SKIP_CHECKS=1 leaves them out: they passed on an H100 in the thirtieth session;
+#      EARLY_TESTS=1 runs the CUDA tests right after the build instead, before the main job),
 #   4. with the seconds left of CALL_LIMIT (default 570), studies 1-5 of seed STUDY_SEED
-#      (default 2; scripts/gpu_studies.sh, resumable, so a cut-off wave is trained again later).
+#      (default 2; scripts/gpu_studies.sh, resumable, so a cut-off wave is trained again later),
+#      or with TAIL=solo each map of SOLO_MAPS alone on the card (scripts/gpu_sweep.sh solo).
 # The device tool returns at most 8 files, so what comes back under $OUT is packed:
 # report.tar.gz (report/), main_cuda_run.tar.gz, studies.tar.gz, dist_check_logs.tar.gz and
 # logs.tar.gz (summary.txt, files.txt and every *.log, packed on exit).
@@ -27,11 +29,19 @@ export TORCH_CUDA_ARCH_LIST=9.0
 # BUILD_TARGETS="galopp _galopp" leaves test_train out, for a call too short for step 3.
 TARGETS="${BUILD_TARGETS:-galopp _galopp test_train}" STAGES=none OUT=/tmp/gpu_first_call_build bash scripts/gpu_dist_check.sh > "$O/build.log" 2>&1
 echo "build done at $(since) s"
+# EARLY_TESTS=1: the trainer's CUDA tests before the main job (a change to what the main job runs
+# on the GPU, e.g. the graphed evaluations, is checked first); needs test_train in BUILD_TARGETS.
+trainer_tests() {
+  OMP_NUM_THREADS=4 timeout 80 build-dist/tests/test_train --gtest_filter='TrainerCuda.*' > "$O/trainer_cuda.log" 2>&1
+  tail -3 "$O/trainer_cuda.log"
+}
+[ "${EARLY_TESTS:-0}" = 1 ] && trainer_tests && echo "trainer tests done at $(since) s"
 mkdir -p "$O/report"
 TARGETS="galopp _galopp" GALOPP_SKIP_INSTALL=1 BUILD=build-dist REPORT_DIR=$O/report \
   timeout "$(left)" bash scripts/main_job.sh > "$O/main_job.log" 2>&1
 echo "main job rc=$? done at $(since) s"
 tail -5 "$O/main_job.log"
+grep -h "without CUDA graphs" "$O/main_job.log"  # the graphed evaluations' fallback, if it happened
 tar -czf "$O/main_cuda_run.tar.gz" --exclude=checkpoint.pt runs/main_cuda 2>/dev/null
 tar -czf "$O/report.tar.gz" -C "$O" report && rm -rf "$O/report"
 if [ "${SKIP_CHECKS:-0}" != 1 ] && [ "$(left)" -gt 150 ]; then
@@ -39,11 +49,19 @@ if [ "${SKIP_CHECKS:-0}" != 1 ] && [ "$(left)" -gt 150 ]; then
     bash scripts/gpu_dist_check.sh > "$O/dist.log" 2>&1
   cat "$O/summary.txt"
   echo "checks done at $(since) s"
-  OMP_NUM_THREADS=4 timeout 80 build-dist/tests/test_train --gtest_filter='TrainerCuda.*' > "$O/trainer_cuda.log" 2>&1
-  tail -3 "$O/trainer_cuda.log"
+  [ "${EARLY_TESTS:-0}" = 1 ] || trainer_tests
 fi
 L=$(( $(left) - 25 ))
-if [ "$L" -gt 90 ]; then
+if [ "${TAIL:-studies}" = solo ]; then
+  # TAIL=solo: each of SOLO_MAPS (default two_room four_room) alone on the card, seed 1
+  # (issue 15's target 3; scripts/gpu_sweep.sh solo), while ~170 s are left for one.
+  for m in ${SOLO_MAPS:-two_room four_room}; do
+    L=$(( $(left) - 15 ))
+    if [ "$L" -lt 170 ]; then echo "no time left for solo $m ($L s)"; continue; fi
+    OUT=$O BUILD=build-dist bash scripts/gpu_sweep.sh solo "$m" 1 "$L" | tail -4
+    echo "solo $m done at $(since) s"
+  done
+elif [ "$L" -gt 90 ]; then
   OUT=$O BUILD=build-dist REUSE_BUILD=1 STUDIES_LIMIT=$L bash scripts/gpu_studies.sh \
     comm_range,sensing_range,map_sharing,obstacle_density,team \
     --seeds "${STUDY_SEED:-2}" --set total_env_steps=10000000 --max-runs 29 | tail -15
