@@ -12,7 +12,9 @@ What it finds in FILES_AT (scripts/gpu_first_call.sh, gpu_sweep.sh, gpu_studies.
       learning_curve_cuda.*, render_cuda/, the *_cuda.json), the latest main job's place;
   sweep_<sweep>.tar.gz -> RESULTS/NAME/<sweep>/ (the sweep folder and its log);
   studies.tar.gz -> RESULTS/ (its top folder, e.g. studies/, merges over the one here: the
-      device trained from this checkout's copy, so its folder is this one plus the new runs).
+      device trained from this checkout's copy, so its folder is this one plus the new runs),
+      with the policy.pt files it holds (the baselines study's, which the trajectories study
+      renders).
 It prints what it wrote, and for the sweeps the command of scripts/targets_table.py and
 scripts/plot_marks.py to run on them. Nothing is overwritten outside those folders.
 """
@@ -28,25 +30,23 @@ REPORT_TOP = ("report_cuda.md", "learning_curve_cuda.png", "learning_curve_cuda.
               "baselines_open_room_cuda.json", "baselines_two_room_cuda.json", "baselines_four_room_cuda.json")
 
 
-def kept(name: str) -> bool:
+def kept(name: str, weights: bool = False) -> bool:
     base = Path(name).name
+    if weights and base == "policy.pt":
+        return True
     return not (base.endswith(DROPPED_SUFFIXES) or base in DROPPED_NAMES or base.startswith("events.out.tfevents"))
 
 
-def extract(archive: Path, dest: Path, strip: str = "") -> list[Path]:
-    """Extracts the kept regular files of archive under dest (without the leading folder strip/)."""
+def extract(archive: Path, dest: Path, weights: bool = False) -> list[Path]:
+    """Extracts the kept regular files of archive under dest; weights: its policy.pt files too."""
     out = []
     with tarfile.open(archive) as tar:
         for m in tar.getmembers():
-            if not m.isfile() or not kept(m.name):
+            if not m.isfile() or not kept(m.name, weights):
                 continue
             rel = Path(m.name)
             if rel.is_absolute() or ".." in rel.parts:
                 raise SystemExit(f"unpack_device: {archive.name} holds an unsafe path {m.name!r}")
-            if strip:
-                if rel.parts[0] != strip:
-                    continue
-                rel = Path(*rel.parts[1:])
             target = dest / rel
             target.parent.mkdir(parents=True, exist_ok=True)
             with tar.extractfile(m) as src, open(target, "wb") as dst:
@@ -81,7 +81,9 @@ def unpack(files_at: Path, name: str, results: Path, top: bool = False) -> dict[
     for archive in sorted(files_at.glob("sweep_*.tar.gz")):
         written["sweep " + archive.name[len("sweep_"):-len(".tar.gz")]] = extract(archive, results / name)
     if (files_at / "studies.tar.gz").exists():
-        written["studies"] = extract(files_at / "studies.tar.gz", results)
+        # Its policy.pt files are there on purpose: the baselines study's, which the trajectories
+        # study renders (scripts/gpu_studies.sh packs no other weights).
+        written["studies"] = extract(files_at / "studies.tar.gz", results, weights=True)
     for f in sorted(files_at.glob("*.log")):  # loose logs of a call without logs.tar.gz
         target = (main if main.exists() else results / name) / f.name
         target.parent.mkdir(parents=True, exist_ok=True)

@@ -36,7 +36,8 @@ def device_call(tmp_path: Path) -> Path:
         "solo_two_room/results.jsonl": b"{}\n", "solo_two_room/runs/def__s1/policy.pt": b"w",
         "solo_two_room/runs/def__s1/evals.csv": b"env_steps\n", "solo_two_room.log": b"log\n"})
     archive(files_at / "studies.tar.gz", {"studies/team/results.jsonl": b"{}\n",
-                                          "studies/team/runs/N5K5__s3/policy.pt": b"w"})
+                                          "studies/baselines/runs/open_room__s1/policy.pt": b"w",
+                                          "studies/baselines/runs/open_room__s1/metrics.jsonl": b"{}\n"})
     return files_at
 
 
@@ -58,7 +59,9 @@ def test_keeps_what_the_tree_keeps_and_drops_the_rest(tmp_path):
     assert not (sweep / "runs/def__s1/policy.pt").exists()
     assert (results / "h100_s33" / "solo_two_room.log").exists()
     assert (results / "studies/team/results.jsonl").exists()
-    assert not (results / "studies/team/runs/N5K5__s3/policy.pt").exists()
+    # The studies' archive holds only the weights the trajectories study renders: kept.
+    assert (results / "studies/baselines/runs/open_room__s1/policy.pt").exists()
+    assert not (results / "studies/baselines/runs/open_room__s1/metrics.jsonl").exists()
     assert (results / "studies/team/table.csv").read_text() == "old table\n"
     assert "sweep solo_two_room" in written
     assert not (results / "report_cuda.md").exists()  # only with top
