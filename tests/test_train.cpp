@@ -9,6 +9,10 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#ifdef GALOPP_WITH_CUDA
+#include <c10/cuda/CUDACachingAllocator.h>
+#endif
+
 #include "tests/test_errors.h"
 #include "tests/test_util.h"
 #include "train/checkpoint.h"
@@ -630,6 +634,67 @@ TEST(TrainerCuda, GraphedEvaluationEqualsEager) {
     EXPECT_EQ(graphed.worst_staleness_max, eager.worst_staleness_max) << name;
     EXPECT_EQ(graphed.disconnection_pct.mean, eager.disconnection_pct.mean) << name;
   }
+}
+
+// EvalMarks wires the graphs in where the rollout has them: its marks and validations replay a
+// graph per evaluation and write the rows an eager EvalMarks writes (but for eval_seconds).
+TEST(TrainerCuda, EvalMarksReplayGraphsAndWriteTheEagerRows) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device: runs on the GPU machine";
+  TrainConfig cfg = tiny_train(temp_dir("graph_marks_net"));
+  cfg.device = "cuda";
+  cfg.num_envs = 64;
+  cfg.precision = "fp32";
+  Trainer t(tiny_env(), cfg);
+  t.update();
+  auto rows = [&](const std::string& graph, int expected_graphed) {
+    TrainConfig c = cfg;
+    c.run_dir = temp_dir("graph_marks_" + graph);
+    c.cuda_graph = graph;
+    c.eval_every = 1000;
+    c.eval_mark_episodes = 6;
+    c.keep_best = true;
+    c.validation_episodes = 5;
+    EvalMarks marks(tiny_env(), c, torch::Device(torch::kCUDA), -1);
+    marks.evaluate(t.net(), 1000, 1.0);
+    marks.validate(t.net(), 1000);
+    EXPECT_EQ(marks.graphed_evaluations(), expected_graphed) << graph << ": " << marks.graph_failure();
+    EXPECT_EQ(marks.graph_failure(), "") << graph;
+    std::vector<std::string> out;
+    for (const char* f : {"/evals.csv", "/validation.csv"}) {
+      std::ifstream in(c.run_dir + f);
+      for (std::string line; std::getline(in, line);) {
+        if (std::string(f) == "/evals.csv") line = line.substr(0, line.rfind(','));  // eval_seconds differ
+        out.push_back(line);
+      }
+    }
+    return out;
+  };
+  EXPECT_EQ(rows("rollout", 3), rows("off", 0));  // argmax and sampled marks, one validation
+}
+
+// A step that cannot be captured (a host synchronisation) fails the capture; the step then runs
+// eagerly, once per call, and the caching allocator is left working: a later capture succeeds
+// and the cache can be emptied.
+TEST(TrainerCuda, GraphedStepsRecoverFromAFailedCapture) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device: runs on the GPU machine";
+  const auto cuda = torch::TensorOptions().device(torch::kCUDA);
+  auto x = torch::zeros({1}, cuda);
+  GraphedSteps bad;
+  for (int k = 0; k < 4; ++k) bad([&] {
+      x.add_(1);
+      (void)x.item<float>();  // a device-to-host copy: not capturable
+    });
+  EXPECT_FALSE(bad.replaying());
+  EXPECT_NE(bad.reason().find("capture failed"), std::string::npos) << bad.reason();
+  EXPECT_EQ(x.item<float>(), 4.0f) << "each call runs the step exactly once";
+  auto y = torch::zeros({1}, cuda);
+  GraphedSteps good;
+  for (int k = 0; k < 4; ++k) good([&] { y.add_(1); });
+  EXPECT_TRUE(good.replaying()) << good.reason();
+  EXPECT_EQ(y.item<float>(), 4.0f);
+#ifdef GALOPP_WITH_CUDA
+  EXPECT_NO_THROW(c10::cuda::CUDACachingAllocator::emptyCache());
+#endif
 }
 
 // adam: fused is Adam too: the same run as adam: foreach within float rounding, and the

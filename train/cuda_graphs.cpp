@@ -1,10 +1,14 @@
 #include "train/cuda_graphs.h"
 
+#include <functional>
 #include <stdexcept>
 #include <vector>
 
 #ifdef GALOPP_WITH_CUDA
+#include <ATen/core/CachingHostAllocator.h>
 #include <ATen/cuda/CUDAGraph.h>
+#include <c10/cuda/CUDACachingAllocator.h>
+#include <c10/cuda/CUDAFunctions.h>
 #include <c10/cuda/CUDAGuard.h>
 #endif
 
@@ -12,22 +16,59 @@ namespace galopp {
 
 #ifdef GALOPP_WITH_CUDA
 
+namespace {
+// at::cuda::CUDAGraph with its one state a failed capture needs: whether the capture ended.
+struct Graph : at::cuda::CUDAGraph {
+  bool capture_ended() const { return capture_ended_; }
+};
+
+// What capture_end and the graph's destructor would have done for a capture that never ended:
+// the device and host caching allocators stop routing to the capture's pool and release it.
+// Each step only where the one before it found the capture underway (quietly otherwise).
+void end_capture_pools(c10::DeviceIndex device, const at::cuda::MempoolId_t& pool) {
+  auto quietly = [](const std::function<void()>& f) {
+    try {
+      f();
+      return true;
+    } catch (...) {
+      return false;
+    }
+  };
+  if (quietly([&] { c10::cuda::CUDACachingAllocator::endAllocateToPool(device, pool); })) {
+    quietly([&] { c10::cuda::CUDACachingAllocator::releasePool(device, pool); });
+  }
+  if (quietly([&] { at::getHostAllocator(at::kCUDA)->end_allocate_to_pool(pool); })) {
+    quietly([&] { at::getHostAllocator(at::kCUDA)->release_pool(pool); });
+  }
+}
+}  // namespace
+
 struct CudaGraphs::Graphs {
   at::cuda::MempoolId_t pool{0, 0};
-  std::vector<std::unique_ptr<at::cuda::CUDAGraph>> list;
+  std::vector<std::unique_ptr<Graph>> list;
 };
 
 bool CudaGraphs::available() { return true; }
 
 void CudaGraphs::capture(const std::function<void()>& fn) {
   if (graphs_->list.empty()) graphs_->pool = at::cuda::graph_pool_handle();
-  auto graph = std::make_unique<at::cuda::CUDAGraph>();
-  c10::cuda::CUDAStreamGuard guard(c10::cuda::getStreamFromPool());
+  auto graph = std::make_unique<Graph>();
+  c10::cuda::CUDAStreamGuard guard(c10::cuda::getStreamFromPool(high_priority_));
+  const c10::DeviceIndex device = c10::cuda::current_device();
   graph->capture_begin(graphs_->pool);
   try {
     fn();
   } catch (...) {
-    graph->capture_end();
+    // An operation that cannot be captured (a host synchronisation, say) invalidates the
+    // capture: capture_end then throws too, before it tells the caching allocator that the
+    // capture is over, and the graph's destructor releases no pool. Left so, the allocator
+    // would keep a capture underway for the rest of the process (no cached block released
+    // again). So end it here, and throw fn's exception, which names the cause.
+    try {
+      graph->capture_end();
+    } catch (...) {
+      if (!graph->capture_ended()) end_capture_pools(device, graphs_->pool);
+    }
     throw;
   }
   graph->capture_end();
@@ -58,7 +99,7 @@ void CudaGraphs::clear() {}
 
 #endif
 
-CudaGraphs::CudaGraphs() : graphs_(std::make_unique<Graphs>()) {}
+CudaGraphs::CudaGraphs(bool high_priority) : graphs_(std::make_unique<Graphs>()), high_priority_(high_priority) {}
 CudaGraphs::~CudaGraphs() = default;
 
 void GraphedSteps::operator()(const std::function<void()>& step) {

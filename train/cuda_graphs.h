@@ -14,7 +14,10 @@ namespace galopp {
 // capture order (a graph may reuse memory that an earlier one freed).
 class CudaGraphs {
  public:
-  CudaGraphs();
+  // high_priority: capture on the pool's high-priority streams, apart from graphs captured on
+  // the ordinary ones (destroying a graph clears the cuBLAS workspaces of its capture stream,
+  // which a longer-lived graph captured on the same stream may hold).
+  explicit CudaGraphs(bool high_priority = false);
   ~CudaGraphs();
   CudaGraphs(const CudaGraphs&) = delete;
   CudaGraphs& operator=(const CudaGraphs&) = delete;
@@ -23,7 +26,8 @@ class CudaGraphs {
   static bool available();
   // Appends fn's kernels as a graph, captured on a side stream (replayed on the current
   // one); the first capture after construction or clear() opens a new pool. Nothing is
-  // left capturing when fn throws.
+  // left capturing when fn throws (fn's exception comes out, and the allocator is told the
+  // capture ended).
   void capture(const std::function<void()>& fn);
   // Launches graph i (in capture order).
   void replay(size_t i) const;
@@ -35,6 +39,7 @@ class CudaGraphs {
  private:
   struct Graphs;  // the at::cuda::CUDAGraph list and its pool
   std::unique_ptr<Graphs> graphs_;
+  bool high_priority_ = false;
 };
 
 // One repeated step as a graph (the evaluations' steps, vecenv/evaluate.h's StepRunner): the
@@ -50,7 +55,7 @@ class GraphedSteps {
   const std::string& reason() const { return reason_; }  // empty unless a capture failed
 
  private:
-  CudaGraphs graphs_;
+  CudaGraphs graphs_{/*high_priority=*/true};  // apart from the trainer's rollout graphs
   int calls_ = 0;
   std::string reason_;
 };

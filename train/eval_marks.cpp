@@ -76,14 +76,19 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
   // (as Trainer::use_graphs): the marks and validations are ~1,000 short steps each, bound by
   // launch overhead. A failed capture warns once and evaluates eagerly.
   if (CudaGraphs::available() && device.is_cuda() && cfg.cuda_graph != "off" && cfg.precision != "bf16") {
-    auto warned = std::make_shared<bool>(false);
-    opt_.step_runner = [warned] {
+    auto graphs = graph_state_;
+    opt_.step_runner = [graphs] {
+      if (!graphs->failed.empty()) return StepRunner();  // one failed capture: eager from then on
       auto graphed = std::make_shared<GraphedSteps>();
-      return StepRunner([graphed, warned](const StepFn& step) {
+      return StepRunner([graphed, graphs, counted = false](const StepFn& step) mutable {
         (*graphed)(step);
-        if (!graphed->reason().empty() && !*warned) {
-          *warned = true;
-          fmt::print(stderr, "eval marks: evaluating without CUDA graphs ({})\n", graphed->reason());
+        if (graphed->replaying() && !counted) {
+          counted = true;
+          ++graphs->evaluations;
+        }
+        if (!graphed->reason().empty() && graphs->failed.empty()) {
+          graphs->failed = graphed->reason();
+          fmt::print(stderr, "eval marks: evaluating without CUDA graphs ({})\n", graphs->failed);
         }
       });
     };

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 
 #include "train/networks.h"
@@ -36,6 +37,10 @@ class EvalMarks {
   Validation validate(GaloppNet net, int64_t env_steps);
   // The training seconds of the last kept mark (a resumed run continues the count).
   double resumed_train_seconds() const { return resumed_seconds_; }
+  // The evaluations whose steps replayed a CUDA graph (CUDA, cuda_graph not off, not bf16),
+  // and why a capture failed (empty: none did; after one failure every evaluation is eager).
+  int graphed_evaluations() const { return graph_state_->evaluations; }
+  const std::string& graph_failure() const { return graph_state_->failed; }
 
  private:
   void append(const EvalMetrics& m, int64_t env_steps, double train_seconds);
@@ -47,6 +52,11 @@ class EvalMarks {
   std::string path_, validation_path_;
   int64_t every_ = 0, total_ = 0, last_mark_ = 0;
   double resumed_seconds_ = 0;
+  struct GraphState {
+    int evaluations = 0;
+    std::string failed;
+  };
+  std::shared_ptr<GraphState> graph_state_ = std::make_shared<GraphState>();  // shared with the runners
 };
 
 // keep_best's rule: the run keeps the latest mark whose validation R_avg is within
