@@ -673,8 +673,8 @@ TEST(TrainerCuda, EvalMarksReplayGraphsAndWriteTheEagerRows) {
 }
 
 // A step that cannot be captured (a host synchronisation) fails the capture; the step then runs
-// eagerly, once per call, and the caching allocator is left working: a later capture succeeds
-// and the cache can be emptied.
+// eagerly, once per call, and the CUDA generator and the caching allocator are left working:
+// eager random numbers, a later capture succeeds and the cache can be emptied.
 TEST(TrainerCuda, GraphedStepsRecoverFromAFailedCapture) {
   if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device: runs on the GPU machine";
   const auto cuda = torch::TensorOptions().device(torch::kCUDA);
@@ -687,6 +687,7 @@ TEST(TrainerCuda, GraphedStepsRecoverFromAFailedCapture) {
   EXPECT_FALSE(bad.replaying());
   EXPECT_NE(bad.reason().find("capture failed"), std::string::npos) << bad.reason();
   EXPECT_EQ(x.item<float>(), 4.0f) << "each call runs the step exactly once";
+  EXPECT_NO_THROW(torch::rand({1}, cuda)) << "the CUDA generator left its capture mode";
   auto y = torch::zeros({1}, cuda);
   GraphedSteps good;
   for (int k = 0; k < 4; ++k) good([&] { y.add_(1); });

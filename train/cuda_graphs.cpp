@@ -6,6 +6,7 @@
 
 #ifdef GALOPP_WITH_CUDA
 #include <ATen/core/CachingHostAllocator.h>
+#include <ATen/cuda/CUDAGeneratorImpl.h>
 #include <ATen/cuda/CUDAGraph.h>
 #include <c10/cuda/CUDACachingAllocator.h>
 #include <c10/cuda/CUDAFunctions.h>
@@ -17,29 +18,34 @@ namespace galopp {
 #ifdef GALOPP_WITH_CUDA
 
 namespace {
-// at::cuda::CUDAGraph with its one state a failed capture needs: whether the capture ended.
+// at::cuda::CUDAGraph with what a failed capture needs: whether the capture ended, and the
+// generators whose capture_prologue ran in capture_begin (their capture_epilogue, which
+// capture_end would have run, is not exported).
 struct Graph : at::cuda::CUDAGraph {
   bool capture_ended() const { return capture_ended_; }
+  // Leaves the generators' capture mode: else every later eager use of the CUDA generator
+  // fails ("Offset increment outside graph capture").
+  void end_generators() {
+    for (auto& entry : captured_generator_states_) entry.first->capturing_ = false;
+  }
 };
 
-// What capture_end and the graph's destructor would have done for a capture that never ended:
-// the device and host caching allocators stop routing to the capture's pool and release it.
-// Each step only where the one before it found the capture underway (quietly otherwise).
+// What capture_end and the graph's destructor would have done for a capture that never ended
+// (capture_begin returned, so both allocators route to the pool and hold one use of it): the
+// device and host caching allocators stop routing to the capture's pool and release that use.
+// Each call quietly: capture_end may have done the first before it failed; the release is owed
+// either way.
 void end_capture_pools(c10::DeviceIndex device, const at::cuda::MempoolId_t& pool) {
   auto quietly = [](const std::function<void()>& f) {
     try {
       f();
-      return true;
     } catch (...) {
-      return false;
     }
   };
-  if (quietly([&] { c10::cuda::CUDACachingAllocator::endAllocateToPool(device, pool); })) {
-    quietly([&] { c10::cuda::CUDACachingAllocator::releasePool(device, pool); });
-  }
-  if (quietly([&] { at::getHostAllocator(at::kCUDA)->end_allocate_to_pool(pool); })) {
-    quietly([&] { at::getHostAllocator(at::kCUDA)->release_pool(pool); });
-  }
+  quietly([&] { c10::cuda::CUDACachingAllocator::endAllocateToPool(device, pool); });
+  quietly([&] { c10::cuda::CUDACachingAllocator::releasePool(device, pool); });
+  quietly([&] { at::getHostAllocator(at::kCUDA)->end_allocate_to_pool(pool); });
+  quietly([&] { at::getHostAllocator(at::kCUDA)->release_pool(pool); });
 }
 }  // namespace
 
@@ -60,14 +66,18 @@ void CudaGraphs::capture(const std::function<void()>& fn) {
     fn();
   } catch (...) {
     // An operation that cannot be captured (a host synchronisation, say) invalidates the
-    // capture: capture_end then throws too, before it tells the caching allocator that the
-    // capture is over, and the graph's destructor releases no pool. Left so, the allocator
-    // would keep a capture underway for the rest of the process (no cached block released
-    // again). So end it here, and throw fn's exception, which names the cause.
+    // capture: capture_end then throws too, before it tells the caching allocators and the
+    // generator that the capture is over, and the graph's destructor releases no pool. Left
+    // so, the allocators would keep a capture underway for the rest of the process (no cached
+    // block released again) and the CUDA generator would refuse eager use. So end them here,
+    // and throw fn's exception, which names the cause. (PyTorch 2.11's CUDAGraph.)
     try {
       graph->capture_end();
     } catch (...) {
-      if (!graph->capture_ended()) end_capture_pools(device, graphs_->pool);
+      if (!graph->capture_ended()) {
+        graph->end_generators();
+        end_capture_pools(device, graphs_->pool);
+      }
     }
     throw;
   }
