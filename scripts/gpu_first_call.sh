@@ -33,9 +33,15 @@ echo "build done at $(since) s"
 # on the GPU, e.g. the graphed evaluations, is checked first); needs test_train in BUILD_TARGETS.
 trainer_tests() {
   OMP_NUM_THREADS=4 timeout 80 build-dist/tests/test_train --gtest_filter='TrainerCuda.*' > "$O/trainer_cuda.log" 2>&1
+  local rc=$?
   tail -3 "$O/trainer_cuda.log"
+  return $rc
 }
-[ "${EARLY_TESTS:-0}" = 1 ] && trainer_tests && echo "trainer tests done at $(since) s"
+if [ "${EARLY_TESTS:-0}" = 1 ]; then
+  # A failed CUDA test keeps the main job off the graphed evaluations (eval_cuda_graph=false).
+  trainer_tests || { export GALOPP_TRAIN_SET="eval_cuda_graph=false"; echo "trainer tests failed: main job with $GALOPP_TRAIN_SET"; }
+  echo "trainer tests done at $(since) s"
+fi
 mkdir -p "$O/report"
 TARGETS="galopp _galopp" GALOPP_SKIP_INSTALL=1 BUILD=build-dist REPORT_DIR=$O/report \
   timeout "$(left)" bash scripts/main_job.sh > "$O/main_job.log" 2>&1

@@ -33,7 +33,12 @@ run_dir=runs/main_${device}
 } > "$report"
 if [ "${1:-}" != --baselines-only ]; then
   echo "main_job: training with $config on $device (run dir $run_dir)"
-  "$BUILD/galopp" train --config "$config" --set device=$device --set run_dir=$run_dir > "$out/.train_table.txt"
+  # GALOPP_TRAIN_SET="key=value ...": more train keys for this run (scripts/gpu_first_call.sh).
+  extra=()
+  for kv in ${GALOPP_TRAIN_SET:-}; do extra+=(--set "$kv"); done
+  [ ${#extra[@]} -gt 0 ] && echo "main_job: with ${GALOPP_TRAIN_SET}"
+  "$BUILD/galopp" train --config "$config" --set device=$device --set run_dir=$run_dir ${extra[@]+"${extra[@]}"} \
+    > "$out/.train_table.txt"
   {
     echo "## GALOPP trained with $config"
     echo

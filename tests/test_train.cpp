@@ -636,8 +636,9 @@ TEST(TrainerCuda, GraphedEvaluationEqualsEager) {
   }
 }
 
-// EvalMarks wires the graphs in where the rollout has them: its marks and validations replay a
-// graph per evaluation and write the rows an eager EvalMarks writes (but for eval_seconds).
+// EvalMarks wires the graphs in where the rollout has them (and eval_cuda_graph): its marks and
+// validations replay a graph per evaluation and write the rows an eager EvalMarks writes (but
+// for eval_seconds).
 TEST(TrainerCuda, EvalMarksReplayGraphsAndWriteTheEagerRows) {
   if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device: runs on the GPU machine";
   TrainConfig cfg = tiny_train(temp_dir("graph_marks_net"));
@@ -670,6 +671,8 @@ TEST(TrainerCuda, EvalMarksReplayGraphsAndWriteTheEagerRows) {
     return out;
   };
   EXPECT_EQ(rows("rollout", 3), rows("off", 0));  // argmax and sampled marks, one validation
+  cfg.eval_cuda_graph = false;                    // the rollout keeps its graphs, the marks run eagerly
+  EXPECT_EQ(rows("rollout", 0), rows("off", 0));
 }
 
 // A step that cannot be captured (a host synchronisation) fails the capture; the step then runs

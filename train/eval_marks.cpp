@@ -75,7 +75,8 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
   // The learned policy's steps as one CUDA graph per evaluation, where the rollout has graphs
   // (as Trainer::use_graphs): the marks and validations are ~1,000 short steps each, bound by
   // launch overhead. A failed capture warns once and evaluates eagerly.
-  if (CudaGraphs::available() && device.is_cuda() && cfg.cuda_graph != "off" && cfg.precision != "bf16") {
+  if (CudaGraphs::available() && device.is_cuda() && cfg.cuda_graph != "off" && cfg.eval_cuda_graph &&
+      cfg.precision != "bf16") {
     auto graphs = graph_state_;
     opt_.step_runner = [graphs] {
       if (!graphs->failed.empty()) return StepRunner();  // one failed capture: eager from then on

@@ -37,7 +37,8 @@ class EvalMarks {
   Validation validate(GaloppNet net, int64_t env_steps);
   // The training seconds of the last kept mark (a resumed run continues the count).
   double resumed_train_seconds() const { return resumed_seconds_; }
-  // The evaluations whose steps replayed a CUDA graph (CUDA, cuda_graph not off, not bf16),
+  // The evaluations whose steps replayed a CUDA graph (CUDA, cuda_graph not off,
+  // eval_cuda_graph, not bf16),
   // and why a capture failed (empty: none did; after one failure every evaluation is eager).
   int graphed_evaluations() const { return graph_state_->evaluations; }
   const std::string& graph_failure() const { return graph_state_->failed; }

@@ -55,6 +55,8 @@ struct TrainConfig {
                                         // bf16 (autocast of the network; losses in fp32); CPU: fp32
   std::string cuda_graph = "rollout";   // CUDA graphs: off, rollout (each rollout step's inference and env
                                         // step) or all (also the learning minibatch; needs adam: fused)
+  bool eval_cuda_graph = true;          // with cuda_graph not off: the marks' and validations' evaluations
+                                        // as one CUDA graph each (false: eager, the rollout still graphed)
   std::string adam = "foreach";         // foreach (multi-tensor, equal to torch::optim::Adam to the bit) or
                                         // fused (one kernel, lr and steps on the device; graph-capturable)
   std::string conv = "auto";            // direct (torch's convolution: cuDNN on CUDA), dense (each layer as
