@@ -598,16 +598,22 @@ TEST(GraphedSteps, WithoutAGpuEveryStepRunsEagerly) {
   EXPECT_NE(graphed.reason().find("capture failed"), std::string::npos) << graphed.reason();
 }
 
+// The tiny run on the GPU for the graphed evaluations' tests: 64 envs, fp32.
+TrainConfig tiny_cuda_train(const std::string& name) {
+  TrainConfig cfg = tiny_train(temp_dir(name));
+  cfg.device = "cuda";
+  cfg.num_envs = 64;
+  cfg.precision = "fp32";
+  return cfg;
+}
+
 // The marks' evaluations as one CUDA graph per evaluation (EvalMarks, cuda_graph != off): the
 // same episodes as eager evaluation to the bit, argmax and sampled (the sampled policy's noise
 // is the env's counter-based stream), with the graph replaying (a graph that replayed nothing
 // or stale addresses would change them). Skipped without a GPU.
 TEST(TrainerCuda, GraphedEvaluationEqualsEager) {
   if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device: runs on the GPU machine";
-  TrainConfig cfg = tiny_train(temp_dir("graph_eval"));
-  cfg.device = "cuda";
-  cfg.num_envs = 64;
-  cfg.precision = "fp32";
+  const TrainConfig cfg = tiny_cuda_train("graph_eval");
   Trainer t(tiny_env(), cfg);
   for (int k = 0; k < 2; ++k) t.update();
   EvalOptions opt;
@@ -641,10 +647,7 @@ TEST(TrainerCuda, GraphedEvaluationEqualsEager) {
 // for eval_seconds).
 TEST(TrainerCuda, EvalMarksReplayGraphsAndWriteTheEagerRows) {
   if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device: runs on the GPU machine";
-  TrainConfig cfg = tiny_train(temp_dir("graph_marks_net"));
-  cfg.device = "cuda";
-  cfg.num_envs = 64;
-  cfg.precision = "fp32";
+  TrainConfig cfg = tiny_cuda_train("graph_marks_net");
   Trainer t(tiny_env(), cfg);
   t.update();
   auto rows = [&](const std::string& graph, int expected_graphed) {
