@@ -24,6 +24,12 @@ class CudaGraphs {
 
   // Whether this build has CUDA graphs (the CUDA backend); without, capture() throws.
   static bool available();
+  // Whether a run graphs its phases: available, on CUDA, train key cuda_graph not off, and not
+  // under bf16 autocast (its weight-cast cache does not belong in a graph). The trainer's
+  // rollout and the evaluations at its marks (train/eval_marks.h) ask the same question.
+  static bool wanted(const std::string& cuda_graph, const std::string& precision, bool on_cuda) {
+    return available() && on_cuda && cuda_graph != "off" && precision != "bf16";
+  }
   // Appends fn's kernels as a graph, captured on a side stream (replayed on the current
   // one); the first capture after construction or clear() opens a new pool. Nothing is
   // left capturing when fn throws (fn's exception comes out, and the allocator is told the

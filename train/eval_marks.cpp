@@ -71,12 +71,10 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
   opt_.device = device;
   opt_.num_threads = cfg.num_threads;
   opt_.progress = false;
-  EvalOptions baseline_opt = opt_;  // GS: eager (evaluated once per run)
-  // The learned policy's steps as one CUDA graph per evaluation, where the rollout has graphs
-  // (as Trainer::use_graphs): the marks and validations are ~1,000 short steps each, bound by
-  // launch overhead. A failed capture warns once and evaluates eagerly.
-  if (CudaGraphs::available() && device.is_cuda() && cfg.cuda_graph != "off" && cfg.eval_cuda_graph &&
-      cfg.precision != "bf16") {
+  // The learned policy's steps as one CUDA graph per evaluation, where the rollout has graphs:
+  // the marks and validations are ~1,000 short steps each, bound by launch overhead. A failed
+  // capture warns once and evaluates eagerly.
+  if (cfg.eval_cuda_graph && CudaGraphs::wanted(cfg.cuda_graph, cfg.precision, device.is_cuda())) {
     auto graphs = graph_state_;
     opt_.step_runner = [graphs] {
       if (!graphs->failed.empty()) return StepRunner();  // one failed capture: eager from then on
@@ -97,6 +95,10 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
   validation_opt_ = opt_;
   validation_opt_.seed = static_cast<uint64_t>(cfg.validation_seed);
   if (cfg.validation_episodes > 0) validation_opt_.episodes = cfg.validation_episodes;
+  auto eager = [](EvalOptions o) {  // GS, evaluated once per run: no graph
+    o.step_runner = nullptr;
+    return o;
+  };
   // Keep the rows up to the resumed mark (written before an interruption: later ones go).
   bool have_reference = false;
   const std::string kept =
@@ -108,7 +110,7 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
         }
       });
   atomic_write_text(path_, kept);
-  if (!have_reference) append(galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), baseline_opt), 0, 0.0);
+  if (!have_reference) append(galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), eager(opt_)), 0, 0.0);
   if (!cfg.keep_best) return;
   // GS on the validation episodes: the file's reference row, and the guard's reference (scored
   // again on a resume: the guard compares with the exact value, not the row's rounding).
@@ -118,9 +120,7 @@ EvalMarks::EvalMarks(const EnvConfig& env_cfg, const TrainConfig& cfg, const tor
                                                    have_gs = have_gs || policy == "gs";
                                                  }));
   if (have_gs && !guard_ && !guard_staleness_) return;  // the row is there and nothing else needs GS
-  baseline_opt.seed = validation_opt_.seed;
-  baseline_opt.episodes = validation_opt_.episodes;
-  const auto gs = galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), baseline_opt);
+  const auto gs = galopp::evaluate(env_cfg_, "gs", baseline_policy(kBaselineGS), eager(validation_opt_));
   gs_validation_ = {gs.episode_return.mean, gs.episode_return.std / std::sqrt(std::max(1, gs.episodes)),
                     gs.episode_return_min, gs.worst_staleness_max, true};
   if (!have_gs) append_validation(gs_validation_, 0, "gs");

@@ -227,10 +227,7 @@ void Trainer::finish_staggered_rollout(UpdateLog& log) {
   }
 }
 
-bool Trainer::use_graphs() const {
-  // Not under bf16 autocast: its weight-cast cache does not belong in a graph.
-  return CudaGraphs::available() && cfg_.cuda_graph != "off" && device_.is_cuda() && !bf16_;
-}
+bool Trainer::use_graphs() const { return CudaGraphs::wanted(cfg_.cuda_graph, cfg_.precision, device_.is_cuda()); }
 
 void Trainer::collect_rollout(UpdateLog& log) {
   torch::NoGradGuard no_grad;
