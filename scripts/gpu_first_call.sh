@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # The first device-tool call of a session (docs/STATUS.md, "The next GPU call"), in one script
 # so the call's command stays short and a successful start is used to the end:
-#   1. the build (scripts/gpu_dist_check.sh STAGES=none: build-dist),
+#   1. the build (scripts/gpu_dist_check.sh STAGES=none: build-dist; CARRY=1 skips it and runs the
+#      binaries carried in build-carry/out, built here by scripts/gpu_carry.sh, which must wrap the
+#      call: `bash scripts/gpu_carry.sh run env CARRY=1 ... bash scripts/gpu_first_call.sh`;
+#      no Python extension then, so the report has no render),
 #   2. the main job on the GPU (scripts/main_job.sh; the report under $OUT/report),
 #   3. the NCCL group of one (STAGES=nccl) and the trainer's CUDA tests, when 150 s are left
 #      (SKIP_CHECKS=1 leaves them out: they passed on an H100 in the thirtieth session;
@@ -27,12 +30,20 @@ left() { local l=$(( ${CALL_LIMIT:-570} - $(since) )); echo $(( l > 0 ? l : 1 ))
 export TORCH_CUDA_ARCH_LIST=9.0
 # The build alone first (STAGES=none), so the main job, the call's first purpose, runs early.
 # BUILD_TARGETS="galopp _galopp" leaves test_train out, for a call too short for step 3.
-TARGETS="${BUILD_TARGETS:-galopp _galopp test_train}" STAGES=none OUT=/tmp/gpu_first_call_build bash scripts/gpu_dist_check.sh > "$O/build.log" 2>&1
-echo "build done at $(since) s"
+B=build-dist
+if [ "${CARRY:-0}" = 1 ]; then
+  B=build-carry/out
+  [ -x $B/galopp ] || { echo "CARRY=1: $B/galopp was not carried"; exit 1; }
+  bash scripts/gpu_carry.sh check || exit 1
+  echo "carried binaries: $(ls $B/galopp $B/tests/test_train 2>/dev/null | tr '\n' ' ')"
+else
+  TARGETS="${BUILD_TARGETS:-galopp _galopp test_train}" STAGES=none OUT=/tmp/gpu_first_call_build bash scripts/gpu_dist_check.sh > "$O/build.log" 2>&1
+  echo "build done at $(since) s"
+fi
 # EARLY_TESTS=1: the trainer's CUDA tests before the main job (a change to what the main job runs
 # on the GPU, e.g. the graphed evaluations, is checked first); needs test_train in BUILD_TARGETS.
 trainer_tests() {
-  OMP_NUM_THREADS=4 timeout 80 build-dist/tests/test_train --gtest_filter='TrainerCuda.*' > "$O/trainer_cuda.log" 2>&1
+  OMP_NUM_THREADS=4 timeout 80 $B/tests/test_train --gtest_filter='TrainerCuda.*' > "$O/trainer_cuda.log" 2>&1
   local rc=$?
   tail -3 "$O/trainer_cuda.log"
   return $rc
@@ -43,14 +54,15 @@ if [ "${EARLY_TESTS:-0}" = 1 ]; then
   echo "trainer tests done at $(since) s"
 fi
 mkdir -p "$O/report"
-TARGETS="galopp _galopp" GALOPP_SKIP_INSTALL=1 BUILD=build-dist REPORT_DIR=$O/report \
+TARGETS="galopp _galopp" GALOPP_SKIP_INSTALL=1 GALOPP_SKIP_BUILD=${CARRY:-0} BUILD=$B REPORT_DIR=$O/report \
   timeout "$(left)" bash scripts/main_job.sh > "$O/main_job.log" 2>&1
 echo "main job rc=$? done at $(since) s"
 tail -5 "$O/main_job.log"
 grep -h "without CUDA graphs" "$O/main_job.log"  # the graphed evaluations' fallback, if it happened
 tar -czf "$O/main_cuda_run.tar.gz" --exclude=checkpoint.pt runs/main_cuda 2>/dev/null
 tar -czf "$O/report.tar.gz" -C "$O" report && rm -rf "$O/report"
-if [ "${SKIP_CHECKS:-0}" != 1 ] && [ "$(left)" -gt 150 ]; then
+# (CARRY=1 has no build-dist for them: the checks are left out.)
+if [ "${SKIP_CHECKS:-0}" != 1 ] && [ "${CARRY:-0}" != 1 ] && [ "$(left)" -gt 150 ]; then
   TARGETS="galopp _galopp test_train" STAGES=nccl OUT=$O timeout "$(( $(left) - 60 ))" \
     bash scripts/gpu_dist_check.sh > "$O/dist.log" 2>&1
   cat "$O/summary.txt"
@@ -64,11 +76,11 @@ if [ "${TAIL:-studies}" = solo ]; then
   for m in ${SOLO_MAPS:-two_room four_room}; do
     L=$(( $(left) - 15 ))
     if [ "$L" -lt 170 ]; then echo "no time left for solo $m ($L s)"; continue; fi
-    OUT=$O BUILD=build-dist bash scripts/gpu_sweep.sh solo "$m" 1 "$L" | tail -4
+    OUT=$O BUILD=$B bash scripts/gpu_sweep.sh solo "$m" 1 "$L" | tail -4
     echo "solo $m done at $(since) s"
   done
 elif [ "$L" -gt 90 ]; then
-  OUT=$O BUILD=build-dist REUSE_BUILD=1 STUDIES_LIMIT=$L bash scripts/gpu_studies.sh \
+  OUT=$O BUILD=$B REUSE_BUILD=1 STUDIES_LIMIT=$L bash scripts/gpu_studies.sh \
     comm_range,sensing_range,map_sharing,obstacle_density,team \
     --seeds "${STUDY_SEED:-2}" --set total_env_steps=10000000 --max-runs 29 | tail -15
 else

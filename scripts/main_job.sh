@@ -15,7 +15,9 @@ if [ "${GALOPP_SKIP_INSTALL:-0}" = 1 ]; then
 else
   scripts/install_deps.sh
 fi
-scripts/build.sh
+# GALOPP_SKIP_BUILD=1: binaries built elsewhere and carried in (scripts/gpu_carry.sh: the device
+# call's BUILD=build-carry/out holds them without a CMake cache).
+[ "${GALOPP_SKIP_BUILD:-0}" = 1 ] || scripts/build.sh
 BUILD=${BUILD:-build}
 device=cpu
 if command -v nvidia-smi >/dev/null 2>&1 && python3 -c 'import torch,sys; sys.exit(0 if torch.cuda.is_available() else 1)' 2>/dev/null; then
