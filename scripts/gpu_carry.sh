@@ -8,6 +8,7 @@
 #   scripts/gpu_carry.sh hash              # the sources' hash that check compares
 #   scripts/gpu_carry.sh run CMD [ARGS...] # there: check, then CMD with the device's torch, NCCL and
 #                                          # CUDA libraries and the carried ones on LD_LIBRARY_PATH
+#   scripts/gpu_carry.sh env               # those exports, for eval (CARRY=1 scripts/gpu_first_call.sh)
 # A device call (docs/STATUS.md, "The next GPU call"):
 #   run(command="bash scripts/gpu_carry.sh run build-carry/out/tests/test_train --gtest_filter='TrainerCuda.*'",
 #       carry=["build-carry/out"])
@@ -33,6 +34,13 @@ check() {
     return 1
   fi
 }
+carry_env() {
+  local torch_lib nccl_lib
+  torch_lib=$(python3 -c 'import os, torch; print(os.path.join(os.path.dirname(torch.__file__), "lib"))')
+  nccl_lib=$(python3 -c 'import os, nvidia.nccl as n; print(os.path.join(list(n.__path__)[0], "lib"))' 2>/dev/null || true)
+  export LD_LIBRARY_PATH="$PWD/$OUTDIR/lib:$torch_lib${nccl_lib:+:$nccl_lib}:/usr/local/cuda/lib64${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+  export GALOPP_MAPS_DIR=${GALOPP_MAPS_DIR:-$PWD/maps} OMP_NUM_THREADS=${OMP_NUM_THREADS:-4}
+}
 case "${1:-}" in
   build)
     targets=${2:-galopp test_train}
@@ -52,15 +60,16 @@ case "${1:-}" in
     ;;
   check) check && echo "gpu_carry: $OUTDIR is of these sources" ;;
   hash) source_hash ;;
+  env)  # the environment the carried binaries run in, as shell exports (eval "$(gpu_carry.sh env)")
+    carry_env
+    echo "export LD_LIBRARY_PATH='$LD_LIBRARY_PATH' GALOPP_MAPS_DIR='$GALOPP_MAPS_DIR' OMP_NUM_THREADS='$OMP_NUM_THREADS'"
+    ;;
   run)
     shift
     check
-    torch_lib=$(python3 -c 'import os, torch; print(os.path.join(os.path.dirname(torch.__file__), "lib"))')
-    nccl_lib=$(python3 -c 'import os, nvidia.nccl as n; print(os.path.join(list(n.__path__)[0], "lib"))' 2>/dev/null || true)
-    export LD_LIBRARY_PATH="$PWD/$OUTDIR/lib:$torch_lib${nccl_lib:+:$nccl_lib}:/usr/local/cuda/lib64${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
-    export GALOPP_MAPS_DIR=${GALOPP_MAPS_DIR:-$PWD/maps} OMP_NUM_THREADS=${OMP_NUM_THREADS:-4}
+    carry_env
     nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null || true
     exec "$@"
     ;;
-  *) echo "usage: $0 build [TARGETS] | check | hash | run CMD [ARGS...]"; exit 2 ;;
+  *) echo "usage: $0 build [TARGETS] | check | hash | env | run CMD [ARGS...]"; exit 2 ;;
 esac

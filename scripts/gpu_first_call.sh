@@ -2,9 +2,9 @@
 # The first device-tool call of a session (docs/STATUS.md, "The next GPU call"), in one script
 # so the call's command stays short and a successful start is used to the end:
 #   1. the build (scripts/gpu_dist_check.sh STAGES=none: build-dist; CARRY=1 skips it and runs the
-#      binaries carried in build-carry/out, built here by scripts/gpu_carry.sh, which must wrap the
-#      call: `bash scripts/gpu_carry.sh run env CARRY=1 ... bash scripts/gpu_first_call.sh`;
-#      no Python extension then, so the report has no render),
+#      binaries carried in build-carry/out (built here by `scripts/gpu_carry.sh build`; the call
+#      names carry=["build-carry/out"]) when they are of this tree and load, else builds; no
+#      Python extension with them, so the report has no render, and no NCCL checks),
 #   2. the main job on the GPU (scripts/main_job.sh; the report under $OUT/report),
 #   3. the NCCL group of one (STAGES=nccl) and the trainer's CUDA tests, when 150 s are left
 #      (SKIP_CHECKS=1 leaves them out: they passed on an H100 in the thirtieth session;
@@ -31,12 +31,15 @@ export TORCH_CUDA_ARCH_LIST=9.0
 # The build alone first (STAGES=none), so the main job, the call's first purpose, runs early.
 # BUILD_TARGETS="galopp _galopp" leaves test_train out, for a call too short for step 3.
 B=build-dist
-if [ "${CARRY:-0}" = 1 ]; then
+# CARRY=1: the carried binaries when they are of this tree and load here, else the build below.
+if [ "${CARRY:-0}" = 1 ] && bash scripts/gpu_carry.sh check && eval "$(bash scripts/gpu_carry.sh env)" &&
+   build-carry/out/galopp --help > "$O/carry.log" 2>&1 &&
+   build-carry/out/tests/test_train --gtest_list_tests >> "$O/carry.log" 2>&1; then
   B=build-carry/out
-  [ -x $B/galopp ] || { echo "CARRY=1: $B/galopp was not carried"; exit 1; }
-  bash scripts/gpu_carry.sh check || exit 1
-  echo "carried binaries: $(ls $B/galopp $B/tests/test_train 2>/dev/null | tr '\n' ' ')"
+  echo "carried binaries: $B/galopp $B/tests/test_train (no build)"
 else
+  if [ "${CARRY:-0}" = 1 ]; then echo "CARRY=1: the carried binaries do not run here, building:"; tail -3 "$O/carry.log"; fi
+  export CARRY=0
   TARGETS="${BUILD_TARGETS:-galopp _galopp test_train}" STAGES=none OUT=/tmp/gpu_first_call_build bash scripts/gpu_dist_check.sh > "$O/build.log" 2>&1
   echo "build done at $(since) s"
 fi
