@@ -79,18 +79,9 @@ PY
   rm -f "$out/.train_table.txt"
   # An evaluation episode of the trained policy (python/galopp/render.py), where the Python
   # module was built.
-  if ls "$BUILD"/python/galopp/_galopp*.so >/dev/null 2>&1 &&
-     PYTHONPATH="$BUILD/python:python" python3 -m galopp.render --run-dir "$run_dir" --every 5 \
-       --out "$out/render_${device}" --quiet > /dev/null; then
-    last=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['files'][-3])" "$out/render_${device}/episode.json")
-    {
-      echo "Render of evaluation episode 0 (env seed 0) of the argmax policy: anchors red stars,"
-      echo "auxiliaries dark-blue triangles (hollow: unlocalized), links red, obstacles black,"
-      echo "staleness as the colour map; [the episode](render_${device}/episode.gif)."
-      echo
-      echo "![last frame](render_${device}/${last}) ![trajectories](render_${device}/trajectory.png)"
-      echo
-    } >> "$report"
+  if section=$(scripts/render_section.sh "$run_dir" "$out" "render_${device}" "$BUILD"); then
+    echo "$section" >> "$report"
+    echo >> "$report"
   fi
 fi
 {

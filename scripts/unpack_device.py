@@ -4,12 +4,14 @@ what the repository keeps and dropping what it does not (the tree the device too
 stay under ~64 MB): policies (*.pt), TensorBoard events, the per-update metrics.jsonl (the
 columns of progress.csv) and episode GIFs.
 
-    python3 scripts/unpack_device.py FILES_AT NAME [--top] [--results docs/results]
+    python3 scripts/unpack_device.py FILES_AT NAME [--top] [--render [BUILD]] [--results docs/results]
 
 What it finds in FILES_AT (scripts/gpu_first_call.sh, gpu_sweep.sh, gpu_studies.sh pack them):
   main_cuda_run.tar.gz, report.tar.gz, logs.tar.gz -> RESULTS/main_cuda_NAME/ (runs/main_cuda/,
       report/, the logs); --top also copies the report's files to RESULTS (report_cuda.md,
       learning_curve_cuda.*, render_cuda/, the *_cuda.json), the latest main job's place;
+      --render draws the report's episode here (scripts/render_section.sh, BUILD's Python module)
+      when the call could not (CARRY=1 carries no Python module) and appends its section;
   sweep_<sweep>.tar.gz -> RESULTS/NAME/<sweep>/ (the sweep folder and its log);
   studies.tar.gz -> RESULTS/ (its top folder, e.g. studies/, merges over the one here: the
       device trained from this checkout's copy, so its folder is this one plus the new runs),
@@ -20,9 +22,15 @@ scripts/plot_marks.py to run on them. Nothing is overwritten outside those folde
 """
 import argparse
 import shutil
+import subprocess
 import sys
 import tarfile
+import tempfile
 from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RENDER_NOTE = ("Rendered after the call on this machine's CPU backend from the returned policy.pt (the call "
+               "carried its binaries without the Python module: scripts/gpu_carry.sh).")
 
 DROPPED_SUFFIXES = (".pt", ".gif")
 DROPPED_NAMES = ("metrics.jsonl", "metrics.jsonl.gz", "checkpoint.pt")
@@ -55,7 +63,29 @@ def extract(archive: Path, dest: Path, weights: bool = False) -> list[Path]:
     return out
 
 
-def unpack(files_at: Path, name: str, results: Path, top: bool = False) -> dict[str, list[Path]]:
+def render_here(files_at: Path, report: Path, build: Path) -> list[Path]:
+    """The main job's render, drawn here from the run archive's policy.pt, when the report shows none."""
+    md = report / "report_cuda.md"
+    if not md.exists() or "](render_cuda/" in md.read_text():
+        return []
+    with tempfile.TemporaryDirectory() as tmp:
+        extract(files_at / "main_cuda_run.tar.gz", Path(tmp), weights=True)
+        run_dir = Path(tmp) / "runs" / "main_cuda"
+        if not (run_dir / "policy.pt").exists():
+            raise SystemExit("unpack_device: --render: main_cuda_run.tar.gz holds no runs/main_cuda/policy.pt")
+        r = subprocess.run(["bash", str(ROOT / "scripts" / "render_section.sh"), str(run_dir), str(report.resolve()),
+                            "render_cuda", str(build.resolve()), RENDER_NOTE], capture_output=True, text=True)
+        if r.returncode != 0:
+            raise SystemExit(f"unpack_device: --render: the render failed (is {build}/python built?): {r.stderr[-800:]}")
+    for f in (report / "render_cuda").glob("*.gif"):  # as the call's own renders: no GIF in the tree
+        f.unlink()
+    with open(md, "a") as f:
+        f.write("\n## Render\n\n" + r.stdout + "\n")
+    return sorted((report / "render_cuda").iterdir())
+
+
+def unpack(files_at: Path, name: str, results: Path, top: bool = False,
+           render_build: Path | None = None) -> dict[str, list[Path]]:
     if not files_at.is_dir():
         raise SystemExit(f"unpack_device: {files_at} is not a folder")
     written: dict[str, list[Path]] = {}
@@ -64,6 +94,10 @@ def unpack(files_at: Path, name: str, results: Path, top: bool = False) -> dict[
         written["main job run"] = extract(files_at / "main_cuda_run.tar.gz", main)
     if (files_at / "report.tar.gz").exists():
         written["main job report"] = extract(files_at / "report.tar.gz", main)
+        if render_build is not None and (files_at / "main_cuda_run.tar.gz").exists():
+            drawn = render_here(files_at, main / "report", render_build)
+            if drawn:
+                written["render drawn here"] = drawn
         if top:
             report = main / "report"
             copied = []
@@ -100,8 +134,11 @@ def main() -> int:
     ap.add_argument("name", help="the results' folder suffix, e.g. h100_session33")
     ap.add_argument("--top", action="store_true", help="also make this main job docs/results' report_cuda.md")
     ap.add_argument("--results", type=Path, default=Path("docs/results"))
+    ap.add_argument("--render", nargs="?", const=Path("build"), type=Path, metavar="BUILD",
+                    help="draw the main job's render here when the call made none (BUILD: the build with "
+                         "the Python module, default build)")
     a = ap.parse_args()
-    written = unpack(a.files_at, a.name, a.results, a.top)
+    written = unpack(a.files_at, a.name, a.results, a.top, a.render)
     for what, paths in written.items():
         print(f"unpack_device: {what}: {len(paths)} files")
     sweeps = [k[len("sweep "):] for k in written if k.startswith("sweep ")]

@@ -2,6 +2,8 @@
 does not keep (policies, TensorBoard events, metrics.jsonl, GIFs)."""
 import importlib.util
 import io
+import os
+import subprocess
 import tarfile
 from pathlib import Path
 
@@ -88,3 +90,56 @@ def test_refuses_unsafe_paths_and_an_empty_call(tmp_path):
     with pytest.raises(SystemExit, match="unsafe path"):
         unpack_device.unpack(files_at, "x", tmp_path / "results")
     assert not (tmp_path / "outside.txt").exists()
+
+
+BINARY = ROOT / "build" / "galopp"
+TINY = ["total_env_steps=400", "num_envs=8", "rollout_steps=25", "epochs=1", "minibatches=2", "episode_length=50",
+        "eval_episodes=4", "eval_every=200", "eval_mark_episodes=2", "validation_episodes=2",
+        "checkpoint_every_episodes=0", "num_threads=1"]
+
+
+def module_built() -> bool:
+    return any((ROOT / "build" / "python" / "galopp").glob("_galopp*.so"))
+
+
+@pytest.mark.skipif(not BINARY.exists() or not module_built(), reason="build/galopp and the Python module not built")
+def test_render_draws_here_the_episode_a_call_without_the_python_module_could_not(tmp_path):
+    # A real (tiny) run, packed as scripts/gpu_first_call.sh packs the main job's, and a report
+    # without render_cuda/, as CARRY=1 writes it.
+    run = tmp_path / "device" / "runs" / "main_cuda"
+    args = [a for kv in TINY + [f"run_dir={run}"] for a in ("--set", kv)]
+    r = subprocess.run([str(BINARY), "train", "--config", str(ROOT / "configs" / "quick.yaml"), *args],
+                       capture_output=True, text=True, timeout=300, env=dict(os.environ, OMP_NUM_THREADS="1"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    files_at = tmp_path / "files_at"
+    files_at.mkdir()
+    with tarfile.open(files_at / "main_cuda_run.tar.gz", "w:gz") as tar:
+        tar.add(run, arcname="runs/main_cuda")
+    archive(files_at / "report.tar.gz", {"report/report_cuda.md": b"# galopp report\n"})
+    results = tmp_path / "results"
+    written = unpack_device.unpack(files_at, "h100_s33", results, top=True, render_build=ROOT / "build")
+    report = results / "main_cuda_h100_s33" / "report"
+    drawn = {p.name for p in written["render drawn here"]}
+    assert {"trajectory.png", "episode.json"} <= drawn and any(n.startswith("frame_") for n in drawn)
+    assert not list((report / "render_cuda").glob("*.gif"))
+    md = (report / "report_cuda.md").read_text()
+    assert md.startswith("# galopp report\n") and "## Render" in md and unpack_device.RENDER_NOTE in md
+    frame = md.split("![last frame](render_cuda/")[1].split(")")[0]
+    assert (report / "render_cuda" / frame).exists()
+    # --top carries the render to the main job's place, and the weights stay out of the tree.
+    assert (results / "render_cuda" / "trajectory.png").exists()
+    assert (results / "report_cuda.md").read_text() == md
+    assert not list(results.rglob("*.pt"))
+    # A second unpack writes the same report (the archive's report again, with the render drawn again).
+    unpack_device.unpack(files_at, "h100_s33", results, render_build=ROOT / "build")
+    assert (report / "report_cuda.md").read_text() == md
+
+
+def test_render_leaves_a_report_that_has_its_render(tmp_path):
+    results = tmp_path / "results"
+    files_at = device_call(tmp_path)
+    md = b"# report\n\n![last frame](render_cuda/frame_0000.png)\n"
+    archive(files_at / "report.tar.gz", {"report/report_cuda.md": md, "report/render_cuda/frame_0000.png": b"png"})
+    written = unpack_device.unpack(files_at, "h100_s33", results, render_build=tmp_path / "no_build")
+    assert "render drawn here" not in written
+    assert (results / "main_cuda_h100_s33" / "report" / "report_cuda.md").read_bytes() == md
