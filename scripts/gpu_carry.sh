@@ -38,12 +38,13 @@ carry_env() {
   local torch_lib nccl_lib
   torch_lib=$(python3 -c 'import os, torch; print(os.path.join(os.path.dirname(torch.__file__), "lib"))')
   nccl_lib=$(python3 -c 'import os, nvidia.nccl as n; print(os.path.join(list(n.__path__)[0], "lib"))' 2>/dev/null || true)
-  export LD_LIBRARY_PATH="$PWD/$OUTDIR/lib:$torch_lib${nccl_lib:+:$nccl_lib}:/usr/local/cuda/lib64${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
-  export GALOPP_MAPS_DIR=${GALOPP_MAPS_DIR:-$PWD/maps} OMP_NUM_THREADS=${OMP_NUM_THREADS:-4}
+  # The wheel's CUDA runtime (nvidia/cu13/lib) before the toolkit's, as torch's own libraries load it.
+  export LD_LIBRARY_PATH="$PWD/$OUTDIR/lib:$torch_lib:$torch_lib/../../nvidia/cu13/lib${nccl_lib:+:$nccl_lib}:/usr/local/cuda/lib64${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+  export GALOPP_MAPS_DIR=${GALOPP_MAPS_DIR:-$PWD/maps}
 }
 case "${1:-}" in
   build)
-    targets=${2:-galopp test_train}
+    targets=${2:-galopp test_train}  # CARRY=1 scripts/gpu_first_call.sh needs both
     TORCH_CUDA_ARCH_LIST=9.0 cmake -S . -B build-carry -G Ninja -DCMAKE_BUILD_TYPE=Release -DGALOPP_CUDA=ON \
       -DGALOPP_BUILD_TESTS=ON -DGALOPP_BUILD_PYTHON=OFF -DCMAKE_DISABLE_FIND_PACKAGE_OpenCV=ON -DGALOPP_LIBUSB=OFF \
       -DCMAKE_PREFIX_PATH="$(python3 -c 'import torch;print(torch.utils.cmake_prefix_path)')" > /tmp/gpu_carry_cmake.log
@@ -55,6 +56,8 @@ case "${1:-}" in
       case "$f" in */tests/*) cp "$f" "$OUTDIR/tests/" ;; *) cp "$f" "$OUTDIR/" ;; esac
     done
     cp -L "$(ldconfig -p | awk '/libyaml-cpp\.so\.0\.7 /{print $NF; exit}')" "$OUTDIR/lib/"
+    # Sources edited during the build: the binaries may be of neither version.
+    [ "$(source_hash)" = "$hash" ] || { echo "gpu_carry: the sources changed during the build: build again" >&2; exit 1; }
     echo "$hash" > "$OUTDIR/SOURCES"
     du -sh "$OUTDIR"
     ;;
@@ -62,12 +65,13 @@ case "${1:-}" in
   hash) source_hash ;;
   env)  # the environment the carried binaries run in, as shell exports (eval "$(gpu_carry.sh env)")
     carry_env
-    echo "export LD_LIBRARY_PATH='$LD_LIBRARY_PATH' GALOPP_MAPS_DIR='$GALOPP_MAPS_DIR' OMP_NUM_THREADS='$OMP_NUM_THREADS'"
+    echo "export LD_LIBRARY_PATH='$LD_LIBRARY_PATH' GALOPP_MAPS_DIR='$GALOPP_MAPS_DIR'"
     ;;
   run)
     shift
     check
     carry_env
+    export OMP_NUM_THREADS=${OMP_NUM_THREADS:-4}
     nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null || true
     exec "$@"
     ;;

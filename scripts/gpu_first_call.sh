@@ -31,15 +31,35 @@ export TORCH_CUDA_ARCH_LIST=9.0
 # The build alone first (STAGES=none), so the main job, the call's first purpose, runs early.
 # BUILD_TARGETS="galopp _galopp" leaves test_train out, for a call too short for step 3.
 B=build-dist
-# CARRY=1: the carried binaries when they are of this tree and load here, else the build below.
-if [ "${CARRY:-0}" = 1 ] && bash scripts/gpu_carry.sh check && eval "$(bash scripts/gpu_carry.sh env)" &&
-   build-carry/out/galopp --help > "$O/carry.log" 2>&1 &&
-   build-carry/out/tests/test_train --gtest_list_tests >> "$O/carry.log" 2>&1; then
-  B=build-carry/out
-  echo "carried binaries: $B/galopp $B/tests/test_train (no build)"
-else
-  if [ "${CARRY:-0}" = 1 ]; then echo "CARRY=1: the carried binaries do not run here, building:"; tail -3 "$O/carry.log"; fi
-  export CARRY=0
+# Run metadata's commit (galopp asks git at this machine's compiled-in path, absent there).
+[ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
+# CARRY=1: the carried binaries when they are of this tree and load here (every symbol bound at
+# start, LD_BIND_NOW; with a GPU, one short CUDA bench), else the build below, in the environment
+# from before.
+carry_ok() {
+  bash scripts/gpu_carry.sh check > "$O/carry.log" 2>&1 || return 1
+  local exports; exports=$(bash scripts/gpu_carry.sh env 2>> "$O/carry.log") || return 1
+  eval "$exports"
+  LD_BIND_NOW=1 build-carry/out/galopp --help >> "$O/carry.log" 2>&1 &&
+    LD_BIND_NOW=1 build-carry/out/tests/test_train --gtest_list_tests >> "$O/carry.log" 2>&1 || return 1
+  if command -v nvidia-smi > /dev/null 2>&1; then
+    build-carry/out/galopp bench --device cuda --envs 64 --seconds 0.2 --out /tmp >> "$O/carry.log" 2>&1 || return 1
+  fi
+}
+if [ "${CARRY:-0}" = 1 ]; then
+  saved_ld=${LD_LIBRARY_PATH-__unset__} saved_maps=${GALOPP_MAPS_DIR-__unset__}
+  if carry_ok; then
+    B=build-carry/out
+    echo "carried binaries: $B/galopp $B/tests/test_train (no build)"
+  else
+    echo "CARRY=1: the carried binaries are not of this tree or do not run here, building:"
+    tail -3 "$O/carry.log"
+    if [ "$saved_ld" = __unset__ ]; then unset LD_LIBRARY_PATH; else export LD_LIBRARY_PATH=$saved_ld; fi
+    if [ "$saved_maps" = __unset__ ]; then unset GALOPP_MAPS_DIR; else export GALOPP_MAPS_DIR=$saved_maps; fi
+    export CARRY=0
+  fi
+fi
+if [ "$B" = build-dist ]; then
   TARGETS="${BUILD_TARGETS:-galopp _galopp test_train}" STAGES=none OUT=/tmp/gpu_first_call_build bash scripts/gpu_dist_check.sh > "$O/build.log" 2>&1
   echo "build done at $(since) s"
 fi
@@ -64,8 +84,10 @@ tail -5 "$O/main_job.log"
 grep -h "without CUDA graphs" "$O/main_job.log"  # the graphed evaluations' fallback, if it happened
 tar -czf "$O/main_cuda_run.tar.gz" --exclude=checkpoint.pt runs/main_cuda 2>/dev/null
 tar -czf "$O/report.tar.gz" -C "$O" report && rm -rf "$O/report"
-# (CARRY=1 has no build-dist for them: the checks are left out.)
-if [ "${SKIP_CHECKS:-0}" != 1 ] && [ "${CARRY:-0}" != 1 ] && [ "$(left)" -gt 150 ]; then
+# (CARRY=1 has no build-dist for them: the NCCL checks are left out, the trainer's tests run.)
+if [ "${CARRY:-0}" = 1 ] && [ "${EARLY_TESTS:-0}" != 1 ] && [ "$(left)" -gt 100 ]; then
+  trainer_tests
+elif [ "${SKIP_CHECKS:-0}" != 1 ] && [ "${CARRY:-0}" != 1 ] && [ "$(left)" -gt 150 ]; then
   TARGETS="galopp _galopp test_train" STAGES=nccl OUT=$O timeout "$(( $(left) - 60 ))" \
     bash scripts/gpu_dist_check.sh > "$O/dist.log" 2>&1
   cat "$O/summary.txt"

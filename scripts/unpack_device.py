@@ -71,12 +71,18 @@ def render_here(files_at: Path, report: Path, build: Path) -> list[Path]:
     with tempfile.TemporaryDirectory() as tmp:
         extract(files_at / "main_cuda_run.tar.gz", Path(tmp), weights=True)
         run_dir = Path(tmp) / "runs" / "main_cuda"
+        # A failed render (a run cut off before its policy, no module built) warns, and the rest of
+        # the call (its logs, sweeps, studies) is unpacked all the same.
         if not (run_dir / "policy.pt").exists():
-            raise SystemExit("unpack_device: --render: main_cuda_run.tar.gz holds no runs/main_cuda/policy.pt")
+            print("unpack_device: --render: main_cuda_run.tar.gz holds no runs/main_cuda/policy.pt: no render",
+                  file=sys.stderr)
+            return []
         r = subprocess.run(["bash", str(ROOT / "scripts" / "render_section.sh"), str(run_dir), str(report.resolve()),
                             "render_cuda", str(build.resolve()), RENDER_NOTE], capture_output=True, text=True)
         if r.returncode != 0:
-            raise SystemExit(f"unpack_device: --render: the render failed (is {build}/python built?): {r.stderr[-800:]}")
+            print(f"unpack_device: --render: the render failed (is {build}/python built?): {r.stderr[-800:]}",
+                  file=sys.stderr)
+            return []
     for f in (report / "render_cuda").glob("*.gif"):  # as the call's own renders: no GIF in the tree
         f.unlink()
     with open(md, "a") as f:
@@ -134,7 +140,7 @@ def main() -> int:
     ap.add_argument("name", help="the results' folder suffix, e.g. h100_session33")
     ap.add_argument("--top", action="store_true", help="also make this main job docs/results' report_cuda.md")
     ap.add_argument("--results", type=Path, default=Path("docs/results"))
-    ap.add_argument("--render", nargs="?", const=Path("build"), type=Path, metavar="BUILD",
+    ap.add_argument("--render", nargs="?", const=ROOT / "build", type=Path, metavar="BUILD",
                     help="draw the main job's render here when the call made none (BUILD: the build with "
                          "the Python module, default build)")
     a = ap.parse_args()

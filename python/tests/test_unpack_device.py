@@ -143,3 +143,13 @@ def test_render_leaves_a_report_that_has_its_render(tmp_path):
     written = unpack_device.unpack(files_at, "h100_s33", results, render_build=tmp_path / "no_build")
     assert "render drawn here" not in written
     assert (results / "main_cuda_h100_s33" / "report" / "report_cuda.md").read_bytes() == md
+
+
+def test_a_failed_render_warns_and_the_rest_is_unpacked(tmp_path, capsys):
+    files_at = device_call(tmp_path)  # its policy.pt is not a policy
+    archive(files_at / "report.tar.gz", {"report/report_cuda.md": b"# report\n"})
+    results = tmp_path / "results"
+    written = unpack_device.unpack(files_at, "h100_s33", results, render_build=tmp_path / "no_build")
+    assert "render drawn here" not in written and "the render failed" in capsys.readouterr().err
+    assert (results / "main_cuda_h100_s33" / "main_job.log").exists() and "studies" in written
+    assert (results / "main_cuda_h100_s33" / "report" / "report_cuda.md").read_text() == "# report\n"
