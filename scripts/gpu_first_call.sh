@@ -28,8 +28,6 @@ trap pack_logs EXIT
 since() { echo $(( $(date +%s) - t0 )); }
 left() { local l=$(( ${CALL_LIMIT:-570} - $(since) )); echo $(( l > 0 ? l : 1 )); }
 export TORCH_CUDA_ARCH_LIST=9.0
-# The build alone first (STAGES=none), so the main job, the call's first purpose, runs early.
-# BUILD_TARGETS="galopp _galopp" leaves test_train out, for a call too short for step 3.
 B=build-dist
 # Run metadata's commit (galopp asks git at this machine's compiled-in path, absent there).
 [ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
@@ -59,6 +57,8 @@ if [ "${CARRY:-0}" = 1 ]; then
     export CARRY=0
   fi
 fi
+# The build alone first (STAGES=none), so the main job, the call's first purpose, runs early.
+# BUILD_TARGETS="galopp _galopp" leaves test_train out, for a call too short for step 3.
 if [ "$B" = build-dist ]; then
   TARGETS="${BUILD_TARGETS:-galopp _galopp test_train}" STAGES=none OUT=/tmp/gpu_first_call_build bash scripts/gpu_dist_check.sh > "$O/build.log" 2>&1
   echo "build done at $(since) s"
