@@ -17,6 +17,7 @@ STOP=${STOP:-4096000}
 DEVICE=${DEVICE:-cuda}
 [ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
 B=build-carry/out
+RUNS=$(mktemp -d "${TMPDIR:-/tmp}/short_call.XXXXXX")  # the runs' dirs (policies stay there)
 eval "$(bash scripts/gpu_carry.sh env)" || exit 1
 bash scripts/gpu_carry.sh check || exit 1
 command -v nvidia-smi > /dev/null 2>&1 && nvidia-smi --query-gpu=name,memory.total --format=csv > "$O/gpu.txt"
@@ -30,10 +31,10 @@ for v in "def|" "cga|--set cuda_graph=all --set adam=fused"; do
   t=$SECONDS
   # shellcheck disable=SC2086
   timeout "${TRAIN_LIMIT:-60}" "$B/galopp" train --config "$CONFIG" --quiet --no-eval --stop-after "$STOP" \
-    --set device="$DEVICE" --set eval_every=0 --set keep_best=false --set run_dir="/tmp/short_$name" $sets \
+    --set device="$DEVICE" --set eval_every=0 --set keep_best=false --set run_dir="$RUNS/$name" $sets \
     > "$O/train_$name.log" 2>&1
   rc=$? s=$(( SECONDS - t ))
-  cp "/tmp/short_$name/progress.csv" "$O/progress_$name.csv" 2>/dev/null
+  cp "$RUNS/$name/progress.csv" "$O/progress_$name.csv" 2>/dev/null
   # Mean learn_s over updates 4 on (the first runs eagerly as warm-up, and graphs are captured then).
   m=$(awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) if ($i == "learn_s") c = i; next }
                $1 >= 4 { s += $c; n++ } END { if (n) printf "%.4f s over %d updates", s / n, n }' \
