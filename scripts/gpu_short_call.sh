@@ -18,8 +18,8 @@ DEVICE=${DEVICE:-cuda}
 [ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
 B=build-carry/out
 RUNS=$(mktemp -d "${TMPDIR:-/tmp}/short_call.XXXXXX")  # the runs' dirs (policies stay there)
-eval "$(bash scripts/gpu_carry.sh env)" || exit 1
 bash scripts/gpu_carry.sh check || exit 1
+eval "$(bash scripts/gpu_carry.sh env)" || exit 1
 command -v nvidia-smi > /dev/null 2>&1 && nvidia-smi --query-gpu=name,memory.total --format=csv > "$O/gpu.txt"
 echo "== tests" | tee "$O/summary.txt"
 timeout "${TEST_LIMIT:-90}" "$B/tests/test_train" --gtest_filter='TrainerCuda.*:GraphedSteps.*' \
