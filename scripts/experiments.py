@@ -613,7 +613,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--suite", default="paper", choices=["paper"])
     ap.add_argument("--only", default="", help="comma-separated studies: " + ", ".join(BY_NAME))
-    ap.add_argument("--seeds", default=None, help="comma-separated training seeds (default 1,2,3; --smoke: 1,2)")
+    ap.add_argument("--seeds", default=None, type=sweep.parse_seeds,
+                    help="comma-separated training seeds (default 1,2,3; --smoke: 1,2)")
     ap.add_argument("--set", action="append", default=[], help="key=value for every run (after --smoke's)")
     ap.add_argument("--parallel", type=int, default=8, help="runs at a time")
     ap.add_argument("--out", default=str(ROOT / "docs" / "results" / "studies"))
@@ -642,7 +643,7 @@ def main(argv: list[str] | None = None) -> int:
         if n not in BY_NAME:
             raise SystemExit(f"experiments: --only {n}: no such study (studies: {', '.join(BY_NAME)})")
     studies = [BY_NAME[n] for n in names]
-    seeds = [int(s) for s in (a.seeds or ("1,2" if a.smoke else "1,2,3")).split(",") if s]
+    seeds = a.seeds or ([1, 2] if a.smoke else [1, 2, 3])
     sets = (SMOKE_SETS if a.smoke else []) + a.set
     out = Path(a.out)
     command = "scripts/experiments.py " + " ".join(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))

@@ -4,7 +4,7 @@
 #   scripts/gpu_sweep.sh mps                        # start the MPS daemon for the trainers (MPS=1)
 #   scripts/gpu_sweep.sh run NAME [sweep.py args]   # one sweep into /tmp/sweeps/NAME; its
 #                                                   # summary, results and logs into $OUT
-#   scripts/gpu_sweep.sh solo MAP [SEEDS] [LIMIT]   # configs/MAP.yaml alone on the card (no MPS),
+#   scripts/gpu_sweep.sh solo MAP [SEEDS] [LIMIT]   # configs/MAP.yaml alone on the card (no MPS, SEEDS e.g. 1,2,3),
 #                                                   # one seed at a time: time to quality (sweep solo_MAP)
 # Several trainers share the GPU as processes; with MPS=1 (default) the script starts the
 # CUDA MPS daemon first so that their kernels run concurrently, and falls back to plain

@@ -287,6 +287,18 @@ class Sweep:
         return write_tables(self.out, rows, aggregate), all(r["status"] == "ok" for r in rows)
 
 
+def parse_seeds(text: str) -> list[int]:
+    """'1,2,3' (or '1 2 3') -> [1, 2, 3]; anything else is refused with the form it takes."""
+    parts = text.replace(",", " ").split()
+    try:
+        seeds = [int(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds are comma-separated integers, e.g. 1,2,3 (got {text!r})") from None
+    if not seeds:
+        raise argparse.ArgumentTypeError(f"no seed in {text!r}: give e.g. 1,2,3")
+    return seeds
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--config", required=True, help="base YAML config")
@@ -294,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--variant", action="append", default=[], help='NAME="key=value ..." (repeatable)')
     ap.add_argument("--grid", action="append", default=[], help="key=v1,v2,... crossed with every variant")
     ap.add_argument("--set", action="append", default=[], help="key=value for every run")
-    ap.add_argument("--seeds", default="1", help="comma-separated training seeds")
+    ap.add_argument("--seeds", default="1", type=parse_seeds, help="comma-separated training seeds, e.g. 1,2,3")
     ap.add_argument("--parallel", type=int, default=1, help="runs at a time")
     ap.add_argument("--binary", default=str(ROOT / "build" / "galopp"))
     ap.add_argument("--time-limit", type=float, default=0, help="per-run --time-limit seconds (0: none)")
@@ -304,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if not Path(a.binary).exists():
         raise SystemExit(f"sweep: {a.binary} not found (build first: scripts/build.sh)")
-    sweep = Sweep(a.config, Path(a.out), parse_variants(a.variant, a.grid), [int(s) for s in a.seeds.split(",") if s],
+    sweep = Sweep(a.config, Path(a.out), parse_variants(a.variant, a.grid), a.seeds,
                   a.set, a.binary, a.time_limit, a.quiet,
                   threads=a.threads_per_run or max(1, (os.cpu_count() or 1) // max(1, a.parallel)))
     if not a.quiet:

@@ -6,6 +6,8 @@ columns of progress.csv) and episode GIFs.
 
     python3 scripts/unpack_device.py FILES_AT NAME [--top] [--render [BUILD]] [--results docs/results]
 
+NAME is a suffix, e.g. h100_session35 (a NAME given as main_cuda_h100_session35 is read so).
+
 What it finds in FILES_AT (scripts/gpu_first_call.sh, gpu_sweep.sh, gpu_studies.sh pack them):
   main_cuda_run.tar.gz, report.tar.gz, logs.tar.gz -> RESULTS/main_cuda_NAME/ (runs/main_cuda/,
       report/, the logs); --top also copies the report's files to RESULTS (report_cuda.md,
@@ -134,7 +136,7 @@ def unpack(files_at: Path, name: str, results: Path, top: bool = False,
     return written
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("files_at", type=Path)
     ap.add_argument("name", help="the results' folder suffix, e.g. h100_session33")
@@ -143,7 +145,10 @@ def main() -> int:
     ap.add_argument("--render", nargs="?", const=ROOT / "build", type=Path, metavar="BUILD",
                     help="draw the main job's render here when the call made none (BUILD: the build with "
                          "the Python module, default build)")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
+    if a.name.startswith("main_cuda_"):  # the main job's folder named whole: its suffix is meant
+        print(f"unpack_device: NAME is the folder's suffix: {a.name} read as {a.name.removeprefix('main_cuda_')}")
+        a.name = a.name.removeprefix("main_cuda_")
     written = unpack(a.files_at, a.name, a.results, a.top, a.render)
     for what, paths in written.items():
         print(f"unpack_device: {what}: {len(paths)} files")

@@ -96,3 +96,16 @@ def test_worst_episodes_reads_the_evaluations_episodes(tmp_path):
             worst = float(block.split("worst staleness over episodes: ")[1].split(";")[0])
             assert mean == pytest.approx(evals[policy]["episode_return"]["mean"], rel=1e-5), (policy, r.stdout)
             assert worst == evals[policy]["worst_staleness_max"], (policy, r.stdout)
+
+
+def test_seeds_take_commas_or_spaces_and_anything_else_fails_with_the_form(tmp_path):
+    # 'gpu_sweep.sh solo MAP "2 3"' once died on a traceback: now read as 2,3, and a bad list is refused
+    # before a run starts, with the form it takes.
+    bad = sweep(tmp_path / "bad", "--seeds", "2,x")
+    assert bad.returncode == 2 and "seeds are comma-separated integers, e.g. 1,2,3 (got '2,x')" in bad.stderr
+    assert "Traceback" not in bad.stderr and not (tmp_path / "bad").exists()
+    empty = sweep(tmp_path / "empty", "--seeds", ",")
+    assert empty.returncode == 2 and "no seed in ','" in empty.stderr
+    spaced = sweep(tmp_path / "spaced", "--seeds", "2 3", "--set", "total_env_steps=1600", "--set", "eval_every=0")
+    assert spaced.returncode == 0, spaced.stderr
+    assert sorted(r["seed"] for r in rows(tmp_path / "spaced")) == [2, 3]

@@ -153,3 +153,13 @@ def test_a_failed_render_warns_and_the_rest_is_unpacked(tmp_path, capsys):
     assert "render drawn here" not in written and "the render failed" in capsys.readouterr().err
     assert (results / "main_cuda_h100_s33" / "main_job.log").exists() and "studies" in written
     assert (results / "main_cuda_h100_s33" / "report" / "report_cuda.md").read_text() == "# report\n"
+
+
+def test_a_name_given_as_the_main_jobs_folder_is_read_as_its_suffix(tmp_path, capsys):
+    # 'unpack_device.py FILES main_cuda_h100_session35' once wrote main_cuda_main_cuda_h100_session35/.
+    results = tmp_path / "results"
+    assert unpack_device.main([str(device_call(tmp_path)), "main_cuda_h100_s35", "--results", str(results)]) == 0
+    assert (results / "main_cuda_h100_s35" / "runs/main_cuda/progress.csv").exists()
+    assert (results / "h100_s35" / "solo_two_room" / "results.jsonl").exists()
+    assert not (results / "main_cuda_main_cuda_h100_s35").exists()
+    assert "read as h100_s35" in capsys.readouterr().out
