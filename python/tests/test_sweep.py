@@ -106,6 +106,6 @@ def test_seeds_take_commas_or_spaces_and_anything_else_fails_with_the_form(tmp_p
     assert "Traceback" not in bad.stderr and not (tmp_path / "bad").exists()
     empty = sweep(tmp_path / "empty", "--seeds", ",")
     assert empty.returncode == 2 and "no seed in ','" in empty.stderr
-    spaced = sweep(tmp_path / "spaced", "--seeds", "2 3", "--set", "total_env_steps=1600", "--set", "eval_every=0")
+    spaced = sweep(tmp_path / "spaced", "--seeds", "2 3")
     assert spaced.returncode == 0, spaced.stderr
     assert sorted(r["seed"] for r in rows(tmp_path / "spaced")) == [2, 3]
