@@ -19,6 +19,10 @@ fi
 # call's BUILD=build-carry/out holds them without a CMake cache).
 [ "${GALOPP_SKIP_BUILD:-0}" = 1 ] || scripts/build.sh
 BUILD=${BUILD:-build}
+# The sources' commit, read once before the job writes its results into the tree (each result
+# file records it; read later, the job's own outputs would make it "-dirty").
+GALOPP_COMMIT=$(scripts/source_commit.sh)
+export GALOPP_COMMIT
 device=cpu
 if command -v nvidia-smi >/dev/null 2>&1 && python3 -c 'import torch,sys; sys.exit(0 if torch.cuda.is_available() else 1)' 2>/dev/null; then
   device=cuda
@@ -30,7 +34,7 @@ mkdir -p "$out"
 report="$out/report_${device}.md"
 run_dir=runs/main_${device}
 {
-  echo "# galopp report ($(date -u +%Y-%m-%d), commit $(git rev-parse --short HEAD 2>/dev/null || cut -c1-7 .galopp_commit 2>/dev/null || echo unknown), device $device)"
+  echo "# galopp report ($(date -u +%Y-%m-%d), commit $GALOPP_COMMIT, device $device)"
   echo
 } > "$report"
 if [ "${1:-}" != --baselines-only ]; then

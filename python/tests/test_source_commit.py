@@ -1,0 +1,57 @@
+"""scripts/source_commit.sh: the commit the result files record. The main job writes its
+results into the tree (docs/results/, runs/), so those must not make the sources "-dirty";
+a changed source must."""
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPT = ROOT / "scripts" / "source_commit.sh"
+
+
+def commit_of(tree: Path, **env) -> str:
+    environ = {k: v for k, v in os.environ.items() if k != "GALOPP_COMMIT"}
+    environ.update(env)
+    return subprocess.run(["bash", str(tree / "scripts" / "source_commit.sh")], env=environ,
+                          check=True, capture_output=True, text=True).stdout.strip()
+
+
+def git(tree: Path, *args: str) -> str:
+    return subprocess.run(["git", "-C", str(tree), *args], check=True, capture_output=True,
+                          text=True).stdout.strip()
+
+
+def mini_tree(tmp_path: Path) -> Path:
+    tree = tmp_path / "tree"
+    (tree / "scripts").mkdir(parents=True)
+    (tree / "docs" / "results").mkdir(parents=True)
+    (tree / "runs").mkdir()
+    shutil.copy(SCRIPT, tree / "scripts" / "source_commit.sh")
+    (tree / "src.cpp").write_text("int main() {}\n")
+    (tree / "docs" / "results" / "report_cpu.md").write_text("# old report\n")
+    (tree / "runs" / "progress.csv").write_text("update\n")
+    git(tree, "init", "-q")
+    git(tree, "-c", "user.name=t", "-c", "user.email=t@t", "add", ".")
+    git(tree, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "mini")
+    return tree
+
+
+def test_the_jobs_own_outputs_leave_the_commit_clean_and_a_changed_source_marks_it(tmp_path):
+    tree = mini_tree(tmp_path)
+    head = git(tree, "rev-parse", "--short", "HEAD")
+    assert commit_of(tree) == head
+    (tree / "docs" / "results" / "report_cpu.md").write_text("# the job's new report\n")
+    (tree / "runs" / "progress.csv").write_text("update\n1\n")
+    assert commit_of(tree) == head
+    (tree / "src.cpp").write_text("int main() { return 1; }\n")
+    assert commit_of(tree) == head + "-dirty"
+
+
+def test_galopp_commit_wins_and_a_tree_without_git_reads_galopp_commit(tmp_path):
+    tree = mini_tree(tmp_path)
+    assert commit_of(tree, GALOPP_COMMIT="0123456789abcdef") == "0123456789abcdef"
+    shutil.rmtree(tree / ".git")
+    assert commit_of(tree) == "unknown"
+    (tree / ".galopp_commit").write_text("34fdbd098fb3dfad45c6423e5eca15ed8c39e904\n")
+    assert commit_of(tree) == "34fdbd0"
