@@ -2,10 +2,9 @@
 # The commit the sources are at, as the result files record it: $GALOPP_COMMIT when set; else
 # git's short HEAD, with "-dirty" when a tracked file outside the jobs' outputs (docs/results/,
 # runs/) differs from it; else the first 7 characters of .galopp_commit (a copy of the tree
-# without .git, as the device tool's); else "unknown".
-#   scripts/source_commit.sh [DIR]   (default: the repository this script is in)
+# without .git, as the device tool's); else "unknown". It reads the repository it is in.
 set -euo pipefail
-dir=${1:-"$(dirname "$0")/.."}
+dir="$(dirname "$0")/.."
 if [ -n "${GALOPP_COMMIT:-}" ]; then
   echo "$GALOPP_COMMIT"
 elif head=$(git -C "$dir" rev-parse --short HEAD 2>/dev/null); then
