@@ -498,10 +498,27 @@ def grid_cells(st: Study, seeds: list[int]) -> set[tuple[str, int, str]]:
     return {(c.label, s, p) for c in st.configurations for s in seeds for p in POLICIES}
 
 
-def check_table(path: Path) -> list[str]:
-    """The cells of the study's grid (configurations x seeds x policies) that table.json
-    lacks, and rows without a finite R_avg; [] for a complete table."""
+def load_table(path: Path, seeds: list[int] | None = None) -> dict:
+    """A study's table.json; with seeds, restricted to them: its rows, its "seeds" (the ones
+    asked for, so a seed it never trained shows as missing cells) and its "missing" list. A
+    table without configurations (the trajectories study) is returned whole."""
     doc = json.loads(path.read_text())
+    if seeds is None or not doc.get("configurations"):
+        return doc
+    keep = set(seeds)
+    doc["rows"] = [r for r in doc["rows"] if r.get("seed") in keep]
+    doc["seeds"] = sorted(keep)
+    # "<study>/<configuration> seed <s> (<why>)", as table_rows writes them
+    doc["missing"] = [m for m in doc.get("missing", [])
+                      if int(m.split(" seed ", 1)[1].split()[0]) in keep]
+    return doc
+
+
+def check_table(path: Path | dict) -> list[str]:
+    """The cells of the study's grid (configurations x seeds x policies) that table.json (or
+    a table loaded with load_table) lacks, and rows without a finite R_avg; [] for a complete
+    table."""
+    doc = path if isinstance(path, dict) else json.loads(path.read_text())
     st = BY_NAME[doc["study"]]
     have = {(r["configuration"], r["seed"], r["policy"]) for r in doc["rows"]
             if isinstance(r.get("r_avg"), (int, float)) and math.isfinite(r["r_avg"])}

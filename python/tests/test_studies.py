@@ -295,6 +295,40 @@ def test_a_partial_report_holds_only_the_named_studies_and_still_fails_on_their_
 
 
 @pytest.mark.skipif(not committed_tables(), reason=f"no committed smoke results under {SMOKE_RESULTS}")
+def test_a_report_of_the_complete_seeds_leaves_a_half_trained_seed_out_and_still_fails_on_its_own(tmp_path):
+    # A suite half-way through seed 2: a cell of seed 2 not run yet fails the whole report;
+    # --seeds 1 reports seed 1 alone (tables, figures, verdicts), and a gap in seed 1 still fails.
+    out = tmp_path / "studies"
+    shutil.copytree(SMOKE_RESULTS, out)
+    report = tmp_path / "REPORT.md"
+    tj = out / "team" / "table.json"
+    doc = json.loads(tj.read_text())
+    assert doc["seeds"] == [1, 2]
+    doc["rows"] = [x for x in doc["rows"] if not (x["configuration"] == "N3K2" and x["seed"] == 2)]
+    doc["missing"] = ["team/N3K2 seed 2 (not run)"]
+    tj.write_text(json.dumps(doc))
+    r = run_script("report.py", "--out", str(out), "--report", str(report))
+    assert r.returncode == 1 and "team/N3K2 seed 2" in r.stderr and not report.exists()
+    r = run_script("study_figures.py", "--out", str(out), "--only", "team", "--seeds", "1")
+    assert r.returncode == 0, r.stderr
+    r = run_script("report.py", "--out", str(out), "--report", str(report), "--seeds", "1")
+    assert r.returncode == 0, r.stderr
+    text = report.read_text()
+    assert "**Seed 1 only** (`--seeds`)" in text and "--seeds 1`" in text
+    assert text.count("- Seeds: 1;") == 7 and "- Seeds: 1, 2;" not in text
+    # The team table's N3K2 argmax cell is seed 1's own R_avg, not a pool with seed 2.
+    one = next(x for x in doc["rows"] if x["configuration"] == "N3K2" and x["seed"] == 1 and x["policy"] == "galopp")
+    line = next(l for l in text.splitlines() if l.startswith("| N3K2 |"))
+    assert f"{one['r_avg']:,.0f}" in line.split("|")[2]
+    doc["rows"] = [x for x in doc["rows"] if not (x["configuration"] == "N2K1" and x["seed"] == 1)]
+    tj.write_text(json.dumps(doc))
+    report.unlink()
+    r = run_script("report.py", "--out", str(out), "--report", str(report), "--seeds", "1")
+    assert r.returncode == 1 and "team/N2K1 seed 1" in r.stderr and "seed 2" not in r.stderr
+    assert run_script("report.py", "--out", str(out), "--seeds", "1 x").returncode == 2
+
+
+@pytest.mark.skipif(not committed_tables(), reason=f"no committed smoke results under {SMOKE_RESULTS}")
 def test_a_report_takes_a_study_from_another_folder_and_names_it(tmp_path):
     # Study 6 of another budget lives in its own folder: --from baselines=DIR takes it from
     # there; the section names the folder, and a gap there is named with the folder's path.
