@@ -346,6 +346,17 @@ def test_a_report_takes_a_study_from_another_folder_and_names_it(tmp_path):
     sec6 = text[text.index("## 6."):text.index("## 7.")]
     assert "results: `studies_30m/baselines/`" in sec6 and "(studies_30m/baselines/figure.png)" in sec6
     assert "results: `studies/comm_range/`" in text
+    # The other folder's calls for studies this report does not take from it are not its compute.
+    n = len((out / "calls.jsonl").read_text().splitlines())
+    assert f"Compute: {n} call{'s' if n > 1 else ''} of" in text and "`studies_30m/`)" not in text
+    call = {"card": "X", "studies": ["comm_range", "team"], "wall_seconds": 600.0}
+    (other / "calls.jsonl").write_text(json.dumps(call) + "\n")
+    r = run_script("report.py", "--out", str(out), "--report", str(report), "--from", f"baselines={other}")
+    assert r.returncode == 0 and f"Compute: {n} call" in report.read_text()
+    (other / "calls.jsonl").write_text(json.dumps(dict(call, studies=["baselines"])) + "\n")
+    r = run_script("report.py", "--out", str(out), "--report", str(report), "--from", f"baselines={other}")
+    assert r.returncode == 0 and f"Compute: {n + 1} calls of" in report.read_text()
+    assert "`studies_30m/`)" in report.read_text()
     report.unlink()
     (other / "baselines" / "figure.png").unlink()
     r = run_script("report.py", "--out", str(out), "--report", str(report), "--from", f"baselines={other}")
