@@ -55,7 +55,10 @@ METRICS = ("r_avg", "r_std", "worst_return", "disconnection_pct", "mean_stalenes
 # The measured throughput the estimate uses (docs/results/learning_h100/README.md, one H100):
 SOLO_SECONDS_PER_30M = 60.0        # one 30M-step run alone: 59.6 s of training
 SOLO_EVAL_SECONDS = 17.0           # its marks and final evaluation (77 s in all)
-AGGREGATE_STEPS_PER_S = 688_000    # 8 concurrent runs under MPS, evaluations and start-up included
+# 8 concurrent runs of 30M under MPS on an H100, evaluations and start-up included: 663-666k in
+# the four such calls of the thirty-fifth and thirty-sixth sessions (688k in the eighth's); 7 at a
+# time gave 629k and 11 at a time 638k (docs/STUDIES.md), so 8 is the width that gains most.
+AGGREGATE_STEPS_PER_S = 664_000
 CALL_SECONDS = 540                 # a device call is at most 10 minutes; keep ~1 minute spare
 DEVICE_SECONDS = 1800              # the device time of one session
 BUILD_SECONDS = 120                 # configure + build on a fresh machine: 61-97 s measured (docs/results/h100_session5)
@@ -209,7 +212,7 @@ def estimate(runs: list[tuple[Configuration, int]], sets: list[str], parallel: i
     steps = sum(budget_of(c, sets) for c, _ in runs)
     solo = sum(SOLO_SECONDS_PER_30M * budget_of(c, sets) / 30e6 + SOLO_EVAL_SECONDS for c, _ in runs)
     agg = steps / AGGREGATE_STEPS_PER_S
-    # One call runs waves of `parallel` runs; a wave of 30M runs takes parallel x 30M / 688k.
+    # One call runs waves of `parallel` runs; a wave of 30M runs takes parallel x 30M / 664k.
     per_run = (sum(budget_of(c, sets) for c, _ in runs) / len(runs)) if runs else 0
     wave = parallel * per_run / AGGREGATE_STEPS_PER_S
     waves = math.ceil(len(runs) / parallel)
@@ -235,7 +238,8 @@ def estimate(runs: list[tuple[Configuration, int]], sets: list[str], parallel: i
         lines.append(f"   - shorter budgets: {avail / steps * per_run / 1e6:.1f}M env-steps per run would fit with "
                      f"{seeds} seeds (the recipe passes GS at 10-22M on open_room);")
         lines.append(f"   - or {math.ceil(device / DEVICE_SECONDS)} sessions of 30 minutes (the suite resumes: "
-                     f"bring OUT back and pass it again); more than {parallel} runs per call is unmeasured.")
+                     f"bring OUT back and pass it again); more runs at a time do not help "
+                     "(11 at a time: 638k env-steps/s on an H100).")
     return "\n".join(lines)
 
 

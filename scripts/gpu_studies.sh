@@ -9,7 +9,8 @@
 # except the baselines study's policy.pt, which the trajectories study renders.
 # STUDIES_LIMIT (seconds, default 530) bounds the experiments so the call stays under ~9 minutes
 # (experiments.py --deadline starts no run it expects to end after STUDIES_LIMIT - 25 s):
-# one wave of 8 runs of 30M env-steps takes ~350 s on an H100 (688k env-steps/s aggregate).
+# one wave of 8 runs of 30M env-steps takes ~362 s on an H100 (664k env-steps/s aggregate;
+# MAX_RUNS=11: 517 s, 638k).
 # Unpack the archive here with: tar -xzf <files_at>/studies.tar.gz -C docs/results, or with
 # scripts/unpack_device.py, which also leaves the weights and per-update metrics out.
 set -uo pipefail
