@@ -21,6 +21,7 @@
 #        train stage, default "tf32 bf16 fp32"), TRAIN_STEPS, DIFF_LIMIT, LONG_S / LONG_TOTAL.
 set -uo pipefail
 cd "$(dirname "$0")/.."
+. scripts/gpu_env.sh  # TORCH_CUDA_ARCH_LIST, GALOPP_COMMIT from .galopp_commit
 # Everything is written under $WORK; $OUT (at most 8 files come back from the device tool)
 # receives the summary, the results files and one archive of all logs at the end.
 FINAL_OUT=${OUT:-/tmp/galopp_gpu_check}
@@ -33,10 +34,6 @@ finish() {
     "$FINAL_OUT/" 2>/dev/null
 }
 trap finish EXIT
-export TORCH_CUDA_ARCH_LIST=9.0
-# The device copy of the tree has no .git: pass the commit along (scripts/gpu_check.sh is
-# started from a checkout whose HEAD is recorded in the tree's .galopp_commit when present).
-[ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
 BUILD=${BUILD:-build-gpu}
 mode=${1:-full}
 steps=10000

@@ -12,12 +12,12 @@
 # NCCL run, default 2,048,000 = 20 updates of the recipe on open_room).
 set -uo pipefail
 cd "$(dirname "$0")/.."
-export TORCH_CUDA_ARCH_LIST=9.0 OMP_NUM_THREADS=4
+. scripts/gpu_env.sh  # TORCH_CUDA_ARCH_LIST, GALOPP_COMMIT from .galopp_commit
+export OMP_NUM_THREADS=4
 FINAL_OUT=${OUT:-/tmp/galopp_dist_check}
 W=/tmp/galopp_dist_work
 rm -rf "$W"; mkdir -p "$W" "$FINAL_OUT"; rm -f "$FINAL_OUT/summary.txt"
 trap 'cp "$FINAL_OUT/summary.txt" "$W/" 2>/dev/null; tar -czf "$FINAL_OUT/dist_check_logs.tar.gz" -C "$W" --exclude="*.pt" . 2>/dev/null' EXIT
-[ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
 BUILD=${BUILD:-build-dist}  # its own tree: a build-gpu of scripts/gpu_sweep.sh has tests and Python off
 want() { [[ ",${STAGES:-tests,pytest,nccl}," == *",$1,"* ]]; }
 # The summary is written in $FINAL_OUT line by line: a call cut off by its limit still returns it.

@@ -17,6 +17,7 @@
 # logs.tar.gz (summary.txt, files.txt and every *.log, packed on exit).
 set -uo pipefail
 cd "$(dirname "$0")/.."
+. scripts/gpu_env.sh  # TORCH_CUDA_ARCH_LIST, GALOPP_COMMIT from .galopp_commit
 O=${OUT:?OUT must name the folder that comes back}
 t0=$(date +%s)
 pack_logs() {
@@ -27,10 +28,7 @@ trap pack_logs EXIT
 # Seconds left of CALL_LIMIT, at least 1 (timeout 0 would mean no limit).
 since() { echo $(( $(date +%s) - t0 )); }
 left() { local l=$(( ${CALL_LIMIT:-570} - $(since) )); echo $(( l > 0 ? l : 1 )); }
-export TORCH_CUDA_ARCH_LIST=9.0
 B=build-dist
-# Run metadata's commit (galopp asks git at this machine's compiled-in path, absent there).
-[ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
 # CARRY=1: the carried binaries when they are of this tree and load here (every symbol bound at
 # start, LD_BIND_NOW; with a GPU, one short CUDA bench), else the build below, in the environment
 # from before.

@@ -8,6 +8,7 @@
 # default 3), MARKS (eval_every, default 5000000), SKIP_CHECKS=1 (the sweep alone).
 set -uo pipefail
 cd "$(dirname "$0")/.."
+. scripts/gpu_env.sh  # TORCH_CUDA_ARCH_LIST, GALOPP_COMMIT from .galopp_commit
 name=$1 config=$2 seeds=$3; shift 3
 variants=()
 for v in "$@"; do variants+=(--variant "$v"); done

@@ -11,11 +11,11 @@
 # CONFIG, STOP and DEVICE (default cuda) are for the CPU check of this script.
 set -uo pipefail
 cd "$(dirname "$0")/.."
+. scripts/gpu_env.sh  # TORCH_CUDA_ARCH_LIST, GALOPP_COMMIT from .galopp_commit
 O=${OUT:?OUT must name the folder that comes back}
 CONFIG=${CONFIG:-configs/open_room.yaml}
 STOP=${STOP:-4096000}
 DEVICE=${DEVICE:-cuda}
-[ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
 B=build-carry/out
 RUNS=$(mktemp -d "${TMPDIR:-/tmp}/short_call.XXXXXX")  # the runs' dirs (policies stay there)
 bash scripts/gpu_carry.sh check || exit 1

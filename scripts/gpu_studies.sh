@@ -15,13 +15,12 @@
 # scripts/unpack_device.py, which also leaves the weights and per-update metrics out.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-export TORCH_CUDA_ARCH_LIST=9.0
+. scripts/gpu_env.sh  # TORCH_CUDA_ARCH_LIST, GALOPP_COMMIT from .galopp_commit
 OUT=${OUT:-/tmp/galopp_studies_out}
 BUILD=${BUILD:-build-gpu}
 RESULTS=${RESULTS:-docs/results/studies}
 MAX_RUNS=${MAX_RUNS:-8}
 mkdir -p "$OUT" "$RESULTS"
-[ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
 studies=${1:-all}
 [ $# -gt 0 ] && shift
 [ "$studies" = all ] && studies=baselines,comm_range,sensing_range,map_sharing,obstacle_density,team

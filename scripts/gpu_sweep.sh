@@ -11,11 +11,10 @@
 # time-slicing when MPS does not start. SWEEP_LIMIT (seconds, default 540) bounds a sweep.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-export TORCH_CUDA_ARCH_LIST=9.0
+. scripts/gpu_env.sh  # TORCH_CUDA_ARCH_LIST, GALOPP_COMMIT from .galopp_commit
 OUT=${OUT:-/tmp/galopp_sweep_out}
 BUILD=${BUILD:-build-gpu}
 mkdir -p "$OUT"
-[ -z "${GALOPP_COMMIT:-}" ] && [ -f .galopp_commit ] && export GALOPP_COMMIT=$(cat .galopp_commit)
 case "${1:-}" in
   build)
     t0=$(date +%s)

@@ -8,7 +8,7 @@
 # $OUT/train_run.tar.gz, so a later call on a fresh machine can resume from it.
 set -uo pipefail
 cd "$(dirname "$0")/.."
-export TORCH_CUDA_ARCH_LIST=9.0
+. scripts/gpu_env.sh  # TORCH_CUDA_ARCH_LIST, GALOPP_COMMIT from .galopp_commit
 OUT=${OUT:-/tmp/galopp_gpu_train}
 BUILD=${BUILD:-build-gpu}
 RUN=/tmp/galopp_open_room

@@ -55,3 +55,38 @@ def test_galopp_commit_wins_and_a_tree_without_git_reads_galopp_commit(tmp_path)
     assert commit_of(tree) == "unknown"
     (tree / ".galopp_commit").write_text("34fdbd098fb3dfad45c6423e5eca15ed8c39e904\n")
     assert commit_of(tree) == "34fdbd0"
+
+
+# ---- the device scripts: scripts/gpu_env.sh ---------------------------------------------------
+
+DEVICE_SCRIPTS = sorted(p for p in (ROOT / "scripts").glob("gpu_*.sh") if p.name not in ("gpu_env.sh", "gpu_carry.sh"))
+
+
+def sourced_env(tree: Path, **env) -> dict:
+    environ = {k: v for k, v in os.environ.items() if k not in ("GALOPP_COMMIT", "TORCH_CUDA_ARCH_LIST")}
+    environ.update(env)
+    out = subprocess.run(["bash", "-c", 'set -uo pipefail; . scripts/gpu_env.sh; echo "${GALOPP_COMMIT-<unset>}"; '
+                          'echo "$TORCH_CUDA_ARCH_LIST"; bash -c \'echo "${GALOPP_COMMIT-<unset>}"\''],
+                         cwd=tree, env=environ, check=True, capture_output=True, text=True).stdout.split("\n")
+    return {"commit": out[0], "arch": out[1], "child": out[2]}
+
+
+def test_the_device_scripts_take_the_commit_from_the_trees_record_unless_it_is_given(tmp_path):
+    (tmp_path / "scripts").mkdir()
+    shutil.copy(ROOT / "scripts" / "gpu_env.sh", tmp_path / "scripts" / "gpu_env.sh")
+    assert sourced_env(tmp_path) == {"commit": "<unset>", "arch": "9.0", "child": "<unset>"}
+    full = "4bd3660e2feeb89a6d0d6d9cf6d2f7470623c3f4"
+    (tmp_path / ".galopp_commit").write_text(full + "\n")
+    # the whole hash, exported to what the script starts (galopp, experiments.py)
+    assert sourced_env(tmp_path) == {"commit": full, "arch": "9.0", "child": full}
+    assert sourced_env(tmp_path, GALOPP_COMMIT="abc1234")["child"] == "abc1234"
+
+
+def test_every_device_script_sets_its_environment_in_the_one_place():
+    assert len(DEVICE_SCRIPTS) >= 7, DEVICE_SCRIPTS
+    for p in DEVICE_SCRIPTS:
+        text = p.read_text()
+        assert "\n. scripts/gpu_env.sh" in text, f"{p.name} does not source scripts/gpu_env.sh"
+        assert text.index('cd "$(dirname "$0")/.."') < text.index("\n. scripts/gpu_env.sh"), p.name
+        assert ".galopp_commit" not in text.replace(". scripts/gpu_env.sh  # TORCH_CUDA_ARCH_LIST, GALOPP_COMMIT from .galopp_commit", ""), \
+            f"{p.name} reads .galopp_commit itself"
