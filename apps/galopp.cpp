@@ -43,13 +43,15 @@ std::string run_capture(const std::string& cmd) {
   return out;
 }
 
-// The source commit: $GALOPP_COMMIT when set (copies of the tree without .git), else git.
+// The source commit, by the rule of scripts/source_commit.sh (the one place it lives):
+// $GALOPP_COMMIT when set (copies of the tree without .git), else git's short HEAD with
+// "-dirty" only for a changed file outside the jobs' outputs (docs/results/, runs/), else the
+// tree's .galopp_commit; "unknown" where the sources' script is gone.
 std::string git_commit() {
   if (const char* c = std::getenv("GALOPP_COMMIT")) return c;
-  const std::string c = run_capture(std::string("git -C ") + GALOPP_SOURCE_DIR + " rev-parse --short HEAD 2>/dev/null");
-  const std::string dirty =
-      run_capture(std::string("git -C ") + GALOPP_SOURCE_DIR + " status --porcelain -uno 2>/dev/null | head -1");
-  return c.empty() ? "unknown" : c + (dirty.empty() ? "" : "-dirty");
+  const std::string c =
+      run_capture(std::string("bash '") + GALOPP_SOURCE_DIR + "/scripts/source_commit.sh' 2>/dev/null");
+  return c.empty() ? "unknown" : c;
 }
 
 std::string today() {

@@ -1,10 +1,13 @@
 """scripts/source_commit.sh: the commit the result files record. The main job writes its
 results into the tree (docs/results/, runs/), so those must not make the sources "-dirty";
 a changed source must."""
+import json
 import os
 import shutil
 import subprocess
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "scripts" / "source_commit.sh"
@@ -90,3 +93,25 @@ def test_every_device_script_sets_its_environment_in_the_one_place():
         assert text.index('cd "$(dirname "$0")/.."') < text.index("\n. scripts/gpu_env.sh"), p.name
         assert ".galopp_commit" not in text.replace(". scripts/gpu_env.sh  # TORCH_CUDA_ARCH_LIST, GALOPP_COMMIT from .galopp_commit", ""), \
             f"{p.name} reads .galopp_commit itself"
+
+
+# ---- galopp's own record: apps/galopp.cpp git_commit() runs scripts/source_commit.sh ----------
+
+BINARY = Path(os.environ.get("GALOPP_BINARY", ROOT / "build" / "galopp"))
+
+
+@pytest.mark.skipif(not BINARY.exists(), reason=f"{BINARY} not built")
+def test_galopp_records_the_commit_by_the_scripts_rule(tmp_path):
+    # A `galopp eval` (or train) run by hand records what the main job's script would: the
+    # sources' commit, "-dirty" only for changed sources, not for changed results.
+    def recorded(**env):
+        environ = {k: v for k, v in os.environ.items() if k != "GALOPP_COMMIT"}
+        environ.update(env)
+        out = tmp_path / "eval.json"
+        subprocess.run([str(BINARY), "eval", "--policy", "rs", "--episodes", "1", "--quiet",
+                        "--set", "episode_length=10", "--json", str(out)], env=environ, check=True,
+                       capture_output=True, timeout=300)
+        return json.loads(out.read_text())["commit"]
+
+    assert recorded() == commit_of(ROOT)
+    assert recorded(GALOPP_COMMIT="abc1234") == "abc1234"
