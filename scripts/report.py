@@ -357,7 +357,11 @@ def build(out: Path, report: Path, only: list[str] | None = None, froms: dict[st
         summary.append(f"| {i}. {st.title} | {v} |")
         sec = [f"## {i}. {st.title}", "", f"- Setting: {doc['setting']}.",
                f"- Seeds: {', '.join(map(str, doc['seeds']))}; budget: {budget(doc)}; results: `{rel(d / st.name)}/`.",
-               f"- The paper: {doc['paper_finding']}.", ""]
+               f"- The paper: {doc['paper_finding']}."]
+        if st.configurations and len(doc["seeds"]) == 1:
+            sec += ["- One training per cell: ± is over its evaluation episodes only, not over trainings, so "
+                    "\"significant\" here says the two policies differ, not that another seed's would."]
+        sec += [""]
         cmd = doc.get("command") or f"scripts/experiments.py --only {st.name}"
         sec += ["The last call that wrote this table (a table keeps the cells of every earlier call, "
                 "listed in `calls.jsonl`):", "", "```", cmd, "```", ""]

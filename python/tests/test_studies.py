@@ -315,6 +315,9 @@ def test_a_report_of_the_complete_seeds_leaves_a_half_trained_seed_out_and_still
     assert r.returncode == 0, r.stderr
     text = report.read_text()
     assert "**Seed 1 only** (`--seeds`)" in text and "--seeds 1`" in text
+    assert text.count("- One training per cell:") == 6  # the six studies that train; not at two seeds
+    r = run_script("report.py", "--out", str(out), "--report", str(tmp_path / "two.md"), "--only", "comm_range")
+    assert r.returncode == 0 and "One training per cell" not in (tmp_path / "two.md").read_text()
     assert text.count("- Seeds: 1;") == 7 and "- Seeds: 1, 2;" not in text
     # The team table's N3K2 argmax cell is seed 1's own R_avg, not a pool with seed 2.
     one = next(x for x in doc["rows"] if x["configuration"] == "N3K2" and x["seed"] == 1 and x["policy"] == "galopp")
