@@ -97,7 +97,9 @@ def test_every_device_script_sets_its_environment_in_the_one_place():
 
 # ---- galopp's own record: apps/galopp.cpp git_commit() runs scripts/source_commit.sh ----------
 
-BINARY = Path(os.environ.get("GALOPP_BINARY", ROOT / "build" / "galopp"))
+# This tree's own build: galopp asks the source tree compiled into it, so a binary built from
+# another checkout (GALOPP_BINARY) would record that checkout's commit.
+BINARY = ROOT / "build" / "galopp"
 
 
 @pytest.mark.skipif(not BINARY.exists(), reason=f"{BINARY} not built")
