@@ -502,6 +502,48 @@ def grid_cells(st: Study, seeds: list[int]) -> set[tuple[str, int, str]]:
     return {(c.label, s, p) for c in st.configurations for s in seeds for p in POLICIES}
 
 
+def parse_seed_choice(text: str) -> tuple[str | None, list[int]]:
+    """One --seeds item of report.py and study_figures.py: '1,2' (every study's seeds) or
+    'NAME=1' (study NAME's alone, over the first form), as (None or NAME, seeds)."""
+    name, sep, rest = text.partition("=")
+    if not sep:
+        return None, sweep.parse_seeds(text)
+    if name not in BY_NAME:
+        raise argparse.ArgumentTypeError(f"--seeds {text}: no such study {name!r} "
+                                         f"(the studies: {', '.join(s.name for s in STUDIES)})")
+    return name, sweep.parse_seeds(rest)
+
+
+def seed_choice(items: list[tuple[str | None, list[int]]] | None) -> dict | None:
+    """The repeated --seeds items as {None: every study's seeds, NAME: study NAME's}; None
+    when none was given (every seed of every table). A later item wins over an earlier one."""
+    return dict(items) if items else None
+
+
+def seeds_for(choice: list[int] | dict | None, name: str) -> list[int] | None:
+    """The seeds that study NAME is restricted to (None: all of its table's)."""
+    if isinstance(choice, dict):
+        return choice.get(name, choice.get(None))
+    return choice
+
+
+def describe_seeds(choice: list[int] | dict | None) -> tuple[str, str]:
+    """(the --seeds arguments, the words) of a seed choice; ("", "") for none."""
+    if not choice:
+        return "", ""
+    if not isinstance(choice, dict):
+        choice = {None: choice}
+    join = lambda ss: ",".join(map(str, ss))  # noqa: E731
+    words = lambda ss: f"seed{'s' if len(ss) > 1 else ''} {', '.join(map(str, ss))}"  # noqa: E731
+    args = "".join(f" --seeds {join(ss)}" for n, ss in choice.items() if n is None)
+    args += "".join(f" --seeds {n}={join(ss)}" for n, ss in choice.items() if n is not None)
+    default = choice.get(None)
+    text = words(default).capitalize() if default else "All seeds"
+    named = [f"{n}: {words(ss)}" for n, ss in choice.items() if n is not None]
+    text += f" ({'; '.join(named)})" if named else ""
+    return args.strip(), text
+
+
 def load_table(path: Path, seeds: list[int] | None = None) -> dict:
     """A study's table.json; with seeds, restricted to them: its rows, its "seeds" (the ones
     asked for, so a seed it never trained shows as missing cells) and its "missing" list. A

@@ -5,9 +5,10 @@ error bars of one standard deviation over seeds and episodes pooled, and
 OUT/<study>/curves.png/.svg, the learning curves of every configuration from its runs'
 evaluation marks (run_dir/evals.csv). Reads only OUT/<study>/table.json and the runs' evals.csv.
 
-    python3 scripts/study_figures.py [--out docs/results/studies] [--only NAME[,NAME]] [--seeds 1[,2]]
+    python3 scripts/study_figures.py [--out docs/results/studies] [--only NAME[,NAME]] [--seeds 1[,2]] [--seeds NAME=1 ...]
 
---seeds draws only those training seeds (as scripts/report.py --seeds reports them).
+--seeds draws only those training seeds (as scripts/report.py --seeds reports them; NAME=S
+for study NAME alone, e.g. `--seeds 1,2 --seeds team=1`).
 """
 from __future__ import annotations
 
@@ -284,9 +285,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=str(ROOT / "docs" / "results" / "studies"))
     ap.add_argument("--only", default="")
-    ap.add_argument("--seeds", type=experiments.sweep.parse_seeds, default=None,
-                    help="draw only these training seeds, e.g. 1 or 1,2 (default: every seed in the tables)")
+    ap.add_argument("--seeds", type=experiments.parse_seed_choice, action="append", default=None,
+                    help="draw only these training seeds, e.g. 1 or 1,2 (default: every seed in the tables); "
+                         "NAME=1 for study NAME alone (repeatable)")
     a = ap.parse_args(argv)
+    seeds = experiments.seed_choice(a.seeds)
     out = Path(a.out)
     names = [n for n in a.only.split(",") if n] or [s.name for s in experiments.STUDIES]
     written = []
@@ -294,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
         table = out / name / "table.json"
         if not table.exists():
             raise SystemExit(f"study_figures: {table} missing (run scripts/experiments.py --only {name})")
-        doc = experiments.load_table(table, a.seeds)
+        doc = experiments.load_table(table, experiments.seeds_for(seeds, name))
         if not doc["rows"]:
             raise SystemExit(f"study_figures: {table} has no rows")
         written += FIGURES[name](doc, out / name / "figure")

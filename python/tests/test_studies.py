@@ -332,6 +332,40 @@ def test_a_report_of_the_complete_seeds_leaves_a_half_trained_seed_out_and_still
 
 
 @pytest.mark.skipif(not committed_tables(), reason=f"no committed smoke results under {SMOKE_RESULTS}")
+def test_a_report_takes_each_studys_complete_seeds_where_one_study_lags(tmp_path):
+    # Seed 2 of team half-trained, every other study complete at seeds 1-2: --seeds 1,2 fails on
+    # team alone; --seeds 1,2 --seeds team=1 reports team at seed 1 and the others at seeds 1-2.
+    out = tmp_path / "studies"
+    shutil.copytree(SMOKE_RESULTS, out)
+    report = tmp_path / "REPORT.md"
+    tj = out / "team" / "table.json"
+    doc = json.loads(tj.read_text())
+    doc["rows"] = [x for x in doc["rows"] if not (x["configuration"] == "N3K2" and x["seed"] == 2)]
+    doc["missing"] = ["team/N3K2 seed 2 (not run)"]
+    tj.write_text(json.dumps(doc))
+    r = run_script("report.py", "--out", str(out), "--report", str(report), "--seeds", "1,2")
+    assert r.returncode == 1 and not report.exists()
+    assert {l.split(":")[0].strip() for l in r.stderr.splitlines()[1:]} == {"team"}, r.stderr
+    r = run_script("study_figures.py", "--out", str(out), "--only", "team", "--seeds", "1,2", "--seeds", "team=1")
+    assert r.returncode == 0, r.stderr
+    r = run_script("report.py", "--out", str(out), "--report", str(report), "--seeds", "1,2", "--seeds", "team=1")
+    assert r.returncode == 0, r.stderr
+    text = report.read_text()
+    assert "**Seeds 1, 2 (team: seed 1) only** (`--seeds`)" in text
+    assert "--seeds 1,2 --seeds team=1`" in text
+    team = text.split("## 3. ")[1].split("\n## ")[0]
+    assert "- Seeds: 1;" in team and "- One training per cell:" in team
+    assert text.count("- Seeds: 1, 2;") == 5 and text.count("- One training per cell:") == 1  # the other five that train
+    # the team table is seed 1's: its N2K1 argmax cell is seed 1's own R_avg
+    one = next(x for x in doc["rows"] if x["configuration"] == "N2K1" and x["seed"] == 1 and x["policy"] == "galopp")
+    line = next(l for l in team.splitlines() if l.startswith("| N2K1 |"))
+    assert f"{one['r_avg']:,.0f}" in line.split("|")[2]
+    # a study that is not one is refused at the command line, naming the studies
+    r = run_script("report.py", "--out", str(out), "--seeds", "teams=1")
+    assert r.returncode == 2 and "no such study 'teams'" in r.stderr and "obstacle_density" in r.stderr
+
+
+@pytest.mark.skipif(not committed_tables(), reason=f"no committed smoke results under {SMOKE_RESULTS}")
 def test_a_report_takes_a_study_from_another_folder_and_names_it(tmp_path):
     # Study 6 of another budget lives in its own folder: --from baselines=DIR takes it from
     # there; the section names the folder, and a gap there is named with the folder's path.
