@@ -294,19 +294,25 @@ def test_a_partial_report_holds_only_the_named_studies_and_still_fails_on_their_
     assert r.returncode == 1 and "no such study" in r.stderr
 
 
-@pytest.mark.skipif(not committed_tables(), reason=f"no committed smoke results under {SMOKE_RESULTS}")
-def test_a_report_of_the_complete_seeds_leaves_a_half_trained_seed_out_and_still_fails_on_its_own(tmp_path):
-    # A suite half-way through seed 2: a cell of seed 2 not run yet fails the whole report;
-    # --seeds 1 reports seed 1 alone (tables, figures, verdicts), and a gap in seed 1 still fails.
+def team_half_through_seed_2(tmp_path):
+    """The committed smoke suite (seeds 1-2) copied under tmp_path with team's N3K2 seed 2 not
+    run: (results folder, report path, team's table.json, its table)."""
     out = tmp_path / "studies"
     shutil.copytree(SMOKE_RESULTS, out)
-    report = tmp_path / "REPORT.md"
     tj = out / "team" / "table.json"
     doc = json.loads(tj.read_text())
     assert doc["seeds"] == [1, 2]
     doc["rows"] = [x for x in doc["rows"] if not (x["configuration"] == "N3K2" and x["seed"] == 2)]
     doc["missing"] = ["team/N3K2 seed 2 (not run)"]
     tj.write_text(json.dumps(doc))
+    return out, tmp_path / "REPORT.md", tj, doc
+
+
+@pytest.mark.skipif(not committed_tables(), reason=f"no committed smoke results under {SMOKE_RESULTS}")
+def test_a_report_of_the_complete_seeds_leaves_a_half_trained_seed_out_and_still_fails_on_its_own(tmp_path):
+    # A suite half-way through seed 2: a cell of seed 2 not run yet fails the whole report;
+    # --seeds 1 reports seed 1 alone (tables, figures, verdicts), and a gap in seed 1 still fails.
+    out, report, tj, doc = team_half_through_seed_2(tmp_path)
     r = run_script("report.py", "--out", str(out), "--report", str(report))
     assert r.returncode == 1 and "team/N3K2 seed 2" in r.stderr and not report.exists()
     r = run_script("study_figures.py", "--out", str(out), "--only", "team", "--seeds", "1")
@@ -335,14 +341,7 @@ def test_a_report_of_the_complete_seeds_leaves_a_half_trained_seed_out_and_still
 def test_a_report_takes_each_studys_complete_seeds_where_one_study_lags(tmp_path):
     # Seed 2 of team half-trained, every other study complete at seeds 1-2: --seeds 1,2 fails on
     # team alone; --seeds 1,2 --seeds team=1 reports team at seed 1 and the others at seeds 1-2.
-    out = tmp_path / "studies"
-    shutil.copytree(SMOKE_RESULTS, out)
-    report = tmp_path / "REPORT.md"
-    tj = out / "team" / "table.json"
-    doc = json.loads(tj.read_text())
-    doc["rows"] = [x for x in doc["rows"] if not (x["configuration"] == "N3K2" and x["seed"] == 2)]
-    doc["missing"] = ["team/N3K2 seed 2 (not run)"]
-    tj.write_text(json.dumps(doc))
+    out, report, tj, doc = team_half_through_seed_2(tmp_path)
     r = run_script("report.py", "--out", str(out), "--report", str(report), "--seeds", "1,2")
     assert r.returncode == 1 and not report.exists()
     assert {l.split(":")[0].strip() for l in r.stderr.splitlines()[1:]} == {"team"}, r.stderr
