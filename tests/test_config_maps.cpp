@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <cstdio>
 #include <fstream>
 #include <string>
@@ -10,6 +11,10 @@
 #include "vecenv/config.h"
 #include "vecenv/errors.h"
 #include "vecenv/maps.h"
+
+#ifdef GALOPP_HAVE_OPENCV
+#include <opencv2/imgcodecs.hpp>
+#endif
 
 namespace galopp {
 namespace {
@@ -164,6 +169,80 @@ TEST(Maps, PgmParsingAndErrors) {
   const std::string path = temp_file("m.pgm", p5);
   EXPECT_EQ(load_map_file(path).obstacles, m.obstacles);
 }
+
+// The first 33 bytes of a PNG: signature, IHDR length, "IHDR", width, height, 8-bit grey,
+// and a CRC that is not checked here (no image data follows).
+std::string png_header(uint32_t w, uint32_t h) {
+  std::string b("\x89PNG\r\n\x1a\n\x00\x00\x00\x0dIHDR", 16);
+  for (uint32_t v : {w, h}) {
+    for (int s = 24; s >= 0; s -= 8) b += static_cast<char>(v >> s & 0xff);
+  }
+  return b + std::string("\x08\x00\x00\x00\x00\x00\x00\x00\x00", 9);
+}
+
+TEST(Maps, PngHeaderIsCheckedBeforeDecoding) {
+  // With or without OpenCV: a side beyond 4096 (a tiny file may declare a huge image) or 0 is
+  // refused on the header, naming it; so are other files and a cut-off header.
+  EXPECT_NE(error_of([] { parse_png_map(png_header(5000, 2), "wide"); }).find("PNG width 5000 not in [1, 4096]"),
+            std::string::npos);
+  EXPECT_NE(error_of([] { parse_png_map(png_header(3, 0), "flat"); }).find("PNG height 0 not in [1, 4096]"),
+            std::string::npos);
+  EXPECT_NE(error_of([] { parse_png_map(png_header(0xffffffffu, 0xffffffffu), "max"); }).find("4294967295"),
+            std::string::npos);
+  EXPECT_NE(error_of([] { parse_png_map("GIF89a\x01\x00\x01\x00", "gif"); }).find("no PNG signature"),
+            std::string::npos);
+  EXPECT_NE(error_of([] { parse_png_map(png_header(3, 2).substr(0, 20), "cut"); }).find("truncated"),
+            std::string::npos);
+  const std::string fine = error_of([] { parse_png_map(png_header(3, 2), "header-only"); });
+#ifdef GALOPP_HAVE_OPENCV
+  EXPECT_NE(fine.find("'header-only': not a readable PNG image"), std::string::npos) << fine;
+#else
+  EXPECT_NE(fine.find("PNG maps need a build with OpenCV"), std::string::npos) << fine;
+#endif
+}
+
+#ifdef GALOPP_HAVE_OPENCV
+std::string png_of(const cv::Mat& img) {
+  std::vector<uchar> buf;
+  EXPECT_TRUE(cv::imencode(".png", img, buf));
+  return std::string(buf.begin(), buf.end());
+}
+
+TEST(Maps, PngParsingAndErrors) {
+  // 8-bit grey: < 128 is an obstacle, as in PGM.
+  const cv::Mat grey = (cv::Mat_<uint8_t>(2, 3) << 0, 255, 127, 128, 255, 0);
+  const std::string png = png_of(grey);
+  const GridMap m = parse_png_map(png, "grey");
+  EXPECT_EQ(m.height, 2);
+  EXPECT_EQ(m.width, 3);
+  EXPECT_EQ(m.obstacles, (std::vector<uint8_t>{1, 0, 1, 0, 0, 1}));
+  // 16-bit grey is read at 8 bits (the high byte): 32767 -> 127, 32896 -> 128.
+  const cv::Mat deep = (cv::Mat_<uint16_t>(2, 3) << 0, 65535, 32767, 32896, 65535, 0);
+  EXPECT_EQ(parse_png_map(png_of(deep), "deep").obstacles, m.obstacles);
+  // Colour is read as grey; alpha is ignored (a transparent white pixel is free).
+  cv::Mat bgra(1, 3, CV_8UC4);
+  bgra.at<cv::Vec4b>(0, 0) = {0, 0, 0, 255};
+  bgra.at<cv::Vec4b>(0, 1) = {255, 255, 255, 0};
+  bgra.at<cv::Vec4b>(0, 2) = {40, 40, 40, 0};
+  EXPECT_EQ(parse_png_map(png_of(bgra), "bgra").obstacles, (std::vector<uint8_t>{1, 0, 1}));
+  // A well-formed PNG wider than 4096 cells is refused on its header, as a PGM is.
+  EXPECT_NE(error_of([] { parse_png_map(png_of(cv::Mat(1, 5000, CV_8U, cv::Scalar(255))), "long"); })
+                .find("'long': PNG width 5000 not in [1, 4096]"),
+            std::string::npos);
+  // A file cut in its image data is refused as unreadable.
+  std::string cut = png.substr(0, png.size() - 20);
+  EXPECT_NE(error_of([&] { parse_png_map(cut, "cut"); }).find("not a readable PNG image"), std::string::npos);
+  // The shipped open_room as a PNG (free 255, obstacle 0) loads to the same map.
+  const GridMap room = resolve_map("open_room");
+  cv::Mat img(room.height, room.width, CV_8U);
+  for (int i = 0; i < room.height * room.width; ++i) img.data[i] = room.obstacles[i] ? 0 : 255;
+  const std::string path = temp_file("open_room.png", png_of(img));
+  const GridMap back = load_map_file(path);
+  EXPECT_EQ(back.obstacles, room.obstacles);
+  EXPECT_EQ(back.name, path);
+  EXPECT_NE(error_of([] { load_map_file("/nonexistent/map.png"); }).find("cannot be read"), std::string::npos);
+}
+#endif
 
 TEST(Maps, RejectsDisconnectedCrowdedAndTooSmallMaps) {
   EnvConfig cfg;

@@ -3,7 +3,7 @@
 #include <dirent.h>
 
 #include <algorithm>
-
+#include <cstdint>
 #include <fstream>
 #include <sstream>
 
@@ -102,6 +102,10 @@ std::string pgm_token(const std::string& b, size_t* pos, const std::string& name
   return b.substr(start, *pos - start);
 }
 
+// The largest side of a map file of any format (a header that declares more is refused
+// before any pixel is allocated).
+constexpr int kMaxMapSide = 4096;
+
 int pgm_int(const std::string& tok, const std::string& what, const std::string& name, int lo, int hi) {
   char* end = nullptr;
   const long v = std::strtol(tok.c_str(), &end, 10);
@@ -144,8 +148,8 @@ GridMap parse_pgm_map(const std::string& b, const std::string& name) {
   if (magic != "P5" && magic != "P2") {
     throw ValueError("map '" + name + "': not a PGM file (magic '" + magic.substr(0, 8) + "')");
   }
-  const int w = pgm_int(pgm_token(b, &pos, name), "width", name, 1, 4096);
-  const int h = pgm_int(pgm_token(b, &pos, name), "height", name, 1, 4096);
+  const int w = pgm_int(pgm_token(b, &pos, name), "width", name, 1, kMaxMapSide);
+  const int h = pgm_int(pgm_token(b, &pos, name), "height", name, 1, kMaxMapSide);
   const int maxval = pgm_int(pgm_token(b, &pos, name), "maxval", name, 1, 65535);
   std::vector<int> px(static_cast<size_t>(w) * h);
   if (magic == "P2") {
@@ -169,23 +173,52 @@ GridMap parse_pgm_map(const std::string& b, const std::string& name) {
   return from_pixels(px, h, w, maxval, name);
 }
 
+GridMap parse_png_map(const std::string& b, const std::string& name) {
+  static const char kSignature[] = "\x89PNG\r\n\x1a\n";
+  if (b.size() < 8 || b.compare(0, 8, kSignature, 8) != 0) {
+    throw ValueError("map '" + name + "': not a PNG file (no PNG signature)");
+  }
+  // The IHDR chunk comes first: length (4 bytes), "IHDR", width and height (big-endian).
+  if (b.size() < 24 || b.compare(12, 4, "IHDR") != 0) {
+    throw ValueError("map '" + name + "': PNG truncated before its IHDR header");
+  }
+  const auto be32 = [&b](size_t at) {
+    uint32_t v = 0;
+    for (size_t i = 0; i < 4; ++i) v = v << 8 | static_cast<unsigned char>(b[at + i]);
+    return v;
+  };
+  const uint32_t w = be32(16), h = be32(20);
+  for (const auto& [what, v] : {std::pair<const char*, uint32_t>{"width", w}, {"height", h}}) {
+    if (v < 1 || v > static_cast<uint32_t>(kMaxMapSide)) {
+      throw ValueError("map '" + name + "': PNG " + what + " " + std::to_string(v) + " not in [1, " +
+                       std::to_string(kMaxMapSide) + "]");
+    }
+  }
+#ifdef GALOPP_HAVE_OPENCV
+  const cv::Mat bytes(1, static_cast<int>(b.size()), CV_8U, const_cast<char*>(b.data()));
+  cv::Mat img;
+  try {
+    img = cv::imdecode(bytes, cv::IMREAD_GRAYSCALE | cv::IMREAD_IGNORE_ORIENTATION);
+  } catch (const cv::Exception& e) {
+    throw ValueError("map '" + name + "': not a readable PNG image (" + e.what() + ")");
+  }
+  if (img.empty() || img.type() != CV_8U || img.rows != static_cast<int>(h) || img.cols != static_cast<int>(w)) {
+    throw ValueError("map '" + name + "': not a readable PNG image");
+  }
+  std::vector<int> px(img.total());
+  for (int r = 0; r < img.rows; ++r) {
+    for (int c = 0; c < img.cols; ++c) px[static_cast<size_t>(r) * img.cols + c] = img.at<uint8_t>(r, c);
+  }
+  return from_pixels(px, img.rows, img.cols, 255, name);
+#else
+  throw ValueError("map '" + name + "': PNG maps need a build with OpenCV; use .pgm or .txt");
+#endif
+}
+
 GridMap load_map_file(const std::string& path) {
   if (ends_with(path, ".txt")) return parse_ascii_map(read_file(path), path);
   if (ends_with(path, ".pgm")) return parse_pgm_map(read_file(path), path);
-  if (ends_with(path, ".png")) {
-#ifdef GALOPP_HAVE_OPENCV
-    read_file(path);  // a clear error for a missing file
-    const cv::Mat img = cv::imread(path, cv::IMREAD_GRAYSCALE);
-    if (img.empty()) throw ValueError("map file '" + path + "' is not a readable PNG image");
-    std::vector<int> px(img.total());
-    for (int r = 0; r < img.rows; ++r) {
-      for (int c = 0; c < img.cols; ++c) px[static_cast<size_t>(r) * img.cols + c] = img.at<uint8_t>(r, c);
-    }
-    return from_pixels(px, img.rows, img.cols, 255, path);
-#else
-    throw ValueError("map file '" + path + "': PNG maps need a build with OpenCV; use .pgm or .txt");
-#endif
-  }
+  if (ends_with(path, ".png")) return parse_png_map(read_file(path), path);
   throw ValueError("map file '" + path + "': unknown format; expected .txt, .pgm or .png");
 }
 

@@ -23,6 +23,9 @@ struct GridMap {
 GridMap parse_ascii_map(const std::string& text, const std::string& name);
 // Binary (P5) or ASCII (P2) PGM; pixel < 128 (of maxval 255, scaled otherwise) is an obstacle.
 GridMap parse_pgm_map(const std::string& bytes, const std::string& name);
+// PNG (any bit depth or colour type, read as 8-bit grey; alpha ignored); sides in [1, 4096],
+// checked on the IHDR header before decoding. Decoding needs OpenCV: without it a ValueError.
+GridMap parse_png_map(const std::string& bytes, const std::string& name);
 // A map file by extension (.txt, .pgm, .png; .png needs OpenCV).
 GridMap load_map_file(const std::string& path);
 // Directory of the shipped maps: $GALOPP_MAPS_DIR, else the source tree's maps/.
