@@ -778,6 +778,13 @@ TEST(BadInput, ConstructionErrorsNameTheValue) {
   EXPECT_NE(message([&] { VecEnv(EnvConfig{}, 0, 0); }).find("num_envs"), std::string::npos);
   if (!torch::cuda::is_available()) {  // without a usable GPU: a ValueError, not a torch error
     EXPECT_NE(message([&] { VecEnv(EnvConfig{}, 1, 0, torch::kCUDA); }).find("device = cuda"), std::string::npos);
+  } else {  // an index past the machine's devices, before anything is allocated
+    const int count = static_cast<int>(torch::cuda::device_count());
+    const std::string past = message([&] { VecEnv(EnvConfig{}, 1, 0, torch::Device(torch::kCUDA, count)); });
+    EXPECT_NE(past.find("device = cuda:" + std::to_string(count) + ": this machine has " + std::to_string(count) +
+                        " CUDA device(s)"),
+              std::string::npos)
+        << past;
   }
 }
 
