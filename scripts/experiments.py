@@ -520,19 +520,15 @@ def seed_choice(items: list[tuple[str | None, list[int]]] | None) -> dict | None
     return dict(items) if items else None
 
 
-def seeds_for(choice: list[int] | dict | None, name: str) -> list[int] | None:
-    """The seeds that study NAME is restricted to (None: all of its table's)."""
-    if isinstance(choice, dict):
-        return choice.get(name, choice.get(None))
-    return choice
+def seeds_for(choice: dict | None, name: str) -> list[int] | None:
+    """The seeds of a seed_choice that study NAME is restricted to (None: all of its table's)."""
+    return choice.get(name, choice.get(None)) if choice else None
 
 
-def describe_seeds(choice: list[int] | dict | None) -> tuple[str, str]:
-    """(the --seeds arguments, the words) of a seed choice; ("", "") for none."""
+def describe_seeds(choice: dict | None) -> tuple[str, str]:
+    """(the --seeds arguments, the words) of a seed_choice; ("", "") for none."""
     if not choice:
         return "", ""
-    if not isinstance(choice, dict):
-        choice = {None: choice}
     join = lambda ss: ",".join(map(str, ss))  # noqa: E731
     words = lambda ss: f"seed{'s' if len(ss) > 1 else ''} {', '.join(map(str, ss))}"  # noqa: E731
     args = "".join(f" --seeds {join(ss)}" for n, ss in choice.items() if n is None)

@@ -271,7 +271,7 @@ def budget(doc) -> str:
 
 
 def check(out: Path, only: list[str] | None = None, froms: dict[str, Path] | None = None,
-          seeds: list[int] | dict | None = None) -> tuple[dict, list[str]]:
+          seeds: dict | None = None) -> tuple[dict, list[str]]:
     """The studies' table.json and the names of every missing result."""
     docs, missing = {}, []
     for st in selected(only):
@@ -300,7 +300,7 @@ def check(out: Path, only: list[str] | None = None, froms: dict[str, Path] | Non
 
 
 def build(out: Path, report: Path, only: list[str] | None = None, froms: dict[str, Path] | None = None,
-          seeds: list[int] | dict | None = None) -> str:
+          seeds: dict | None = None) -> str:
     studies = selected(only)
     docs, missing = check(out, only, froms, seeds)
     if missing:

@@ -102,10 +102,6 @@ std::string pgm_token(const std::string& b, size_t* pos, const std::string& name
   return b.substr(start, *pos - start);
 }
 
-// The largest side of a map file of any format (a header that declares more is refused
-// before any pixel is allocated).
-constexpr int kMaxMapSide = 4096;
-
 int pgm_int(const std::string& tok, const std::string& what, const std::string& name, int lo, int hi) {
   char* end = nullptr;
   const long v = std::strtol(tok.c_str(), &end, 10);

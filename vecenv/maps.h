@@ -19,6 +19,10 @@ struct GridMap {
   bool free_space_connected() const;  // 4-connectivity of the free cells
 };
 
+// The largest side of a PGM or PNG map file (a header that declares more is refused before any
+// pixel is allocated).
+constexpr int kMaxMapSide = 4096;
+
 // ASCII: one line per row, '#' obstacle, '.' free (trailing '\r' and blank last line allowed).
 GridMap parse_ascii_map(const std::string& text, const std::string& name);
 // Binary (P5) or ASCII (P2) PGM; pixel < 128 (of maxval 255, scaled otherwise) is an obstacle.

@@ -8,7 +8,7 @@
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   try {
     const galopp::GridMap m = galopp::parse_png_map(std::string(reinterpret_cast<const char*>(data), size), "fuzz");
-    if (m.height < 1 || m.height > 4096 || m.width < 1 || m.width > 4096 ||
+    if (m.height < 1 || m.height > galopp::kMaxMapSide || m.width < 1 || m.width > galopp::kMaxMapSide ||
         m.obstacles.size() != static_cast<size_t>(m.height) * m.width) {
       __builtin_trap();  // a map the header check should have refused
     }

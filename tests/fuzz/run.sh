@@ -13,8 +13,9 @@ mkdir -p "$OUT" tests/fuzz/crashes
 flags=(-std=c++17 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -I.)
 core=(vecenv/config.cpp vecenv/config_keys.cpp vecenv/maps.cpp)
 targets=(ascii_map:ascii pgm_map:pgm config:config)
-for t in ascii_map pgm_map config; do
-  clang++ "${flags[@]}" tests/fuzz/fuzz_$t.cpp "${core[@]}" -lyaml-cpp -o "$OUT/fuzz_$t"
+for t in "${targets[@]}"; do
+  bin=${t%%:*}
+  clang++ "${flags[@]}" tests/fuzz/fuzz_$bin.cpp "${core[@]}" -lyaml-cpp -o "$OUT/fuzz_$bin"
 done
 if pkg-config --exists opencv4; then
   # shellcheck disable=SC2046
