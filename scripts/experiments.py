@@ -59,6 +59,19 @@ SOLO_EVAL_SECONDS = 17.0           # its marks and final evaluation (77 s in all
 # the four such calls of the thirty-fifth and thirty-sixth sessions (688k in the eighth's); 7 at a
 # time gave 629k and 11 at a time 638k (docs/STUDIES.md), so 8 is the width that gains most.
 AGGREGATE_STEPS_PER_S = 664_000
+# The same on an H200 (one call of the thirty-eighth session: 8 runs of 4 agents in 317 s, 757k).
+# The deadline uses the card the call runs on (card_name()); the estimate states the H100's, the
+# card whose 30 minutes the suite must fit. A card not named here counts as an H100.
+CARD_STEPS_PER_S = {"H100": AGGREGATE_STEPS_PER_S, "H200": 757_000}
+# A run's cost per env-step grows with its team, but not in proportion: a run of N agents costs
+# (AGENT_COST_OFFSET + N) / (AGENT_COST_OFFSET + 4) of a run of 4, the team the rates above were
+# measured with (N = 2: 0.76, N = 5: 1.12). Fitted to the H200 wave of 12 (6 runs of 4 agents,
+# 3 of 2, 3 of 3: 433 s, against 8 of 4 in 317 s); it predicts the H200 wave of 10 (3 of 3, 6 of
+# 4, 1 of 5: 387 s, measured 386 s) and the H100 wave of 11 (3 of 3, 3 of 4, 5 of 5: 508 s,
+# measured 517 s). Counting every run as 4 agents would expect 406 s of a wave of 9 runs of 5
+# agents on an H100, which takes ~455 s: a deadline set by it would let the call's timeout cut
+# the whole wave.
+AGENT_COST_OFFSET = 4.4
 CALL_SECONDS = 540                 # a device call is at most 10 minutes; keep ~1 minute spare
 DEVICE_SECONDS = 1800              # the device time of one session
 BUILD_SECONDS = 120                 # configure + build on a fresh machine: 61-97 s measured (docs/results/h100_session5)
@@ -207,13 +220,41 @@ def agents_of(c: Configuration) -> int:
     return n
 
 
+def relative_cost(c: Configuration) -> float:
+    """Cost per env-step of a run of this configuration against one of 4 agents."""
+    return (AGENT_COST_OFFSET + agents_of(c)) / (AGENT_COST_OFFSET + 4)
+
+
+def work_of(c: Configuration, sets: list[str]) -> float:
+    """The run's budget in env-steps of a 4-agent run, the unit of the measured rates."""
+    return budget_of(c, sets) * relative_cost(c)
+
+
+def card_rate(card: str) -> float:
+    """Aggregate env-steps per second of 8 runs of 4 agents under MPS on this card."""
+    return next((rate for name, rate in CARD_STEPS_PER_S.items() if name in card), AGGREGATE_STEPS_PER_S)
+
+
+def wave_seconds(works: list[float], parallel: int, rate: float) -> float:
+    """Wall time of a wave of these runs sharing the card (at most `parallel` at a time): their
+    mean work times the runs in flight, over the aggregate rate."""
+    if not works:
+        return 0.0
+    shared = min(max(1, parallel), len(works)) * (sum(works) / len(works)) / rate
+    # Never less than the longest run alone (a wave of one or two does not fill the card).
+    alone = max(SOLO_SECONDS_PER_30M * w / 30e6 + SOLO_EVAL_SECONDS for w in works) * AGGREGATE_STEPS_PER_S / rate
+    return max(shared, alone)
+
+
 def estimate(runs: list[tuple[Configuration, int]], sets: list[str], parallel: int) -> str:
     """GPU time of the runs from the measured H100 numbers, and what would fit 30 minutes."""
     steps = sum(budget_of(c, sets) for c, _ in runs)
-    solo = sum(SOLO_SECONDS_PER_30M * budget_of(c, sets) / 30e6 + SOLO_EVAL_SECONDS for c, _ in runs)
-    agg = steps / AGGREGATE_STEPS_PER_S
-    # One call runs waves of `parallel` runs; a wave of 30M runs takes parallel x 30M / 664k.
-    per_run = (sum(budget_of(c, sets) for c, _ in runs) / len(runs)) if runs else 0
+    work = sum(work_of(c, sets) for c, _ in runs)
+    solo = sum((SOLO_SECONDS_PER_30M * budget_of(c, sets) / 30e6) * relative_cost(c) + SOLO_EVAL_SECONDS
+               for c, _ in runs)
+    agg = work / AGGREGATE_STEPS_PER_S
+    # One call runs waves of `parallel` runs; a wave of 30M runs of 4 agents takes parallel x 30M / 664k.
+    per_run = work / len(runs) if runs else 0
     wave = parallel * per_run / AGGREGATE_STEPS_PER_S
     waves = math.ceil(len(runs) / parallel)
     waves_per_call = min(waves, max(1, int(CALL_SECONDS // wave))) if wave > 0 else max(1, waves)
@@ -221,7 +262,8 @@ def estimate(runs: list[tuple[Configuration, int]], sets: list[str], parallel: i
     device = agg + BUILD_SECONDS
     lines = [
         f"estimate: {len(runs)} training runs, {steps / 1e9:.2f}B env-steps "
-        f"(mean {agents_of_mean(runs):.1f} agents per run; the H100 numbers are for N = 4).",
+        f"(mean {agents_of_mean(runs):.1f} agents per run; a run of N agents costs "
+        f"({AGENT_COST_OFFSET:g} + N) / {AGENT_COST_OFFSET + 4:g} of one of 4, the team of the H100 numbers).",
         f"  one at a time: {solo / 60:.0f} min (60 s per 30M-step run alone + ~17 s of evaluation);",
         f"  {parallel} at a time under MPS: {agg / 60:.1f} min at {AGGREGATE_STEPS_PER_S / 1e3:.0f}k env-steps/s "
         f"aggregate; a wave of {parallel} runs takes {wave:.0f} s, {waves_per_call} wave(s) per {CALL_SECONDS} s call: "
@@ -233,9 +275,9 @@ def estimate(runs: list[tuple[Configuration, int]], sets: list[str], parallel: i
         avail = (DEVICE_SECONDS - BUILD_SECONDS) * AGGREGATE_STEPS_PER_S
         seeds = len({s for _, s in runs}) or 1
         lines.append(f"  does NOT fit 30 minutes of one H100 ({device / 60:.1f} min). What would:")
-        lines.append(f"   - fewer seeds: {int(avail // (steps / seeds)) if steps else 0} seed(s) of every configuration fit "
+        lines.append(f"   - fewer seeds: {int(avail // (work / seeds)) if work else 0} seed(s) of every configuration fit "
                      f"({len(runs) // seeds} runs per seed);")
-        lines.append(f"   - shorter budgets: {avail / steps * per_run / 1e6:.1f}M env-steps per run would fit with "
+        lines.append(f"   - shorter budgets: {avail / work * steps / len(runs) / 1e6:.1f}M env-steps per run would fit with "
                      f"{seeds} seeds (the recipe passes GS at 10-22M on open_room);")
         lines.append(f"   - or {math.ceil(device / DEVICE_SECONDS)} sessions of 30 minutes (the suite resumes: "
                      f"bring OUT back and pass it again); more runs at a time do not help "
@@ -335,8 +377,9 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
     call bounded from outside (scripts/gpu_studies.sh's timeout) still ends with its tables and
     its calls.jsonl line; the runs left are the next call's. Expected: the run's budget at the
     slowest rate (env-steps per wall second) of this call's finished runs, and never less than
-    the wave estimate (budget x parallel / AGGREGATE_STEPS_PER_S). A rate, not a wall time: the
-    first run to end is the shortest (fewer agents, a resumed run), not a typical one."""
+    the wave estimate (wave_seconds: the call's runs weighted by their teams, at the rate of the
+    card it runs on). A rate, not a wall time: the first run to end is the shortest (fewer
+    agents, a resumed run), not a typical one."""
     owners, followers, copies = plan(studies, seeds, sets, out)
     if max_runs > 0:  # the first max_runs runs this call; the next call resumes with the rest
         owners = dict(list(owners.items())[:max_runs])
@@ -344,7 +387,7 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
         copy_row(st, c, donor_study, row, out)
     # One Sweep per (study, config file), each with the configurations it owns.
     sweeps: dict[tuple[str, str], sweep.Sweep] = {}
-    jobs = []
+    jobs, works = [], []
     for (key, seed), (st, c) in owners.items():
         k = (st.name, c.config)
         if k not in sweeps:
@@ -353,15 +396,21 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
         sw = sweeps[k]
         sw.row_extra[c.label] = {"config_key": key, "config": c.config, "study": st.name}
         jobs.append((sw, (c.label, c.overrides + (c.smoke if SMOKE else []), seed), budget_of(c, sets)))
+        works.append(work_of(c, sets))
     print(f"experiments: {len(jobs)} runs to train, {len(followers)} shared with another study in this call, "
           f"{len(copies)} copied from earlier runs; {parallel} at a time", flush=True)
 
     rates: list[float] = []  # env-steps per wall second of this call's finished runs
+    card = card_name() if deadline > 0 else ""
+    wave = wave_seconds(works, parallel, card_rate(card))
+    if deadline > 0 and jobs:
+        print(f"experiments: a wave of these runs is expected to take {wave:.0f} s on {card} "
+              f"({card_rate(card) / 1e3:.0f}k env-steps/s of 4-agent runs)", flush=True)
 
     def run(job):
         sw, j, budget = job
         if deadline > 0:
-            expected = budget * max(1, parallel) / AGGREGATE_STEPS_PER_S
+            expected = wave
             if rates:
                 expected = max(expected, budget / min(rates))
             if time.time() - t0 + expected > deadline:

@@ -84,6 +84,26 @@ def test_the_estimate_says_whether_the_suite_fits():
     assert "29 training runs" in one and "fits 30 minutes" in one
 
 
+def test_a_wave_is_expected_to_take_longer_with_bigger_teams_and_less_on_an_h200():
+    team = next(st for st in experiments.STUDIES if st.name == "team")
+    by_label = {c.label: c for c in team.configurations}
+    five = [experiments.work_of(by_label[f"N5K{k}"], []) for k in (1, 2, 3, 4, 5, 1, 2, 3, 4)]
+    two = [experiments.work_of(by_label[f"N2K{k}"], []) for k in (1, 2, 1, 2, 1, 2, 1, 2, 1)]
+    h100 = experiments.card_rate("NVIDIA H100 80GB HBM3")
+    assert h100 == experiments.AGGREGATE_STEPS_PER_S == experiments.card_rate("some other card")
+    assert experiments.card_rate("NVIDIA H200") > h100
+    # 9 runs of 5 agents on an H100 (the last team cells of the 30M suite): counted as runs of 4
+    # they would be expected in 9 x 30M / 664k = 407 s and started under a deadline of 425 s,
+    # but such runs take ~455 s (the H100 wave of 11 with 5 of them: 517 s).
+    wave = experiments.wave_seconds(five, 9, h100)
+    assert wave > 425 and 9 * 30e6 / h100 < 425
+    assert experiments.wave_seconds(two, 9, h100) < 9 * 30e6 / h100 < wave
+    assert experiments.wave_seconds(five, 9, experiments.card_rate("NVIDIA H200")) < wave
+    # Fewer runs than the width: the wave is the runs in flight, but never less than one alone.
+    assert experiments.wave_seconds(five[:4], 9, h100) < wave
+    assert experiments.wave_seconds(five[:1], 9, h100) >= experiments.SOLO_SECONDS_PER_30M + experiments.SOLO_EVAL_SECONDS
+
+
 # ---- result files ---------------------------------------------------------------------------
 
 @needs_binary
