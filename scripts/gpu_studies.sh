@@ -9,8 +9,9 @@
 # except the baselines study's policy.pt, which the trajectories study renders.
 # STUDIES_LIMIT (seconds, default 530) bounds the experiments so the call stays under ~9 minutes
 # (experiments.py --deadline starts no run it expects to end after STUDIES_LIMIT - 25 s):
-# one wave of 8 runs of 30M env-steps takes ~362 s on an H100 (664k env-steps/s aggregate;
-# MAX_RUNS=11: 517 s, 638k).
+# one wave of 8 runs of 30M env-steps of 4 agents takes ~362 s on an H100 (664k env-steps/s
+# aggregate; MAX_RUNS=11: 517 s, 638k) and ~317 s on an H200 (757k); a run of 5 agents costs
+# 1.12 of one of 4, of 2 agents 0.76 (experiments.py's AGENT_COST_OFFSET).
 # Unpack the archive here with: tar -xzf <files_at>/studies.tar.gz -C docs/results, or with
 # scripts/unpack_device.py, which also leaves the weights and per-update metrics out.
 set -uo pipefail
