@@ -230,6 +230,12 @@ def work_of(c: Configuration, sets: list[str]) -> float:
     return budget_of(c, sets) * relative_cost(c)
 
 
+def solo_seconds(work: float) -> float:
+    """Wall time of one run of this work (4-agent env-steps) alone on an H100, its evaluations
+    included."""
+    return SOLO_SECONDS_PER_30M * work / 30e6 + SOLO_EVAL_SECONDS
+
+
 def card_rate(card: str) -> float:
     """Aggregate env-steps per second of 8 runs of 4 agents under MPS on this card."""
     return next((rate for name, rate in CARD_STEPS_PER_S.items() if name in card), AGGREGATE_STEPS_PER_S)
@@ -242,7 +248,7 @@ def wave_seconds(works: list[float], parallel: int, rate: float) -> float:
         return 0.0
     shared = min(max(1, parallel), len(works)) * (sum(works) / len(works)) / rate
     # Never less than the longest run alone (a wave of one or two does not fill the card).
-    alone = max(SOLO_SECONDS_PER_30M * w / 30e6 + SOLO_EVAL_SECONDS for w in works) * AGGREGATE_STEPS_PER_S / rate
+    alone = max(solo_seconds(w) for w in works) * AGGREGATE_STEPS_PER_S / rate
     return max(shared, alone)
 
 
@@ -250,8 +256,7 @@ def estimate(runs: list[tuple[Configuration, int]], sets: list[str], parallel: i
     """GPU time of the runs from the measured H100 numbers, and what would fit 30 minutes."""
     steps = sum(budget_of(c, sets) for c, _ in runs)
     work = sum(work_of(c, sets) for c, _ in runs)
-    solo = sum((SOLO_SECONDS_PER_30M * budget_of(c, sets) / 30e6) * relative_cost(c) + SOLO_EVAL_SECONDS
-               for c, _ in runs)
+    solo = sum(solo_seconds(work_of(c, sets)) for c, _ in runs)
     agg = work / AGGREGATE_STEPS_PER_S
     # One call runs waves of `parallel` runs; a wave of 30M runs of 4 agents takes parallel x 30M / 664k.
     per_run = work / len(runs) if runs else 0
@@ -402,10 +407,11 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
 
     rates: list[float] = []  # env-steps per wall second of this call's finished runs
     card = card_name() if deadline > 0 else ""
-    wave = wave_seconds(works, parallel, card_rate(card))
+    rate = card_rate(card)
+    wave = wave_seconds(works, parallel, rate)
     if deadline > 0 and jobs:
         print(f"experiments: a wave of these runs is expected to take {wave:.0f} s on {card} "
-              f"({card_rate(card) / 1e3:.0f}k env-steps/s of 4-agent runs)", flush=True)
+              f"({rate / 1e3:.0f}k env-steps/s of 4-agent runs)", flush=True)
 
     def run(job):
         sw, j, budget = job
