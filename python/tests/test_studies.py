@@ -237,6 +237,35 @@ def test_the_committed_smoke_results_hold_every_cell_of_their_grids():
                     experiments.grid_cells(experiments.BY_NAME[doc["study"]], doc["seeds"]))
 
 
+GPU_SUITE = ROOT / "docs" / "results" / "studies_30m"
+TRAJECTORIES = ROOT / "docs" / "results" / "studies_solo15"
+
+
+@pytest.mark.skipif(not (GPU_SUITE / "team" / "table.json").exists(), reason=f"no committed suite under {GPU_SUITE}")
+def test_the_committed_gpu_suite_holds_every_cell_at_three_seeds_and_docs_report_is_its_output(tmp_path):
+    # Studies 1-6 at the recipe's budget (docs/results/studies_30m), study 7 from studies_solo15:
+    # every table holds its whole grid at seeds 1-3, and docs/REPORT.md is, byte for byte, what
+    # the generator writes from these files (nothing in it was edited by hand or left stale).
+    for st in experiments.STUDIES:
+        p = (TRAJECTORIES if st.name == "trajectories" else GPU_SUITE) / st.name / "table.json"
+        doc = json.loads(p.read_text())
+        assert doc["missing"] == [], p
+        if st.name == "trajectories":
+            continue
+        assert doc["seeds"] == [1, 2, 3], p
+        assert experiments.check_table(p) == [], p
+        with open(p.parent / "table.csv") as f:
+            assert len(list(csv.DictReader(f))) == len(doc["rows"]) == len(experiments.grid_cells(st, [1, 2, 3]))
+    # The generator writes paths relative to the report: build it beside a link to docs/results.
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "results").symlink_to(ROOT / "docs" / "results")
+    report = load("report")
+    results = tmp_path / "docs" / "results"
+    text = report.build(results / "studies_30m", tmp_path / "docs" / "REPORT.md",
+                        froms={"trajectories": results / "studies_solo15"})
+    assert text + "\n" == (ROOT / "docs" / "REPORT.md").read_text()
+
+
 def test_check_table_names_the_missing_cell(tmp_path):
     st = experiments.BY_NAME["sensing_range"]
     rows = [{"configuration": c, "seed": s, "policy": p, "r_avg": -1.0} for c, s, p in experiments.grid_cells(st, [1, 2])]
