@@ -8,8 +8,10 @@
 #   scripts/gpu_check.sh [quick|full|all]
 #     quick: 500 steps per differential variant, no time limits;
 #     full:  10,000 steps per variant, no time limits;
-#     all:   one call of at most ~9.5 minutes doing everything, each stage under its own time
-#            limit (GPU time is scarce); GALOPP_DIFF_STEPS sets the differential length.
+#     all:   one call doing everything, each stage under its own time limit (GPU time is
+#            scarce); GALOPP_DIFF_STEPS sets the differential length. The build is not bounded
+#            (2-4 min on a bare machine): a stage that would start after ALL_BUDGET_S seconds
+#            of the script (default 420) is skipped and the summary says so. Give the call 600 s.
 # Knobs: SKIP_CPU_TESTS=1, SKIP_TRAIN=1, SKIP_PYTEST=1, SOAK_S=<seconds> (0: no soak),
 #        DIFF_SHARDS (parallel shards of the differential suite, default 4), GTEST_FILTER_DIFF
 #        (the diff stage's gtest filter, default 'Cuda.*:*Differential*'),
@@ -27,9 +29,9 @@ cd "$(dirname "$0")/.."
 FINAL_OUT=${OUT:-/tmp/galopp_gpu_check}
 OUT=/tmp/galopp_gpu_work
 rm -rf "$OUT"; mkdir -p "$OUT" "$FINAL_OUT"
-finish() {
-  tar -czf "$FINAL_OUT/gpu_check_logs.tar.gz" -C "$OUT" --exclude='*.pt' --exclude='trace_update_*.json' . 2>/dev/null
+finish() {  # the summary first: a call cut by its limit may not finish the archive
   cp "$OUT/summary.txt" "$FINAL_OUT/" 2>/dev/null
+  tar -czf "$FINAL_OUT/gpu_check_logs.tar.gz" -C "$OUT" --exclude='*.pt' --exclude='trace_update_*.json' . 2>/dev/null
   cp "$OUT"/env_step_cuda_*.json "$OUT"/soak.json "$OUT"/python_overhead_cuda_*.json "$OUT"/train_ops_cuda_*.json \
     "$FINAL_OUT/" 2>/dev/null
 }
@@ -40,12 +42,19 @@ steps=10000
 [ "$mode" = quick ] && steps=500
 [ "$mode" = all ] && steps=${GALOPP_DIFF_STEPS:-10000}
 limit() { if [ "$mode" = all ]; then echo "timeout $1"; fi; }
-status() { printf '%-40s %s\n' "$1" "$2" >> "$OUT/summary.txt"; }
+status() {  # each line also reaches $FINAL_OUT at once, so a call cut short still returns it
+  printf '%-40s %s\n' "$1" "$2" >> "$OUT/summary.txt"; cp "$OUT/summary.txt" "$FINAL_OUT/" 2>/dev/null
+}
 : > "$OUT/summary.txt"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
 T0=$(date +%s)
 elapsed() { echo "$(( $(date +%s) - T0 )) s"; }
-want() { [[ ",${STAGES:-bench,train,diff,sanitize,pytest,cpu}," == *",$1,"* ]]; }
+want() {
+  [[ ",${STAGES:-bench,train,diff,sanitize,pytest,cpu}," == *",$1,"* ]] || return 1
+  if [ "$mode" = all ] && [ $(( $(date +%s) - T0 )) -gt "${ALL_BUDGET_S:-420}" ]; then
+    status "$1" "skipped: ${ALL_BUDGET_S:-420} s of the call spent [$(elapsed)]"; return 1
+  fi
+}
 
 t0=$(date +%s)
 if cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DGALOPP_CUDA=ON > "$OUT/cmake.log" 2>&1 &&
