@@ -72,6 +72,13 @@ CARD_STEPS_PER_S = {"H100": AGGREGATE_STEPS_PER_S, "H200": 757_000}
 # agents on an H100, which takes ~455 s: a deadline set by it would let the call's timeout cut
 # the whole wave.
 AGENT_COST_OFFSET = 4.4
+# Fewer than 8 runs in flight do not fill the card: the aggregate rate is FILL[k] of the rates
+# above with k runs (linear between the points). 1: one run alone, its evaluations included
+# (30M in 77 s: 390k of 664k); 4: the thirty-ninth session's H100 wave of 4 runs of 5 agents
+# (234 s, 575k in 4-agent env-steps/s), which also predicts its wave of 5 (281 s; measured 286 s);
+# 8 and more: the measured width. The planner without it expected those waves in 202 and 253 s.
+FULL_WIDTH = 8
+FILL = {1: 0.587, 4: 0.866, FULL_WIDTH: 1.0}
 CALL_SECONDS = 540                 # a device call is at most 10 minutes; keep ~1 minute spare
 DEVICE_SECONDS = 1800              # the device time of one session
 BUILD_SECONDS = 120                 # configure + build on a fresh machine: 61-97 s measured (docs/results/h100_session5)
@@ -241,12 +248,23 @@ def card_rate(card: str) -> float:
     return next((rate for name, rate in CARD_STEPS_PER_S.items() if name in card), AGGREGATE_STEPS_PER_S)
 
 
+def fill(in_flight: int) -> float:
+    """The share of the card's full aggregate rate that this many concurrent runs reach."""
+    k = max(1, in_flight)
+    points = sorted(FILL.items())
+    for (k0, f0), (k1, f1) in zip(points, points[1:]):
+        if k <= k1:
+            return f0 + (f1 - f0) * (k - k0) / (k1 - k0)
+    return 1.0
+
+
 def wave_seconds(works: list[float], parallel: int, rate: float) -> float:
     """Wall time of a wave of these runs sharing the card (at most `parallel` at a time): their
-    mean work times the runs in flight, over the aggregate rate."""
+    mean work times the runs in flight, over the aggregate rate those runs reach."""
     if not works:
         return 0.0
-    shared = min(max(1, parallel), len(works)) * (sum(works) / len(works)) / rate
+    k = min(max(1, parallel), len(works))
+    shared = k * (sum(works) / len(works)) / (rate * fill(k))
     # Never less than the longest run alone (a wave of one or two does not fill the card).
     alone = max(solo_seconds(w) for w in works) * AGGREGATE_STEPS_PER_S / rate
     return max(shared, alone)
@@ -257,10 +275,11 @@ def estimate(runs: list[tuple[Configuration, int]], sets: list[str], parallel: i
     steps = sum(budget_of(c, sets) for c, _ in runs)
     work = sum(work_of(c, sets) for c, _ in runs)
     solo = sum(solo_seconds(work_of(c, sets)) for c, _ in runs)
-    agg = work / AGGREGATE_STEPS_PER_S
+    full = AGGREGATE_STEPS_PER_S * fill(parallel)  # fewer than 8 at a time do not fill the card
+    agg = work / full
     # One call runs waves of `parallel` runs; a wave of 30M runs of 4 agents takes parallel x 30M / 664k.
     per_run = work / len(runs) if runs else 0
-    wave = parallel * per_run / AGGREGATE_STEPS_PER_S
+    wave = parallel * per_run / full
     waves = math.ceil(len(runs) / parallel)
     waves_per_call = min(waves, max(1, int(CALL_SECONDS // wave))) if wave > 0 else max(1, waves)
     calls = math.ceil(waves / waves_per_call) if runs else 0
@@ -270,7 +289,7 @@ def estimate(runs: list[tuple[Configuration, int]], sets: list[str], parallel: i
         f"(mean {agents_of_mean(runs):.1f} agents per run; a run of N agents costs "
         f"({AGENT_COST_OFFSET:g} + N) / {AGENT_COST_OFFSET + 4:g} of one of 4, the team of the H100 numbers).",
         f"  one at a time: {solo / 60:.0f} min (60 s per 30M-step run alone + ~17 s of evaluation);",
-        f"  {parallel} at a time under MPS: {agg / 60:.1f} min at {AGGREGATE_STEPS_PER_S / 1e3:.0f}k env-steps/s "
+        f"  {parallel} at a time under MPS: {agg / 60:.1f} min at {full / 1e3:.0f}k env-steps/s "
         f"aggregate; a wave of {parallel} runs takes {wave:.0f} s, {waves_per_call} wave(s) per {CALL_SECONDS} s call: "
         f"{calls} calls; with a ~{BUILD_SECONDS} s build: {device / 60:.1f} min of device time.",
     ]
@@ -282,7 +301,7 @@ def estimate(runs: list[tuple[Configuration, int]], sets: list[str], parallel: i
         lines.append(f"  does NOT fit 30 minutes of one H100 ({device / 60:.1f} min). What would:")
         lines.append(f"   - fewer seeds: {int(avail // (work / seeds)) if work else 0} seed(s) of every configuration fit "
                      f"({len(runs) // seeds} runs per seed);")
-        lines.append(f"   - shorter budgets: {avail / work * steps / len(runs) / 1e6:.1f}M env-steps per run would fit with "
+        lines.append(f"   - shorter budgets: {math.floor(avail / work * steps / len(runs) / 1e5) / 10:.1f}M env-steps per run would fit with "
                      f"{seeds} seeds (the recipe passes GS at 10-22M on open_room);")
         lines.append(f"   - or {math.ceil(device / DEVICE_SECONDS)} sessions of 30 minutes (the suite resumes: "
                      f"bring OUT back and pass it again); more runs at a time do not help "

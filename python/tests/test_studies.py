@@ -102,6 +102,14 @@ def test_a_wave_is_expected_to_take_longer_with_bigger_teams_and_less_on_an_h200
     # Fewer runs than the width: the wave is the runs in flight, but never less than one alone.
     assert experiments.wave_seconds(five[:4], 9, h100) < wave
     assert experiments.wave_seconds(five[:1], 9, h100) >= experiments.SOLO_SECONDS_PER_30M + experiments.SOLO_EVAL_SECONDS
+    # Fewer than 8 in flight do not fill the card: the thirty-ninth session's H100 waves of 5 and 4
+    # runs of 5 agents took 286 s and 234 s, where the full card's rate would say 253 s and 202 s.
+    assert 270 < experiments.wave_seconds(five[:5], 5, h100) < 300
+    assert 225 < experiments.wave_seconds(five[:4], 4, h100) < 245
+    assert experiments.fill(1) < experiments.fill(4) < experiments.fill(7) < experiments.fill(8) == experiments.fill(12) == 1
+    # 8 runs of 4 agents (the measured width) keep the measured rate: 8 x 30M / 664k.
+    four = [experiments.work_of(by_label["N4K2"], [])] * 8
+    assert experiments.wave_seconds(four, 8, h100) == pytest.approx(8 * 30e6 / h100, rel=1e-3)
 
 
 # ---- result files ---------------------------------------------------------------------------
