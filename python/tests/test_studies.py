@@ -236,13 +236,20 @@ def test_the_committed_smoke_results_hold_every_cell_of_their_grids():
     names = {p.parent.name for p in committed_tables()}
     assert names == set(experiments.BY_NAME)
     for p in committed_tables():
-        doc = json.loads(p.read_text())
-        assert doc["missing"] == [], p
-        if doc["study"] != "trajectories":
-            assert experiments.check_table(p) == [], p
-            with open(p.parent / "table.csv") as f:
-                assert len(list(csv.DictReader(f))) == len(doc["rows"]) == len(
-                    experiments.grid_cells(experiments.BY_NAME[doc["study"]], doc["seeds"]))
+        assert_complete_table(p)
+
+
+def assert_complete_table(p: Path) -> dict:
+    """A committed table.json misses nothing, and (but for trajectories, which has no grid) its
+    JSON and CSV rows are every cell of its study's grid at its seeds. Returns the table."""
+    doc = json.loads(p.read_text())
+    assert doc["missing"] == [], p
+    if doc["study"] != "trajectories":
+        assert experiments.check_table(p) == [], p
+        with open(p.parent / "table.csv") as f:
+            assert len(list(csv.DictReader(f))) == len(doc["rows"]) == len(
+                experiments.grid_cells(experiments.BY_NAME[doc["study"]], doc["seeds"])), p
+    return doc
 
 
 GPU_SUITE = ROOT / "docs" / "results" / "studies_30m"
@@ -256,14 +263,8 @@ def test_the_committed_gpu_suite_holds_every_cell_at_three_seeds_and_docs_report
     # the generator writes from these files (nothing in it was edited by hand or left stale).
     for st in experiments.STUDIES:
         p = (TRAJECTORIES if st.name == "trajectories" else GPU_SUITE) / st.name / "table.json"
-        doc = json.loads(p.read_text())
-        assert doc["missing"] == [], p
-        if st.name == "trajectories":
-            continue
-        assert doc["seeds"] == [1, 2, 3], p
-        assert experiments.check_table(p) == [], p
-        with open(p.parent / "table.csv") as f:
-            assert len(list(csv.DictReader(f))) == len(doc["rows"]) == len(experiments.grid_cells(st, [1, 2, 3]))
+        doc = assert_complete_table(p)
+        assert st.name == "trajectories" or doc["seeds"] == [1, 2, 3], p
     # The generator writes paths relative to the report: build it beside a link to docs/results.
     (tmp_path / "docs").mkdir()
     (tmp_path / "docs" / "results").symlink_to(ROOT / "docs" / "results")
