@@ -4,23 +4,22 @@
 # the recipe that beats GS, configs/open_room.yaml; without one: the quick preset,
 # configs/quick.yaml), evaluates it
 # against RS, RSEC and GS on the same seeds, evaluates the baselines on the three reference
-# maps with the paper's protocol, and writes the report under docs/results/.
+# maps with the paper's protocol, and writes the report, report_<device>.md with its JSON and
+# PNG files, into REPORT_DIR (default runs/main_job; nothing in the tracked tree changes).
 #   scripts/main_job.sh [--baselines-only]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# GALOPP_SKIP_INSTALL=1: a machine that has every dependency but no package access (the
-# device tool's GPU machine has no apt and no internet, and no OpenCV, which the build skips).
+# GALOPP_SKIP_INSTALL=1: a machine that has every dependency but no package access (e.g. a GPU
+# machine without apt or internet; the build skips what it lacks, such as OpenCV).
 if [ "${GALOPP_SKIP_INSTALL:-0}" = 1 ]; then
   echo "main_job: GALOPP_SKIP_INSTALL=1: nothing installed"
 else
   scripts/install_deps.sh
 fi
-# GALOPP_SKIP_BUILD=1: binaries built elsewhere and carried in (scripts/gpu_carry.sh: the device
-# call's BUILD=build-carry/out holds them without a CMake cache).
+# GALOPP_SKIP_BUILD=1: BUILD already holds the binaries (scripts/gpu.sh builds them first).
 [ "${GALOPP_SKIP_BUILD:-0}" = 1 ] || scripts/build.sh
 BUILD=${BUILD:-build}
-# The sources' commit, read once before the job writes its results into the tree (each result
-# file records it; read later, the job's own outputs would make it "-dirty").
+# The sources' commit, read once before the job starts (each result file records it).
 GALOPP_COMMIT=$(scripts/source_commit.sh)
 export GALOPP_COMMIT
 device=cpu
@@ -29,7 +28,7 @@ if command -v nvidia-smi >/dev/null 2>&1 && python3 -c 'import torch,sys; sys.ex
 fi
 config=configs/quick.yaml
 [ $device = cuda ] && config=configs/open_room.yaml
-out=${REPORT_DIR:-docs/results}
+out=${REPORT_DIR:-runs/main_job}
 mkdir -p "$out"
 report="$out/report_${device}.md"
 run_dir=runs/main_${device}
@@ -39,7 +38,7 @@ run_dir=runs/main_${device}
 } > "$report"
 if [ "${1:-}" != --baselines-only ]; then
   echo "main_job: training with $config on $device (run dir $run_dir)"
-  # GALOPP_TRAIN_SET="key=value ...": more train keys for this run (scripts/gpu_first_call.sh).
+  # GALOPP_TRAIN_SET="key=value ...": more train keys for this run.
   extra=()
   for kv in ${GALOPP_TRAIN_SET:-}; do extra+=(--set "$kv"); done
   [ ${#extra[@]} -gt 0 ] && echo "main_job: with ${GALOPP_TRAIN_SET}"
@@ -71,7 +70,7 @@ PY
   } >> "$report"
   cp "$run_dir/eval.json" "$out/galopp_eval_${device}.json"
   if [ -f "$run_dir/evals.csv" ]; then
-    python3 scripts/plot_marks.py "$run_dir" --out "$out/learning_curve_${device}" > /dev/null
+    PYTHONPATH=python python3 -m galopp.figures curves "$run_dir" --out "$out/learning_curve_${device}" > /dev/null
     {
       echo "Learning curve: R_avg of the argmax and sampled policy at the evaluation marks during"
       echo "training, GS on the same episodes dotted."
@@ -81,11 +80,21 @@ PY
     } >> "$report"
   fi
   rm -f "$out/.train_table.txt"
-  # An evaluation episode of the trained policy (python/galopp/render.py), where the Python
-  # module was built.
-  if section=$(scripts/render_section.sh "$run_dir" "$out" "render_${device}" "$BUILD"); then
-    echo "$section" >> "$report"
-    echo >> "$report"
+  # Evaluation episode 0 (env seed 0) of the trained argmax policy, drawn by galopp.render, where
+  # the extension was built (BUILD/python/galopp/_galopp*.so).
+  name=render_${device}
+  if ls "$BUILD"/python/galopp/_galopp*.so > /dev/null 2>&1 &&
+     PYTHONPATH="$BUILD/python:python" python3 -m galopp.render --run-dir "$run_dir" --every 5 \
+       --out "$out/$name" --quiet > /dev/null; then
+    last=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['files'][-3])" "$out/$name/episode.json")
+    {
+      echo "Render of evaluation episode 0 (env seed 0) of the argmax policy: anchors red stars,"
+      echo "auxiliaries dark-blue triangles (hollow: unlocalized), links red, obstacles black,"
+      echo "staleness as the colour map; [the episode]($name/episode.gif)."
+      echo
+      echo "![last frame]($name/${last}) ![trajectories]($name/trajectory.png)"
+      echo
+    } >> "$report"
   fi
 fi
 {

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The README's test command: installs what is missing, builds, runs every test (C++ with
-# ctest, Python with pytest). GPU tests skip without a GPU (run scripts/gpu_check.sh there).
+# ctest, Python with pytest). GPU tests skip without a GPU (run scripts/gpu.sh test there).
 # Each step prints its seconds.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -1,4 +1,4 @@
-"""scripts/sweep.py: a grid of tiny CPU runs, one row per run, resume, a failing run alone."""
+"""galopp.sweep: a grid of tiny CPU runs, one row per run, resume, a failing run alone."""
 import csv
 import json
 import os
@@ -9,8 +9,10 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-BINARY = Path(os.environ.get("GALOPP_BINARY", ROOT / "build" / "galopp"))
-pytestmark = pytest.mark.skipif(not BINARY.exists(), reason=f"{BINARY} not built")
+BINARY = Path(os.environ.get("GALOPP_BIN", ROOT / "build" / "galopp"))
+# The package from the source tree: galopp.sweep needs neither torch nor the extension.
+PACKAGE_ENV = dict(os.environ, PYTHONPATH=str(ROOT / "python"))
+needs_binary = pytest.mark.skipif(not BINARY.exists(), reason=f"{BINARY} not built")
 
 TINY = ["--set", "total_env_steps=3200", "--set", "num_envs=32", "--set", "rollout_steps=50",
         "--set", "eval_episodes=4", "--set", "eval_every=1600", "--set", "eval_mark_episodes=2",
@@ -18,15 +20,16 @@ TINY = ["--set", "total_env_steps=3200", "--set", "num_envs=32", "--set", "rollo
 
 
 def sweep(out, *args):
-    cmd = [sys.executable, str(ROOT / "scripts" / "sweep.py"), "--config", str(ROOT / "configs" / "quick.yaml"),
-           "--out", str(out), "--binary", str(BINARY), "--quiet", *TINY, *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    cmd = [sys.executable, "-m", "galopp.sweep", "--config", str(ROOT / "configs" / "quick.yaml"),
+           "--out", str(out), "--galopp", str(BINARY), "--quiet", *TINY, *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=PACKAGE_ENV)
 
 
 def rows(out):
     return [json.loads(l) for l in (out / "results.jsonl").read_text().splitlines() if l.strip()]
 
 
+@needs_binary
 def test_grid_writes_every_row_and_resume_skips_finished_runs(tmp_path):
     out = tmp_path / "sw"
     r = sweep(out, "--grid", "epochs=1,2", "--grid", "minibatches=1,2", "--parallel", "2")
@@ -59,6 +62,7 @@ def test_grid_writes_every_row_and_resume_skips_finished_runs(tmp_path):
         assert (Path(x["run_dir"]) / "eval.json").stat().st_mtime_ns == stamps[x["variant"]]
 
 
+@needs_binary
 def test_an_invalid_config_fails_alone_with_its_message(tmp_path):
     out = tmp_path / "sw"
     r = sweep(out, "--variant", "good=epochs=1", "--variant", "bad=epochs=0", "--seeds", "1,2", "--parallel", "2")
@@ -73,8 +77,9 @@ def test_an_invalid_config_fails_alone_with_its_message(tmp_path):
     assert got[("good", 1)]["galopp-sampled_r_avg"] != got[("good", 2)]["galopp-sampled_r_avg"]
 
 
+@needs_binary
 def test_worst_episodes_reads_the_evaluations_episodes(tmp_path):
-    """scripts/worst_episodes.py replays the evaluation's episodes: its mean R_avg and worst
+    """galopp.worst_episodes replays the evaluation's episodes: its mean R_avg and worst
     staleness per policy are the run's eval.json's (argmax, sampled and GS)."""
     run = tmp_path / "run"
     train = [str(BINARY), "train", "--config", str(ROOT / "configs" / "quick.yaml"), "--quiet",
@@ -83,9 +88,13 @@ def test_worst_episodes_reads_the_evaluations_episodes(tmp_path):
     r = subprocess.run(train, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     evals = {x["policy"]: x for x in json.loads((run / "eval.json").read_text())["results"]}
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(BINARY.parent / "python"), str(ROOT / "python")]))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))  # the extension, as this test process has it
+    try:
+        from galopp import _galopp  # noqa: F401
+    except ImportError as e:
+        pytest.skip(f"the galopp extension is not importable (PYTHONPATH=build/python): {e}")
     for sampled, name in ((False, "galopp"), (True, "galopp-sampled")):
-        cmd = [sys.executable, str(ROOT / "scripts" / "worst_episodes.py"), str(run), "--episodes", "4", "--staleness"]
+        cmd = [sys.executable, "-m", "galopp.worst_episodes", str(run), "--episodes", "4", "--staleness"]
         r = subprocess.run(cmd + (["--sampled"] if sampled else []), capture_output=True, text=True, timeout=600,
                            env=env)
         assert r.returncode == 0, r.stderr
@@ -98,9 +107,10 @@ def test_worst_episodes_reads_the_evaluations_episodes(tmp_path):
             assert worst == evals[policy]["worst_staleness_max"], (policy, r.stdout)
 
 
+@needs_binary
 def test_seeds_take_commas_or_spaces_and_anything_else_fails_with_the_form(tmp_path):
-    # 'gpu_sweep.sh solo MAP "2 3"' once died on a traceback: now read as 2,3, and a bad list is refused
-    # before a run starts, with the form it takes.
+    # '--seeds "2 3"' once died on a traceback: now read as 2,3, and a bad list is refused before
+    # a run starts, with the form it takes.
     bad = sweep(tmp_path / "bad", "--seeds", "2,x")
     assert bad.returncode == 2 and "seeds are comma-separated integers, e.g. 1,2,3 (got '2,x')" in bad.stderr
     assert "Traceback" not in bad.stderr and not (tmp_path / "bad").exists()
@@ -109,3 +119,27 @@ def test_seeds_take_commas_or_spaces_and_anything_else_fails_with_the_form(tmp_p
     spaced = sweep(tmp_path / "spaced", "--seeds", "2 3")
     assert spaced.returncode == 0, spaced.stderr
     assert sorted(r["seed"] for r in rows(tmp_path / "spaced")) == [2, 3]
+
+
+def test_the_binary_is_the_option_else_galopp_bin_else_the_build_and_a_missing_one_is_named(tmp_path, monkeypatch):
+    from galopp import sweep as sweep_mod
+    fake = tmp_path / "galopp"
+    fake.write_text("#!/bin/sh\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("GALOPP_BIN", str(tmp_path / "nowhere"))
+    assert sweep_mod.find_binary(str(fake)) == str(fake)
+    with pytest.raises(SystemExit, match="GALOPP_BIN=.*nowhere: no such file"):
+        sweep_mod.find_binary()
+    monkeypatch.setenv("GALOPP_BIN", str(fake))
+    assert sweep_mod.find_binary() == str(fake)
+    with pytest.raises(SystemExit, match="--galopp .*absent: no such file"):
+        sweep_mod.find_binary(str(tmp_path / "absent"))
+    monkeypatch.delenv("GALOPP_BIN")
+    monkeypatch.setattr(sweep_mod, "ROOT", tmp_path / "repo")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    with pytest.raises(SystemExit, match="no galopp binary.*repo/build/galopp"):
+        sweep_mod.find_binary()
+    (tmp_path / "build").mkdir()
+    fake.rename(tmp_path / "build" / "galopp")
+    assert sweep_mod.find_binary() == str(tmp_path / "build" / "galopp")  # the working directory's build

@@ -1,20 +1,30 @@
-#!/usr/bin/env python3
-"""Figures of the paper's studies from their result files (scripts/experiments.py): per study
-OUT/<study>/figure.png/.svg like the paper's (lines over the swept parameter, or bars), with
-error bars of one standard deviation over seeds and episodes pooled, and
-OUT/<study>/curves.png/.svg, the learning curves of every configuration from its runs'
-evaluation marks (run_dir/evals.csv). Reads only OUT/<study>/table.json and the runs' evals.csv.
+"""galopp figures: the studies' figures and every learning curve, drawn one way.
 
-    python3 scripts/study_figures.py [--out docs/results/studies] [--only NAME[,NAME]] [--seeds 1[,2]] [--seeds NAME=1 ...]
+    python3 -m galopp.figures studies --out runs/studies [--only NAME[,NAME]] [--seeds 1[,2]] [--seeds NAME=1 ...] [--svg]
+    python3 -m galopp.figures curves SWEEP_DIR|RUN_DIR [...] --out PATH [--variant NAME] [--ymin Y] [--svg]
+    python3 -m galopp.figures guard SWEEP_DIR --out PATH [--variant NAME] [--svg]
 
---seeds draws only those training seeds (as scripts/report.py --seeds reports them; NAME=S
-for study NAME alone, e.g. `--seeds 1,2 --seeds team=1`).
+studies: per study OUT/<study>/figure.png like the paper's (lines over the swept parameter, or
+bars), with error bars of one standard deviation over seeds and episodes pooled, and
+OUT/<study>/curves.png, the learning curves of every configuration from its runs' evaluation
+marks (OUT/<study>/runs/*/evals.csv: a suite's own folder, not the curated one, which keeps no
+runs). --seeds draws only those training seeds (as galopp.report --seeds reports them).
+
+curves: the evaluation marks (run_dir/evals.csv, train key eval_every) of one or more sweeps
+(galopp.sweep folders) or run dirs: R_avg of the argmax and the sampled policy against
+env-steps, one line per seed, GS's R_avg on the same episodes dotted; one panel per argument.
+
+guard: the staleness guard's view of a sweep (train keys keep_best, keep_best_guard_staleness):
+per seed, the argmax policy's worst staleness at each mark on the validation episodes
+(validation.csv, which choose the policy) and on the marks' episodes (evals.csv, env seed 0),
+GS's on each dashed, the kept mark (best.json) circled.
+
+PNG, and SVG beside it with --svg.
 """
 from __future__ import annotations
 
 import argparse
 import csv
-import importlib.util
 import json
 import math
 import sys
@@ -27,11 +37,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
-_spec = importlib.util.spec_from_file_location("experiments", ROOT / "scripts" / "experiments.py")
-experiments = importlib.util.module_from_spec(_spec)
-sys.modules["experiments"] = experiments  # its dataclasses look their module up
-_spec.loader.exec_module(experiments)
+from . import studies  # noqa: E402
+from .sweep import read_evals, run_dirs  # noqa: E402
 
 POLICY_STYLE = {  # label, colour, marker
     "galopp": ("GALOPP (argmax)", "C0", "o"),
@@ -57,16 +64,21 @@ def r_label(unit: str) -> str:
     return f"R_avg{' (' + unit + ')' if unit else ''}\nmean episode return, higher is better"
 
 
-def save(fig, path: Path, legend_from=None, ncol: int = 6) -> list[Path]:
-    """PNG and SVG (figures use the constrained layout); the legend of the axes legend_from
-    goes below the panels."""
+SVG = False  # --svg: an SVG beside every PNG
+
+
+def save(fig, path: Path, legend_from=None, ncol: int = 6, dpi: int = 130) -> list[Path]:
+    """PNG (and SVG with --svg); the legend of the axes legend_from goes below the panels
+    (figures use the constrained layout)."""
     if legend_from is not None:
         handles, labels = legend_from.get_legend_handles_labels()
         fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
-    fig.savefig(path.with_suffix(".png"), dpi=130, bbox_inches="tight")
-    fig.savefig(path.with_suffix(".svg"), bbox_inches="tight")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    written = [path.with_suffix(".png")] + ([path.with_suffix(".svg")] if SVG else [])
+    for f in written:
+        fig.savefig(f, dpi=dpi, bbox_inches="tight")
     plt.close(fig)
-    return [path.with_suffix(".png"), path.with_suffix(".svg")]
+    return written
 
 
 def subtitle(doc: dict) -> str:
@@ -89,8 +101,8 @@ def line_figure(doc: dict, path: Path) -> list[Path]:
     """R_avg and disconnection % against the swept parameter, one line per policy."""
     labels = [c["label"] for c in doc["configurations"]]
     xs = [c["params"][doc["x"]] for c in doc["configurations"]]
-    r = experiments.aggregate(doc, "r_avg")
-    d = experiments.aggregate(doc, "disconnection_pct")
+    r = studies.aggregate(doc, "r_avg")
+    d = studies.aggregate(doc, "disconnection_pct")
     k, unit = scale_of([a.mean for a in r.values()])
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
     dodge = 0.012 * (max(xs) - min(xs) or 1)  # policies side by side, so the error bars stay apart
@@ -117,8 +129,8 @@ def line_figure(doc: dict, path: Path) -> list[Path]:
 
 def team_figure(doc: dict, path: Path) -> list[Path]:
     """Grouped bars: R_avg of GALOPP (argmax) per N, one bar per K, GS as a black tick on each."""
-    r = experiments.aggregate(doc, "r_avg")
-    d = experiments.aggregate(doc, "disconnection_pct")
+    r = studies.aggregate(doc, "r_avg")
+    d = studies.aggregate(doc, "disconnection_pct")
     confs = doc["configurations"]
     Ns = sorted({c["params"]["num_agents"] for c in confs})
     Kmax = max(c["params"]["num_anchors"] for c in confs)
@@ -138,7 +150,7 @@ def team_figure(doc: dict, path: Path) -> list[Path]:
             es.append(r[(c, "galopp")].std / k)
             gs.append(r[(c, "gs")].mean / k if (c, "gs") in r else np.nan)
             ds.append(d[(c, "galopp")].mean if (c, "galopp") in d else np.nan)
-            des.append(d[(c, "galopp")] if (c, "galopp") in d else experiments.Agg(0, 0, 0, 0, 0))
+            des.append(d[(c, "galopp")] if (c, "galopp") in d else studies.Agg(0, 0, 0, 0, 0))
         if not xs:
             continue
         ax1.bar(xs, ys, width * 0.95, yerr=es, capsize=2, color=color, label=f"K = {K} anchor(s)")
@@ -170,8 +182,8 @@ def grouped_bars(ax, labels: list[str], policies: list[str], agg: dict, scale: f
 
 def bars_figure(doc: dict, path: Path) -> list[Path]:
     """Grouped bars: x = configuration, one bar per policy (R_avg), and disconnection %."""
-    r = experiments.aggregate(doc, "r_avg")
-    d = experiments.aggregate(doc, "disconnection_pct")
+    r = studies.aggregate(doc, "r_avg")
+    d = studies.aggregate(doc, "disconnection_pct")
     labels = [c["label"] for c in doc["configurations"]]
     k, unit = scale_of([a.mean for a in r.values()])
     # The middle panel leaves RS and RSEC out: they score 20-30x worse than GS and GALOPP,
@@ -220,14 +232,32 @@ def trajectories_figure(doc: dict, path: Path) -> list[Path]:
     return save(fig, path)
 
 
-def read_marks(path: Path) -> list[dict]:
-    with open(path) as f:
-        return list(csv.DictReader(f))
+def draw_marks(ax, runs: list[tuple[str, list[dict]]], k: float, steps_k: float) -> float | None:
+    """The one drawing of learning curves: per run (seed label, its evals.csv rows), the argmax
+    (solid) and sampled (dashed) R_avg / k at each mark against env-steps / steps_k, one colour
+    per run; GS's R_avg on the same episodes as a dotted line. Returns GS's R_avg / k."""
+    gs = None
+    for i, (label, rows) in enumerate(runs):
+        for policy, style in (("galopp", "-o"), ("galopp-sampled", "--s")):
+            pts = [(float(m["env_steps"]) / steps_k, float(m["r_avg"]) / k) for m in rows if m["policy"] == policy]
+            if pts:
+                ax.plot(*zip(*pts), style, color=f"C{i}", ms=3, lw=1.1,
+                        label=f"{label} {'argmax' if policy == 'galopp' else 'sampled'}")
+        g = [float(m["r_avg"]) / k for m in rows if m["policy"] == "gs"]
+        gs = g[0] if g else gs
+    if gs is not None:
+        ax.axhline(gs, color="k", ls=":", lw=1.3, label="GS")
+    ax.grid(alpha=0.3)
+    return gs
+
+
+def seed_label(run: Path) -> str:
+    return f"seed {run.name.split('__s')[-1]}" if "__s" in run.name else run.name
 
 
 def curves_figure(doc: dict, out: Path, path: Path) -> list[Path]:
-    """Small multiples, one panel per configuration: per seed the argmax (solid) and sampled
-    (dashed) R_avg at each evaluation mark, GS on the same episodes dotted."""
+    """Small multiples, one panel per configuration: per seed the learning curves of its run
+    (draw_marks)."""
     confs = doc["configurations"]
     runs: dict[str, list[tuple[int, Path]]] = {}
     for r in doc["rows"]:
@@ -237,33 +267,20 @@ def curves_figure(doc: dict, out: Path, path: Path) -> list[Path]:
     nrows = math.ceil(len(confs) / ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(3.3 * ncols, 2.8 * nrows), squeeze=False,
                              layout="constrained")
-    all_vals = []
     marks = {}
     for c in confs:
         for seed, p in runs.get(c["label"], []):
             if not p.exists():
-                raise SystemExit(f"study_figures: {p} missing (the marks of {doc['study']}/{c['label']} seed {seed})")
-            rows = read_marks(p)
-            marks[(c["label"], seed)] = rows
-            all_vals += [float(m["r_avg"]) for m in rows]
-    k, unit = scale_of(all_vals)
+                raise SystemExit(f"figures: {p} missing (the marks of {doc['study']}/{c['label']} seed {seed}; "
+                                 "the curves need a suite's run dirs)")
+            marks[(c["label"], seed)] = read_evals(p)
+    k, unit = scale_of([float(m["r_avg"]) for rows in marks.values() for m in rows])
     steps_k, steps_unit = scale_of([float(m["env_steps"]) for rows in marks.values() for m in rows] or [1])
     for ax, c in zip(axes.flat, confs):
-        gs = None
-        for i, (seed, _) in enumerate(sorted(runs.get(c["label"], []))):
-            rows = marks[(c["label"], seed)]
-            for policy, style in (("galopp", "-o"), ("galopp-sampled", "--s")):
-                pts = [(float(m["env_steps"]) / steps_k, float(m["r_avg"]) / k) for m in rows if m["policy"] == policy]
-                if pts:
-                    ax.plot(*zip(*pts), style, color=f"C{i}", ms=3, lw=1.1,
-                            label=f"seed {seed} {'argmax' if policy == 'galopp' else 'sampled'}")
-            g = [float(m["r_avg"]) / k for m in rows if m["policy"] == "gs"]
-            gs = g[0] if g else gs
-        if gs is not None:
-            ax.axhline(gs, color="k", ls=":", lw=1.3, label="GS")
+        draw_marks(ax, [(f"seed {seed}", marks[(c["label"], seed)]) for seed, _ in sorted(runs.get(c["label"], []))],
+                   k, steps_k)
         ax.set_title(c["label"], fontsize=9)
         ax.tick_params(labelsize=7)
-        ax.grid(alpha=0.3)
     for ax in axes.flat[len(confs):]:
         ax.axis("off")
     for ax in axes.flat[:len(confs)]:
@@ -276,35 +293,126 @@ def curves_figure(doc: dict, out: Path, path: Path) -> list[Path]:
     return save(fig, path)
 
 
+def sweeps_curves(folders: list[Path], path: Path, variant: str | None = None, ymin: float | None = None) -> list[Path]:
+    """One panel per sweep folder or run dir: its runs' learning curves (draw_marks), the y axis
+    from 3 x GS's R_avg (or ymin, in the plot's units) to half of it."""
+    fig, axes = plt.subplots(1, len(folders), figsize=(5.2 * len(folders), 4.2), squeeze=False, layout="constrained")
+    for ax, folder in zip(axes[0], folders):
+        runs = [(seed_label(r), read_evals(r / "evals.csv")) for r in run_dirs(folder, variant)]
+        rows = [m for _, rs in runs for m in rs]
+        gs_rows = [float(m["r_avg"]) for m in rows if m["policy"] == "gs"]
+        if not gs_rows:
+            raise SystemExit(f"figures: {folder}: no gs row in its evals.csv")
+        k, unit = scale_of(gs_rows)
+        gs = draw_marks(ax, runs, k, 1e6)
+        ax.set_title(folder.name)
+        ax.set_xlabel("training env-steps (millions)")
+        ax.set_ylabel(f"R_avg at the marks ({unit + '; ' if unit else ''}higher is better)")
+        ax.set_ylim(ymin if ymin is not None else 3.0 * gs, 0.5 * gs)
+        ax.legend(fontsize=7, loc="lower right")
+    return save(fig, path, dpi=110)
+
+
+def _staleness(path: Path, policy: str) -> list[tuple[int, float]]:
+    return [(int(r["env_steps"]), float(r["worst_staleness_max"])) for r in read_evals(path) if r["policy"] == policy]
+
+
+def guard_figure(folder: Path, path: Path, variant: str | None = None) -> list[Path]:
+    """One panel per run of a sweep: the worst staleness at each mark on the validation and the
+    marks' episodes, GS's on each, and the mark keep_best kept."""
+    root = folder / "runs"
+    if not root.is_dir():
+        raise SystemExit(f"figures: {root}: no such folder (a sweep's output holds runs/)")
+    # A run has its validation rows and keep_best's choice once its first mark is done.
+    runs = sorted(p for p in root.iterdir()
+                  if (p / "validation.csv").exists() and (p / "best.json").exists()
+                  and (variant is None or p.name.startswith(variant + "__")))
+    if not runs:
+        raise SystemExit(f"figures: no run with a validation.csv and a best.json under {root}")
+    cols = min(3, len(runs))
+    lines = (len(runs) + cols - 1) // cols
+    fig, axes = plt.subplots(lines, cols, figsize=(4.2 * cols, 3.2 * lines), squeeze=False, sharey=True,
+                             layout="constrained")
+    for ax, run in zip(axes.flat, runs):
+        val, ev = run / "validation.csv", run / "evals.csv"
+        best = json.loads((run / "best.json").read_text())
+        kept = best["env_steps"]
+        validation = _staleness(val, "galopp")
+        for marks, source, label, colour in (
+                (validation, val, f"validation (env seed {best.get('validation_seed', 1)})", "tab:blue"),
+                (_staleness(ev, "galopp"), ev, "marks (env seed 0)", "tab:orange")):
+            pts = [(st / 1e6, w) for st, w in marks if st > 0]
+            ax.plot([x for x, _ in pts], [y for _, y in pts], "o-", ms=3, color=colour, label=f"argmax, {label}")
+            ax.axhline(_staleness(source, "gs")[0][1], ls="--", color=colour, lw=1, label=f"GS, {label}")
+        ax.plot([kept / 1e6], [w for st, w in validation if st == kept], "o", ms=11, mfc="none", mec="black",
+                label="kept mark")
+        ax.set_title(run.name)
+        ax.set_xlabel("env-steps (millions)")
+        ax.grid(alpha=0.3)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("worst staleness (steps)")
+    for ax in list(axes.flat)[len(runs):]:
+        ax.axis("off")
+    fig.suptitle("Worst staleness at each mark (max over the episodes) and the mark the guard kept")
+    return save(fig, path, legend_from=axes.flat[0], ncol=5, dpi=90)
+
+
 FIGURES = {"comm_range": line_figure, "sensing_range": line_figure, "obstacle_density": line_figure,
            "team": team_figure, "map_sharing": bars_figure, "baselines": bars_figure,
            "trajectories": trajectories_figure}
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", default=str(ROOT / "docs" / "results" / "studies"))
-    ap.add_argument("--only", default="")
-    ap.add_argument("--seeds", type=experiments.parse_seed_choice, action="append", default=None,
-                    help="draw only these training seeds, e.g. 1 or 1,2 (default: every seed in the tables); "
-                         "NAME=1 for study NAME alone (repeatable)")
-    a = ap.parse_args(argv)
-    seeds = experiments.seed_choice(a.seeds)
-    out = Path(a.out)
-    names = [n for n in a.only.split(",") if n] or [s.name for s in experiments.STUDIES]
+def studies_figures(out: Path, names: list[str], seeds: dict | None) -> list[Path]:
     written = []
     for name in names:
+        if name not in studies.BY_NAME:
+            raise SystemExit(f"figures: --only {name}: no such study (studies: {', '.join(studies.BY_NAME)})")
         table = out / name / "table.json"
         if not table.exists():
-            raise SystemExit(f"study_figures: {table} missing (run scripts/experiments.py --only {name})")
-        doc = experiments.load_table(table, experiments.seeds_for(seeds, name))
+            raise SystemExit(f"figures: {table} missing (run python3 -m galopp.studies --only {name})")
+        doc = studies.load_table(table, studies.seeds_for(seeds, name))
         if not doc["rows"]:
-            raise SystemExit(f"study_figures: {table} has no rows")
+            raise SystemExit(f"figures: {table} has no rows")
         written += FIGURES[name](doc, out / name / "figure")
         if doc.get("configurations"):
             written += curves_figure(doc, out, out / name / "curves")
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    global SVG
+    ap = argparse.ArgumentParser(prog="python -m galopp.figures", description=__doc__.split("\n")[0],
+                                 epilog="\n".join(__doc__.split("\n")[1:]),
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="what", required=True)
+    st = sub.add_parser("studies", help="every study's figure.png and curves.png from its table.json")
+    st.add_argument("--out", default="runs/studies", help="the studies' results folder (default %(default)s)")
+    st.add_argument("--only", default="", help="comma-separated studies (default: all)")
+    st.add_argument("--seeds", type=studies.parse_seed_choice, action="append", default=None,
+                    help="draw only these training seeds, e.g. 1 or 1,2 (default: every seed in the tables); "
+                         "NAME=1 for study NAME alone (repeatable)")
+    cu = sub.add_parser("curves", help="learning curves of sweeps or runs from their evals.csv")
+    cu.add_argument("folders", nargs="+", type=Path, help="sweep folders (with runs/) or run dirs")
+    cu.add_argument("--out", required=True, type=Path, help="output path without extension")
+    cu.add_argument("--variant", default=None, help="only runs of this variant")
+    cu.add_argument("--ymin", type=float, default=None, help="lower y limit in the plot's units")
+    gu = sub.add_parser("guard", help="the staleness guard's marks of a sweep")
+    gu.add_argument("folder", type=Path, help="a sweep folder (with runs/)")
+    gu.add_argument("--out", required=True, type=Path, help="output path without extension")
+    gu.add_argument("--variant", default=None, help="only this variant's runs")
+    for p in (st, cu, gu):
+        p.add_argument("--svg", action="store_true", help="an SVG beside each PNG")
+    a = ap.parse_args(argv)
+    SVG = a.svg
+    if a.what == "studies":
+        names = [n for n in a.only.split(",") if n] or [s.name for s in studies.STUDIES]
+        written = studies_figures(Path(a.out), names, studies.seed_choice(a.seeds))
+    elif a.what == "curves":
+        written = sweeps_curves(a.folders, a.out, a.variant, a.ymin)
+    else:
+        written = guard_figure(a.folder, a.out, a.variant)
     for p in written:
-        print(f"study_figures: wrote {p}")
+        print(f"figures: wrote {p}")
     return 0
 
 

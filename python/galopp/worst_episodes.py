@@ -1,10 +1,10 @@
-#!/usr/bin/env python3
 """The evaluation's episodes one by one: which argmax episodes are worst, and what the agents
-do in one of them (how the looping episodes of docs/results/quick_cpu were found).
+do in one of them (how the looping episodes of docs/results/quick_cpu were found). Needs the
+extension (PYTHONPATH=build/python).
 
-    PYTHONPATH=build/python:python python3 scripts/worst_episodes.py RUN_DIR            # worst 5, GS beside
-    PYTHONPATH=build/python:python python3 scripts/worst_episodes.py RUN_DIR --trace 57 # one episode, step by step
-    PYTHONPATH=build/python:python python3 scripts/worst_episodes.py RUN_DIR --staleness # the cells left unseen longest
+    python3 -m galopp.worst_episodes RUN_DIR              # worst 5, GS beside
+    python3 -m galopp.worst_episodes RUN_DIR --trace 57   # one episode, step by step
+    python3 -m galopp.worst_episodes RUN_DIR --staleness  # the cells left unseen longest
 
 RUN_DIR holds the run's config.yaml and policy.pt. Episodes are the paper's protocol's: env
 seed 0 (--seed), episode k of env k, T steps each, so episode k here is episode k of
@@ -19,7 +19,7 @@ import galopp
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m galopp.worst_episodes", description=__doc__.splitlines()[0])
     ap.add_argument("run_dir")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)

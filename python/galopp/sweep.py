@@ -1,4 +1,3 @@
-#!/usr/bin/env python3
 """galopp sweep: train a grid of configurations x seeds concurrently, one row per run.
 
 Each run is one `galopp train` process (its own run dir under OUT/runs/), so several small
@@ -7,16 +6,18 @@ and OUT/results.csv: the variant, its overrides, the seed, the env-steps and tra
 at which the argmax and the sampled policy first passed GS (from the run's evaluation marks,
 train key eval_every), and the final evaluation against RS, RSEC and GS (the paper's protocol,
 the same seeded episodes for every policy). OUT/summary.md aggregates the variants over seeds.
-A second call with the same OUT skips the runs that already have a row (resume); a run that
-fails (an invalid config, a crash) gets a row with its error and the others go on.
+Running it again with the same OUT skips the runs that already have a row (resume); a run
+that fails (an invalid config, a crash) gets a row with its error and the others go on.
 
-  scripts/sweep.py --config configs/open_room.yaml --out sweeps/cadence \\
+  python3 -m galopp.sweep --config configs/open_room.yaml --out runs/sweeps/cadence \\
       --variant base="" --variant k25="rollout_steps=25" --grid epochs=4,8 --seeds 1,2,3 \\
-      --set eval_every=2500000 --parallel 4
+      --set eval_every=2500000 --parallel 4          # or: galopp sweep ...
 
 --variant NAME="k=v k=v" adds a named variant; --grid key=v1,v2 crosses every variant with each
 value (with no --variant, the grid alone). --set applies to every run. A run dir that holds a
-checkpoint.pt (a run cut short by a call's time limit) continues from it with --resume.
+checkpoint.pt (a run cut short by --time-limit or a crash) continues from it with --resume.
+The galopp binary: --galopp PATH, else $GALOPP_BIN, else build/galopp of the repository or of
+the working directory, else `galopp` on PATH (find_binary).
 """
 from __future__ import annotations
 
@@ -27,18 +28,48 @@ import itertools
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+# The repository root when the package runs from its source tree (python/galopp/); the build
+# tree when it runs from a build's copy (BUILD/python/galopp/).
+ROOT = Path(__file__).resolve().parents[2]
 POLICIES = ("galopp", "galopp-sampled", "rs", "rsec", "gs")
 # eval.json's per-episode metrics besides the return (SPEC section 13). Its worst_staleness
 # (the per-episode maximum, mean over episodes) becomes the row's {p}_worst_staleness_mean;
 # the row's {p}_worst_staleness is worst_staleness_max, the maximum over episodes.
 SECTION13 = ("disconnection_pct", "mean_staleness", "fresh_fraction", "worst_staleness")
+
+
+def find_binary(explicit: str | None = None) -> str:
+    """The galopp binary the experiments run: `explicit` (--galopp), else $GALOPP_BIN, else
+    build/galopp under the repository root or the working directory, else `galopp` on PATH.
+    Fails naming every place it looked."""
+    if explicit:
+        if not Path(explicit).is_file():
+            raise SystemExit(f"--galopp {explicit}: no such file")
+        return explicit
+    env = os.environ.get("GALOPP_BIN")
+    if env:
+        if not Path(env).is_file():
+            raise SystemExit(f"GALOPP_BIN={env}: no such file")
+        return env
+    # From a build's copy of the package (BUILD/python/galopp), ROOT is the build tree itself.
+    tried = [ROOT / "build" / "galopp", Path.cwd() / "build" / "galopp"]
+    if (ROOT / "CMakeCache.txt").exists():
+        tried.insert(0, ROOT / "galopp")
+    for cand in tried:
+        if cand.is_file() and os.access(cand, os.X_OK):
+            return str(cand)
+    on_path = shutil.which("galopp")
+    if on_path:
+        return on_path
+    raise SystemExit("no galopp binary: not given (--galopp PATH), no $GALOPP_BIN, none at "
+                     f"{', '.join(dict.fromkeys(map(str, tried)))}, none on PATH (build it: scripts/build.sh)")
 
 
 def parse_variants(variants: list[str], grids: list[str]) -> list[tuple[str, list[str]]]:
@@ -74,6 +105,21 @@ def read_evals(path: Path) -> list[dict]:
         return []
     with open(path) as f:
         return list(csv.DictReader(f))
+
+
+def run_dirs(folder: Path, variant: str | None = None) -> list[Path]:
+    """The run dirs with evals.csv of a sweep folder (FOLDER/runs/VARIANT__sSEED), or FOLDER
+    itself when it is one run dir; only VARIANT's runs when given. Fails naming the folder."""
+    if (folder / "evals.csv").exists():
+        return [folder]
+    runs = sorted(d for d in (folder / "runs").iterdir() if (d / "evals.csv").exists()) \
+        if (folder / "runs").is_dir() else []
+    if variant:
+        runs = [d for d in runs if d.name.split("__s")[0] == variant]
+    if not runs:
+        raise SystemExit(f"no runs with evals.csv under {folder}"
+                         + (f" of variant {variant}" if variant else ""))
+    return runs
 
 
 def first_pass(evals: list[dict], policy: str) -> tuple[float | None, float | None]:
@@ -218,7 +264,7 @@ _WRITE_LOCK = threading.Lock()
 class Sweep:
     """One base config x variants x seeds into OUT; the runs are `galopp train` processes.
 
-    main() runs one Sweep in its own pool; scripts/experiments.py submits the jobs of
+    main() runs one Sweep in its own pool; galopp.studies submits the jobs of
     several Sweeps (several OUT folders, or several configs into one OUT) to one pool.
     """
 
@@ -244,7 +290,7 @@ class Sweep:
             cmd += ["--set", kv]
         if self.time_limit > 0:
             cmd += ["--time-limit", str(self.time_limit)]
-        # A run cut short (a call's time limit, a crash) continues from its last checkpoint.
+        # A run cut short (--time-limit, a crash) continues from its last checkpoint.
         if (run_dir / "checkpoint.pt").exists():
             cmd += ["--resume"]
         return cmd
@@ -281,7 +327,7 @@ class Sweep:
     def finish(self, wall: float, parallel: int) -> tuple[str, bool]:
         """Writes results.csv and summary.md from every row in OUT; (summary, all rows ok)."""
         rows = load_rows(self.results_path)
-        aggregate = (f"{len(self.todo)} runs this call in {wall:.0f} s, {parallel} at a time: "
+        aggregate = (f"{len(self.todo)} runs trained now in {wall:.0f} s, {parallel} at a time: "
                      f"{self.new_steps / wall if wall > 0 and self.todo else 0:,.0f} env-steps/s aggregate "
                      f"(training, evaluation and start-up included).")
         return write_tables(self.out, rows, aggregate), all(r["status"] == "ok" for r in rows)
@@ -300,7 +346,9 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m galopp.sweep", description=__doc__.split("\n")[0],
+                                 epilog="\n".join(__doc__.split("\n")[1:]),
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", required=True, help="base YAML config")
     ap.add_argument("--out", required=True, help="sweep directory (results, run dirs)")
     ap.add_argument("--variant", action="append", default=[], help='NAME="key=value ..." (repeatable)')
@@ -308,16 +356,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], help="key=value for every run")
     ap.add_argument("--seeds", default="1", type=parse_seeds, help="comma-separated training seeds, e.g. 1,2,3")
     ap.add_argument("--parallel", type=int, default=1, help="runs at a time")
-    ap.add_argument("--binary", default=str(ROOT / "build" / "galopp"))
+    ap.add_argument("--galopp", default=None, metavar="PATH",
+                    help="the galopp binary (default: $GALOPP_BIN, else build/galopp, else galopp on PATH)")
     ap.add_argument("--time-limit", type=float, default=0, help="per-run --time-limit seconds (0: none)")
     ap.add_argument("--threads-per-run", type=int, default=0,
                     help="CPU threads of each run (OMP_NUM_THREADS and num_threads); 0: cores / parallel")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
-    if not Path(a.binary).exists():
-        raise SystemExit(f"sweep: {a.binary} not found (build first: scripts/build.sh)")
+    binary = find_binary(a.galopp)
     sweep = Sweep(a.config, Path(a.out), parse_variants(a.variant, a.grid), a.seeds,
-                  a.set, a.binary, a.time_limit, a.quiet,
+                  a.set, binary, a.time_limit, a.quiet,
                   threads=a.threads_per_run or max(1, (os.cpu_count() or 1) // max(1, a.parallel)))
     if not a.quiet:
         print(f"sweep: {len(sweep.variants)} variants x {len(sweep.seeds)} seeds; {len(sweep.done)} done, "

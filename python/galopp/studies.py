@@ -1,9 +1,8 @@
-#!/usr/bin/env python3
-"""galopp experiments: the paper's seven studies (issue 16) as data, each run through
-scripts/sweep.py into OUT/<study>/ (resumable), with one results table per study.
+"""galopp studies: the paper's seven studies as data, each trained through galopp.sweep into
+OUT/<study>/ (resumable), with one results table per study.
 
-  scripts/experiments.py --suite paper [--only NAME[,NAME]] [--seeds 1,2,3] [--set k=v ...]
-      [--parallel P] [--max-runs M] [--out docs/results/studies] [--smoke] [--estimate]
+  python3 -m galopp.studies [--only NAME[,NAME]] [--seeds 1,2,3] [--set k=v ...] [--parallel P]
+      [--out runs/studies] [--deadline S] [--budget-s S] [--estimate] [--smoke]   # or: galopp studies ...
 
 Each study is a list of configurations (a config file and overrides); every configuration is
 trained with each seed (`galopp train`: the recipe of docs/TRAINING.md, the final evaluation
@@ -13,9 +12,14 @@ decentralized is in five) is trained once: its row is copied into the other stud
 (field `donor`). Per study, OUT/<study>/table.csv and table.json hold one row per
 (configuration, seed, policy) with R_avg, its std and the SPEC section-13 metrics; table.json
 lists the grid's missing cells. The trajectories study trains nothing: it renders the
-baselines study's policies (python/galopp/render.py) and measures where each agent spends
-its time. Before training, the number of runs and an estimate of their GPU time are printed
-(--estimate: print only).
+baselines study's policies (galopp.render, which needs the extension) and measures where each
+agent spends its time. Then draw the figures (python3 -m galopp.figures studies --out OUT) and
+write the report (python3 -m galopp.report --out OUT).
+
+Before training, the number of runs and an estimate of their GPU time are printed (--estimate:
+print only; --budget-s S: say whether they fit S seconds and what would). --deadline S starts no
+run expected to end more than S seconds after the start; the same command again trains the
+runs left (so do --max-runs and an interrupted run: every finished run has its row).
 
 --smoke replaces the budgets by tiny CPU ones (a few hundred env-steps, 50-step episodes,
 4 evaluation episodes): the numbers mean nothing, the files have every field.
@@ -25,7 +29,6 @@ from __future__ import annotations
 import argparse
 import concurrent.futures as cf
 import csv
-import importlib.util
 import json
 import math
 import os
@@ -39,11 +42,11 @@ from pathlib import Path
 
 import yaml
 
-ROOT = Path(__file__).resolve().parent.parent
-_spec = importlib.util.spec_from_file_location("sweep", ROOT / "scripts" / "sweep.py")
-sweep = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault("sweep", sweep)
-_spec.loader.exec_module(sweep)
+from . import sweep
+
+# The configs are read relative to the repository root: the package's own when it runs from
+# the source tree, else the working directory (a build's copy of the package, a wheel).
+ROOT = sweep.ROOT if (sweep.ROOT / "configs").is_dir() else Path.cwd()
 
 POLICIES = sweep.POLICIES  # galopp (argmax, the paper's), galopp-sampled, rs, rsec, gs
 # Per (configuration, seed, policy): R_avg and its std over episodes, the worst episode's
@@ -52,36 +55,29 @@ POLICIES = sweep.POLICIES  # galopp (argmax, the paper's), galopp-sampled, rs, r
 METRICS = ("r_avg", "r_std", "worst_return", "disconnection_pct", "mean_staleness", "fresh_fraction",
            "worst_staleness", "episodes")
 
-# The measured throughput the estimate uses (docs/results/learning_h100/README.md, one H100):
-SOLO_SECONDS_PER_30M = 60.0        # one 30M-step run alone: 59.6 s of training
-SOLO_EVAL_SECONDS = 17.0           # its marks and final evaluation (77 s in all)
-# 8 concurrent runs of 30M under MPS on an H100, evaluations and start-up included: 663-666k in
-# the four such calls of the thirty-fifth and thirty-sixth sessions (688k in the eighth's); 7 at a
-# time gave 629k and 11 at a time 638k (docs/STUDIES.md), so 8 is the width that gains most.
+# ---- the planner's throughput: measured defaults ---------------------------------------------
+# The estimate and the deadline use these rates, measured on the 30M suite's trainings (the
+# throughput table of docs/results/studies/README.md) and a 30M run alone on an H100 (60 s of
+# training, 77 s with its evaluations). Another card is counted as an H100.
+SOLO_SECONDS_PER_30M = 60.0        # one 30M-step run of 4 agents alone: its training
+SOLO_EVAL_SECONDS = 17.0           # its marks and final evaluation
+# 8 concurrent runs of 30M of 4 agents under MPS, evaluations and start-up included (663-666k
+# env-steps/s on an H100 in three measurements; 7 at a time 628k, 11 at a time 638k: 8 is the
+# width that gains most).
 AGGREGATE_STEPS_PER_S = 664_000
-# The same on an H200 (one call of the thirty-eighth session: 8 runs of 4 agents in 317 s, 757k).
-# The deadline uses the card the call runs on (card_name()); the estimate states the H100's, the
-# card whose 30 minutes the suite must fit. A card not named here counts as an H100.
 CARD_STEPS_PER_S = {"H100": AGGREGATE_STEPS_PER_S, "H200": 757_000}
 # A run's cost per env-step grows with its team, but not in proportion: a run of N agents costs
-# (AGENT_COST_OFFSET + N) / (AGENT_COST_OFFSET + 4) of a run of 4, the team the rates above were
-# measured with (N = 2: 0.76, N = 5: 1.12). Fitted to the H200 wave of 12 (6 runs of 4 agents,
-# 3 of 2, 3 of 3: 433 s, against 8 of 4 in 317 s); it predicts the H200 wave of 10 (3 of 3, 6 of
-# 4, 1 of 5: 387 s, measured 386 s) and the H100 wave of 11 (3 of 3, 3 of 4, 5 of 5: 508 s,
-# measured 517 s). Counting every run as 4 agents would expect 406 s of a wave of 9 runs of 5
-# agents on an H100, which takes ~455 s: a deadline set by it would let the call's timeout cut
-# the whole wave.
+# (AGENT_COST_OFFSET + N) / (AGENT_COST_OFFSET + 4) of a run of 4 (N = 2: 0.76, N = 5: 1.12).
+# Fitted to an H200 wave of 12 (6 runs of 4 agents, 3 of 2, 3 of 3: 433 s, against 8 of 4 in
+# 317 s); it predicts an H200 wave of 10 (3 of 3, 6 of 4, 1 of 5: 387 s, measured 386 s) and an
+# H100 wave of 11 (3 of 3, 3 of 4, 5 of 5: 508 s, measured 517 s).
 AGENT_COST_OFFSET = 4.4
-# Fewer than 8 runs in flight do not fill the card: the aggregate rate is FILL[k] of the rates
-# above with k runs (linear between the points). 1: one run alone, its evaluations included
-# (30M in 77 s: 390k of 664k); 4: the thirty-ninth session's H100 wave of 4 runs of 5 agents
-# (234 s, 575k in 4-agent env-steps/s), which also predicts its wave of 5 (281 s; measured 286 s);
-# 8 and more: the measured width. The planner without it expected those waves in 202 and 253 s.
+# Fewer than FULL_WIDTH runs in flight do not fill the card: the aggregate rate is FILL[k] of
+# the rates above with k runs (linear between the points). 1: one run alone, its evaluations
+# included (30M in 77 s: 390k of 664k); 4: an H100 wave of 4 runs of 5 agents (234 s, 575k in
+# 4-agent env-steps/s), which also predicts its wave of 5 (281 s; measured 286 s).
 FULL_WIDTH = 8
 FILL = {1: 0.587, 4: 0.866, FULL_WIDTH: 1.0}
-CALL_SECONDS = 540                 # a device call is at most 10 minutes; keep ~1 minute spare
-DEVICE_SECONDS = 1800              # the device time of one session
-BUILD_SECONDS = 120                 # configure + build on a fresh machine: 61-97 s measured (docs/results/h100_session5)
 
 # Tiny CPU budgets for --smoke: 8 envs x 50-step episodes, 2 updates, marks at 200 and 400.
 SMOKE_SETS = ["total_env_steps=400", "num_envs=8", "rollout_steps=25", "epochs=1", "minibatches=2",
@@ -109,10 +105,9 @@ class Study:
     configurations: list[Configuration]
 
 
-# The studies train the map configs' recipe as their seeds so far ran it (studies 1-5: seeds 1
-# and 2, fifteenth and thirty-first sessions; study 6 at 30M: seeds 1-3), before the staleness
-# guard joined configs/open_room.yaml (thirty-first session): the guard only chooses which mark
-# is handed over, and every seed of a study is to be trained alike.
+# The studies train the map configs' recipe without keep_best, as the published tables were
+# trained (docs/results/studies): keep_best only chooses which mark is handed over, and every
+# seed of a study is trained alike.
 STUDY_OVERRIDES = ["keep_best=false"]
 
 
@@ -270,42 +265,39 @@ def wave_seconds(works: list[float], parallel: int, rate: float) -> float:
     return max(shared, alone)
 
 
-def estimate(runs: list[tuple[Configuration, int]], sets: list[str], parallel: int) -> str:
-    """GPU time of the runs from the measured H100 numbers, and what would fit 30 minutes."""
+def estimate(runs: list[tuple[Configuration, int]], sets: list[str], parallel: int,
+             budget_s: float = 0, card: str = "H100") -> str:
+    """The runs' GPU time on `card` from the measured rates, `parallel` at a time; with
+    budget_s > 0, whether they fit that many seconds and, if not, what would."""
     steps = sum(budget_of(c, sets) for c, _ in runs)
     work = sum(work_of(c, sets) for c, _ in runs)
     solo = sum(solo_seconds(work_of(c, sets)) for c, _ in runs)
-    full = AGGREGATE_STEPS_PER_S * fill(parallel)  # fewer than 8 at a time do not fill the card
-    agg = work / full
-    # One call runs waves of `parallel` runs; a wave of 30M runs of 4 agents takes parallel x 30M / 664k.
+    rate = card_rate(card)
+    full = rate * fill(parallel)  # fewer than FULL_WIDTH at a time do not fill the card
+    total = work / full
     per_run = work / len(runs) if runs else 0
     wave = parallel * per_run / full
-    waves = math.ceil(len(runs) / parallel)
-    waves_per_call = min(waves, max(1, int(CALL_SECONDS // wave))) if wave > 0 else max(1, waves)
-    calls = math.ceil(waves / waves_per_call) if runs else 0
-    device = agg + BUILD_SECONDS
     lines = [
         f"estimate: {len(runs)} training runs, {steps / 1e9:.2f}B env-steps "
         f"(mean {agents_of_mean(runs):.1f} agents per run; a run of N agents costs "
-        f"({AGENT_COST_OFFSET:g} + N) / {AGENT_COST_OFFSET + 4:g} of one of 4, the team of the H100 numbers).",
+        f"({AGENT_COST_OFFSET:g} + N) / {AGENT_COST_OFFSET + 4:g} of one of 4, the team of the measured rates).",
         f"  one at a time: {solo / 60:.0f} min (60 s per 30M-step run alone + ~17 s of evaluation);",
-        f"  {parallel} at a time under MPS: {agg / 60:.1f} min at {full / 1e3:.0f}k env-steps/s "
-        f"aggregate; a wave of {parallel} runs takes {wave:.0f} s, {waves_per_call} wave(s) per {CALL_SECONDS} s call: "
-        f"{calls} calls; with a ~{BUILD_SECONDS} s build: {device / 60:.1f} min of device time.",
+        f"  {parallel} at a time under MPS on {card}: {total / 60:.1f} min at {full / 1e3:.0f}k env-steps/s "
+        f"aggregate; a wave of {parallel} runs takes {wave:.0f} s.",
     ]
-    if device <= DEVICE_SECONDS:
-        lines.append(f"  fits 30 minutes of one H100 ({device / 60:.1f} min).")
-    else:
-        avail = (DEVICE_SECONDS - BUILD_SECONDS) * AGGREGATE_STEPS_PER_S
-        seeds = len({s for _, s in runs}) or 1
-        lines.append(f"  does NOT fit 30 minutes of one H100 ({device / 60:.1f} min). What would:")
-        lines.append(f"   - fewer seeds: {int(avail // (work / seeds)) if work else 0} seed(s) of every configuration fit "
-                     f"({len(runs) // seeds} runs per seed);")
-        lines.append(f"   - shorter budgets: {math.floor(avail / work * steps / len(runs) / 1e5) / 10:.1f}M env-steps per run would fit with "
-                     f"{seeds} seeds (the recipe passes GS at 10-22M on open_room);")
-        lines.append(f"   - or {math.ceil(device / DEVICE_SECONDS)} sessions of 30 minutes (the suite resumes: "
-                     f"bring OUT back and pass it again); more runs at a time do not help "
-                     "(11 at a time: 638k env-steps/s on an H100).")
+    if budget_s > 0:
+        if total <= budget_s:
+            lines.append(f"  fits the budget of {budget_s:.0f} s ({total:.0f} s).")
+        else:
+            avail = budget_s * full
+            seeds = len({s for _, s in runs}) or 1
+            lines.append(f"  does NOT fit the budget of {budget_s:.0f} s ({total:.0f} s). What would:")
+            lines.append(f"   - fewer seeds: {int(avail // (work / seeds)) if work else 0} seed(s) of every configuration "
+                         f"({len(runs) // seeds} runs per seed);")
+            lines.append(f"   - shorter budgets: {math.floor(avail / work * steps / len(runs) / 1e5) / 10:.1f}M env-steps "
+                         f"per run with {seeds} seeds (the recipe passes GS at 10-22M on open_room);")
+            lines.append(f"   - or {math.ceil(total / budget_s)} runs of the command with --deadline {budget_s:.0f} "
+                         "(the suite resumes); more runs at a time do not help (11 at a time: 638k env-steps/s on an H100).")
     return "\n".join(lines)
 
 
@@ -319,7 +311,8 @@ def plan(studies: list[Study], seeds: list[int], sets: list[str], out: Path):
     """(owners, followers, copies) of the cells not done yet. owners: {(config key, seed):
     (study, configuration)}, one run to train per key and seed; followers: the other cells of
     an owner's key, which get its row once it ran; copies: cells whose key and seed an
-    earlier call trained (an ok row with that config_key in OUT/*/results.jsonl), with that row."""
+    earlier run of the suite trained (an ok row with that config_key in OUT/*/results.jsonl),
+    with that row."""
     done: dict[tuple[str, int], tuple[str, dict]] = {}
     for results in sorted(out.glob("*/results.jsonl")):
         for r in sweep.load_rows(results):
@@ -355,8 +348,8 @@ def copy_row(st: Study, c: Configuration, donor_study: str, row: dict, out: Path
 
 
 def import_runs(studies: list[Study], seeds: list[int], sets: list[str], out: Path, sources: list[Path]) -> int:
-    """Rows of runs trained outside the suite (scripts/sweep.py output folders, e.g. the
-    GPU sweeps of docs/results/learning_*) become the cells whose configuration they are.
+    """Rows of runs trained outside the suite (galopp.sweep output folders) become the cells
+    whose configuration they are.
     A run matches a configuration when every key of its config_key (the file's keys, the
     overrides and --set) has that value in the run's own config.yaml, and its seed is one
     asked for; the run folder is copied to OUT/<study>/runs/ without weights (but for the
@@ -390,7 +383,7 @@ def import_runs(studies: list[Study], seeds: list[int], sets: list[str], out: Pa
                                     donor=f"import:{src}/{r['variant']}"), out)
                 have.add((c.label, r["seed"]))
                 n += 1
-                print(f"experiments: imported {st.name}/{c.label} seed {r['seed']} from {run}", flush=True)
+                print(f"studies: imported {st.name}/{c.label} seed {r['seed']} from {run}", flush=True)
     return n
 
 
@@ -398,14 +391,14 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
                 max_runs: int = 0, deadline: float = 0) -> bool:
     """Trains the cells not done yet (at most max_runs runs). deadline > 0 (seconds from the
     start of the training): a run starts only if it is expected to end before it, so that a
-    call bounded from outside (scripts/gpu_studies.sh's timeout) still ends with its tables and
-    its calls.jsonl line; the runs left are the next call's. Expected: the run's budget at the
-    slowest rate (env-steps per wall second) of this call's finished runs, and never less than
-    the wave estimate (wave_seconds: the call's runs weighted by their teams, at the rate of the
-    card it runs on). A rate, not a wall time: the first run to end is the shortest (fewer
-    agents, a resumed run), not a typical one."""
+    suite bounded from outside (a job's time limit) still ends with its tables; the same
+    command again trains the runs left. Expected: the run's budget at the slowest rate
+    (env-steps per wall second) of the runs finished so far, and never less than the wave
+    estimate (wave_seconds: these runs weighted by their teams, at the rate of the card they
+    run on). A rate, not a wall time: the first run to end is the shortest (fewer agents, a
+    resumed run), not a typical one."""
     owners, followers, copies = plan(studies, seeds, sets, out)
-    if max_runs > 0:  # the first max_runs runs this call; the next call resumes with the rest
+    if max_runs > 0:  # the first max_runs runs now; the same command again resumes with the rest
         owners = dict(list(owners.items())[:max_runs])
     for st, c, seed, (donor_study, row) in copies:
         copy_row(st, c, donor_study, row, out)
@@ -421,15 +414,15 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
         sw.row_extra[c.label] = {"config_key": key, "config": c.config, "study": st.name}
         jobs.append((sw, (c.label, c.overrides + (c.smoke if SMOKE else []), seed), budget_of(c, sets)))
         works.append(work_of(c, sets))
-    print(f"experiments: {len(jobs)} runs to train, {len(followers)} shared with another study in this call, "
+    print(f"studies: {len(jobs)} runs to train, {len(followers)} shared with another study, "
           f"{len(copies)} copied from earlier runs; {parallel} at a time", flush=True)
 
-    rates: list[float] = []  # env-steps per wall second of this call's finished runs
+    rates: list[float] = []  # env-steps per wall second of the runs finished so far
     card = card_name() if deadline > 0 else ""
     rate = card_rate(card)
     wave = wave_seconds(works, parallel, rate)
     if deadline > 0 and jobs:
-        print(f"experiments: a wave of these runs is expected to take {wave:.0f} s on {card} "
+        print(f"studies: a wave of these runs is expected to take {wave:.0f} s on {card} "
               f"({rate / 1e3:.0f}k env-steps/s of 4-agent runs)", flush=True)
 
     def run(job):
@@ -439,7 +432,7 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
             if rates:
                 expected = max(expected, budget / min(rates))
             if time.time() - t0 + expected > deadline:
-                print(f"experiments: {sw.out.name}/{j[0]} seed {j[2]} not started: expected {expected:.0f} s, "
+                print(f"studies: {sw.out.name}/{j[0]} seed {j[2]} not started: expected {expected:.0f} s, "
                       f"{deadline - (time.time() - t0):.0f} s left before the deadline", flush=True)
                 return None
         started = time.time()
@@ -460,15 +453,15 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
     rows = [r for r in results if r is not None]
     skipped = len(results) - len(rows)
     if skipped:
-        print(f"experiments: {skipped} runs not started before the deadline of {deadline:.0f} s: "
-              f"the next call's", flush=True)
+        print(f"studies: {skipped} runs not started before the deadline of {deadline:.0f} s: "
+              f"the same command again trains them", flush=True)
     for sw in sweeps.values():
         sw.finish(wall, parallel)
     steps = sum(r.get("env_steps", 0) or 0 for r in rows)
-    print(f"experiments: {len(rows)} runs in {wall:.0f} s: {steps / wall if rows and wall > 0 else 0:,.0f} "
+    print(f"studies: {len(rows)} runs in {wall:.0f} s: {steps / wall if rows and wall > 0 else 0:,.0f} "
           f"env-steps/s aggregate", flush=True)
     if rows:
-        log_call(out, {"studies": [s.name for s in studies], "runs": len(rows), "parallel": parallel,
+        log_run(out, {"studies": [s.name for s in studies], "runs": len(rows), "parallel": parallel,
                        "wall_seconds": round(wall, 1), "env_steps": steps,
                        "failed": sum(r["status"] != "ok" for r in rows),
                        **({"deadline_seconds": deadline, "not_started": skipped} if deadline > 0 else {})})
@@ -497,11 +490,12 @@ def git_commit() -> str:
         return ""
 
 
-def log_call(out: Path, info: dict) -> None:
-    """One line per call that trained something, OUT/calls.jsonl: what ran, for how long, on what."""
+def log_run(out: Path, info: dict) -> None:
+    """One line per run of the suite that trained something, OUT/log.jsonl: what ran, for how
+    long, on what card, at what commit (a results README's card, date and commit)."""
     info = {"date": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()), "card": card_name(),
             "commit": os.environ.get("GALOPP_COMMIT") or git_commit(), "smoke": SMOKE, **info}
-    with open(out / "calls.jsonl", "a") as f:
+    with open(out / "log.jsonl", "a") as f:
         f.write(json.dumps(info) + "\n")
 
 
@@ -550,7 +544,7 @@ TABLE_FIELDS = ["study", "configuration", "config", "overrides", "seed", "policy
 
 
 def write_table(st: Study, seeds: list[int], out: Path, command: str, sets: list[str]) -> list[str]:
-    # The seeds asked for and every seed an earlier call trained: a call for seeds 2,3 keeps seed 1.
+    # The seeds asked for and every seed trained before: a run of the suite for seeds 2,3 keeps seed 1.
     labels = {c.label for c in st.configurations}
     seeds = sorted(set(seeds) | {r["seed"] for r in sweep.load_rows(out / st.name / "results.jsonl")
                                  if r["variant"] in labels})
@@ -577,7 +571,7 @@ def grid_cells(st: Study, seeds: list[int]) -> set[tuple[str, int, str]]:
 
 
 def parse_seed_choice(text: str) -> tuple[str | None, list[int]]:
-    """One --seeds item of report.py and study_figures.py: '1,2' (every study's seeds) or
+    """One --seeds item of galopp.report and galopp.figures: '1,2' (every study's seeds) or
     'NAME=1' (study NAME's alone, over the first form), as (None or NAME, seeds)."""
     name, sep, rest = text.partition("=")
     if not sep:
@@ -696,10 +690,10 @@ def run_trajectories(seeds: list[int], out: Path, steps: int | None, every: int,
     evaluation episode: env seed 0, episode 0) and writes OUT/trajectories/table.json with
     each agent's share of steps per region. Needs the Python module and the policies."""
     try:
-        from galopp import render  # imports torch and the extension
+        from galopp import _galopp, render  # noqa: F401  (torch and the extension)
     except ImportError as e:
-        raise SystemExit(f"experiments: the trajectories study needs the galopp Python module "
-                         f"(PYTHONPATH=build/python:python): {e}")
+        raise SystemExit(f"studies: the trajectories study needs the galopp extension "
+                         f"(PYTHONPATH=build/python): {e}")
 
     st = BY_NAME["trajectories"]
     src = BY_NAME[TRAJECTORY_SOURCE]
@@ -743,21 +737,27 @@ SMOKE = False
 
 def main(argv: list[str] | None = None) -> int:
     global SMOKE
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--suite", default="paper", choices=["paper"])
+    ap = argparse.ArgumentParser(prog="python -m galopp.studies", description=__doc__.split("\n")[0],
+                                 epilog="\n".join(__doc__.split("\n")[1:]),
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", default="", help="comma-separated studies: " + ", ".join(BY_NAME))
     ap.add_argument("--seeds", default=None, type=sweep.parse_seeds,
                     help="comma-separated training seeds (default 1,2,3; --smoke: 1,2)")
     ap.add_argument("--set", action="append", default=[], help="key=value for every run (after --smoke's)")
-    ap.add_argument("--parallel", type=int, default=8, help="runs at a time")
-    ap.add_argument("--out", default=str(ROOT / "docs" / "results" / "studies"))
-    ap.add_argument("--binary", default=str(ROOT / "build" / "galopp"))
+    ap.add_argument("--parallel", type=int, default=FULL_WIDTH, help="runs at a time (default %(default)s)")
+    ap.add_argument("--out", default="runs/studies", help="results folder (default %(default)s)")
+    ap.add_argument("--galopp", default=None, metavar="PATH",
+                    help="the galopp binary (default: $GALOPP_BIN, else build/galopp, else galopp on PATH)")
     ap.add_argument("--time-limit", type=float, default=0, help="per-run --time-limit seconds (0: none)")
     ap.add_argument("--max-runs", type=int, default=0,
-                    help="train at most this many runs in this call (0: all); a later call resumes")
-    ap.add_argument("--deadline", type=float, default=0,
-                    help="seconds: start no run that is expected to end after this (0: none); the runs left "
-                         "are the next call's, as with --max-runs")
+                    help="train at most this many runs now (0: all); the same command again trains the rest")
+    ap.add_argument("--deadline", type=float, default=0, metavar="SECONDS",
+                    help="start no run that is expected to end more than SECONDS after the start (0: none); "
+                         "the same command again trains the runs left")
+    ap.add_argument("--budget-s", type=float, default=0, metavar="SECONDS",
+                    help="the GPU seconds the estimate checks the runs against (0: no check)")
+    ap.add_argument("--card", default="H100",
+                    help="the card the estimate is for (H100 or H200: the measured rates; default %(default)s)")
     ap.add_argument("--smoke", action="store_true", help="tiny CPU budgets (numbers mean nothing)")
     ap.add_argument("--estimate", action="store_true", help="print the runs and the GPU estimate, run nothing")
     ap.add_argument("--render-steps", type=int, default=None, help="trajectories: steps rendered (default T - 1)")
@@ -774,35 +774,35 @@ def main(argv: list[str] | None = None) -> int:
     names = [n for n in a.only.split(",") if n] or [s.name for s in STUDIES]
     for n in names:
         if n not in BY_NAME:
-            raise SystemExit(f"experiments: --only {n}: no such study (studies: {', '.join(BY_NAME)})")
+            raise SystemExit(f"studies: --only {n}: no such study (studies: {', '.join(BY_NAME)})")
     studies = [BY_NAME[n] for n in names]
     seeds = a.seeds or ([1, 2] if a.smoke else [1, 2, 3])
     sets = (SMOKE_SETS if a.smoke else []) + a.set
     out = Path(a.out)
-    command = "scripts/experiments.py " + " ".join(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))
+    command = "python3 -m galopp.studies " + " ".join(shlex.quote(x) for x in (argv if argv is not None else sys.argv[1:]))
 
     trained = [s for s in studies if s.configurations]
     if a.import_runs:
         sources = [Path(x) for x in a.import_runs.split(",") if x]
         for src in sources:
             if not (src / "results.jsonl").exists():
-                raise SystemExit(f"experiments: --import-runs {src}: no results.jsonl there")
+                raise SystemExit(f"studies: --import-runs {src}: no results.jsonl there")
         n = import_runs(trained, seeds, sets, out, sources)
-        print(f"experiments: {n} runs imported from {', '.join(map(str, sources))}")
+        print(f"studies: {n} runs imported from {', '.join(map(str, sources))}")
     owners, followers, copies = plan(trained, seeds, sets, out)
     configs = sum(len(s.configurations) for s in trained)
-    print(f"experiments: {len(trained)} studies, {configs} configurations x {len(seeds)} seeds = "
+    print(f"studies: {len(trained)} studies, {configs} configurations x {len(seeds)} seeds = "
           f"{configs * len(seeds)} cells; {len(owners)} runs to train here ({len(followers)} cells share a run, "
           f"{len(copies)} copied from earlier runs)")
-    print(estimate([(c, seed) for (key, seed), (st, c) in owners.items()], sets, a.parallel))
+    print(estimate([(c, seed) for (key, seed), (st, c) in owners.items()], sets, a.parallel, a.budget_s, a.card))
     if a.estimate:
         all_runs = plan(trained, seeds, sets, Path("/nonexistent"))[0]
         print("the whole selection from scratch:")
-        print(estimate([(c, seed) for (key, seed), (st, c) in all_runs.items()], sets, a.parallel))
+        print(estimate([(c, seed) for (key, seed), (st, c) in all_runs.items()], sets, a.parallel, a.budget_s,
+                       a.card))
         return 0
-    if trained and owners and not Path(a.binary).exists():
-        raise SystemExit(f"experiments: {a.binary} not found (build first: scripts/build.sh)")
-    ok = run_studies(trained, seeds, sets, out, a.parallel, a.binary, a.time_limit, a.quiet,
+    binary = sweep.find_binary(a.galopp) if trained and owners else ""
+    ok = run_studies(trained, seeds, sets, out, a.parallel, binary, a.time_limit, a.quiet,
                      a.max_runs, a.deadline) if trained else True
     missing = []
     for st in trained:
@@ -810,10 +810,10 @@ def main(argv: list[str] | None = None) -> int:
     if "trajectories" in names:
         missing += run_trajectories(seeds, out, a.render_steps, a.render_every, command)
     for m in missing:
-        print(f"experiments: missing {m}")
-    # With --max-runs or --deadline, cells not run yet are the next call's work, not an error.
+        print(f"studies: missing {m}")
+    # With --max-runs or --deadline, cells not run yet are left for the same command again, not an error.
     later = (a.max_runs > 0 or a.deadline > 0) and all(m.endswith("(not run)") for m in missing)
-    print(f"experiments: tables in {out}/<study>/table.csv and table.json"
+    print(f"studies: tables in {out}/<study>/table.csv and table.json"
           + (f"; {len(missing)} cells missing" if missing else "")
           + ("; pass the same command again to train them" if missing and later else ""))
     return 0 if ok and (not missing or later) else 1

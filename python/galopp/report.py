@@ -1,44 +1,36 @@
-#!/usr/bin/env python3
-"""docs/REPORT.md from the studies' result files (scripts/experiments.py, scripts/study_figures.py):
-per study the setting, the command, a table, the figure and one sentence on whether the
-paper's finding holds here, with the numbers. A missing result (a study's table.json, a cell
-of its grid, a figure, a render) makes it fail with a message naming each one and write
-nothing.
+"""docs/REPORT.md from the studies' result files (galopp.studies, galopp.figures): per study the
+setting, the command, a table, the figure and one sentence on whether the paper's finding
+holds here, with the numbers. A missing result (a study's table.json, a cell of its grid, a
+figure, a trajectory figure) makes it fail with a message naming each one and write nothing.
+It reads only OUT/<study>/table.json and the figures' files, so it runs on the curated
+docs/results/studies as on a suite's own folder.
 
-    python3 scripts/report.py [--out docs/results/studies] [--report docs/REPORT.md] [--only NAME[,NAME]]
-                              [--from NAME=DIR ...] [--seeds 1[,2]] [--seeds NAME=1 ...]
+    python3 -m galopp.report [--out docs/results/studies] [--report docs/REPORT.md] [--readmes]
+                             [--only NAME[,NAME]] [--seeds 1[,2]] [--seeds NAME=1 ...]   # or: galopp report ...
 
---from takes a study's results from another folder than --out (one folder holds one budget:
-study 6 at the paper's 30M in docs/results/studies_30m beside studies 1-5 at 10M); each
-section names its folder and budget.
+--readmes also writes each study's section as OUT/<study>/README.md (its links relative to it).
 
 --seeds reports only those training seeds of every study that trains (a suite half-way
 through its seeds: the complete seeds alone); --seeds NAME=S (repeatable) sets study NAME's
 over it, e.g. `--seeds 1,2 --seeds team=1`. A cell of a named seed that is missing still
-fails. Draw the figures with the same --seeds (scripts/study_figures.py).
+fails. Draw the figures with the same --seeds (python3 -m galopp.figures studies).
 
 Comparisons use GALOPP's argmax policy (the paper's evaluation). "x -> y: +3.1% R_avg" is the
 change of R_avg from x to y relative to |R_avg(x)| (positive: y is better, R_avg is negative);
 it is set against the standard error of the difference, sqrt(se_x^2 + se_y^2), with each se
-as in experiments.Agg (between seeds, or between episodes where that is larger). A change of
+as in studies.Agg (between seeds, or between episodes where that is larger). A change of
 at least 2 standard errors counts as significant, below it as marginal.
 """
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import json
 import math
 import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-_spec = importlib.util.spec_from_file_location("experiments", ROOT / "scripts" / "experiments.py")
-experiments = importlib.util.module_from_spec(_spec)
-sys.modules["experiments"] = experiments  # its dataclasses look their module up
-_spec.loader.exec_module(experiments)
+from . import studies
 
 SIGNIFICANT = 2.0
 NAMES = {"galopp": "GALOPP argmax", "galopp-sampled": "GALOPP sampled", "gs": "GS", "rsec": "RSEC", "rs": "RS"}
@@ -100,7 +92,7 @@ def verdict(parts: list[bool]) -> str:
 # ---- the findings, one function per study: (verdict, sentence) ------------------------------
 
 def finding_comm_range(doc):
-    r = experiments.aggregate(doc)
+    r = studies.aggregate(doc)
     n = {f"rho{x}": f"rho {x}" for x in (10, 15, 20, 25, 30)}
     low = [change(r, "rho10", "rho20", names=n), change(r, "rho15", "rho20", names=n)]
     high = [change(r, "rho20", "rho25", names=n), change(r, "rho25", "rho30", names=n)]
@@ -110,7 +102,7 @@ def finding_comm_range(doc):
 
 
 def finding_sensing_range(doc):
-    r = experiments.aggregate(doc)
+    r = studies.aggregate(doc)
     n = {f"l{x}": f"l {x}" for x in (5, 6, 7)}
     a, b = change(r, "l5", "l6", names=n), change(r, "l6", "l7", names=n)
     v = verdict([a.significant, b.gain_pct < a.gain_pct])
@@ -118,7 +110,7 @@ def finding_sensing_range(doc):
 
 
 def finding_team(doc):
-    r = experiments.aggregate(doc)
+    r = studies.aggregate(doc)
     n = {f"N{a}K{k}": f"N {a} K {k}" for a in range(2, 6) for k in range(1, a + 1)}
     grow = [change(r, f"N{a}K1", f"N{a + 1}K1", names=n) for a in (2, 3)]
     last = change(r, "N4K1", "N5K1", names=n)
@@ -135,8 +127,8 @@ def finding_team(doc):
 
 
 def finding_obstacle_density(doc):
-    r = experiments.aggregate(doc)
-    d = experiments.aggregate(doc, "disconnection_pct")
+    r = studies.aggregate(doc)
+    d = studies.aggregate(doc, "disconnection_pct")
     low, high = ["d05", "d10", "d15"], ["d20", "d25", "d30"]
     for c in low + high:
         for agg in (r, d):
@@ -156,7 +148,7 @@ def finding_obstacle_density(doc):
 
 
 def finding_map_sharing(doc):
-    r = experiments.aggregate(doc)
+    r = studies.aggregate(doc)
     c = change(r, "decentralized", "centralized")
     better = c.gain_pct > 0
     v = verdict([better, c.marginal])
@@ -166,7 +158,7 @@ def finding_map_sharing(doc):
 
 
 def finding_baselines(doc):
-    r = experiments.aggregate(doc)
+    r = studies.aggregate(doc)
     maps = [c["label"] for c in doc["configurations"]]
     beats, gs_best, texts = [], [], []
     for m in maps:
@@ -216,10 +208,10 @@ def fmt_agg(a) -> str:
 
 
 def study_table(doc) -> list[str]:
-    r = experiments.aggregate(doc)
-    d = experiments.aggregate(doc, "disconnection_pct")
-    ms = experiments.aggregate(doc, "mean_staleness")
-    pols = experiments.POLICIES
+    r = studies.aggregate(doc)
+    d = studies.aggregate(doc, "disconnection_pct")
+    ms = studies.aggregate(doc, "mean_staleness")
+    pols = studies.POLICIES
     head = ["configuration"] + [f"{NAMES[p]} R_avg ± SE" for p in pols] + \
            ["GALOPP disconn. %", "GS disconn. %", "GALOPP mean staleness", "GS mean staleness"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -247,16 +239,11 @@ def trajectories_table(doc) -> list[str]:
 def selected(only: list[str] | None) -> list:
     """The studies named by --only (all seven without it), in the suite's order."""
     if not only:
-        return list(experiments.STUDIES)
+        return list(studies.STUDIES)
     for n in only:
-        if n not in experiments.BY_NAME:
-            raise Missing(f"--only {n}: no such study (studies: {', '.join(experiments.BY_NAME)})")
-    return [st for st in experiments.STUDIES if st.name in only]
-
-
-def folder(out: Path, froms: dict[str, Path] | None, name: str) -> Path:
-    """The results folder of study name: its --from, else --out."""
-    return (froms or {}).get(name, out)
+        if n not in studies.BY_NAME:
+            raise Missing(f"--only {n}: no such study (studies: {', '.join(studies.BY_NAME)})")
+    return [st for st in studies.STUDIES if st.name in only]
 
 
 def budget(doc) -> str:
@@ -266,152 +253,164 @@ def budget(doc) -> str:
         if k == "total_env_steps":
             return f"{float(v) / 1e6:g}M env-steps per training"
     if not doc.get("configurations"):
-        return "no training: it renders study 6's policies of that folder"
+        return "no training: it renders a study-6 policy per map (seed 1)"
     return "the configs' own budget (30M env-steps per training on the maps)"
 
 
-def check(out: Path, only: list[str] | None = None, froms: dict[str, Path] | None = None,
-          seeds: dict | None = None) -> tuple[dict, list[str]]:
+def check(out: Path, only: list[str] | None = None, seeds: dict | None = None) -> tuple[dict, list[str]]:
     """The studies' table.json and the names of every missing result."""
     docs, missing = {}, []
     for st in selected(only):
-        d = folder(out, froms, st.name)
-        p = d / st.name / "table.json"
+        p = out / st.name / "table.json"
         if not p.exists():
-            missing.append(f"{p} (run scripts/experiments.py --only {st.name})")
+            missing.append(f"{p} (run python3 -m galopp.studies --only {st.name})")
             continue
-        doc = experiments.load_table(p, experiments.seeds_for(seeds, st.name))
+        doc = studies.load_table(p, studies.seeds_for(seeds, st.name))
         docs[st.name] = doc
         if st.configurations:
-            missing += [f"{st.name}: cell {m}" for m in experiments.check_table(doc)]
+            missing += [f"{st.name}: cell {m}" for m in studies.check_table(doc)]
         else:
             have = {m["map"] for m in doc.get("maps", [])}
-            want = [c.label for c in experiments.BY_NAME[experiments.TRAJECTORY_SOURCE].configurations]
+            want = [c.label for c in studies.BY_NAME[studies.TRAJECTORY_SOURCE].configurations]
             missing += [f"{st.name}: map {m}" for m in want if m not in have]
-            for m in have:
-                for f in ("episode.gif", "trajectory.png"):
-                    if not (d / st.name / m / f).exists():
-                        missing.append(f"{d / st.name / m / f}")
+            missing += [f"{out / st.name / m / 'trajectory.png'}" for m in sorted(have)
+                        if not (out / st.name / m / "trajectory.png").exists()]
         missing += [f"{st.name}: {m}" for m in doc.get("missing", [])]
         for f in ["figure.png"] + (["curves.png"] if st.configurations else []):
-            if not (d / st.name / f).exists():
-                missing.append(f"{d / st.name / f} (run scripts/study_figures.py)")
+            if not (out / st.name / f).exists():
+                missing.append(f"{out / st.name / f} (run python3 -m galopp.figures studies)")
     return docs, sorted(set(missing))
 
 
-def build(out: Path, report: Path, only: list[str] | None = None, froms: dict[str, Path] | None = None,
-          seeds: dict | None = None) -> str:
-    studies = selected(only)
-    docs, missing = check(out, only, froms, seeds)
+def shown(path: Path) -> str:
+    """A path as the report's command line shows it: relative to the working directory when
+    inside it (the repository root, where the README's commands run), else as given."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+def section(st, doc: dict, d: Path, rel) -> list[str]:
+    """A study's section below its heading: setting, command, table, figures, finding. rel
+    turns a path into the link from the page the section goes on."""
+    v, sentence = FINDINGS[st.name](doc)
+    sec = [f"- Setting: {doc['setting']}.",
+           f"- Seeds: {', '.join(map(str, doc['seeds']))}; budget: {budget(doc)}; results: `{rel(d)}/`.",
+           f"- The paper: {doc['paper_finding']}."]
+    if st.configurations and len(doc["seeds"]) == 1:
+        sec += ["- One training per cell: ± is over its evaluation episodes only, not over trainings, so "
+                "\"significant\" here says the two policies differ, not that another seed's would."]
+    sec += [""]
+    cmd = doc.get("command") or f"python3 -m galopp.studies --only {st.name}"
+    sec += ["The command (run again, it trains only the cells its folder lacks):", "", "```", cmd, "```", ""]
+    sec += (study_table(doc) if st.configurations else trajectories_table(doc))
+    sec += ["", f"Full table: [{rel(d / 'table.csv')}]({rel(d / 'table.csv')}).", ""]
+    sec += [f"![{st.title}]({rel(d / 'figure.png')})", ""]
+    if st.configurations:
+        sec += [f"Learning curves: [curves.png]({rel(d / 'curves.png')}).", ""]
+    else:
+        for m in doc["maps"]:
+            sec += [f"![{m['map']} trajectories]({rel(d / m['map'] / 'trajectory.png')})"]
+            if (d / m["map"] / "episode.gif").exists():
+                sec += [f"Render: [{m['map']}/episode.gif]({rel(d / m['map'] / 'episode.gif')})."]
+            sec += [""]
+    sec += [f"**Finding:** {sentence}", ""]
+    return sec
+
+
+def build(out: Path, report: Path, only: list[str] | None = None, seeds: dict | None = None) -> str:
+    """The report's text (build_all without the READMEs)."""
+    return build_all(out, report, only, seeds)[0]
+
+
+def build_all(out: Path, report: Path, only: list[str] | None = None,
+              seeds: dict | None = None) -> tuple[str, dict[Path, str]]:
+    """The report's text and {OUT/<study>/README.md: its text}; raises Missing naming every
+    missing result."""
+    selection = selected(only)
+    docs, missing = check(out, only, seeds)
     if missing:
         raise Missing("\n".join(missing))
-    rel = lambda p: os.path.relpath(p, report.parent)  # noqa: E731
+    to_report = lambda p: os.path.relpath(p, report.parent)  # noqa: E731
     smoke = any(d.get("smoke") for d in docs.values())
-    used = sorted({folder(out, froms, st.name) for st in studies})
-    seed_args, seed_words = experiments.describe_seeds(seeds)
-    calls, counted = [], []
-    for d in used:
-        if (d / "calls.jsonl").exists():
-            # only the calls that trained a study this report takes from d (a --from folder's
-            # calls for other studies are not this report's compute)
-            mine = {st.name for st in studies if folder(out, froms, st.name) == d}
-            rows = [json.loads(l) for l in (d / "calls.jsonl").read_text().splitlines() if l.strip()]
-            rows = [c for c in rows if mine & set(c.get("studies", mine))]
-            calls += rows
-            counted += [d] if rows else []
+    seed_args, seed_words = studies.describe_seeds(seeds)
     lines = ["# The paper's studies, reproduced with numbers", "",
-             f"Generated by `scripts/report.py --out {rel(out)}"
-             + "".join(f" --from {n}={rel(d)}" for n, d in sorted((froms or {}).items()) if n in docs)
+             f"Generated by `python3 -m galopp.report --out {shown(out)}"
              + (f" {seed_args}" if seed_args else "")
-             + f"` from the result files in {', '.join(f'`{rel(d)}/`' for d in used)}; do not edit by hand.", ""]
+             + f"` from the result files in `{to_report(out)}/` (its README.md: the cards, dates and commits); "
+               "do not edit by hand.", ""]
     if only:
-        lines += [f"**Partial report: only {', '.join(st.name for st in studies)}** "
+        lines += [f"**Partial report: only {', '.join(st.name for st in selection)}** "
                   f"(`--only`); the other studies are not in this report.", ""]
     if seeds:
         lines += [f"**{seed_words} only** (`--seeds`): "
                   "rows of other training seeds in the result files are left out of every table, figure "
                   "and verdict.", ""]
     if smoke:
-        lines += ["**CPU SMOKE TEST.** These tables come from `scripts/experiments.py --smoke`: a few hundred "
+        lines += ["**CPU SMOKE TEST.** These tables come from `galopp.studies --smoke`: a few hundred "
                   "env-steps of training, 50-step episodes, 4 evaluation episodes. The numbers test the pipeline; "
                   "they say nothing about the paper's findings, and neither do the verdicts below.", ""]
-    if calls:
-        wall = sum(c.get("wall_seconds", 0) for c in calls)
-        cards = sorted({c.get("card", "?") for c in calls})
-        plural = "s" if len(calls) != 1 else ""
-        lines += [f"Compute: {len(calls)} call{plural} of `experiments.py`, {wall / 60:.1f} min of wall time in all, "
-                  f"on {', '.join(cards)} (`calls.jsonl` of "
-                  f"{', '.join(f'`{rel(d)}/`' for d in counted)}).", ""]
     lines += ["Protocol: each configuration is trained once per seed with the recipe (docs/TRAINING.md) and "
               "evaluated with the paper's protocol (the same seeded episodes for every policy: env seed 0). "
               "R_avg is the mean episode return (the sum over the episode of the team reward, negative; "
               "higher is better). ± is the standard error of the mean over seeds and episodes "
-              "(`experiments.Agg`); the figures' error bars are one standard deviation. Comparisons use GALOPP's "
-              "argmax policy, as the paper does; a change of at least 2 standard errors counts as significant.", "",
+              "(`galopp.studies.Agg`); the figures' error bars are one standard deviation. Comparisons use "
+              "GALOPP's argmax policy, as the paper does; a change of at least 2 standard errors counts as "
+              "significant.", "",
               "| study | verdict |", "|---|---|"]
-    sections = []
-    summary = []
-    for st in studies:
-        i = experiments.STUDIES.index(st) + 1
+    sections, summary, readmes = [], [], {}
+    for st in selection:
+        i = studies.STUDIES.index(st) + 1
         doc = docs[st.name]
-        d = folder(out, froms, st.name)
-        v, sentence = FINDINGS[st.name](doc)
+        d = out / st.name
+        v, _ = FINDINGS[st.name](doc)
         summary.append(f"| {i}. {st.title} | {v} |")
-        sec = [f"## {i}. {st.title}", "", f"- Setting: {doc['setting']}.",
-               f"- Seeds: {', '.join(map(str, doc['seeds']))}; budget: {budget(doc)}; results: `{rel(d / st.name)}/`.",
-               f"- The paper: {doc['paper_finding']}."]
-        if st.configurations and len(doc["seeds"]) == 1:
-            sec += ["- One training per cell: ± is over its evaluation episodes only, not over trainings, so "
-                    "\"significant\" here says the two policies differ, not that another seed's would."]
-        sec += [""]
-        cmd = doc.get("command") or f"scripts/experiments.py --only {st.name}"
-        sec += ["The last call that wrote this table (a table keeps the cells of every earlier call, "
-                "listed in `calls.jsonl`):", "", "```", cmd, "```", ""]
-        sec += (study_table(doc) if st.configurations else trajectories_table(doc))
-        sec += ["", f"Full table: [{rel(d / st.name / 'table.csv')}]({rel(d / st.name / 'table.csv')}).", ""]
-        sec += [f"![{st.title}]({rel(d / st.name / 'figure.png')})", ""]
-        if st.configurations:
-            sec += [f"Learning curves: [curves.png]({rel(d / st.name / 'curves.png')}).", ""]
-        else:
-            for m in doc["maps"]:
-                sec += [f"![{m['map']} trajectories]({rel(d / st.name / m['map'] / 'trajectory.png')})",
-                        f"Render: [{m['map']}/episode.gif]({rel(d / st.name / m['map'] / 'episode.gif')}).", ""]
-        sec += [f"**Finding:** {sentence}", ""]
-        sections += sec
+        sections += [f"## {i}. {st.title}", ""] + section(st, doc, d, to_report)
+        here = lambda p, d=d: os.path.relpath(p, d)  # noqa: E731
+        readme = [f"# Study {i}: {st.title}", "",
+                  f"Verdict: **{v}**. This is the study's section of "
+                  f"[{to_report(report)}]({os.path.relpath(report, d)}), generated from this folder "
+                  "by `python3 -m galopp.report --readmes`; do not edit by hand.", ""]
+        readmes[d / "README.md"] = "\n".join(readme + section(st, doc, d, here)).rstrip("\n") + "\n"
     lines += summary + [""] + sections
-    return "\n".join(lines)
+    return "\n".join(lines), readmes
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", default=str(ROOT / "docs" / "results" / "studies"), help="the studies' results folder")
-    ap.add_argument("--report", default=str(ROOT / "docs" / "REPORT.md"))
+    ap = argparse.ArgumentParser(prog="python -m galopp.report", description=__doc__.split("\n")[0],
+                                 epilog="\n".join(__doc__.split("\n")[1:]),
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="docs/results/studies", help="the studies' results folder (default %(default)s)")
+    ap.add_argument("--report", default="docs/REPORT.md", help="the report to write (default %(default)s)")
+    ap.add_argument("--readmes", action="store_true", help="also write OUT/<study>/README.md")
     ap.add_argument("--only", default="", help="comma-separated studies: a partial report of these alone")
-    ap.add_argument("--from", dest="froms", action="append", default=[], metavar="NAME=DIR",
-                    help="take study NAME's results from DIR instead of --out (repeatable)")
-    ap.add_argument("--seeds", type=experiments.parse_seed_choice, action="append", default=None,
+    ap.add_argument("--seeds", type=studies.parse_seed_choice, action="append", default=None,
                     help="only these training seeds, e.g. 1 or 1,2 (default: all); NAME=1 for study NAME "
                          "alone (repeatable)")
     a = ap.parse_args(argv)
     report = Path(a.report)
     try:
-        froms = {}
-        for f in a.froms:
-            name, sep, d = f.partition("=")
-            if not sep or not d:
-                raise Missing(f"--from {f}: expected NAME=DIR")
-            selected([name])  # an unknown study fails naming the studies
-            froms[name] = Path(d)
-        text = build(Path(a.out), report, [n for n in a.only.split(",") if n] or None, froms,
-                     experiments.seed_choice(a.seeds))
+        text, readmes = build_all(Path(a.out), report, [n for n in a.only.split(",") if n] or None,
+                                  studies.seed_choice(a.seeds))
     except Missing as e:
         print("report: missing results, nothing written:\n" + "\n".join(f"  {m}" for m in str(e).splitlines()),
               file=sys.stderr)
         return 1
     report.parent.mkdir(parents=True, exist_ok=True)
-    report.write_text(text + "\n")
-    print(f"report: wrote {report}")
+    for path, body in [(report, text + "\n")] + (sorted(readmes.items()) if a.readmes else []):
+        write_atomic(path, body)
+        print(f"report: wrote {path}")
     return 0
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """text into path through a temporary file beside it, read back before the rename."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    if tmp.read_text() != text:
+        raise SystemExit(f"report: {tmp} does not read back as written")
+    os.replace(tmp, path)
 
 
 if __name__ == "__main__":
