@@ -296,7 +296,8 @@ def section(st, doc: dict, d: Path, rel) -> list[str]:
     turns a path into the link from the page the section goes on."""
     v, sentence = FINDINGS[st.name](doc)
     sec = [f"- Setting: {doc['setting']}.",
-           f"- Seeds: {', '.join(map(str, doc['seeds']))}; budget: {budget(doc)}; results: `{rel(d)}/`.",
+           f"- Seeds: {', '.join(map(str, doc['seeds']))}; budget: {budget(doc)}; results: "
+           + ("this folder." if rel(d) == "." else f"`{rel(d)}/`."),
            f"- The paper: {doc['paper_finding']}."]
     if st.configurations and len(doc["seeds"]) == 1:
         sec += ["- One training per cell: ± is over its evaluation episodes only, not over trainings, so "
@@ -370,7 +371,7 @@ def build_all(out: Path, report: Path, only: list[str] | None = None,
         here = lambda p, d=d: os.path.relpath(p, d)  # noqa: E731
         readme = [f"# Study {i}: {st.title}", "",
                   f"Verdict: **{v}**. This is the study's section of "
-                  f"[{to_report(report)}]({os.path.relpath(report, d)}), generated from this folder "
+                  f"[{shown(report)}]({os.path.relpath(report, d)}), generated from this folder "
                   "by `python3 -m galopp.report --readmes`; do not edit by hand.", ""]
         readmes[d / "README.md"] = "\n".join(readme + section(st, doc, d, here)).rstrip("\n") + "\n"
     lines += summary + [""] + sections
