@@ -1,8 +1,8 @@
 # The paper's four_room setting: 2 anchors + 2 auxiliaries, l = 7 (15 x 15), rho = 20, Delta = 1,
 # Rmax = 400, T = 1000, decentralized maps, connected spawn; budget 30,000 episodes x 1000 steps,
-# trained with the recipe of docs/results/learning_h100 plus the blocked-move mask and the last-action
-# input of docs/results/learning_h100_session8 (the train defaults, docs/TRAINING.md), with
-# staggered episodes (docs/results/learning_h100_session10).
+# trained with the recipe of docs/results/learning/recipe plus the blocked-move mask and the last-action
+# input of docs/results/learning/mask_last_action (the train defaults, docs/TRAINING.md), with
+# staggered episodes (docs/results/learning/staggered_episodes).
 env:
   map: four_room
   num_agents: 4
@@ -26,7 +26,7 @@ train:
   actor_last_action: true
   # Staggered episodes: on an H100 every map and seed beat GS by >= 8 standard errors, argmax and
   # sampled (open_room +29.4%, two_room +16.2%, four_room +17.2% mean of seeds 1-3, 30M env-steps;
-  # docs/results/learning_h100_session10). Lock step (false) gave 8/9 seeds.
+  # docs/results/learning/staggered_episodes). Lock step (false) gave 8/9 seeds.
   stagger_episodes: true
   gamma: 0.99
   gae_lambda: 0.95

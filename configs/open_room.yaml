@@ -1,8 +1,8 @@
 # The paper's open_room setting: 2 anchors + 2 auxiliaries, l = 7 (15 x 15), rho = 20, Delta = 1,
 # Rmax = 400, T = 1000, decentralized maps, connected spawn; budget 30,000 episodes x 1000 steps,
-# trained with the recipe of docs/results/learning_h100 plus the blocked-move mask and the last-action
-# input of docs/results/learning_h100_session8 (the train defaults, docs/TRAINING.md), with
-# staggered episodes (docs/results/learning_h100_session10).
+# trained with the recipe of docs/results/learning/recipe plus the blocked-move mask and the last-action
+# input of docs/results/learning/mask_last_action (the train defaults, docs/TRAINING.md), with
+# staggered episodes (docs/results/learning/staggered_episodes).
 env:
   map: open_room
   num_agents: 4
@@ -26,13 +26,13 @@ train:
   actor_last_action: true
   # Staggered episodes: on an H100 every map and seed beat GS by >= 8 standard errors, argmax and
   # sampled (open_room +29.4%, two_room +16.2%, four_room +17.2% mean of seeds 1-3, 30M env-steps;
-  # docs/results/learning_h100_session10). Lock step (false) gave 8/9 seeds.
+  # docs/results/learning/staggered_episodes). Lock step (false) gave 8/9 seeds.
   stagger_episodes: true
   # The stalest cell in the learner's reward: on an H200, seeds 1-3 at 30M env-steps, the argmax
   # policy's worst staleness over 100 episodes is 117 / 89 / 233 against GS's 323 (without it:
-  # 275 / 400 / 334 in docs/results/learning_h100_session10), at the same gain over GS (+29.1%
+  # 275 / 400 / 334 in docs/results/learning/staggered_episodes), at the same gain over GS (+29.1%
   # mean, z 36-48); 0.03 leaves a cell unseen all episode on 2 of 3 seeds
-  # (docs/results/learning_h200_session15).
+  # (docs/results/learning/reward_tail).
   reward_tail_coef: 0.01
   gamma: 0.99
   gae_lambda: 0.95
@@ -44,9 +44,9 @@ train:
   # noise of the best among those whose 100 validation episodes (env seed 1, not the evaluation's
   # seed 0) have no episode worse than 2 x GS's mean and a worst staleness at most GS's. On an
   # H100, seeds 1-6 at 30M: argmax worst staleness 84-203 against GS's 323 on 6 of 6 seeds; seed 1
-  # trains as the thirtieth session's main job did (the same marks) and without the guard hands
-  # over its 30M mark (worst staleness 400) instead of its 20M one (203)
-  # (docs/results/guard_h100_session31).
+  # trains exactly as the main job without the guard (the same marks), which hands over its 30M
+  # mark (worst staleness 400); the guard keeps its 20M one (203)
+  # (docs/results/learning/staleness_guard).
   keep_best: true
   keep_best_guard: true
   keep_best_guard_staleness: true

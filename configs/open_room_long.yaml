@@ -1,9 +1,9 @@
 # The paper's open_room setting trained past the paper's budget, as in
-# docs/results/open_room_h200_run2: 380M env-steps with the learning rate decayed linearly
+# docs/results/long_training: 380M env-steps with the learning rate decayed linearly
 # to zero over them (400 s on one H200 at ~955k env-steps/s; GALOPP passes GS after
-# ~160M). Run 1 (docs/results/open_room_h100) used a 500M schedule stopped at 336M. The
+# ~160M). Run 1 (docs/results/long_training) used a 500M schedule stopped at 336M. The
 # paper's network (actor_input: gcn) and a constant entropy bonus, as those runs had. The
-# recipe of configs/open_room.yaml beats GS within 30M instead (docs/results/learning_h100).
+# recipe of configs/open_room.yaml beats GS within 30M instead (docs/results/learning/recipe).
 env:
   map: open_room
   num_agents: 4

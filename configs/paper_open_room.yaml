@@ -1,7 +1,7 @@
 # The paper's network on open_room with the trainer's earlier cadence (before the recipe of
-# docs/results/learning_h100): the actor reads the GCN output alone (the paper's table), a constant
+# docs/results/learning/recipe): the actor reads the GCN output alone (the paper's table), a constant
 # entropy bonus, lr 3e-4, 1024 envs x 100 steps per update, 4 epochs. In 30M env-steps it does not
-# reach GS (docs/results/learning_h100, cadence1/base). Kept as the paper's exact network preset.
+# reach GS (docs/results/learning/recipe, sweep `cadence`, variant `base`). Kept as the paper's exact network preset.
 env:
   map: open_room
   num_agents: 4
