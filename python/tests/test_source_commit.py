@@ -1,6 +1,5 @@
-"""scripts/source_commit.sh: the commit the result files record. The main job writes its
-results into the tree (docs/results/, runs/), so those must not make the sources "-dirty";
-a changed source must."""
+"""scripts/source_commit.sh: the commit the result files record. The jobs write their results
+under runs/, so those must not make the sources "-dirty"; a changed tracked file must."""
 import json
 import os
 import shutil
@@ -28,11 +27,11 @@ def git(tree: Path, *args: str) -> str:
 def mini_tree(tmp_path: Path) -> Path:
     tree = tmp_path / "tree"
     (tree / "scripts").mkdir(parents=True)
-    (tree / "docs" / "results").mkdir(parents=True)
+    (tree / "docs").mkdir()
     (tree / "runs").mkdir()
     shutil.copy(SCRIPT, tree / "scripts" / "source_commit.sh")
     (tree / "src.cpp").write_text("int main() {}\n")
-    (tree / "docs" / "results" / "report_cpu.md").write_text("# old report\n")
+    (tree / "docs" / "REPORT.md").write_text("# old report\n")
     (tree / "runs" / "progress.csv").write_text("update\n")
     git(tree, "init", "-q")
     git(tree, "-c", "user.name=t", "-c", "user.email=t@t", "add", ".")
@@ -44,9 +43,12 @@ def test_the_jobs_own_outputs_leave_the_commit_clean_and_a_changed_source_marks_
     tree = mini_tree(tmp_path)
     head = git(tree, "rev-parse", "--short", "HEAD")
     assert commit_of(tree) == head
-    (tree / "docs" / "results" / "report_cpu.md").write_text("# the job's new report\n")
     (tree / "runs" / "progress.csv").write_text("update\n1\n")
+    (tree / "runs" / "report_cpu.md").write_text("# the job's report\n")
     assert commit_of(tree) == head
+    (tree / "docs" / "REPORT.md").write_text("# edited\n")
+    assert commit_of(tree) == head + "-dirty"
+    git(tree, "checkout", "docs/REPORT.md")
     (tree / "src.cpp").write_text("int main() { return 1; }\n")
     assert commit_of(tree) == head + "-dirty"
 
@@ -58,41 +60,6 @@ def test_galopp_commit_wins_and_a_tree_without_git_reads_galopp_commit(tmp_path)
     assert commit_of(tree) == "unknown"
     (tree / ".galopp_commit").write_text("34fdbd098fb3dfad45c6423e5eca15ed8c39e904\n")
     assert commit_of(tree) == "34fdbd0"
-
-
-# ---- the device scripts: scripts/gpu_env.sh ---------------------------------------------------
-
-DEVICE_SCRIPTS = sorted(p for p in (ROOT / "scripts").glob("gpu_*.sh") if p.name not in ("gpu_env.sh", "gpu_carry.sh"))
-
-
-def sourced_env(tree: Path, **env) -> dict:
-    environ = {k: v for k, v in os.environ.items() if k not in ("GALOPP_COMMIT", "TORCH_CUDA_ARCH_LIST")}
-    environ.update(env)
-    out = subprocess.run(["bash", "-c", 'set -uo pipefail; . scripts/gpu_env.sh; echo "${GALOPP_COMMIT-<unset>}"; '
-                          'echo "$TORCH_CUDA_ARCH_LIST"; bash -c \'echo "${GALOPP_COMMIT-<unset>}"\''],
-                         cwd=tree, env=environ, check=True, capture_output=True, text=True).stdout.split("\n")
-    return {"commit": out[0], "arch": out[1], "child": out[2]}
-
-
-def test_the_device_scripts_take_the_commit_from_the_trees_record_unless_it_is_given(tmp_path):
-    (tmp_path / "scripts").mkdir()
-    shutil.copy(ROOT / "scripts" / "gpu_env.sh", tmp_path / "scripts" / "gpu_env.sh")
-    assert sourced_env(tmp_path) == {"commit": "<unset>", "arch": "9.0", "child": "<unset>"}
-    full = "4bd3660e2feeb89a6d0d6d9cf6d2f7470623c3f4"
-    (tmp_path / ".galopp_commit").write_text(full + "\n")
-    # the whole hash, exported to what the script starts (galopp, experiments.py)
-    assert sourced_env(tmp_path) == {"commit": full, "arch": "9.0", "child": full}
-    assert sourced_env(tmp_path, GALOPP_COMMIT="abc1234")["child"] == "abc1234"
-
-
-def test_every_device_script_sets_its_environment_in_the_one_place():
-    assert len(DEVICE_SCRIPTS) >= 7, DEVICE_SCRIPTS
-    for p in DEVICE_SCRIPTS:
-        text = p.read_text()
-        assert "\n. scripts/gpu_env.sh" in text, f"{p.name} does not source scripts/gpu_env.sh"
-        assert text.index('cd "$(dirname "$0")/.."') < text.index("\n. scripts/gpu_env.sh"), p.name
-        assert ".galopp_commit" not in text.replace(". scripts/gpu_env.sh  # TORCH_CUDA_ARCH_LIST, GALOPP_COMMIT from .galopp_commit", ""), \
-            f"{p.name} reads .galopp_commit itself"
 
 
 # ---- galopp's own record: apps/galopp.cpp git_commit() runs scripts/source_commit.sh ----------
@@ -117,3 +84,50 @@ def test_galopp_records_the_commit_by_the_scripts_rule(tmp_path):
 
     assert recorded() == commit_of(ROOT)
     assert recorded(GALOPP_COMMIT="abc1234") == "abc1234"
+
+
+# ---- scripts/gpu.sh, without a GPU -----------------------------------------------------------
+
+GPU_SH = ROOT / "scripts" / "gpu.sh"
+
+
+def gpu_sh(tmp_path: Path, *args: str, stub: bool = True):
+    """scripts/gpu.sh with PATH holding only a stub nvidia-smi (or none) beside the tools it needs."""
+    bindir = tmp_path / "bin"
+    bindir.mkdir(exist_ok=True)
+    for tool in ("bash", "git", "tar", "gzip", "date", "dirname", "head", "tr", "tee", "cut", "du", "sed", "cat",
+                 "mkdir", "printf", "basename", "grep", "env", "nproc"):
+        found = shutil.which(tool)
+        if found and not (bindir / tool).exists():
+            (bindir / tool).symlink_to(found)
+    smi = bindir / "nvidia-smi"
+    if stub:
+        smi.write_text('#!/bin/sh\ncase "$*" in *compute_cap*) echo 9.0 ;; *) echo "Stub GPU, 80 GB, 1.0" ;; esac\n')
+        smi.chmod(0o755)
+    elif smi.exists():
+        smi.unlink()
+    env = {"PATH": str(bindir), "HOME": str(tmp_path)}
+    return subprocess.run([str(bindir / "bash"), str(GPU_SH), *args], env=env, capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_gpu_sh_names_its_stages_and_refuses_a_machine_without_a_gpu(tmp_path):
+    r = gpu_sh(tmp_path, "--help")
+    assert r.returncode == 0
+    for stage in ("build", "test", "bench", "train CONFIG", "sweep ARGS", "studies ARGS", "main", "all", "--out DIR"):
+        assert stage in r.stdout, stage
+    assert gpu_sh(tmp_path, "nosuchstage").returncode == 2
+    r = gpu_sh(tmp_path, "--out", str(tmp_path / "o"), "build", stub=False)
+    assert r.returncode == 1 and "no nvidia-smi" in r.stderr
+
+
+def test_gpu_sh_writes_its_summary_and_one_archive_into_the_out_folder(tmp_path):
+    out = tmp_path / "results"
+    r = gpu_sh(tmp_path, "--out", str(out), "train", "configs/nosuch.yaml")
+    assert r.returncode == 2 and "train configs/nosuch.yaml: no such config" in r.stderr
+    summary = (out / "summary.txt").read_text()
+    assert summary.startswith("card: Stub GPU, 80 GB, 1.0; commit ") and "arch 9.0" in summary
+    archives = list(out.glob("galopp_gpu_train_*.tar.gz"))
+    assert len(archives) == 1 and "== summary" in r.stdout
+    listing = subprocess.run(["tar", "-tzf", str(archives[0])], capture_output=True, text=True, check=True).stdout
+    assert "./summary.txt" in listing.split()
