@@ -18,8 +18,7 @@ export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 # The flights against galopp-cfsim (label hw_e2e) run in the regular suite only: their
 # watchdogs are wall-clock bounds, which the sanitizers' slowdown would trip. So does the
 # label learning (tests/test_properties.cmake): Trainer.ShortRunBeatsRandomSearch, a learning
-# check of 75 updates (156-636 s in the regular suite here, far longer instrumented: CI's run
-# of the twenty-fifth session's submission was cut at its 90 minutes with this test the only
-# one left). The code it runs is the code the short Trainer.* tests run, and those run here.
+# check of 75 updates (156-636 s in the regular suite here, far longer instrumented: a CI run
+# was cut at its 90 minutes with this test the only one left). The code it runs is the code the short Trainer.* tests run, and those run here.
 (cd "$BUILD" && OMP_NUM_THREADS=${OMP_NUM_THREADS:-1} ctest --output-on-failure --stop-on-failure -j "$(nproc)" --timeout 1800 -LE 'hw_e2e|learning')
 echo "sanitize.sh: C++ suite clean under address,undefined"

@@ -9,15 +9,79 @@ obstacles and outside the grid), ``state`` float32 [N, 6] (Kalman mean and covar
 ``adjacency`` uint8 [N, N]. Action: MultiDiscrete([5] * N) (0 stay, 1 up, 2 down, 3 left,
 4 right). Reward: the shared team reward (negative total staleness). Episodes end only by
 the time limit: ``truncated`` is True at t == T, ``terminated`` is always False.
+
+Inputs are checked here, before anything reaches C++, and every error names the front end,
+the value and what was expected: actions must be integers (an integer dtype: numpy, torch or
+a list of Python ints) of exactly the action space's shape, each in 0..4; seeds are integers
+in 0..2**64 - 1 (the C++ VecEnv's uint64); ``step`` and ``reset`` after ``close()`` raise
+gymnasium's ClosedEnvironmentError. ``check_actions`` and ``check_seed`` are shared with the
+PettingZoo front end.
 """
 from __future__ import annotations
+
+import operator
 
 import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
+from gymnasium.error import ClosedEnvironmentError
 
 from . import _galopp
+
+NUM_ACTIONS = 5  # 0 stay, 1 up, 2 down, 3 left, 4 right (galopp.ACTIONS)
+SEED_MAX = 2**64 - 1  # the C++ VecEnv's seed is a uint64
+
+
+def check_seed(seed, where):
+    """seed as a Python int in 0..SEED_MAX; TypeError (not an integer) or ValueError (out of
+    range) naming it and `where` (e.g. "GaloppVectorEnv.reset")."""
+    expected = f"an integer in 0..{SEED_MAX} (the C++ VecEnv's uint64 seed)"
+    try:
+        if isinstance(seed, (bool, np.bool_)):
+            raise TypeError
+        value = operator.index(seed)  # int, numpy integer, one-element integer tensor; not 2.5
+    except TypeError:
+        raise TypeError(f"{where}: seed {seed!r} is not {expected}") from None
+    if not 0 <= value <= SEED_MAX:
+        raise ValueError(f"{where}: seed {value} is not {expected}")
+    return value
+
+
+def check_actions(actions, shape, where, what, position):
+    """actions (numpy, torch, a list or a scalar) -> an int32 numpy array of `shape`.
+
+    Floats are refused even when integer-valued, as the C++ VecEnv refuses a float tensor and
+    gymnasium's MultiDiscrete / Discrete do not contain them: a float action is a policy's
+    bug (logits, a mean) more often than a deliberate integer. Raises TypeError for a value
+    that is not an integer, ValueError for a wrong shape or a value outside 0..4, each
+    naming `where`, the value and, through `position(index)`, whose action it is (e.g.
+    "env 0 agent 1"). `what` names the whole input in the shape error.
+    """
+    if isinstance(actions, torch.Tensor):
+        t = actions.detach().cpu()
+        a = (t.double() if t.is_floating_point() else t).numpy()
+    else:
+        try:
+            a = np.asarray(actions)
+        except (TypeError, ValueError, OverflowError):  # ragged lists, ints beyond int64
+            a = np.asarray(actions, dtype=object) if not isinstance(actions, dict) else None
+        if a is None or (a.dtype == object and a.shape == () and not isinstance(actions, (int, np.integer))):
+            raise TypeError(f"{where}: {what} {actions!r} is not an array of shape {tuple(shape)} of integers "
+                            f"in 0..{NUM_ACTIONS - 1}")
+    if a.shape != tuple(shape):
+        text = "a scalar" if a.ndim == 0 else f"of shape {a.shape}"
+        raise ValueError(f"{where}: {what} {text}, expected shape {tuple(shape)}: one integer in "
+                         f"0..{NUM_ACTIONS - 1} per {'env and agent' if len(shape) == 2 else 'agent'}")
+    for index in np.ndindex(a.shape):
+        v = a[index]
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+            raise TypeError(f"{where}: action {v!r} for {position(index)} is not an integer in 0..{NUM_ACTIONS - 1}"
+                            + (f" (a {a.dtype} array; pass integers)" if a.dtype != object else ""))
+        if not 0 <= int(v) < NUM_ACTIONS:
+            raise ValueError(f"{where}: action {int(v)} for {position(index)} is not an integer in "
+                             f"0..{NUM_ACTIONS - 1}")
+    return a.astype(np.int32)
 
 
 def _config(config, overrides):
