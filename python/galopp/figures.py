@@ -24,7 +24,6 @@ PNG, and SVG beside it with --svg.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import sys

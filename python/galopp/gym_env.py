@@ -48,40 +48,55 @@ def check_seed(seed, where):
     return value
 
 
+def _shown(v):
+    return repr(v.item() if isinstance(v, np.generic) else v)
+
+
 def check_actions(actions, shape, where, what, position):
     """actions (numpy, torch, a list or a scalar) -> an int32 numpy array of `shape`.
 
-    Floats are refused even when integer-valued, as the C++ VecEnv refuses a float tensor and
-    gymnasium's MultiDiscrete / Discrete do not contain them: a float action is a policy's
-    bug (logits, a mean) more often than a deliberate integer. Raises TypeError for a value
-    that is not an integer, ValueError for a wrong shape or a value outside 0..4, each
-    naming `where`, the value and, through `position(index)`, whose action it is (e.g.
-    "env 0 agent 1"). `what` names the whole input in the shape error.
+    Raises TypeError for a value that is not an integer, ValueError for a wrong shape or a
+    value outside 0..4, naming `where`, the value and whose action it is (`position(index)`,
+    e.g. "env 0 agent 1"); `what` names the whole input in the shape error. Floats are
+    refused even when integer-valued: the C++ VecEnv refuses a float tensor, gymnasium's
+    MultiDiscrete and Discrete do not contain one, and a float action is more often a
+    policy's bug (a mean, a logit) than a deliberate integer.
     """
+    expected = f"an integer in 0..{NUM_ACTIONS - 1}"
     if isinstance(actions, torch.Tensor):
         t = actions.detach().cpu()
         a = (t.double() if t.is_floating_point() else t).numpy()
     else:
         try:
             a = np.asarray(actions)
-        except (TypeError, ValueError, OverflowError):  # ragged lists, ints beyond int64
-            a = np.asarray(actions, dtype=object) if not isinstance(actions, dict) else None
-        if a is None or (a.dtype == object and a.shape == () and not isinstance(actions, (int, np.integer))):
-            raise TypeError(f"{where}: {what} {actions!r} is not an array of shape {tuple(shape)} of integers "
-                            f"in 0..{NUM_ACTIONS - 1}")
+        except (TypeError, ValueError) as e:  # a ragged list
+            raise ValueError(f"{where}: {what} {actions!r} is not an array of shape {tuple(shape)} ({e})") from None
     if a.shape != tuple(shape):
-        text = "a scalar" if a.ndim == 0 else f"of shape {a.shape}"
-        raise ValueError(f"{where}: {what} {text}, expected shape {tuple(shape)}: one integer in "
-                         f"0..{NUM_ACTIONS - 1} per {'env and agent' if len(shape) == 2 else 'agent'}")
-    for index in np.ndindex(a.shape):
-        v = a[index]
-        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
-            raise TypeError(f"{where}: action {v!r} for {position(index)} is not an integer in 0..{NUM_ACTIONS - 1}"
-                            + (f" (a {a.dtype} array; pass integers)" if a.dtype != object else ""))
-        if not 0 <= int(v) < NUM_ACTIONS:
-            raise ValueError(f"{where}: action {int(v)} for {position(index)} is not an integer in "
-                             f"0..{NUM_ACTIONS - 1}")
-    return a.astype(np.int32)
+        if not shape:
+            wanted = f"a scalar ({expected})"
+        else:
+            wanted = f"shape {tuple(shape)}: one integer in 0..{NUM_ACTIONS - 1} per " + \
+                ("env and agent" if len(shape) == 2 else "agent")
+        if a.ndim == 0:
+            raise ValueError(f"{where}: {what} {_shown(a[()])} is a scalar, expected {wanted}")
+        raise ValueError(f"{where}: {what} of shape {a.shape}, expected {wanted}")
+    is_int = lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, bool)  # noqa: E731
+    if a.dtype == object and all(is_int(v) for v in a.reshape(-1)):
+        a_int = a  # Python ints beyond int64: range-checked below one by one
+    elif np.issubdtype(a.dtype, np.integer):
+        a_int = a
+    else:
+        # Name the first value that is not integer-valued (else the first value): e.g. 2.7.
+        def integral(v):
+            return is_int(v) or (isinstance(v, (float, np.floating)) and float(v).is_integer())
+        index = next((i for i in np.ndindex(a.shape) if not integral(a[i])), (0,) * a.ndim)
+        raise TypeError(f"{where}: action {_shown(a[index])} for {position(index)} is not {expected}"
+                        + ("" if a.dtype == object else f" ({a.dtype} actions: pass an integer array)"))
+    bad = (a_int < 0) | (a_int >= NUM_ACTIONS)
+    if bad.any():
+        index = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"{where}: action {_shown(a_int[index])} for {position(index)} is not {expected}")
+    return a_int.astype(np.int32)
 
 
 def _config(config, overrides):
@@ -115,6 +130,11 @@ class GaloppEnv(gym.Env):
         self._env = _galopp.VecEnv(self._config, 1, "cpu", 0, num_threads)
         self.observation_space, self.action_space = _single_spaces(self._env.num_agents, self._env.window)
         self._actions = torch.zeros((1, self._env.num_agents), dtype=torch.int32)
+        self._closed = False
+
+    def _check_open(self, method):
+        if self._closed:
+            raise ClosedEnvironmentError(f"GaloppEnv.{method}: the env is closed (close() was called); make a new one")
 
     def _obs(self):
         b = self._env.buffers()
@@ -125,15 +145,21 @@ class GaloppEnv(gym.Env):
         }
 
     def reset(self, *, seed=None, options=None):
+        self._check_open("reset")
+        if seed is not None:
+            seed = check_seed(seed, "GaloppEnv.reset")
         super().reset(seed=seed)
         if seed is not None:
-            self._env = _galopp.VecEnv(self._config, 1, "cpu", int(seed), self._threads)
+            self._env = _galopp.VecEnv(self._config, 1, "cpu", seed, self._threads)
         else:
             self._env.reset()
         return self._obs(), {}
 
     def step(self, action):
-        self._actions[0] = torch.as_tensor(np.asarray(action, dtype=np.int32))
+        self._check_open("step")
+        # One integer per agent, shape [N] as action_space; a scalar is refused, not broadcast.
+        self._actions[0] = torch.from_numpy(
+            check_actions(action, self.action_space.shape, "GaloppEnv.step", "action", lambda i: f"agent {i[0]}"))
         b = self._env.step(self._actions)
         truncated = bool(b["done"][0])
         info = {"localized": b["localized"][0].numpy().copy()}
@@ -152,6 +178,10 @@ class GaloppEnv(gym.Env):
             return self._env.render(0, 8).numpy()
         return None
 
+    def close(self):
+        self._closed = True
+        super().close()
+
 
 class GaloppVectorEnv(gym.vector.VectorEnv):
     """E environments stepped by galopp in one call (device "cpu" or "cuda"); returns numpy
@@ -165,6 +195,7 @@ class GaloppVectorEnv(gym.vector.VectorEnv):
     def __init__(self, num_envs, config=None, seed=0, num_threads=0, device="cpu", **overrides):
         self._config = _config(config, overrides)
         self.num_envs = num_envs
+        seed = check_seed(seed, "GaloppVectorEnv")
         self._seed = seed
         self._threads = num_threads
         self._device = device
@@ -183,16 +214,32 @@ class GaloppVectorEnv(gym.vector.VectorEnv):
     def _obs(self, b):
         return {k: b[k].cpu().numpy().copy() for k in ("obs", "state", "adjacency")}
 
+    def _check_open(self, method):
+        if self.closed:  # gymnasium's VectorEnv.close() sets it
+            raise ClosedEnvironmentError(f"GaloppVectorEnv.{method}: the env is closed (close() was called); "
+                                         "make a new one")
+
     def reset(self, *, seed=None, options=None):
+        self._check_open("reset")
         if seed is not None:
-            self._env = _galopp.VecEnv(self._config, self.num_envs, self._device, int(seed), self._threads)
+            # One seed for the batch (env e's episodes are drawn from it and e); gymnasium's list
+            # of per-env seeds is refused by check_seed rather than read as something else.
+            seed = check_seed(seed, "GaloppVectorEnv.reset")
+            self._env = _galopp.VecEnv(self._config, self.num_envs, self._device, seed, self._threads)
             b = self._env.buffers()
         else:
             b = self._env.reset()
         return self._obs(b), {}
 
     def step(self, actions):
-        a = torch.as_tensor(np.asarray(actions, dtype=np.int32)).contiguous().to(self._env.device)
+        self._check_open("step")
+        # Exactly action_space's shape [E, N], as gymnasium's vector API passes an element of the
+        # batched action space (SyncVectorEnv splits it along the env axis). A scalar is refused
+        # rather than broadcast to every agent of every env: it is not in action_space (N >= 2,
+        # so not even at E = 1) and is most often a caller that dropped the batch axis.
+        a = check_actions(actions, self.action_space.shape, "GaloppVectorEnv.step", "actions",
+                          lambda i: f"env {i[0]} agent {i[1]}")
+        a = torch.from_numpy(a).to(self._env.device)
         b = self._env.step(a)
         self._env.check_errors()  # CUDA: invalid actions are reported here (CPU: by step)
         done = b["done"].cpu().numpy().astype(bool)

@@ -5,17 +5,25 @@ galopp's agent order. Each observes a dict of ``obs`` float32 [2, g, g] (local m
 mini-map), ``state`` float32 [6] (its Kalman mean and covariance) and ``neighbors`` uint8
 [N] (its row of the communication graph); acts in Discrete(5). All agents share the team
 reward. Episodes end by the time limit only: every agent is truncated at t == T.
+
+``step`` takes a dict with exactly one action per live agent (a missing agent is not moved
+"stay", an unknown key is not ignored: both are errors naming the agents), each an integer
+in 0..4; seeds are integers in 0..2**64 - 1; ``step`` and ``reset`` after ``close()`` raise
+gymnasium's ClosedEnvironmentError. The checks and messages are gym_env's.
 """
 from __future__ import annotations
 
 import functools
+from collections.abc import Mapping
 
 import numpy as np
 import torch
 from gymnasium import spaces
+from gymnasium.error import ClosedEnvironmentError
 from pettingzoo import ParallelEnv
 
 from . import _galopp
+from .gym_env import check_actions, check_seed
 
 
 class GaloppParallelEnv(ParallelEnv):
@@ -34,6 +42,12 @@ class GaloppParallelEnv(ParallelEnv):
         self.agents = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._actions = torch.zeros((1, n), dtype=torch.int32)
+        self._closed = False
+
+    def _check_open(self, method):
+        if self._closed:
+            raise ClosedEnvironmentError(f"GaloppParallelEnv.{method}: the env is closed (close() was called); "
+                                         "make a new one")
 
     @functools.lru_cache(maxsize=None)
     def observation_space(self, agent):
@@ -59,18 +73,32 @@ class GaloppParallelEnv(ParallelEnv):
         }
 
     def reset(self, seed=None, options=None):
+        self._check_open("reset")
         if seed is not None:
-            self._env = _galopp.VecEnv(self._config, 1, "cpu", int(seed), 1)
+            self._env = _galopp.VecEnv(self._config, 1, "cpu", check_seed(seed, "GaloppParallelEnv.reset"), 1)
         else:
             self._env.reset()
         self.agents = list(self.possible_agents)
         return self._observations(), {a: {} for a in self.agents}
 
     def step(self, actions):
+        self._check_open("step")
         if not self.agents:
-            raise ValueError("step() after the episode ended: call reset()")
-        for a, i in self._index.items():
-            self._actions[0, i] = int(actions.get(a, 0))
+            raise ValueError("GaloppParallelEnv.step: the episode has ended (or reset() was not called): call reset()")
+        where = "GaloppParallelEnv.step"
+        if not isinstance(actions, Mapping):
+            raise TypeError(f"{where}: actions {actions!r} are not a dict of agent name -> action in 0..4 "
+                            f"(agents: {', '.join(self.agents)})")
+        missing = [a for a in self.agents if a not in actions]
+        unknown = [a for a in actions if a not in self.agents]
+        if missing or unknown:
+            text = "; ".join(([f"no action for {', '.join(missing)}"] if missing else [])
+                             + ([f"unknown agents {', '.join(map(repr, unknown))}"] if unknown else []))
+            raise ValueError(f"{where}: {text} (expected one action for each of {', '.join(self.agents)})")
+        # Checked for every agent before any is written, so a refused step changes nothing.
+        checked = [check_actions(actions[a], (), where, f"the action for {a}", lambda _, a=a: a) for a in self.agents]
+        for a, value in zip(self.agents, checked):
+            self._actions[0, self._index[a]] = int(value)
         b = self._env.step(self._actions)
         done = bool(b["done"][0])
         reward = float(b["reward"][0])
@@ -93,4 +121,4 @@ class GaloppParallelEnv(ParallelEnv):
         return self._env.buffer("penalty")[0].numpy().copy()
 
     def close(self):
-        pass
+        self._closed = True

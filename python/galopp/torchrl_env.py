@@ -62,12 +62,16 @@ saturated to the int32 range and narrowed into the env's own int32 action buffer
 device ops into buffers allocated once).
 
 Errors. Bad actions (out of range, wrong shape, dtype or device) raise the C++ ValueError
-/ TypeError and change nothing. On CUDA the range check runs on the device: the envs that
+/ TypeError, prefixed with "GaloppEnv.step: ", and change nothing. Seeds (the constructor's,
+``set_seed``) are integers in 0..2**64 - 1 (the C++ VecEnv's uint64), else a TypeError or
+ValueError naming the seed; ``step`` and ``reset`` after ``close()`` raise RuntimeError. On CUDA the range check runs on the device: the envs that
 received an out-of-range action are not stepped and the error is raised (with the C++
 message) by the next ``reset`` or by ``check_errors()``; the reset then restarts every env
 so that episodes are in lock-step again.
 """
 from __future__ import annotations
+
+import operator
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -76,6 +80,8 @@ from torchrl.envs import EnvBase
 
 from . import _galopp
 
+# Not imported from gym_env, which would make gymnasium a dependency of the TorchRL front end.
+SEED_MAX = 2**64 - 1  # the C++ VecEnv's seed is a uint64
 NUM_ACTIONS = 5
 _INT32_MIN, _INT32_MAX = -(2**31), 2**31 - 1
 
@@ -90,6 +96,19 @@ def _config(config, overrides):
     return config
 
 
+def _check_seed(seed, where):
+    expected = f"an integer in 0..{SEED_MAX} (the C++ VecEnv's uint64 seed)"
+    try:
+        if isinstance(seed, bool):
+            raise TypeError
+        value = operator.index(seed)  # int, numpy integer, one-element integer tensor; not 2.5
+    except TypeError:
+        raise TypeError(f"{where}: seed {seed!r} is not {expected}") from None
+    if not 0 <= value <= SEED_MAX:
+        raise ValueError(f"{where}: seed {value} is not {expected}")
+    return value
+
+
 class GaloppEnv(EnvBase):
     """E galopp environments as one TorchRL env (see the module docstring)."""
 
@@ -97,11 +116,12 @@ class GaloppEnv(EnvBase):
         self._galopp_config = _config(config, overrides)
         self._galopp_threads = num_threads
         self._zero_copy = bool(zero_copy)
-        self._galopp_seed = int(seed)
+        self._galopp_seed = _check_seed(seed, "GaloppEnv")
         self._galopp_num_envs = int(num_envs)
         self._make_vecenv(device)
         super().__init__(device=self.vecenv.device, batch_size=torch.Size([self.vecenv.num_envs]))
         self._make_specs()
+        self.is_closed = False  # EnvBase starts it True (for envs started later); close() sets it
 
     # ---- construction ------------------------------------------------------------------
 
@@ -183,18 +203,26 @@ class GaloppEnv(EnvBase):
         group = TensorDict(agents, batch_size=(E, N), device=self.device)
         return TensorDict({"agents": group, **flags}, batch_size=(E,), device=self.device)
 
+    def _check_open(self, method):
+        if self.is_closed:
+            raise RuntimeError(f"GaloppEnv.{method}: the env is closed (close() was called); make a new one")
+
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        self._check_open("step")
         action = tensordict.get(("agents", "action"))
-        if action.dtype == torch.int64 and action.shape == (self._E, self._N) and action.device == self.device:
-            # Narrowed into the env's own int32 buffer (values outside int32 saturate, so the
-            # C++ range check still sees them as out of range).
-            torch.clamp(action, _INT32_MIN, _INT32_MAX, out=self._action_int64)
-            self._action_buffer.copy_(self._action_int64)
-            self.vecenv.step_inplace()
-        elif action.dtype == torch.int64:
-            self.vecenv.step(action.to(torch.int32))  # wrong shape or device: the C++ error
-        else:
-            self.vecenv.step(action)  # int32: read in place; any other dtype: the C++ TypeError
+        try:
+            if action.dtype == torch.int64 and action.shape == (self._E, self._N) and action.device == self.device:
+                # Narrowed into the env's own int32 buffer (values outside int32 saturate, so the
+                # C++ range check still sees them as out of range).
+                torch.clamp(action, _INT32_MIN, _INT32_MAX, out=self._action_int64)
+                self._action_buffer.copy_(self._action_int64)
+                self.vecenv.step_inplace()
+            elif action.dtype == torch.int64:
+                self.vecenv.step(action.to(torch.int32))  # wrong shape or device: the C++ error
+            else:
+                self.vecenv.step(action)  # int32: read in place; any other dtype: the C++ TypeError
+        except (TypeError, ValueError) as e:  # the C++ check (raised before anything changed)
+            raise type(e)(f"GaloppEnv.step: {e}") from e
         if not self._lockstep:
             return self._out(self._merge_finished(), with_reward_done=True)
         self._episode_t += 1
@@ -212,6 +240,7 @@ class GaloppEnv(EnvBase):
         return self._merged
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        self._check_open("reset")
         mask = tensordict.get("_reset", None) if tensordict is not None else None
         if mask is not None:
             if mask.numel() != self._E or mask.shape[0] != self._E:
@@ -256,7 +285,7 @@ class GaloppEnv(EnvBase):
     def _set_seed(self, seed: int | None) -> None:
         if seed is None:
             return
-        self._galopp_seed = int(seed)
+        self._galopp_seed = _check_seed(seed, "GaloppEnv.set_seed")
         self._make_vecenv(self.device)
 
     # ---- galopp ----------------------------------------------------------------------------
