@@ -67,12 +67,18 @@ endif()
 add_library(galopp_kernels INTERFACE)
 target_include_directories(galopp_kernels INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 
-# core: config, maps, CPU backend. No torch here (fast to build, fuzzable).
-add_library(galopp_core STATIC vecenv/config.cpp vecenv/config_keys.cpp vecenv/maps.cpp vecenv/thread_pool.cpp vecenv/files.cpp
-                               vecenv/cpu_backend.cpp)
-target_link_libraries(galopp_core PUBLIC galopp_kernels ${GALOPP_YAML} Threads::Threads)
-target_compile_definitions(galopp_core PRIVATE GALOPP_SOURCE_MAPS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/maps")
 find_package(Threads REQUIRED)
+
+# common: what every layer uses: errors, checked file writes, the progress line, the thread
+# pool, config-key tables (over yaml-cpp). No torch.
+add_library(galopp_common STATIC common/config_keys.cpp common/files.cpp common/progress.cpp common/thread_pool.cpp)
+target_include_directories(galopp_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(galopp_common PUBLIC ${GALOPP_YAML} Threads::Threads)
+
+# core: config, maps, CPU backend. No torch here (fast to build, fuzzable).
+add_library(galopp_core STATIC vecenv/config.cpp vecenv/maps.cpp vecenv/cpu_backend.cpp)
+target_link_libraries(galopp_core PUBLIC galopp_common galopp_kernels ${GALOPP_YAML})
+target_compile_definitions(galopp_core PRIVATE GALOPP_SOURCE_MAPS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/maps")
 if(OpenCV_FOUND)
   target_compile_definitions(galopp_core PUBLIC GALOPP_HAVE_OPENCV)
   target_link_libraries(galopp_core PUBLIC ${OpenCV_LIBS})
@@ -80,12 +86,12 @@ if(OpenCV_FOUND)
 endif()
 
 # vecenv: the batched environment over torch tensors, evaluation.
-add_library(galopp_vecenv STATIC vecenv/vec_env.cpp vecenv/evaluate.cpp vecenv/render.cpp vecenv/progress.cpp)
+add_library(galopp_vecenv STATIC vecenv/vec_env.cpp vecenv/evaluate.cpp vecenv/render.cpp)
 target_link_libraries(galopp_vecenv PUBLIC galopp_core ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
 # LibTorch ships its own {fmt} headers (v12) ahead of the system's on the include path; use
 # them header-only so that no other {fmt} library is linked beside torch. Text is formatted
-# with fmt from here up (the progress bar is here for that reason); the torch-free
-# libraries galopp_core and galopp_hw_link have no fmt.
+# with fmt from here up; the torch-free libraries galopp_common, galopp_core and
+# galopp_hw_link have no fmt.
 target_compile_definitions(galopp_vecenv PUBLIC FMT_HEADER_ONLY)
 
 if(GALOPP_WITH_CUDA)
@@ -100,12 +106,12 @@ if(GALOPP_WITH_CUDA)
   target_link_libraries(galopp_vecenv PUBLIC galopp_cuda)
 endif()
 
-# train: networks, MAPPO, checkpoints.
-# mappo.cpp is the algorithm; the machinery it calls is in the files beside it.
-add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/cuda_graphs.cpp
-                                train/optimizers.cpp train/device.cpp train/profiling.cpp train/checkpoint.cpp
-                                train/run_log.cpp train/learned_policy.cpp train/eval_marks.cpp train/distributed.cpp
-                                train/tensorboard_follower.cpp)
+# train: networks, MAPPO, checkpoints. mappo.cpp is the algorithm, runner.cpp the run loop
+# around it; the machinery they call is in the files beside them.
+add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/value_norm.cpp
+                                train/runner.cpp train/cuda_graphs.cpp train/optimizers.cpp train/device.cpp
+                                train/profiling.cpp train/checkpoint.cpp train/run_log.cpp train/learned_policy.cpp
+                                train/eval_marks.cpp train/distributed.cpp train/tensorboard_follower.cpp)
 target_link_libraries(galopp_train PUBLIC galopp_vecenv)
 # CPU ranks started by `--nproc-per-node` run `python3 -m galopp.distributed` from this build.
 set_source_files_properties(train/distributed.cpp PROPERTIES COMPILE_DEFINITIONS
@@ -141,7 +147,7 @@ if(TARGET Eigen3::Eigen)
   endif()
   add_library(galopp_hw_link STATIC hw/crtp.cpp hw/arena.cpp hw/transport.cpp hw/crazyflie.cpp)
   target_include_directories(galopp_hw_link PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-  target_link_libraries(galopp_hw_link PUBLIC Eigen3::Eigen Threads::Threads)
+  target_link_libraries(galopp_hw_link PUBLIC galopp_common Eigen3::Eigen)
   if(LIBUSB_FOUND)
     target_compile_definitions(galopp_hw_link PRIVATE GALOPP_HAVE_LIBUSB)
     target_link_libraries(galopp_hw_link PRIVATE PkgConfig::LIBUSB)
@@ -151,13 +157,16 @@ if(TARGET Eigen3::Eigen)
   endif()
   add_library(galopp_hw STATIC hw/executor.cpp)
   target_link_libraries(galopp_hw PUBLIC galopp_hw_link galopp_train)
+  # hw/sim: simulated Crazyflies over UDP CRTP (galopp-cfsim, the executor's tests).
+  add_library(galopp_hw_sim STATIC hw/sim/sim_crazyflie.cpp)
+  target_link_libraries(galopp_hw_sim PUBLIC galopp_hw_link)
 else()
   message(STATUS "galopp: hw/ off (Eigen3 not found)")
 endif()
 
 # ---- apps ---------------------------------------------------------------------------------
 # galopp_cli: the command line as a library, for the binary and the Python module.
-add_library(galopp_cli STATIC apps/galopp.cpp)
+add_library(galopp_cli STATIC apps/galopp.cpp apps/commands.cpp apps/bench.cpp apps/soak.cpp)
 set_target_properties(galopp_cli PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_link_libraries(galopp_cli PUBLIC galopp_train)
 if(CLI11_FOUND)
@@ -170,7 +179,7 @@ target_link_libraries(galopp PRIVATE galopp_cli)
 if(TARGET galopp_hw)
   # galopp-cfsim: simulated Crazyflies over UDP CRTP; galopp-fly: the executor.
   add_executable(galopp-cfsim apps/galopp_cfsim.cpp)
-  target_link_libraries(galopp-cfsim PRIVATE galopp_hw_link)
+  target_link_libraries(galopp-cfsim PRIVATE galopp_hw_sim)
   add_executable(galopp-fly apps/galopp_fly.cpp)
   target_link_libraries(galopp-fly PRIVATE galopp_hw)
   if(CLI11_FOUND)

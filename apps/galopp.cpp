@@ -1,111 +1,73 @@
-// galopp: one command line for evaluation, benchmarks and (with the trainer) training.
+// galopp: one command line for evaluation, training, benchmarks, the Crazyflie executor and
+// the experiments (sweep, studies, report, render, figures: the Python package's modules).
 // apps/main.cpp runs it; the Python module runs it too (galopp.distributed), with a
 // torch.distributed process group for data-parallel ranks.
-#include <fmt/chrono.h>
 #include <fmt/format.h>
 #include <CLI/CLI.hpp>
 
 #include <unistd.h>
-#include <algorithm>
+
+#include <cerrno>
 #include <chrono>
-#include <cstdio>
 #include <cstdlib>
-#include <ctime>
-#include <fstream>
+#include <cstring>
 #include <iostream>
 
 #include "apps/cli.h"
+#include "apps/commands.h"
+#include "common/errors.h"
+#include "common/files.h"
 #include "train/checkpoint.h"
 #include "train/learned_policy.h"
 #include "train/mappo.h"
+#include "train/runner.h"
 #include "train/tensorboard_follower.h"
 #include "vecenv/backend.h"
-#include "vecenv/errors.h"
 #include "vecenv/evaluate.h"
-#include "vecenv/files.h"
-#include "vecenv/progress.h"
-
-#ifdef GALOPP_WITH_CUDA
-#include <cuda_runtime.h>
-#endif
 
 namespace galopp {
 namespace {
 
-std::string run_capture(const std::string& cmd) {
-  std::string out;
-  if (FILE* f = popen(cmd.c_str(), "r")) {
-    char buf[256];
-    while (fgets(buf, sizeof buf, f)) out += buf;
-    pclose(f);
-  }
-  while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
-  return out;
+using cli::cmd_bench;
+using cli::cmd_soak;
+using cli::ConfigArgs;
+using cli::git_commit;
+using cli::parse_device;
+using cli::today;
+using cli::write_json;
+
+// This binary's folder (with a trailing /): galopp-fly and the Python package are beside it.
+std::string self_dir() {
+  char self[4096];
+  const ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
+  const std::string path = n > 0 ? std::string(self, static_cast<size_t>(n)) : std::string();
+  return path.substr(0, path.find_last_of('/') + 1);
 }
 
-// The source commit, by the rule of scripts/source_commit.sh (the one place it lives):
-// $GALOPP_COMMIT when set (copies of the tree without .git), else git's short HEAD with
-// "-dirty" only for a changed file outside the jobs' outputs (docs/results/, runs/), else the
-// tree's .galopp_commit; "unknown" where the sources' script is gone.
-std::string git_commit() {
-  if (const char* c = std::getenv("GALOPP_COMMIT")) return c;
-  const std::string c =
-      run_capture(std::string("bash '") + GALOPP_SOURCE_DIR + "/scripts/source_commit.sh' 2>/dev/null");
-  return c.empty() ? "unknown" : c;
+// Replaces this process by argv[0] with argv; returns only when that fails.
+void exec(std::vector<std::string> args) {
+  std::vector<char*> cargs;
+  for (auto& a : args) cargs.push_back(a.data());
+  cargs.push_back(nullptr);
+  execvp(cargs[0], cargs.data());
 }
 
-std::string today() {
-  const std::time_t now = std::time(nullptr);
-  return fmt::format("{:%Y-%m-%d}", *std::gmtime(&now));
+// `galopp VERB ARGS` for the experiment verbs: python3 -m galopp.VERB ARGS, with the package
+// of this build first on PYTHONPATH (build/python holds the modules and the extension; the
+// sources' python/ when the extension is not built) and GALOPP_BIN naming this binary.
+int run_python_module(const std::string& verb, const std::vector<std::string>& rest) {
+  const std::string dir = self_dir();
+  std::string path =
+      file_exists(dir + "python/galopp/__init__.py") ? dir + "python" : std::string(GALOPP_SOURCE_DIR) + "/python";
+  if (const char* old = std::getenv("PYTHONPATH"); old && *old) path += std::string(":") + old;
+  setenv("PYTHONPATH", path.c_str(), 1);
+  setenv("GALOPP_BIN", (dir + "galopp").c_str(), 0);
+  std::vector<std::string> args = {"python3", "-m", "galopp." + verb};
+  args.insert(args.end(), rest.begin(), rest.end());
+  exec(args);
+  std::cerr << fmt::format("galopp {}: cannot run python3 -m galopp.{} ({})\n", verb, verb, std::strerror(errno));
+  return 2;
 }
-
-std::string card_name(const torch::Device& device) {
-#ifdef GALOPP_WITH_CUDA
-  if (device.is_cuda()) {
-    cudaDeviceProp prop{};
-    if (cudaGetDeviceProperties(&prop, device.index() < 0 ? 0 : device.index()) == cudaSuccess) return prop.name;
-  }
-#endif
-  std::ifstream in("/proc/cpuinfo");
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
-  }
-  return "unknown cpu";
-}
-
-torch::Device parse_device(const std::string& s) {
-  try {
-    return torch::Device(s);
-  } catch (const std::exception&) {
-    throw ValueError("--device '" + s + "': expected cpu or cuda[:index]");
-  }
-}
-
-// Config from --config and --set key=value overrides, for one command (its name: eval,
-// train, bench or soak).
-struct ConfigArgs {
-  std::string command;
-  std::string path;
-  std::vector<std::string> overrides;
-  void add(CLI::App* app) {
-    command = app->get_name();
-    app->add_option("--config", path, "YAML config file (env keys at the top level or under env:)");
-    app->add_option("--set", overrides,
-                    command == "train" ? "Config override key=value (env or train key; repeatable)"
-                                       : "Config override key=value (env key; repeatable)");
-  }
-  EnvConfig load() const {
-    EnvConfig cfg = path.empty() ? EnvConfig{} : EnvConfig::from_yaml_file(path);
-    cfg.apply_overrides(split_overrides(overrides, command).env, "--set");
-    return cfg;
-  }
-  TrainConfig load_train() const {
-    TrainConfig cfg = path.empty() ? TrainConfig{} : TrainConfig::from_yaml_file(path);
-    cfg.apply_overrides(split_overrides(overrides, command).train, "--set");
-    return cfg;
-  }
-};
 
 // Baseline names and the learned policy: galopp (most probable action) and galopp-sampled.
 PolicyFn make_policy(const std::string& name, const std::string& checkpoint, const torch::Device& device) {
@@ -114,13 +76,6 @@ PolicyFn make_policy(const std::string& name, const std::string& checkpoint, con
     return learned_policy(load_policy(checkpoint, device), name == "galopp-sampled");
   }
   return baseline_policy(parse_baseline(name));
-}
-
-void write_json(const std::string& path, const nlohmann::json& j) {
-  if (path.empty()) return;
-  if (!parent_directory(path).empty()) make_directories(parent_directory(path));
-  std::ofstream(path) << j.dump(2) << "\n";
-  std::cerr << "wrote " << path << "\n";
 }
 
 int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policies, const EvalOptions& opt,
@@ -154,7 +109,7 @@ int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_aft
   // Rank 0 only: its logs are the run's. Stopped after training (a last read of the logs).
   TensorBoardFollower tensorboard(trainer.is_main_process() ? cfg.tensorboard : "off", cfg.run_dir, quiet);
   const auto start = std::chrono::steady_clock::now();
-  const bool timed_out = trainer.train(resume, !quiet, stop_after, time_limit);
+  const bool timed_out = run_training(trainer, {resume, !quiet, stop_after, time_limit});
   tensorboard.stop();
   if (!timed_out && trainer.env_steps() < cfg.total_env_steps) return 0;  // stopped early (--stop-after)
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -180,189 +135,7 @@ int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_aft
   return 0;
 }
 
-// Long run checking the SPEC invariant (R == max_i M_i) on sampled envs and that device
-// memory stays flat after the first check (which allocates the check's own buffers).
-// Testing: GALOPP_SOAK_CORRUPT_CHECK=k corrupts the k-th check's copy of R (a violation).
-int cmd_soak(const ConfigArgs& cfg_args, const torch::Device& device, int E, int64_t total_env_steps, int check_every,
-             const std::string& json_path) {
-  const EnvConfig cfg = cfg_args.load();
-  VecEnv env(cfg, E, /*seed=*/7, device, 0);
-  auto free_bytes = [&]() -> int64_t {
-#ifdef GALOPP_WITH_CUDA
-    if (device.is_cuda()) {
-      size_t f = 0, t = 0;
-      cudaMemGetInfo(&f, &t);
-      return static_cast<int64_t>(f);
-    }
-#endif
-    return 0;
-  };
-  const int64_t steps = (total_env_steps + E - 1) / E;
-  const auto opts = torch::dtype(torch::kInt32).device(device);
-  std::vector<torch::Tensor> action_sets;
-  for (int k = 0; k < 8; ++k) action_sets.push_back(torch::randint(0, kNumActions, {E, cfg.num_agents}, opts));
-  const int sample = std::min(E, 256);
-  const auto sample_idx = torch::randperm(E, torch::dtype(torch::kInt64).device(device)).narrow(0, 0, sample);
-  const char* corrupt_env = std::getenv("GALOPP_SOAK_CORRUPT_CHECK");
-  const int64_t corrupt_check = corrupt_env ? std::atoll(corrupt_env) : 0;
-  Progress bar("soak", steps * E, "env-steps");
-  int64_t checks = 0, violations = 0, free_after_first = 0, min_free = 0, max_free = 0;
-  const auto start = std::chrono::steady_clock::now();
-  for (int64_t t = 1; t <= steps; ++t) {
-    if (t % 50 == 0) {
-      env.baseline_actions(t % 100 == 0 ? kBaselineGS : kBaselineRSEC);
-      env.step();
-    } else {
-      env.step(action_sets[t % action_sets.size()]);
-    }
-    if (t % check_every == 0 || t == steps) {
-      env.check_errors();
-      const auto maps = env.buffer(Buffer::kAgentMaps).index_select(0, sample_idx);
-      auto R = env.buffer(Buffer::kPenalty).index_select(0, sample_idx);
-      ++checks;
-      if (checks == corrupt_check) R.add_(1.0f);
-      if (!torch::equal(std::get<0>(maps.max(1)), R)) ++violations;
-      const int64_t f = free_bytes();
-      if (checks == 1) free_after_first = min_free = max_free = f;
-      min_free = std::min(min_free, f);
-      max_free = std::max(max_free, f);
-      bar.update(t * E, fmt::format("| checks {} | violations {}", checks, violations));
-    }
-  }
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  bar.finish();
-  nlohmann::json out = {{"card", card_name(device)},
-                        {"date", today()},
-                        {"commit", git_commit()},
-                        {"num_envs", E},
-                        {"env_steps", steps * E},
-                        {"seconds", seconds},
-                        {"env_steps_per_s", steps * E / seconds},
-                        {"invariant_checks", checks},
-                        {"sampled_envs_per_check", sample},
-                        {"invariant_violations", violations},
-                        {"device_free_bytes_after_first_check", free_after_first},
-                        {"device_free_bytes_min", min_free},
-                        {"device_free_bytes_max", max_free}};
-  std::cout << out.dump(2) << "\n";
-  write_json(json_path, out);
-  return violations == 0 && min_free == max_free ? 0 : 1;
-}
-
-// The fewest bytes one env-step must move through device memory: read and write R and
-// every M_i, write the observations, state, flags and reward. Obstacles, decay and the FOV
-// table of a one-map pool stay in cache and are not counted.
-double step_bytes(const EnvDims& d) {
-  const double C = d.cells(), N = d.num_agents;
-  const double maps = 2.0 * 4.0 * C * (N + 1);
-  const double obs = 4.0 * N * d.obs_size();
-  const double small = 4.0 * N * kStateDim + N * N + 2.0 * N + 8.0 * N + 4.0 * N + 4 + 1 + 4 + 2.0 * 8 * kNumStats;
-  return maps + obs + small;
-}
-
-// Device-to-device copy bandwidth (bytes read + bytes written per second) of a 1 GiB copy.
-double copy_bandwidth(const torch::Device& device) {
-  auto a = torch::rand({256 << 20}, torch::dtype(torch::kFloat32).device(device));
-  auto b = torch::empty_like(a);
-  double best = 0.0;
-#ifdef GALOPP_WITH_CUDA
-  for (int rep = 0; rep < 6; ++rep) {
-    cudaDeviceSynchronize();
-    const auto start = std::chrono::steady_clock::now();
-    for (int k = 0; k < 5; ++k) b.copy_(a);
-    cudaDeviceSynchronize();
-    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    best = std::max(best, 5.0 * 2.0 * a.numel() * 4.0 / s);
-  }
-#endif
-  return best;
-}
-
-// Throughput of VecEnv::step with fixed random valid actions.
-int cmd_bench(const ConfigArgs& cfg_args, const std::vector<int>& env_counts, const std::vector<int>& thread_counts,
-              const torch::Device& device, double seconds, const std::string& out_dir) {
-  const EnvConfig cfg = cfg_args.load();
-  const bool cuda = device.is_cuda();
-  nlohmann::json out = {{"card", card_name(device)},
-                        {"date", today()},
-                        {"commit", git_commit()},
-                        {"device", device.str()},
-                        {"config", cfg.to_yaml()}};
-  const double copy_bw = cuda ? copy_bandwidth(device) : 0.0;
-  if (cuda) {
-    out["copy_bandwidth_bytes_per_s"] = copy_bw;
-    const char* kernel = std::getenv("GALOPP_CUDA_STEP");
-    out["step_kernel"] = kernel && *kernel ? kernel : cuda_step_variants().front();
-  }
-  std::string table = fmt::format("| {:>7} | {:>7} | {:>14} | {:>16} | {:>10} |", "E", "threads", "env-steps/s",
-                                  "agent-steps/s", "us/step");
-  table += cuda ? fmt::format(" {:>8} | {:>7} | {:>9} |\n", "GB/s", "of D2D", "B/env") : "\n";
-  table += "|---------|---------|----------------|------------------|------------|";
-  table += cuda ? "----------|---------|-----------|\n" : "\n";
-  double bytes = 0.0;
-  for (int E : env_counts) {
-    for (int th : cuda ? std::vector<int>{1} : thread_counts) {
-      VecEnv env(cfg, E, /*seed=*/1, device, th);
-      bytes = step_bytes(env.dims());
-      const auto actions =
-          torch::randint(0, kNumActions, {E, cfg.num_agents}, torch::dtype(torch::kInt32).device(device));
-      auto sync = [&] {
-#ifdef GALOPP_WITH_CUDA
-        if (cuda) cudaDeviceSynchronize();
-#endif
-      };
-      for (int i = 0; i < 5; ++i) env.step(actions);  // warm-up
-      sync();
-      int64_t steps = 0;
-      const auto start = std::chrono::steady_clock::now();
-      double elapsed = 0.0;
-      for (int batch = 1; elapsed < seconds; batch = std::min(batch * 2, 1024)) {
-        for (int i = 0; i < batch; ++i) env.step(actions);
-        sync();
-        steps += batch;
-        elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-      }
-      env.check_errors();
-      const double sps = steps * static_cast<double>(E) / elapsed;
-      const double achieved = bytes * sps;
-      table += fmt::format("| {:>7} | {:>7} | {:>14.0f} | {:>16.0f} | {:>10.1f} |", E, th, sps, sps * cfg.num_agents,
-                           1e6 * elapsed / steps);
-      table += cuda ? fmt::format(" {:>8.0f} | {:>6.1f}% | {:>9} |\n", achieved / 1e9, 100.0 * achieved / copy_bw,
-                                  env.memory_bytes() / E)
-                    : "\n";
-      out["results"].push_back({{"num_envs", E},
-                                {"threads", th},
-                                {"env_steps_per_s", sps},
-                                {"agent_steps_per_s", sps * cfg.num_agents},
-                                {"steps", steps},
-                                {"seconds", elapsed},
-                                {"memory_bytes_per_env", env.memory_bytes() / E},
-                                {"step_bytes_per_env", bytes},
-                                {"achieved_bytes_per_s", achieved}});
-    }
-  }
-  std::cout << "card: " << out["card"].get<std::string>() << " | commit " << out["commit"].get<std::string>() << " | "
-            << out["date"].get<std::string>() << "\n";
-  if (cuda) {
-    std::cout << fmt::format(
-        "D2D copy bandwidth {:.0f} GB/s (read + write); bytes one env-step must move: {:.0f}; "
-        "step kernel {}\n",
-        copy_bw / 1e9, bytes, out["step_kernel"].get<std::string>());
-  }
-  std::cout << table;
-  std::string card = out["card"].get<std::string>();
-  for (auto& ch : card) {
-    if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
-  }
-  write_json(out_dir + "/env_step_" + (cuda ? "cuda" : "cpu") + "_" + today() + "_" + card.substr(0, 40) + ".json",
-             out);
-  return 0;
-}
-
 }  // namespace
-}  // namespace galopp
-
-namespace galopp {
 
 int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
   CLI::App app{"galopp: multi-agent persistent monitoring with localization constraints (GALOPP)"};
@@ -448,24 +221,33 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
   fly->allow_extras();
   fly->prefix_command();
 
+  // The experiments, modules of the Python package (python/galopp/): `galopp VERB ARGS` runs
+  // `python3 -m galopp.VERB ARGS`; `galopp VERB --help` is the module's help.
+  std::vector<CLI::App*> experiments;
+  for (const auto& [verb, what] : std::vector<std::pair<std::string, std::string>>{
+           {"sweep", "A grid of train-config variants x seeds, trained and evaluated (python -m galopp.sweep)"},
+           {"studies", "The paper's studies: train, evaluate, tables (python -m galopp.studies)"},
+           {"report", "The studies' report with figures (python -m galopp.report)"},
+           {"render", "An episode of a policy as GIF, frames and trajectories (python -m galopp.render)"},
+           {"figures", "Figures of studies, learning curves and guards (python -m galopp.figures)"}}) {
+    auto* sub = app.add_subcommand(verb, what);
+    sub->allow_extras();
+    sub->prefix_command();
+    sub->set_help_flag();
+    experiments.push_back(sub);
+  }
+
   CLI11_PARSE(app, argc, argv);
   if (*fly) {
-    char self[4096];
-    const ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
-    std::string dir = n > 0 ? std::string(self, static_cast<size_t>(n)) : std::string();
-    dir = dir.substr(0, dir.find_last_of('/') + 1);
-    std::string exe = dir + "galopp-fly";
-    std::vector<std::string> args = {exe};
+    std::vector<std::string> args = {self_dir() + "galopp-fly"};
     for (const auto& a : fly->remaining()) args.push_back(a);
-    std::vector<char*> cargs;
-    for (auto& a : args) cargs.push_back(a.data());
-    cargs.push_back(nullptr);
-    execv(exe.c_str(), cargs.data());
+    exec(args);
     std::cerr << fmt::format(
-        "galopp fly: cannot run {} (galopp-fly is built beside galopp when the hw "
-        "targets are on)\n",
-        exe);
+        "galopp fly: cannot run {} (galopp-fly is built beside galopp when the hw targets are on)\n", args[0]);
     return 2;
+  }
+  for (auto* verb : experiments) {
+    if (*verb) return run_python_module(verb->get_name(), verb->remaining());
   }
   try {
     if (*eval) {

@@ -17,10 +17,10 @@
 #include <iostream>
 #include <sstream>
 
+#include "common/errors.h"
 #include "hw/executor.h"
 #include "train/checkpoint.h"
 #include "train/learned_policy.h"
-#include "vecenv/errors.h"
 
 namespace {
 

@@ -9,10 +9,12 @@
 #include <sstream>
 
 #include "apps/cli.h"
+#include "common/config_keys.h"
+#include "common/errors.h"
 #include "train/checkpoint.h"
 #include "train/learned_policy.h"
 #include "train/mappo.h"
-#include "vecenv/errors.h"
+#include "train/runner.h"
 #include "vecenv/evaluate.h"
 #include "vecenv/render.h"
 
@@ -35,15 +37,10 @@ void set_all(Config& cfg, const py::dict& values, const std::string& source) {
   cfg.validate(source);
 }
 
-// "key: value" lines -> dict of strings.
+// "key: value" lines -> dict of strings, in order.
 py::dict yaml_lines_to_dict(const std::string& yaml) {
   py::dict out;
-  std::istringstream in(yaml);
-  std::string line;
-  while (std::getline(in, line)) {
-    const auto colon = line.find(": ");
-    if (colon != std::string::npos) out[py::str(line.substr(0, colon))] = line.substr(colon + 2);
-  }
+  for (const auto& [key, value] : config::yaml_lines(yaml)) out[py::str(key)] = value;
   return out;
 }
 
@@ -340,12 +337,15 @@ PYBIND11_MODULE(_galopp, m) {
           "train",
           [](Trainer& t, bool resume, bool progress) {
             py::gil_scoped_release release;
-            t.train(resume, progress);
+            run_training(t, {resume, progress});
           },
           py::arg("resume") = false, py::arg("progress") = false)
-      .def("save", &Trainer::save_checkpoint, py::arg("path"))
-      .def("load", &Trainer::load_checkpoint, py::arg("path"))
-      .def("export_policy", &Trainer::export_policy, py::arg("path"))
+      .def(
+          "save", [](Trainer& t, const std::string& path) { save_checkpoint(t, path); }, py::arg("path"))
+      .def(
+          "load", [](Trainer& t, const std::string& path) { load_checkpoint(t, path); }, py::arg("path"))
+      .def(
+          "export_policy", [](Trainer& t, const std::string& path) { export_policy(t, path); }, py::arg("path"))
       .def("policy",
            [](Trainer& t) {
              Policy p;

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 namespace galopp::hw {
 

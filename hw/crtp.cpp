@@ -3,7 +3,7 @@
 #include <cmath>
 #include <cstring>
 
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 namespace galopp::hw::crtp {
 

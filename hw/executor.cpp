@@ -8,8 +8,8 @@
 #include <iostream>
 #include <thread>
 
-#include "vecenv/errors.h"
-#include "vecenv/files.h"
+#include "common/errors.h"
+#include "common/files.h"
 
 namespace galopp::hw {
 

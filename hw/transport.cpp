@@ -12,7 +12,7 @@
 #include <cstring>
 #include <regex>
 
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 #ifdef GALOPP_HAVE_LIBUSB
 #include <libusb-1.0/libusb.h>

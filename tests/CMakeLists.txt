@@ -14,8 +14,10 @@ if(OpenCV_FOUND)
 endif()
 gtest_discover_tests(test_vecenv DISCOVERY_TIMEOUT 120)
 
-# Trainer.
-add_executable(test_train test_train.cpp)
+# Trainer, one file per component (network, GAE / loss / optimizers, the trainer, checkpoints,
+# keep_best, CUDA graphs).
+add_executable(test_train test_train_network.cpp test_train_loss.cpp test_train_trainer.cpp test_train_checkpoint.cpp
+                          test_train_keep_best.cpp test_train_graphs.cpp)
 target_link_libraries(test_train PRIVATE galopp_train GTest::gtest_main)
 gtest_discover_tests(test_train DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
 # Properties of single discovered tests (after the discovery's include file, which defines them):

@@ -9,7 +9,7 @@
 
 #include "tests/test_errors.h"
 #include "vecenv/config.h"
-#include "vecenv/errors.h"
+#include "common/errors.h"
 #include "vecenv/maps.h"
 
 #ifdef GALOPP_HAVE_OPENCV

@@ -1,6 +1,6 @@
 // CPU vs CUDA differential runs, CUDA graph capture and the device-side error word.
 // Skipped where torch sees no CUDA device (CI); run on the GPU machine by
-// scripts/gpu_check.sh. GALOPP_DIFF_STEPS overrides the 10,000 steps per variant.
+// scripts/gpu.sh test. GALOPP_DIFF_STEPS overrides the 10,000 steps per variant.
 #include <cstdlib>
 
 #include "tests/test_util.h"
@@ -111,7 +111,7 @@ void PrintTo(const Variant& v, std::ostream* os) { *os << v.name << " (" << v.po
 
 void run_differential(const Variant& v, int envs, int steps) {
   // GALOPP_DIFF_THREADS: CPU threads of the reference (0: all cores; set it when shards of
-  // the suite run side by side, as scripts/gpu_check.sh does).
+  // the suite run side by side, as scripts/gpu.sh test does).
   VecEnv cpu(v.cfg, envs, 1234, torch::kCPU, env_int("GALOPP_DIFF_THREADS", 0)), gpu(v.cfg, envs, 1234, torch::kCUDA);
   ASSERT_EQ(compare_all(cpu, gpu, false), "") << v.name << " after reset";
   torch::manual_seed(99);

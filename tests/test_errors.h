@@ -4,7 +4,7 @@
 #include <exception>
 #include <string>
 
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 namespace galopp::testing {
 

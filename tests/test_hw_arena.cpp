@@ -5,7 +5,7 @@
 #include <random>
 
 #include "hw/arena.h"
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 namespace galopp::hw {
 namespace {

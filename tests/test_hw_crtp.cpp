@@ -7,7 +7,7 @@
 #include <cmath>
 
 #include "hw/crtp.h"
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 namespace galopp::hw::crtp {
 namespace {

@@ -25,14 +25,14 @@
 #include "hw/executor.h"
 #include "train/checkpoint.h"
 #include "train/learned_policy.h"
-#include "vecenv/files.h"
+#include "common/files.h"
 
 extern char** environ;
 
 namespace galopp::hw {
 namespace {
 
-// POSIX file helpers (vecenv/files.h), not std::filesystem: libtorch.so interposes its own.
+// POSIX file helpers (common/files.h), not std::filesystem: libtorch.so interposes its own.
 std::string temp_path(const std::string& name) {
   const char* dir = getenv("TMPDIR");
   return std::string(dir && *dir ? dir : "/tmp") + "/" + name;

@@ -9,7 +9,7 @@
 #include <unistd.h>
 
 #include "hw/transport.h"
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 namespace galopp::hw {
 namespace {

@@ -12,8 +12,8 @@
 #include <vector>
 
 #include "tests/test_errors.h"
-#include "vecenv/errors.h"
-#include "vecenv/files.h"
+#include "common/errors.h"
+#include "common/files.h"
 #include "vecenv/vec_env.h"
 
 namespace galopp::testing {

@@ -3,11 +3,10 @@
 #include <c10/core/DeviceGuard.h>
 
 #include <map>
-#include <sstream>
 
-#include "train/mappo.h"
-#include "vecenv/errors.h"
-#include "vecenv/files.h"
+#include "common/config_keys.h"
+#include "common/errors.h"
+#include "common/files.h"
 
 namespace galopp {
 
@@ -44,41 +43,35 @@ NetShape shape_of(const torch::Tensor& t) {
 }
 }  // namespace
 
-void Trainer::save_checkpoint(const std::string& path) {
-  const c10::DeviceGuard guard(device_);
-  if (episode_step_ != 0) throw std::logic_error("checkpoints are taken at episode boundaries");
+void save_checkpoint(Trainer& t, const std::string& path) {
+  const c10::DeviceGuard guard(t.device());
+  if (t.episode_step() != 0) throw std::logic_error("checkpoints are taken at episode boundaries");
   torch::serialize::OutputArchive archive, model, optim;
-  net_->save(model);
-  optimizer_->save(optim);
+  t.net()->save(model);
+  t.optimizer().save(optim);
   archive.write("model", model);
   archive.write("optimizer", optim);
-  archive.write("value_mean", value_norm_.mean);
-  archive.write("value_var", value_norm_.var);
-  archive.write("value_count", value_norm_.count);
-  archive.write("counters", torch::tensor({env_steps_, updates_}, torch::kInt64));
-  archive.write("rng_state", gen_.get_state());
+  archive.write("value_mean", t.value_norm().mean);
+  archive.write("value_var", t.value_norm().var);
+  archive.write("value_count", t.value_norm().count);
+  archive.write("counters", torch::tensor({t.env_steps(), t.updates()}, torch::kInt64));
+  archive.write("rng_state", t.generator().get_state());
   // Envs run in lock step, so one episode counter describes every env of every rank; a
   // resume may use another number of ranks.
-  archive.write("env_episode", env_->buffer(Buffer::kEpisode).max().cpu());
-  archive.write("env_episodes_done", env_->buffer(Buffer::kEpisodesDone).max().cpu());
-  archive.write("env_config", c10::IValue(env_cfg_.to_yaml()));
-  archive.write("train_config", c10::IValue(cfg_.to_yaml()));
-  archive.write("shape", shape_tensor(net_->shape()));
+  archive.write("env_episode", t.env().buffer(Buffer::kEpisode).max().cpu());
+  archive.write("env_episodes_done", t.env().buffer(Buffer::kEpisodesDone).max().cpu());
+  archive.write("env_config", c10::IValue(t.env_config().to_yaml()));
+  archive.write("train_config", c10::IValue(t.config().to_yaml()));
+  archive.write("shape", shape_tensor(t.net()->shape()));
   atomic_write(path, [&](const std::string& tmp) { archive.save_to(tmp); });
 }
 
 namespace {
 
-// "key: value" lines (EnvConfig::to_yaml, TrainConfig::to_yaml) as a map.
-std::map<std::string, std::string> yaml_lines(const std::string& text) {
-  std::map<std::string, std::string> out;
-  std::istringstream in(text);
-  std::string line;
-  while (std::getline(in, line)) {
-    const auto colon = line.find(": ");
-    if (colon != std::string::npos) out[line.substr(0, colon)] = line.substr(colon + 2);
-  }
-  return out;
+// A saved config's "key: value" lines by key.
+std::map<std::string, std::string> yaml_map(const std::string& text) {
+  const auto lines = config::yaml_lines(text);
+  return {lines.begin(), lines.end()};
 }
 
 [[noreturn]] void refuse_checkpoint(const std::string& path, const std::string& what, const std::string& saved,
@@ -89,16 +82,16 @@ std::map<std::string, std::string> yaml_lines(const std::string& text) {
 
 }  // namespace
 
-void Trainer::load_checkpoint(const std::string& path) {
-  const c10::DeviceGuard guard(device_);
+void load_checkpoint(Trainer& t, const std::string& path) {
+  const c10::DeviceGuard guard(t.device());
   torch::serialize::InputArchive archive, model, optim;
-  archive.load_from(path, device_);
+  archive.load_from(path, t.device());
   // The run must be the checkpoint's: the same env config, team shape and env count.
   {
     c10::IValue env_yaml, train_yaml;
     archive.read("env_config", env_yaml);
     archive.read("train_config", train_yaml);
-    const auto saved_env = yaml_lines(env_yaml.toStringRef()), run_env = yaml_lines(env_cfg_.to_yaml());
+    const auto saved_env = yaml_map(env_yaml.toStringRef()), run_env = yaml_map(t.env_config().to_yaml());
     for (const auto& [key, value] : run_env) {
       const auto it = saved_env.find(key);
       if (it != saved_env.end() && it->second != value)
@@ -106,7 +99,7 @@ void Trainer::load_checkpoint(const std::string& path) {
     }
     torch::Tensor shape;
     archive.read("shape", shape);
-    const NetShape saved = shape_of(shape), &s = net_->shape();
+    const NetShape saved = shape_of(shape), &s = t.net()->shape();
     const int64_t saved_shape[] = {saved.num_agents, saved.window,         saved.height,
                                    saved.width,      saved.episode_length, int(saved.shared_actor),
                                    saved.hidden1,    saved.hidden2};
@@ -120,50 +113,41 @@ void Trainer::load_checkpoint(const std::string& path) {
                           std::to_string(run_shape[i]));
       }
     }
-    const auto saved_envs = yaml_lines(train_yaml.toStringRef())["num_envs"];
-    if (saved_envs != std::to_string(cfg_.num_envs)) {
-      refuse_checkpoint(path, "num_envs", saved_envs, std::to_string(cfg_.num_envs));
+    const auto saved_envs = yaml_map(train_yaml.toStringRef())["num_envs"];
+    if (saved_envs != std::to_string(t.config().num_envs)) {
+      refuse_checkpoint(path, "num_envs", saved_envs, std::to_string(t.config().num_envs));
     }
   }
   archive.read("model", model);
-  net_->load(model);
+  t.net()->load(model);
   archive.read("optimizer", optim);
-  optimizer_->load(optim);
+  t.optimizer().load(optim);
   torch::Tensor mean, var, count;
   archive.read("value_mean", mean);
   archive.read("value_var", var);
   archive.read("value_count", count);
-  value_norm_.mean.copy_(mean);
-  value_norm_.var.copy_(var);
-  value_norm_.count.copy_(count);
-  rollout_graphs_.clear();  // captured against the state before the load
-  fused_adam_.reset();
-  learn_graph_.clear();
+  t.value_norm().mean.copy_(mean);
+  t.value_norm().var.copy_(var);
+  t.value_norm().count.copy_(count);
   torch::Tensor counters, rng, episode, episodes_done;
   archive.read("counters", counters);
   archive.read("rng_state", rng);
   archive.read("env_episode", episode);
   archive.read("env_episodes_done", episodes_done);
   counters = counters.cpu();
-  env_steps_ = counters[0].item<int64_t>();
-  updates_ = counters[1].item<int64_t>();
-  gen_.set_state(rng.cpu());
-  env_->buffer(Buffer::kEpisode).fill_(episode.item<int64_t>());
-  env_->buffer(Buffer::kEpisodesDone).fill_(episodes_done.item<int64_t>());
-  env_->restart_episodes();
-  // Staggered starts again: a resumed run's envs restart their episodes, spread as at the start
-  // (so a staggered run's resume is not bit-exact: the running episodes are not saved).
-  if (cfg_.stagger_episodes) stagger_episode_starts();
-  episode_step_ = 0;
+  t.generator().set_state(rng.cpu());
+  t.env().buffer(Buffer::kEpisode).fill_(episode.item<int64_t>());
+  t.env().buffer(Buffer::kEpisodesDone).fill_(episodes_done.item<int64_t>());
+  t.resume_at(counters[0].item<int64_t>(), counters[1].item<int64_t>());
 }
 
-void Trainer::export_policy(const std::string& path) {
-  const c10::DeviceGuard guard(device_);
+void export_policy(Trainer& t, const std::string& path) {
+  const c10::DeviceGuard guard(t.device());
   torch::serialize::OutputArchive archive, model;
-  net_->save(model);
+  t.net()->save(model);
   archive.write("model", model);
-  archive.write("shape", shape_tensor(net_->shape()));
-  archive.write("env_config", c10::IValue(env_cfg_.to_yaml()));
+  archive.write("shape", shape_tensor(t.net()->shape()));
+  archive.write("env_config", c10::IValue(t.env_config().to_yaml()));
   atomic_write(path, [&](const std::string& tmp) { archive.save_to(tmp); });
 }
 

@@ -126,4 +126,10 @@ void GraphedSteps::operator()(const std::function<void()>& step) {
   graphs_.replay(0);
 }
 
+void GraphedPhases::run(bool graphed, const std::function<void()>& phase) {
+  if (!graphed) return phase();
+  if (next_ == graphs_.size()) graphs_.capture(phase);  // captured, not run: the replay runs it
+  graphs_.replay(next_++);
+}
+
 }  // namespace galopp

@@ -48,6 +48,27 @@ class CudaGraphs {
   bool high_priority_ = false;
 };
 
+// The trainer's phases in a fixed order, the same every round (a rollout's K steps of
+// inference and env step; the learning phase's one minibatch step, a round of one): with
+// `graphed` false a phase runs eagerly; with it true, phase i of the round is captured as a
+// graph the first time it comes and replayed then and in every later round. Graphed rounds
+// must come after an eager one (cuDNN's algorithm search and first allocations cannot happen
+// inside a capture); the phases must keep the addresses of what they read and write.
+class GraphedPhases {
+ public:
+  void start_round() { next_ = 0; }
+  void run(bool graphed, const std::function<void()>& phase);
+  // Drops every graph (they were captured against tensors that have changed).
+  void clear() {
+    graphs_.clear();
+    next_ = 0;
+  }
+
+ private:
+  CudaGraphs graphs_;  // one pool: replayed in capture order
+  size_t next_ = 0;
+};
+
 // One repeated step as a graph (the evaluations' steps, vecenv/evaluate.h's StepRunner): the
 // first call runs the step eagerly (cuDNN's algorithm search and first allocations cannot
 // happen inside a capture), the second captures it and replays it, later calls replay it. The

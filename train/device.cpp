@@ -2,7 +2,7 @@
 
 #include <ATen/autocast_mode.h>
 
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 namespace galopp {
 
@@ -29,6 +29,12 @@ AutocastScope::~AutocastScope() {
   if (!on_) return;
   at::autocast::set_autocast_enabled(at::kCUDA, false);
   at::autocast::clear_cache();
+}
+
+void check_finite(const torch::Tensor& t, const std::string& what) {
+  if (!torch::isfinite(t).all().item<bool>()) {
+    throw std::runtime_error("non-finite " + what + ": update stopped; the last good checkpoint is kept");
+  }
 }
 
 }  // namespace galopp

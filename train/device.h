@@ -1,4 +1,5 @@
-// The trainer's device and the bf16 autocast of its network (precision: bf16).
+// The trainer's device, the bf16 autocast of its network (precision: bf16), and its guard
+// against non-finite tensors.
 #pragma once
 
 #include <torch/torch.h>
@@ -24,5 +25,9 @@ class AutocastScope {
  private:
   bool on_;
 };
+
+// Throws (a runtime_error naming `what`: the update stops, the last good checkpoint is kept)
+// when t holds a NaN or an infinity. One read-back.
+void check_finite(const torch::Tensor& t, const std::string& what);
 
 }  // namespace galopp

@@ -14,7 +14,7 @@
 #include <iostream>
 #include <thread>
 
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 extern char** environ;
 
@@ -125,6 +125,41 @@ RankEnvironment rank_environment() {
                     e.rank, e.world_size, e.local_rank));
   }
   return e;
+}
+
+torch::Tensor sum_over_ranks(Collective* dist, torch::Tensor t) {
+  if (!dist) return t;
+  std::vector<torch::Tensor> v = {std::move(t)};
+  dist->all_reduce_sum(v);
+  return v[0];
+}
+
+Minibatches epoch_minibatches(at::Generator& gen, int64_t K, int64_t E, int count, const torch::Device& device,
+                              const Collective* dist) {
+  const int64_t n = K * E, mb = n / count;
+  const auto i64 = torch::dtype(torch::kInt64).device(device);
+  const auto perm = torch::randperm(n, gen, i64);
+  Minibatches out;
+  if (!dist) {
+    for (int m = 0; m < count; ++m) out.indices.push_back(perm.narrow(0, m * mb, mb));
+    out.shares.assign(count, 1.0);
+    return out;
+  }
+  // Sample k E + e lives on rank e / E_local, at k E_local + e - rank E_local there.
+  const int64_t rank = dist->rank(), E_local = E / dist->world_size();
+  const auto env = perm.remainder(E), step = perm.div(E, "floor");
+  const auto mine = env.div(E_local, "floor") == rank;
+  const auto local = (step * E_local + env - rank * E_local).masked_select(mine);
+  const auto which = torch::arange(n, i64).div(mb, "floor").masked_select(mine);
+  const auto counts = torch::bincount(which, {}, count).cpu();
+  int64_t offset = 0;
+  for (int m = 0; m < count; ++m) {
+    const int64_t c = counts.data_ptr<int64_t>()[m];
+    out.indices.push_back(local.narrow(0, offset, c));
+    out.shares.push_back(static_cast<double>(c) / mb);
+    offset += c;
+  }
+  return out;
 }
 
 int collective_timeout_seconds() {

@@ -53,6 +53,21 @@ class Collective {
   bool has_cpu_ = false, has_cuda_ = false;  // the group's backends
 };
 
+// t summed over the ranks (in place where the collective reduces in place); t itself without one.
+torch::Tensor sum_over_ranks(Collective* dist, torch::Tensor t);
+
+// The minibatches of one epoch of the learning phase: one permutation of all K x E samples
+// (sample k E + e, E the envs of every rank), drawn as one process draws it (the generator's
+// state is the same on every rank), cut into `count` minibatches; this process's indices into
+// its own [K, E / world] samples of each, in order, and its share of each (its samples over
+// the minibatch's: 1 in one process; a rank may hold none of a minibatch).
+struct Minibatches {
+  std::vector<torch::Tensor> indices;
+  std::vector<double> shares;
+};
+Minibatches epoch_minibatches(at::Generator& gen, int64_t K, int64_t E, int count, const torch::Device& device,
+                              const Collective* dist);
+
 // The rank variables torchrun sets (RANK, WORLD_SIZE, LOCAL_RANK, MASTER_ADDR, MASTER_PORT).
 struct RankEnvironment {
   int rank = 0, world_size = 1, local_rank = 0;

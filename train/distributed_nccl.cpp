@@ -11,7 +11,7 @@
 #include <string>
 
 #include "train/distributed.h"
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 namespace galopp {
 

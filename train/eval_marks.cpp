@@ -1,6 +1,7 @@
 #include "train/eval_marks.h"
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <fstream>
@@ -9,9 +10,9 @@
 #include <sstream>
 #include <vector>
 
+#include "common/files.h"
 #include "train/cuda_graphs.h"
 #include "train/learned_policy.h"
-#include "vecenv/files.h"
 
 namespace galopp {
 
@@ -139,8 +140,8 @@ void EvalMarks::evaluate(GaloppNet net, int64_t env_steps, double train_seconds)
 
 EvalMarks::Validation EvalMarks::validate(GaloppNet net, int64_t env_steps) {
   const auto m = galopp::evaluate(env_cfg_, "galopp", learned_policy(net, false), validation_opt_);
-  Validation v{m.episode_return.mean, m.episode_return.std / std::sqrt(std::max(1, m.episodes)),
-               m.episode_return_min, m.worst_staleness_max, true};
+  Validation v{m.episode_return.mean, m.episode_return.std / std::sqrt(std::max(1, m.episodes)), m.episode_return_min,
+               m.worst_staleness_max, true};
   if (guard_) v.passed = passes_guard(v.worst_return, gs_validation_.r);
   if (guard_staleness_) {
     v.passed = v.passed && passes_staleness_guard(v.worst_staleness, gs_validation_.worst_staleness);
@@ -172,6 +173,46 @@ void EvalMarks::append(const EvalMetrics& m, int64_t env_steps, double train_sec
   std::ofstream(path_, std::ios::app) << fmt::format(
       "{},{:.3f},{},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.3f}\n", env_steps, train_seconds, m.policy, m.episodes,
       m.episode_return.mean, m.episode_return.std, m.worst_staleness_max, m.disconnection_pct.mean, m.seconds);
+}
+
+namespace {
+
+nlohmann::json track_json(const KeepBest::Track& t) {
+  return nlohmann::json{{"env_steps", t.kept.env_steps},     {"validation_r_avg", t.kept.r},
+                        {"validation_se", t.kept.se},        {"best_env_steps", t.best.env_steps},
+                        {"best_validation_r_avg", t.best.r}, {"best_validation_se", t.best.se}};
+}
+
+KeepBest::Track track_of(const nlohmann::json& j) {
+  KeepBest::Track t;
+  // A best.json with the kept mark alone: it is the best.
+  t.kept = {j.at("env_steps").get<int64_t>(), j.at("validation_r_avg").get<double>(), j.value("validation_se", 0.0)};
+  t.best = {j.value("best_env_steps", t.kept.env_steps), j.value("best_validation_r_avg", t.kept.r),
+            j.value("best_validation_se", t.kept.se)};
+  return t;
+}
+
+}  // namespace
+
+void KeepBest::save(const std::string& path, const TrainConfig& cfg) const {
+  auto j = track_json(in_force());
+  j["tolerance_se"] = kKeepBestTolerance;
+  j["validation_seed"] = cfg.validation_seed;
+  j["guard"] = cfg.keep_best_guard;
+  j["guard_staleness"] = cfg.keep_best_guard_staleness;
+  j["passed"] = any_passed();
+  j["guarded"] = track_json(guarded);  // an empty track is written with env_steps -1
+  j["all"] = track_json(all);
+  atomic_write_text(path, j.dump() + "\n");
+}
+
+KeepBest KeepBest::load(const std::string& path) {
+  std::ifstream in(path);
+  const auto j = nlohmann::json::parse(in);
+  KeepBest keep;
+  keep.all = track_of(j.contains("all") ? j.at("all") : j);
+  keep.guarded = j.contains("guarded") ? track_of(j.at("guarded")) : keep.all;
+  return keep;
 }
 
 }  // namespace galopp

@@ -62,7 +62,7 @@ class EvalMarks {
 
 // keep_best's rule: the run keeps the latest mark whose validation R_avg is within
 // kKeepBestTolerance standard errors of the difference from the best mark's. Picking the
-// maximum alone picks on noise: on an H200 (docs/results/learning_h200_session9) open_room
+// maximum alone picks on noise: on an H200 (docs/results/learning/popart_keep_best) open_room
 // seed 2 kept its 15M mark over its 30M one by 0.3 standard errors of 50 validation episodes,
 // and the 15M policy had a looping episode (-160M) in the evaluation that the 30M one has not.
 // A later mark is trained longer with a smaller learning rate and entropy; it gives way only
@@ -80,7 +80,7 @@ bool passes_guard(double worst_return, double gs_mean_return);
 // keep_best_guard_staleness's further test: the worst staleness of the validation episodes (max
 // over them) at most GS's on the same episodes, target 2's second half. It is for open_room,
 // whose argmax policy can leave a corner cell unseen for a whole episode without any episode
-// near 2 x GS: the thirtieth session's H100 run (docs/results/main_cuda_h100_session30) left
+// near 2 x GS: an H100 run of seed 1 without it (docs/results/learning/staleness_guard) left
 // cells (25, 6) and (26, 4) unseen from the start in 2 of 100 episodes (worst staleness 400,
 // GS's 323) while its worst episode was 0.94 x GS's mean; its marks at 17.5M and 20M had 84 and 119.
 bool passes_staleness_guard(double worst_staleness, double gs_worst_staleness);
@@ -106,6 +106,13 @@ class KeepBest {
   // Takes a new mark; true when it becomes the kept one (its policy is to be exported). The kept
   // mark changes only to the mark offered, so one exported policy always holds it.
   bool offer(const Mark& m);
+
+  // run_dir/best.json: the kept mark and the best one of the rule in force, with the rule's
+  // settings, and both tracks for a resume. Written atomically.
+  void save(const std::string& path, const TrainConfig& cfg) const;
+  // The tracks of a best.json (the ones it has: a file without the guard's tracks records one
+  // rule, under which every mark passes, so the tracks are equal).
+  static KeepBest load(const std::string& path);
 };
 
 }  // namespace galopp

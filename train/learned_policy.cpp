@@ -1,6 +1,6 @@
 #include "train/learned_policy.h"
 
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 namespace galopp {
 

@@ -4,9 +4,25 @@
 #include <string>
 #include <variant>
 
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 namespace galopp {
+
+NetShape net_shape(const TrainConfig& cfg, const EnvDims& d, bool on_cuda) {
+  return NetShape{d.num_agents,
+                  d.window,
+                  d.height,
+                  d.width,
+                  d.episode_length,
+                  cfg.shared_actor,
+                  cfg.conv != "direct",  // auto: dense, measured faster on both backends
+                  cfg.gcn_mix == "broadcast" || (cfg.gcn_mix == "auto" && !on_cuda),
+                  cfg.actor_input == "concat",
+                  cfg.action_mask == "blocked",
+                  cfg.actor_last_action,
+                  cfg.hidden1,
+                  cfg.hidden2};
+}
 
 namespace nn = torch::nn;
 
@@ -191,6 +207,12 @@ torch::Tensor GaloppNetImpl::blocked_moves(const torch::Tensor& obs) {
 torch::Tensor GaloppNetImpl::mask_logits(const torch::Tensor& logits, const torch::Tensor& obs) const {
   if (!shape_.mask_blocked) return logits;
   return logits.masked_fill(blocked_moves(obs), kMaskedLogit);
+}
+
+void load_parameters(GaloppNet& to, const GaloppNet& from) {
+  torch::NoGradGuard no_grad;
+  auto src = from->named_parameters();
+  for (auto& p : to->named_parameters()) p.value().copy_(src[p.key()]);
 }
 
 }  // namespace galopp

@@ -11,6 +11,9 @@
 
 #include <torch/torch.h>
 
+#include "kernels/env_core.h"
+#include "train/train_config.h"
+
 namespace galopp {
 
 struct NetShape {
@@ -42,6 +45,9 @@ struct NetShape {
   // 500 and 256). See the train keys hidden1 and hidden2.
   int hidden1 = 500, hidden2 = 256;
 };
+
+// The network the train keys ask for over an env of dims d (on_cuda: the keys' auto choices).
+NetShape net_shape(const TrainConfig& cfg, const EnvDims& d, bool on_cuda);
 
 // A convolution as a dense matrix. For a layer with kernel k, stride s, padding p on a
 // C_in x H x W input (C_out x Ho x Wo output), placement [k*k, Ho*Wo*H*W] holds 1 where kernel
@@ -124,5 +130,8 @@ class GaloppNetImpl : public torch::nn::Module {
   torch::nn::Linear critic1{nullptr}, critic2{nullptr}, critic3{nullptr};
 };
 TORCH_MODULE(GaloppNet);
+
+// The parameters of from (a network of the same shape, e.g. a loaded policy) into to.
+void load_parameters(GaloppNet& to, const GaloppNet& from);
 
 }  // namespace galopp

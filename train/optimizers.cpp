@@ -106,4 +106,62 @@ void FusedAdam::advance_host_steps(torch::optim::Adam& opt) {
   }
 }
 
+GuardedAdam::GuardedAdam(torch::optim::Adam& adam, bool fused, double max_grad_norm, const torch::Device& device)
+    : adam_(adam), fused_on_(fused), max_grad_norm_(max_grad_norm) {
+  const auto f64 = torch::dtype(torch::kFloat64).device(device);
+  lr_ = torch::full({}, static_cast<torch::optim::AdamOptions&>(adam.param_groups()[0].options()).lr(),
+                    torch::dtype(torch::kFloat32).device(device));
+  sums_ = torch::zeros({6}, f64);
+  first_bad_ = torch::full({}, -1.0, f64);
+  slot_ = torch::zeros({}, f64);
+}
+
+void GuardedAdam::begin_phase(double lr) {
+  for (auto& group : adam_.param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+  lr_.fill_(lr);
+  sums_.zero_();
+  first_bad_.fill_(-1.0);
+  slot_.zero_();
+}
+
+void GuardedAdam::step(std::vector<torch::Tensor>& grads,
+                       const std::function<torch::Tensor(const torch::Tensor& norm)>& row) {
+  // One multi-tensor kernel for the per-parameter norms, one for the scaling.
+  const auto norm = torch::stack(at::_foreach_norm(grads, 2)).norm(2);
+  const auto finite = torch::isfinite(norm);
+  const auto ok = finite & (first_bad_ < 0);
+  const auto coef = torch::where(ok, (max_grad_norm_ / (norm + 1e-6)).clamp_max(1.0), torch::zeros_like(norm));
+  at::_foreach_mul_(grads, coef);
+  const auto skip = torch::logical_not(ok).to(torch::kFloat32);
+  if (fused_on_) {
+    fused_.step(adam_, lr_, skip);
+  } else {
+    foreach_adam_step(adam_, skip);
+  }
+  const auto r = row(norm);
+  sums_.add_(torch::where(ok, r, torch::zeros_like(r)));
+  first_bad_.copy_(torch::where(torch::logical_not(finite) & (first_bad_ < 0), slot_, first_bad_));
+  slot_.add_(1.0);
+}
+
+void GuardedAdam::after_step() {
+  if (fused_on_) FusedAdam::advance_host_steps(adam_);
+}
+
+std::vector<double> GuardedAdam::end_phase(int steps, int minibatches) {
+  const auto host = torch::cat({sums_, first_bad_.unsqueeze(0)}).cpu();
+  const auto* h = host.data_ptr<double>();
+  if (h[6] >= 0) {
+    // Minibatch `bad` and every later one stepped nothing on the device; their host step
+    // counts are taken back, so Adam's state is the one minibatch `bad` found.
+    const int bad = static_cast<int>(h[6]);
+    take_back_adam_steps(adam_, steps - bad);
+    throw std::runtime_error("non-finite gradient norm at epoch " + std::to_string(bad / minibatches) + ", minibatch " +
+                             std::to_string(bad % minibatches) +
+                             ": update stopped there (that minibatch and later ones changed nothing); the last good "
+                             "checkpoint is kept");
+  }
+  return std::vector<double>(h, h + 6);
+}
+
 }  // namespace galopp

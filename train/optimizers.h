@@ -6,6 +6,8 @@
 
 #include <torch/torch.h>
 
+#include <functional>
+#include <memory>
 #include <vector>
 
 namespace galopp {
@@ -37,6 +39,40 @@ class FusedAdam {
 
  private:
   std::vector<torch::Tensor> steps_;  // per parameter: 0-dim float32 on its device
+};
+
+// The learning phase's optimizer steps on the device, with no host read-back per minibatch
+// (so that a CUDA graph can replay one): the gradients clipped to max_grad_norm as
+// torch::nn::utils::clip_grad_norm_ clips them, Adam's step (fused or foreach), the sums of
+// the minibatches' logged values, and a guard: from the first minibatch of the phase whose
+// gradient norm is not finite on, the steps change nothing on the device (weights, moments,
+// device step counts), and end_phase() stops the update there, naming that minibatch.
+class GuardedAdam {
+ public:
+  GuardedAdam(torch::optim::Adam& adam, bool fused, double max_grad_norm, const torch::Device& device);
+  // A phase's start: its learning rate (on the host and in the device tensor the fused step
+  // reads), the sums zeroed.
+  void begin_phase(double lr);
+  // One minibatch: grads clipped in place and Adam's step; row(norm), [6] float64, is added to
+  // the sums where the step was taken.
+  void step(std::vector<torch::Tensor>& grads, const std::function<torch::Tensor(const torch::Tensor& norm)>& row);
+  // On the host after each step (replayed or not): the fused step's host step counts.
+  void after_step();
+  // The phase's sums (one read-back). When a minibatch was not finite: its steps and every later
+  // one's are taken back from the host step counts, and a runtime_error names its epoch and
+  // minibatch (of `minibatches` per epoch, `steps` in all).
+  std::vector<double> end_phase(int steps, int minibatches);
+  // After a load: the fused step's device step counts are read from the host counts again.
+  void reset() { fused_.reset(); }
+
+ private:
+  torch::optim::Adam& adam_;
+  bool fused_on_;
+  double max_grad_norm_;
+  FusedAdam fused_;
+  // At fixed addresses (a graph reads them): learning rate, sums, first non-finite minibatch,
+  // minibatch counter.
+  torch::Tensor lr_, sums_, first_bad_, slot_;
 };
 
 }  // namespace galopp

@@ -2,7 +2,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "vecenv/files.h"
+#include "common/files.h"
 
 namespace galopp {
 

@@ -16,8 +16,8 @@
 #include <thread>
 #include <vector>
 
-#include "vecenv/errors.h"
-#include "vecenv/files.h"
+#include "common/errors.h"
+#include "common/files.h"
 
 extern char** environ;
 

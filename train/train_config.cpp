@@ -2,9 +2,9 @@
 
 #include <algorithm>
 
+#include "common/config_keys.h"
+#include "common/errors.h"
 #include "vecenv/config.h"
-#include "vecenv/config_keys.h"
-#include "vecenv/errors.h"
 
 namespace galopp {
 namespace {
@@ -93,7 +93,8 @@ void TrainConfig::validate(const std::string& source) const {
   check_range("reward_tail_coef", reward_tail_coef, 0.0, 100.0, source);
   check_range("value_norm_window", value_norm_window, 0, 1 << 30, source);
   if (popart && !value_norm) {
-    throw ValueError(source + ": popart rescales the critic's output for the value normalizer; it needs value_norm: true");
+    throw ValueError(source +
+                     ": popart rescales the critic's output for the value normalizer; it needs value_norm: true");
   }
   check_range("lr", lr, 0.0, 1.0, source);
   check_range("clip", clip, 1e-6, 10.0, source);
@@ -193,6 +194,28 @@ SplitOverrides split_overrides(const std::vector<std::string>& overrides, const 
     }
   }
   return out;
+}
+
+void check_run_shape(const TrainConfig& cfg, int episode_length, int world) {
+  if (cfg.num_envs % world != 0) {
+    throw ValueError("num_envs = " + std::to_string(cfg.num_envs) +
+                     " must be a multiple of WORLD_SIZE = " + std::to_string(world));
+  }
+  if (episode_length % cfg.rollout_steps != 0) {
+    throw ValueError("rollout_steps = " + std::to_string(cfg.rollout_steps) + " must divide episode_length = " +
+                     std::to_string(episode_length) + " (updates align with episode boundaries)");
+  }
+}
+
+double learner_reward_scale(const TrainConfig& cfg, const std::vector<int>& free_cells, const std::string& map) {
+  const auto [fewest, most] = std::minmax_element(free_cells.begin(), free_cells.end());
+  if (cfg.reward_scale == 0 && *fewest != *most) {
+    throw ValueError("reward_scale = 0 (1 / free cells) needs maps of one free-cell count; map = " + map +
+                     " gives a pool of " + std::to_string(free_cells.size()) + " maps with " + std::to_string(*fewest) +
+                     " to " + std::to_string(*most) +
+                     " free cells: set reward_scale (e.g. 1 / the mean free-cell count)");
+  }
+  return cfg.reward_scale > 0 ? cfg.reward_scale : 1.0 / free_cells.front();
 }
 
 }  // namespace galopp

@@ -1,5 +1,5 @@
 // TrainConfig: every MAPPO hyper-parameter with its documented default (docs/TRAINING.md). The
-// defaults are the recipe measured in docs/results/learning_h100 (cadence, lr, entropy, actor input).
+// defaults are the recipe measured in docs/results/learning/recipe (cadence, lr, entropy, actor input).
 // Loaded from the `train:` section of a YAML file and from `key=value` overrides.
 #pragma once
 
@@ -18,17 +18,17 @@ struct TrainConfig {
                                        // the envs' episodes are spread over all phases instead of lock step
   // Returns and advantages.
   double gamma = 0.99;
-  double gae_lambda = 0.95;    // 1.0 gives the paper's G - V
-  double reward_scale = 0.0;   // reward multiplier; 0: 1 / (free cells), i.e. reward = -mean staleness
+  double gae_lambda = 0.95;       // 1.0 gives the paper's G - V
+  double reward_scale = 0.0;      // reward multiplier; 0: 1 / (free cells), i.e. reward = -mean staleness
   double reward_tail_coef = 0.0;  // > 0: the learner's reward also holds this times (free cells) times the
                                   // env's most negative R (its stalest cell); the env's reward, the logs
                                   // and every evaluation stay the paper's
-  bool value_norm = true;      // critic learns normalized returns (running mean/std)
-  int value_norm_window = 0;   // 0: the moments of every return of the run; W > 0: an exponential
-                               // moving average over about W updates (weight 1/W for each new batch)
-  bool popart = false;         // when the normalizer's moments change, rescale the critic's output
-                               // layer so that its denormalized predictions stay the same (PopArt)
-  bool advantage_norm = true;  // per-minibatch advantage normalization
+  bool value_norm = true;         // critic learns normalized returns (running mean/std)
+  int value_norm_window = 0;      // 0: the moments of every return of the run; W > 0: an exponential
+                                  // moving average over about W updates (weight 1/W for each new batch)
+  bool popart = false;            // when the normalizer's moments change, rescale the critic's output
+                                  // layer so that its denormalized predictions stay the same (PopArt)
+  bool advantage_norm = true;     // per-minibatch advantage normalization
   // PPO.
   double lr = 2e-3;
   std::string lr_schedule = "linear";  // linear decay to 0, or constant
@@ -91,13 +91,13 @@ struct TrainConfig {
   // staleness (max over the episodes) is above GS's on the same episodes (issue 15's target 2;
   // with or without keep_best_guard); no effect without keep_best.
   bool keep_best_guard_staleness = false;
-  std::string tensorboard = "auto";    // TensorBoard scalars in run_dir while the run goes (python3 -m
-                                       // galopp.tensorboard, started and stopped by galopp train): on,
-                                       // off, or auto (on when python3 can import the follower; no wait)
-  bool profile = false;                // synchronize around phases to log env / inference / learn time
-  int trace_update = 0;                // > 0: record that update with the torch (Kineto) profiler:
-                                       // run_dir/trace_update_<k>.json (chrome trace) and
-                                       // run_dir/kernels_update_<k>.txt (time by kernel / op)
+  std::string tensorboard = "auto";  // TensorBoard scalars in run_dir while the run goes (python3 -m
+                                     // galopp.tensorboard, started and stopped by galopp train): on,
+                                     // off, or auto (on when python3 can import the follower; no wait)
+  bool profile = false;              // synchronize around phases to log env / inference / learn time
+  int trace_update = 0;              // > 0: record that update with the torch (Kineto) profiler:
+                                     // run_dir/trace_update_<k>.json (chrome trace) and
+                                     // run_dir/kernels_update_<k>.txt (time by kernel / op)
 
   void set(const std::string& key, const std::string& value, const std::string& source);
   void apply_overrides(const std::vector<std::string>& overrides, const std::string& source);
@@ -118,5 +118,14 @@ struct SplitOverrides {
   std::vector<std::string> env, train;
 };
 SplitOverrides split_overrides(const std::vector<std::string>& overrides, const std::string& command);
+
+// The checks that need the env and the process group: num_envs a multiple of the ranks
+// (world), rollout_steps a divisor of the episode (updates align with episode boundaries).
+void check_run_shape(const TrainConfig& cfg, int episode_length, int world);
+
+// The learner's reward multiplier: reward_scale, or with 0 one over the free cells of the maps
+// (one number for every env: refused for a pool whose maps differ in free cells, a random
+// pool, where it would be map 0's for all). map: the env key, for the message.
+double learner_reward_scale(const TrainConfig& cfg, const std::vector<int>& free_cells, const std::string& map);
 
 }  // namespace galopp

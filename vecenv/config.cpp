@@ -5,8 +5,8 @@
 #include <fstream>
 #include <sstream>
 
-#include "vecenv/config_keys.h"
-#include "vecenv/errors.h"
+#include "common/config_keys.h"
+#include "common/errors.h"
 
 namespace galopp {
 namespace {

@@ -1,7 +1,7 @@
 // CPU backend: a loop over environments, split across a thread pool; each environment runs
 // the shared rules of kernels/env_core.h serially.
 #include "vecenv/backend.h"
-#include "vecenv/thread_pool.h"
+#include "common/thread_pool.h"
 
 namespace galopp {
 namespace {

@@ -5,8 +5,8 @@
 #include <chrono>
 #include <cmath>
 
-#include "vecenv/errors.h"
-#include "vecenv/progress.h"
+#include "common/errors.h"
+#include "common/progress.h"
 
 namespace galopp {
 

@@ -8,7 +8,7 @@
 #include <sstream>
 
 #include "kernels/rules.h"
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 #ifdef GALOPP_HAVE_OPENCV
 #include <opencv2/imgcodecs.hpp>

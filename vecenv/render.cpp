@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 namespace galopp {
 

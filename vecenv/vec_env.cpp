@@ -4,7 +4,7 @@
 
 #include <thread>
 
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 namespace galopp {
 

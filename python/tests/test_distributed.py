@@ -73,7 +73,7 @@ def test_torchrun_starts_gloo_ranks(tmp_path):
 
 
 def test_a_group_of_one_learns_to_the_bit_what_one_process_learns(tmp_path):
-    """A process group of one rank (Gloo here, NCCL in scripts/gpu_dist_check.sh) adds only
+    """A process group of one rank (Gloo here, NCCL in scripts/gpu.sh test) adds only
     identity collectives: its moments use the formula of one process, so 12 updates of 8
     Adam steps end with the same parameters to the bit (two formulas of the same moments
     differ in the last bits, and the Adam steps amplify that within a few updates)."""

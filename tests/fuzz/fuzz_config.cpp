@@ -3,7 +3,7 @@
 #include <string>
 
 #include "vecenv/config.h"
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   try {

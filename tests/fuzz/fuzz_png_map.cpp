@@ -2,7 +2,7 @@
 #include <cstdint>
 #include <string>
 
-#include "vecenv/errors.h"
+#include "common/errors.h"
 #include "vecenv/maps.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

@@ -11,7 +11,7 @@ RUNS=${1:-1000000}
 OUT=${FUZZ_BUILD:-build-fuzz}
 mkdir -p "$OUT" tests/fuzz/crashes
 flags=(-std=c++17 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -I.)
-core=(vecenv/config.cpp vecenv/config_keys.cpp vecenv/maps.cpp)
+core=(vecenv/config.cpp common/config_keys.cpp vecenv/maps.cpp)
 targets=(ascii_map:ascii pgm_map:pgm config:config)
 for t in "${targets[@]}"; do
   bin=${t%%:*}

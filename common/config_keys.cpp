@@ -1,4 +1,4 @@
-#include "vecenv/config_keys.h"
+#include "common/config_keys.h"
 
 #include <algorithm>
 #include <cmath>
@@ -10,7 +10,7 @@
 
 #include <fstream>
 
-#include "vecenv/errors.h"
+#include "common/errors.h"
 
 namespace galopp::config {
 
@@ -150,6 +150,17 @@ std::string read_text_file(const std::string& path, const std::string& what) {
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
+}
+
+std::vector<std::pair<std::string, std::string>> yaml_lines(const std::string& text) {
+  std::vector<std::pair<std::string, std::string>> out;
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto colon = line.find(": ");
+    if (colon != std::string::npos) out.emplace_back(line.substr(0, colon), line.substr(colon + 2));
+  }
+  return out;
 }
 
 }  // namespace galopp::config

@@ -117,4 +117,8 @@ std::string to_yaml(const std::vector<Key<Config>>& keys, const Config& cfg, con
   }
 // clang-format on
 
+// The "key: value" lines of a flat YAML text, as EnvConfig::to_yaml and TrainConfig::to_yaml
+// write them (a checkpoint's saved configs), in their order.
+std::vector<std::pair<std::string, std::string>> yaml_lines(const std::string& text);
+
 }  // namespace galopp::config

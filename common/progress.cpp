@@ -1,6 +1,5 @@
-#include "vecenv/progress.h"
+#include "common/progress.h"
 
-#include <fmt/format.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -10,8 +9,13 @@ namespace galopp {
 std::string format_duration(double s) {
   if (s < 0 || s > 1e7) return "?";
   const int total = static_cast<int>(s + 0.5);
-  if (total >= 3600) return fmt::format("{}h{:02}m", total / 3600, (total / 60) % 60);
-  return fmt::format("{}m{:02}s", total / 60, total % 60);
+  char buf[32];
+  if (total >= 3600) {
+    std::snprintf(buf, sizeof buf, "%dh%02dm", total / 3600, (total / 60) % 60);
+  } else {
+    std::snprintf(buf, sizeof buf, "%dm%02ds", total / 60, total % 60);
+  }
+  return buf;
 }
 
 Progress::Progress(std::string label, int64_t total, std::string unit, bool enabled)
@@ -44,9 +48,9 @@ void Progress::draw(int64_t done, const std::string& extra, bool last) {
   constexpr int kWidth = 24;
   std::string bar(kWidth, ' ');
   for (int i = 0; i < static_cast<int>(frac * kWidth + 1e-9) && i < kWidth; ++i) bar[i] = '#';
-  fmt::print(stderr, "{}{} [{}] {:3.0f}% {:.3g} {}/s elapsed {} ETA {} {}{}", tty_ ? "\r" : "", label_, bar,
-             100.0 * frac, rate, unit_, format_duration(elapsed), last ? "0m00s" : format_duration(eta), extra,
-             (last || !tty_) ? "\n" : "");
+  std::fprintf(stderr, "%s%s [%s] %3.0f%% %.3g %s/s elapsed %s ETA %s %s%s", tty_ ? "\r" : "", label_.c_str(),
+               bar.c_str(), 100.0 * frac, rate, unit_.c_str(), format_duration(elapsed).c_str(),
+               last ? "0m00s" : format_duration(eta).c_str(), extra.c_str(), (last || !tty_) ? "\n" : "");
   std::fflush(stderr);
 }
 

@@ -1,4 +1,4 @@
-#include "vecenv/thread_pool.h"
+#include "common/thread_pool.h"
 
 namespace galopp {
 

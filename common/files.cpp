@@ -1,4 +1,4 @@
-#include "vecenv/files.h"
+#include "common/files.h"
 
 #include <dirent.h>
 #include <sys/stat.h>
