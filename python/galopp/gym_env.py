@@ -65,12 +65,14 @@ def check_actions(actions, shape, where, what, position):
     expected = f"an integer in 0..{NUM_ACTIONS - 1}"
     if isinstance(actions, torch.Tensor):
         t = actions.detach().cpu()
-        a = (t.double() if t.is_floating_point() else t).numpy()
+        a = (t.double() if t.is_floating_point() else t).numpy()  # bfloat16 has no numpy dtype
+        dtype = str(t.dtype)
     else:
         try:
             a = np.asarray(actions)
         except (TypeError, ValueError) as e:  # a ragged list
             raise ValueError(f"{where}: {what} {actions!r} is not an array of shape {tuple(shape)} ({e})") from None
+        dtype = str(a.dtype)
     if a.shape != tuple(shape):
         if not shape:
             wanted = f"a scalar ({expected})"
@@ -91,7 +93,7 @@ def check_actions(actions, shape, where, what, position):
             return is_int(v) or (isinstance(v, (float, np.floating)) and float(v).is_integer())
         index = next((i for i in np.ndindex(a.shape) if not integral(a[i])), (0,) * a.ndim)
         raise TypeError(f"{where}: action {_shown(a[index])} for {position(index)} is not {expected}"
-                        + ("" if a.dtype == object else f" ({a.dtype} actions: pass an integer array)"))
+                        + ("" if a.dtype == object else f" ({dtype} actions: pass an integer array)"))
     bad = (a_int < 0) | (a_int >= NUM_ACTIONS)
     if bad.any():
         index = tuple(int(i) for i in np.argwhere(bad)[0])
