@@ -7,8 +7,8 @@ copy bandwidth and the step kernel, plus the shipped maps at N = 4.
         [--envs 1024,4096,16384] [--seconds 1] [--max-gib 40] [--out bench/results]
     python3 bench/env_scaling.py --device cpu --threads 1,2 --envs 64,256   # agent-steps/s per core
 
-A point whose env buffers would take more than --max-gib of memory (galopp bench's bytes per env
-times E, estimated from a small run) is skipped and listed as such. Writes
+A point whose env buffers would take more than --max-gib of memory (the bytes per env that
+galopp bench reports, from 1 to 16 envs, times E) is skipped and listed as such. Writes
 OUT/env_scaling_<device>_<date>_<card>.json (card, date, commit, every point) and prints the table.
 """
 import argparse
@@ -79,8 +79,10 @@ def main(argv=None):
 
     rows, header = [], None
     for label, sets, n in points(args):
-        probe = bench(binary, args.device, [1], [1], 0.01, sets)  # bytes per env, card, kernel
-        per_env = probe["results"][0]["memory_bytes_per_env"]
+        # The env buffers' bytes per env: the growth from 1 to 16 envs (the map pool and the
+        # tables are shared by every env, so bytes / E at E = 1 would count them as one env's).
+        probe = bench(binary, args.device, [1, 16], [1], 0.01, sets)["results"]
+        per_env = (16 * probe[1]["memory_bytes_per_env"] - probe[0]["memory_bytes_per_env"]) / 15
         fit = [e for e in envs if e * per_env <= args.max_gib * 2**30]
         for e in sorted(set(envs) - set(fit)):
             rows.append({"map": label, "num_agents": n, "num_envs": e, "skipped":
