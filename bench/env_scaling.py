@@ -77,53 +77,61 @@ def main(argv=None):
     threads = [int(s) for s in args.threads.split(",") if s] if args.device == "cpu" else [1]
     binary = galopp_binary(args.galopp)
 
-    rows, header = [], None
-    for label, sets, n in points(args):
-        # The env buffers' bytes per env: the growth from 1 to 16 envs (the map pool and the
-        # tables are shared by every env, so bytes / E at E = 1 would count them as one env's).
-        probe = bench(binary, args.device, [1, 16], [1], 0.01, sets)["results"]
-        per_env = (16 * probe[1]["memory_bytes_per_env"] - probe[0]["memory_bytes_per_env"]) / 15
-        fit = [e for e in envs if e * per_env <= args.max_gib * 2**30]
-        for e in sorted(set(envs) - set(fit)):
-            rows.append({"map": label, "num_agents": n, "num_envs": e, "skipped":
-                         f"{e * per_env / 2**30:.0f} GiB of env buffers > --max-gib {args.max_gib:g}"})
-        if not fit:
-            continue
-        doc = bench(binary, args.device, fit, threads, args.seconds, sets)
-        header = header or {k: doc.get(k) for k in ("card", "date", "commit", "device", "copy_bandwidth_bytes_per_s",
-                                                    "step_kernel")}
-        bw = doc.get("copy_bandwidth_bytes_per_s") or 0
-        for r in doc["results"]:
-            rows.append({"map": label, "num_agents": n, "num_envs": r["num_envs"], "threads": r["threads"],
-                         "env_steps_per_s": r["env_steps_per_s"], "agent_steps_per_s": r["agent_steps_per_s"],
-                         "agent_steps_per_s_per_core": r["agent_steps_per_s"] / r["threads"],
-                         "step_bytes_per_env": r["step_bytes_per_env"],
-                         "share_of_copy_bandwidth": r["achieved_bytes_per_s"] / bw if bw else None,
-                         "memory_bytes_per_env": r["memory_bytes_per_env"], "step_kernel": doc.get("step_kernel")})
-        print(f"env_scaling: {label}, N = {n}: done", file=sys.stderr, flush=True)
-
     gpu = args.device.startswith("cuda")
-    print(f"card: {header['card']} | commit {header['commit']} | {header['date']}"
-          + (f" | D2D copy {header['copy_bandwidth_bytes_per_s'] / 1e9:.0f} GB/s | kernel {header['step_kernel']}"
-             if gpu else ""))
-    cols = "| map | N | E | env-steps/s | agent-steps/s | bytes/step | " + ("of D2D |" if gpu else "threads | per core |")
-    print(cols)
-    print("|" + "---|" * (cols.count("|") - 1))
-    for r in rows:
+    rows, header, path = [], None, None
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def show(r):
         if "skipped" in r:
-            print(f"| {r['map']} | {r['num_agents']} | {r['num_envs']} | skipped: {r['skipped']} |")
-            continue
+            print(f"| {r['map']} | {r['num_agents']} | {r['num_envs']} | skipped: {r['skipped']} |", flush=True)
+            return
         tail = (f"{100 * r['share_of_copy_bandwidth']:.1f}% |" if gpu else
                 f"{r['threads']} | {r['agent_steps_per_s_per_core'] / 1e6:.2f}M |")
         print(f"| {r['map']} | {r['num_agents']} | {r['num_envs']} | {r['env_steps_per_s'] / 1e6:.2f}M | "
-              f"{r['agent_steps_per_s'] / 1e6:.2f}M | {r['step_bytes_per_env']:.0f} | {tail}")
-    card = re.sub(r"[^A-Za-z0-9]", "_", header["card"])[:40]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / f"env_scaling_{'cuda' if gpu else 'cpu'}_{datetime.date.today()}_{card}.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(dict(header, points=rows), indent=1) + "\n")
-    tmp.replace(path)
+              f"{r['agent_steps_per_s'] / 1e6:.2f}M | {r['step_bytes_per_env']:.0f} | {tail}", flush=True)
+
+    for label, sets, n in points(args):
+        # The env buffers' bytes per env: the growth from 1 to 16 envs (the map pool and the
+        # tables are shared by every env, so bytes / E at E = 1 would count them as one env's).
+        probe = bench(binary, args.device, [1, 16], [1], 0.01, sets)
+        per_env = (16 * probe["results"][1]["memory_bytes_per_env"] - probe["results"][0]["memory_bytes_per_env"]) / 15
+        if header is None:  # the table's head, once the card is known
+            header = {k: probe.get(k) for k in ("card", "date", "commit", "device", "step_kernel")}
+            header["copy_bandwidth_bytes_per_s"] = None
+            print(f"card: {header['card']} | commit {header['commit']} | {header['date']}"
+                  + (f" | kernel {header['step_kernel']}" if gpu else ""))
+            cols = "| map | N | E | env-steps/s | agent-steps/s | bytes/step | " + (
+                "of D2D |" if gpu else "threads | per core |")
+            print(cols)
+            print("|" + "---|" * (cols.count("|") - 1), flush=True)
+            card = re.sub(r"[^A-Za-z0-9]", "_", header["card"])[:40]
+            path = out / f"env_scaling_{'cuda' if gpu else 'cpu'}_{datetime.date.today()}_{card}.json"
+        fit = [e for e in envs if e * per_env <= args.max_gib * 2**30]
+        new = [{"map": label, "num_agents": n, "num_envs": e, "skipped":
+                f"{e * per_env / 2**30:.0f} GiB of env buffers > --max-gib {args.max_gib:g}"}
+               for e in sorted(set(envs) - set(fit))]
+        if fit:
+            doc = bench(binary, args.device, fit, threads, args.seconds, sets)
+            bw = doc.get("copy_bandwidth_bytes_per_s") or 0
+            header["copy_bandwidth_bytes_per_s"] = header["copy_bandwidth_bytes_per_s"] or bw or None
+            for r in doc["results"]:
+                new.append({"map": label, "num_agents": n, "num_envs": r["num_envs"], "threads": r["threads"],
+                            "env_steps_per_s": r["env_steps_per_s"], "agent_steps_per_s": r["agent_steps_per_s"],
+                            "agent_steps_per_s_per_core": r["agent_steps_per_s"] / r["threads"],
+                            "step_bytes_per_env": r["step_bytes_per_env"],
+                            "share_of_copy_bandwidth": r["achieved_bytes_per_s"] / bw if bw else None,
+                            "memory_bytes_per_env": r["memory_bytes_per_env"], "step_kernel": doc.get("step_kernel")})
+        new.sort(key=lambda r: r["num_envs"])
+        for r in new:
+            show(r)
+        rows += new
+        # Rewritten after every configuration, so that a cut run keeps what it measured.
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(dict(header, points=rows), indent=1) + "\n")
+        tmp.replace(path)
+    if header and gpu and header["copy_bandwidth_bytes_per_s"]:
+        print(f"D2D copy bandwidth {header['copy_bandwidth_bytes_per_s'] / 1e9:.0f} GB/s (read + write)")
     print(f"wrote {path}", file=sys.stderr)
 
 
