@@ -82,14 +82,17 @@ def main(argv=None):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
+    def rate(x):  # env-steps/s and agent-steps/s: M above a million, k below
+        return f"{x / 1e6:.2f}M" if x >= 1e6 else f"{x / 1e3:.1f}k"
+
     def show(r):
         if "skipped" in r:
             print(f"| {r['map']} | {r['num_agents']} | {r['num_envs']} | skipped: {r['skipped']} |", flush=True)
             return
         tail = (f"{100 * r['share_of_copy_bandwidth']:.1f}% |" if gpu else
-                f"{r['threads']} | {r['agent_steps_per_s_per_core'] / 1e6:.2f}M |")
-        print(f"| {r['map']} | {r['num_agents']} | {r['num_envs']} | {r['env_steps_per_s'] / 1e6:.2f}M | "
-              f"{r['agent_steps_per_s'] / 1e6:.2f}M | {r['step_bytes_per_env']:.0f} | {tail}", flush=True)
+                f"{r['threads']} | {rate(r['agent_steps_per_s_per_core'])} |")
+        print(f"| {r['map']} | {r['num_agents']} | {r['num_envs']} | {rate(r['env_steps_per_s'])} | "
+              f"{rate(r['agent_steps_per_s'])} | {r['step_bytes_per_env']:.0f} | {tail}", flush=True)
 
     for label, sets, n in points(args):
         # The env buffers' bytes per env: the growth from 1 to 16 envs (the map pool and the

@@ -5,6 +5,7 @@
 #include <cuda_runtime.h>
 #include <cub/block/block_reduce.cuh>
 
+#include <cstdlib>
 #include <stdexcept>
 #include <string>
 
@@ -155,12 +156,21 @@ int64_t image_bytes(const EnvDims& d) {
   return static_cast<int64_t>(d.num_agents) * d.cells() * static_cast<int64_t>(sizeof(float));
 }
 
-// The variant that steps envs of these dimensions: a staged one falls back to global memory
-// when the images do not fit in shared memory.
+// The static shared memory of a staged block beside its images (scratch, reduction storage).
+constexpr int kStaticSmem = 4096;
 
+// The variant that steps envs of these dimensions: a staged one falls back to global memory
+// when the images do not fit in a block's shared memory, and also when fewer than
+// stage_min_blocks (8) such blocks fit on a multiprocessor: there the images' shared memory,
+// not the work, bounds the envs an SM steps at once. Staged wherever they fit, images of 115 KB
+// (one block per SM: 30 x 30 with N = 32, 60 x 60 with N = 8, 120 x 120 with N = 2) stepped at
+// 2.7-3.9% of the copy bandwidth on an H200, 5-6x slower than in global memory; 8 blocks is the
+// smallest bound that keeps no such point (docs/results/perf/env_scaling).
 const StepVariant& step_variant(const CudaStepKernel& k, const EnvDims& d) {
   const StepVariant& chosen = kStepVariants[k.index];
-  if (!chosen.staged || image_bytes(d) <= k.max_dynamic_smem) return chosen;
+  const int64_t staged_block = image_bytes(d) + kStaticSmem;
+  const bool fits = image_bytes(d) <= k.max_dynamic_smem && staged_block * k.stage_min_blocks <= k.smem_per_sm;
+  if (!chosen.staged || fits) return chosen;
   for (const auto& v : kStepVariants) {
     if (!v.staged && v.threads == chosen.threads && v.min_blocks == chosen.min_blocks) return v;
   }
@@ -192,8 +202,14 @@ CudaStepKernel choose_cuda_step_kernel(const std::string& name) {
   int device = 0;
   cudaGetDevice(&device);
   cudaDeviceGetAttribute(&k.max_dynamic_smem, cudaDevAttrMaxSharedMemoryPerBlockOptin, device);
-  // Leave room for the static shared memory (scratch, reduction storage).
-  k.max_dynamic_smem -= 4096;
+  cudaDeviceGetAttribute(&k.smem_per_sm, cudaDevAttrMaxSharedMemoryPerMultiprocessor, device);
+  k.max_dynamic_smem -= kStaticSmem;  // leave room for the static shared memory
+  if (const char* b = std::getenv("GALOPP_CUDA_STAGE_MIN_BLOCKS"); b && *b) {
+    k.stage_min_blocks = std::atoi(b);
+    if (k.stage_min_blocks < 1 || k.stage_min_blocks > 64) {
+      throw std::invalid_argument(std::string("GALOPP_CUDA_STAGE_MIN_BLOCKS=") + b + ": expected an integer in 1..64");
+    }
+  }
   for (const auto& v : kStepVariants) {
     if (v.staged) cudaFuncSetAttribute(v.kernel, cudaFuncAttributeMaxDynamicSharedMemorySize, k.max_dynamic_smem);
   }

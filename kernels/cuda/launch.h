@@ -19,6 +19,10 @@ std::vector<std::string> cuda_step_kernel_names();
 struct CudaStepKernel {
   int index = 0;             // into cuda_step_kernel_names()
   int max_dynamic_smem = 0;  // bytes of dynamic shared memory a block may stage images in
+  int smem_per_sm = 0;       // bytes of shared memory of one multiprocessor
+  // A staged kernel is used only where this many of its blocks fit on one multiprocessor
+  // (GALOPP_CUDA_STAGE_MIN_BLOCKS; 1: wherever the images fit in a block's shared memory).
+  int stage_min_blocks = 8;
 };
 // The step kernel `name` (one of cuda_step_kernel_names(); std::invalid_argument naming
 // them otherwise), with the staged kernels' shared-memory limit set on the current device.
