@@ -71,7 +71,8 @@ find_package(Threads REQUIRED)
 
 # common: what every layer uses: errors, checked file writes, the progress line, the thread
 # pool, config-key tables (over yaml-cpp). No torch.
-add_library(galopp_common STATIC common/config_keys.cpp common/files.cpp common/progress.cpp common/thread_pool.cpp)
+add_library(galopp_common STATIC common/config_keys.cpp common/files.cpp common/lock.cpp common/progress.cpp
+                                 common/thread_pool.cpp)
 target_include_directories(galopp_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(galopp_common PUBLIC ${GALOPP_YAML} Threads::Threads)
 
@@ -110,7 +111,7 @@ endif()
 # around it; the machinery they call is in the files beside them.
 add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/value_norm.cpp
                                 train/runner.cpp train/cuda_graphs.cpp train/optimizers.cpp train/device.cpp
-                                train/profiling.cpp train/checkpoint.cpp train/run_log.cpp train/learned_policy.cpp
+                                train/profiling.cpp train/checkpoint.cpp train/archive_io.cpp train/run_log.cpp train/learned_policy.cpp
                                 train/eval_marks.cpp train/distributed.cpp train/tensorboard_follower.cpp)
 target_link_libraries(galopp_train PUBLIC galopp_vecenv)
 # CPU ranks started by `--nproc-per-node` run `python3 -m galopp.distributed` from this build.

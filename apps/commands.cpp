@@ -69,7 +69,8 @@ torch::Device parse_device(const std::string& s) {
 
 void ConfigArgs::add(CLI::App* app) {
   command = app->get_name();
-  app->add_option("--config", path, "YAML config file (env keys at the top level or under env:)");
+  app->add_option("--config", path, "YAML config file (env keys at the top level or under env:)")
+      ->check(CLI::ExistingFile);
   app->add_option("--set", overrides,
                   command == "train" ? "Config override key=value (env or train key; repeatable)"
                                      : "Config override key=value (env key; repeatable)");
@@ -90,7 +91,7 @@ TrainConfig ConfigArgs::load_train() const {
 void write_json(const std::string& path, const nlohmann::json& j) {
   if (path.empty()) return;
   if (!parent_directory(path).empty()) make_directories(parent_directory(path));
-  std::ofstream(path) << j.dump(2) << "\n";
+  atomic_write_text(path, j.dump(2) + "\n");
   std::cerr << "wrote " << path << "\n";
 }
 

@@ -71,6 +71,9 @@ int run_python_module(const std::string& verb, const std::vector<std::string>& r
 
 // Baseline names and the learned policy: galopp (most probable action) and galopp-sampled.
 PolicyFn make_policy(const std::string& name, const std::string& checkpoint, const torch::Device& device) {
+  if (name != "galopp" && name != "galopp-sampled" && name != "rs" && name != "rsec" && name != "gs") {
+    throw ValueError("policy '" + name + "': expected one of rs, rsec, gs, galopp, galopp-sampled");
+  }
   if (name == "galopp" || name == "galopp-sampled") {
     if (checkpoint.empty()) throw ValueError("policy '" + name + "' needs --checkpoint (a policy.pt or checkpoint.pt)");
     return learned_policy(load_policy(checkpoint, device), name == "galopp-sampled");
@@ -150,10 +153,20 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
   std::string eval_device = "cpu", eval_json, eval_checkpoint;
   eval->add_option("--policy", policies, "Policies: rs, rsec, gs, galopp, galopp-sampled (repeatable)")
       ->capture_default_str();
-  eval->add_option("--episodes", eval_opt.episodes, "Evaluation episodes n")->capture_default_str();
-  eval->add_option("--seed", eval_opt.seed, "Env seed (same for every policy)")->capture_default_str();
-  eval->add_option("--threads", eval_opt.num_threads, "CPU threads (0: all cores)")->capture_default_str();
-  eval->add_option("--max-envs", eval_opt.max_envs, "Envs stepped together")->capture_default_str();
+  eval->add_option("--episodes", eval_opt.episodes, "Evaluation episodes n")
+      ->check(CLI::Range(1, 1 << 20))
+      ->capture_default_str();
+  eval->add_option("--seed", eval_opt.seed, "Env seed (same for every policy)")
+      ->check(CLI::Validator(
+          [](std::string& v) { return v.find('-') == std::string::npos ? std::string() : "expected an integer >= 0"; },
+          "SEED >= 0"))
+      ->capture_default_str();
+  eval->add_option("--threads", eval_opt.num_threads, "CPU threads (0: all cores)")
+      ->check(CLI::Range(0, 1024))
+      ->capture_default_str();
+  eval->add_option("--max-envs", eval_opt.max_envs, "Envs stepped together")
+      ->check(CLI::Range(1, 1 << 24))
+      ->capture_default_str();
   eval->add_option("--device", eval_device, "cpu or cuda")->capture_default_str();
   eval->add_option("--json", eval_json, "Write results as JSON here");
   bool quiet = false;
@@ -175,13 +188,17 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
                    "Seconds of training: stop at the first episode boundary after it, export the policy and "
                    "evaluate it (the learning-rate schedule still spans total_env_steps)")
       ->check(CLI::NonNegativeNumber);
-  train->add_option("--stop-after", stop_after,
-                    "Stop (with a checkpoint at the next episode boundary) once this many env-steps are done; "
-                    "the schedule still spans total_env_steps");
-  train->add_option(
-      "--nproc-per-node", nproc,
-      "Start this many data-parallel ranks on this host (RANK, LOCAL_RANK, WORLD_SIZE, MASTER_ADDR/PORT): NCCL between "
-      "CUDA ranks, Gloo (python3 -m galopp.distributed) between CPU ranks");
+  train
+      ->add_option("--stop-after", stop_after,
+                   "Stop (with a checkpoint at the next episode boundary) once this many env-steps are done; "
+                   "the schedule still spans total_env_steps")
+      ->check(CLI::PositiveNumber);
+  train
+      ->add_option("--nproc-per-node", nproc,
+                   "Start this many data-parallel ranks on this host (RANK, LOCAL_RANK, WORLD_SIZE, MASTER_ADDR/PORT): "
+                   "NCCL between "
+                   "CUDA ranks, Gloo (python3 -m galopp.distributed) between CPU ranks")
+      ->check(CLI::Range(1, 1024));
   train->add_flag("--resume", resume, "Continue from run_dir/checkpoint.pt");
   train->add_flag("--quiet", train_quiet, "No progress line");
   train->add_flag("--no-eval", no_eval, "Skip the evaluation against the baselines after training");
@@ -193,10 +210,18 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
   std::vector<int> bench_envs = {1, 64, 1024}, bench_threads = {1, 2};
   std::string bench_device = "cpu", bench_out = std::string(GALOPP_SOURCE_DIR) + "/bench/results";
   double bench_seconds = 2.0;
-  bench->add_option("--envs", bench_envs, "Env counts E")->delimiter(',')->capture_default_str();
-  bench->add_option("--threads", bench_threads, "CPU thread counts")->delimiter(',')->capture_default_str();
+  bench->add_option("--envs", bench_envs, "Env counts E")
+      ->delimiter(',')
+      ->check(CLI::Range(1, 1 << 24))
+      ->capture_default_str();
+  bench->add_option("--threads", bench_threads, "CPU thread counts")
+      ->delimiter(',')
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
   bench->add_option("--device", bench_device, "cpu or cuda")->capture_default_str();
-  bench->add_option("--seconds", bench_seconds, "Timed seconds per point")->capture_default_str();
+  bench->add_option("--seconds", bench_seconds, "Timed seconds per point")
+      ->check(CLI::Range(1e-3, 3600.0))
+      ->capture_default_str();
   bench->add_option("--out", bench_out, "Results directory")->capture_default_str();
   bool list_kernels = false;
   bench->add_flag("--list-step-kernels", list_kernels,
@@ -210,9 +235,13 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
   int soak_envs = 1024, soak_check = 500;
   int64_t soak_steps = 10000000;
   soak->add_option("--device", soak_device, "cpu or cuda")->capture_default_str();
-  soak->add_option("--envs", soak_envs, "Env count E")->capture_default_str();
-  soak->add_option("--env-steps", soak_steps, "Total env-steps")->capture_default_str();
-  soak->add_option("--check-every", soak_check, "Steps between checks")->capture_default_str();
+  soak->add_option("--envs", soak_envs, "Env count E")->check(CLI::Range(1, 1 << 24))->capture_default_str();
+  soak->add_option("--env-steps", soak_steps, "Total env-steps")
+      ->check(CLI::Range(int64_t{1}, int64_t{1} << 50))
+      ->capture_default_str();
+  soak->add_option("--check-every", soak_check, "Steps between checks")
+      ->check(CLI::Range(1, 1 << 30))
+      ->capture_default_str();
   soak->add_option("--json", soak_json, "Write the result here");
 
   // fly: the Crazyflie executor, a separate program (galopp-fly, docs/HARDWARE.md) so that the
@@ -237,7 +266,27 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
     experiments.push_back(sub);
   }
 
-  CLI11_PARSE(app, argc, argv);
+  // A first word that is no option and no command: name the commands (CLI11 would say only that
+  // one is required).
+  if (argc > 1 && argv[1][0] != '-') {
+    std::string names;
+    bool known = false;
+    for (const auto* sub : app.get_subcommands([](const CLI::App*) { return true; })) {
+      names += (names.empty() ? "" : ", ") + sub->get_name();
+      known = known || sub->get_name() == argv[1];
+    }
+    if (!known) {
+      std::cerr << "galopp: unknown command '" << argv[1] << "': expected one of " << names << "\n";
+      return 2;
+    }
+  }
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // CLI11's message (an option out of its range names the option and the range); exit 2 as
+    // every refused input does, 0 for --help.
+    return app.exit(e) == 0 ? 0 : 2;
+  }
   if (*fly) {
     std::vector<std::string> args = {self_dir() + "galopp-fly"};
     for (const auto& a : fly->remaining()) args.push_back(a);

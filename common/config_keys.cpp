@@ -9,6 +9,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <fstream>
+#include <map>
 
 #include "common/errors.h"
 
@@ -78,16 +79,29 @@ namespace {
 
 using Pairs = std::vector<std::pair<std::string, std::string>>;
 
+// A key given twice in one mapping (YAML keeps the last silently): refused with both lines.
+void check_unique(std::map<std::string, int>& seen, const std::string& key, const YAML::Node& node,
+                  const std::string& source) {
+  const int line = node.Mark().line + 1;
+  const auto [it, fresh] = seen.emplace(key, line);
+  if (!fresh) {
+    throw ValueError("config " + source + ": key '" + key + "' is given twice (lines " + std::to_string(it->second) +
+                     " and " + std::to_string(line) + ")");
+  }
+}
+
 // The key: value pairs of one section's mapping (null: none).
 void read_section(const YAML::Node& node, const std::string& section, const std::string& source, Pairs* out) {
   if (node.IsNull()) return;
   if (!node.IsMap())
     throw ValueError("config " + source + ": section '" + section + "' must be a mapping of key: value");
+  std::map<std::string, int> seen;
   for (const auto& kv : node) {
     if (!kv.first.IsScalar()) {
       throw ValueError("config " + source + ": section '" + section + "' has a key that is not a plain name");
     }
     const std::string key = kv.first.as<std::string>();
+    check_unique(seen, key, kv.first, source);
     if (!kv.second.IsScalar())
       throw ValueError("config key '" + key + "'" + where(source) + ": expected a scalar value");
     out->emplace_back(key, kv.second.as<std::string>());
@@ -110,9 +124,11 @@ YamlSections yaml_sections(const std::string& text_in, const std::string& source
   Pairs top;
   bool env_section = false;
   try {
+    std::map<std::string, int> seen;
     for (const auto& kv : root) {
       if (!kv.first.IsScalar()) throw ValueError("config " + source + ": a top-level key is not a plain name");
       const std::string key = kv.first.as<std::string>();
+      check_unique(seen, key, kv.first, source);
       if (key == "env" || key == "train") {
         env_section = env_section || key == "env";
         read_section(kv.second, key, source, key == "env" ? &out.env : &out.train);

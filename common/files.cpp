@@ -1,13 +1,16 @@
 #include "common/files.h"
 
 #include <dirent.h>
+#include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <iterator>
 #include <stdexcept>
 
 namespace galopp {
@@ -51,20 +54,82 @@ std::string parent_directory(const std::string& path) {
   return slash == std::string::npos ? "" : path.substr(0, slash);
 }
 
+namespace {
+
+[[noreturn]] void fail(const std::string& what, const std::string& path, int err) {
+  throw std::runtime_error("cannot " + what + " " + path + ": " + std::strerror(err));
+}
+
+// GALOPP_FAIL_WRITES: the test hook of files.h.
+bool injected_failure(const std::string& path) {
+  const char* f = std::getenv("GALOPP_FAIL_WRITES");
+  return f && *f && path.find(f) != std::string::npos;
+}
+
+// Writes all of text to fd, then fsync; false with errno set when any of it fails.
+bool write_all(int fd, const std::string& text) {
+  size_t done = 0;
+  while (done < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return false;
+    done += static_cast<size_t>(n);
+  }
+  return true;
+}
+
+// The first line of an exception's message (torch's carry C++ frames after it).
+std::string first_line(const std::string& s) { return s.substr(0, s.find('\n')); }
+
+}  // namespace
+
 void atomic_write(const std::string& path, const std::function<void(const std::string& tmp_path)>& write) {
   const std::string tmp = path + ".tmp";
-  write(tmp);
+  try {
+    write(tmp);
+  } catch (const std::exception& e) {
+    ::unlink(tmp.c_str());
+    throw std::runtime_error("cannot write " + path + ": " + first_line(e.what()));
+  }
+  if (injected_failure(path)) {
+    ::unlink(tmp.c_str());
+    fail("write", path, ENOSPC);
+  }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    throw std::runtime_error("cannot rename " + tmp + " to " + path + ": " + std::strerror(errno));
+    const int err = errno;
+    ::unlink(tmp.c_str());
+    throw std::runtime_error("cannot rename " + tmp + " to " + path + ": " + std::strerror(err));
   }
 }
 
 void atomic_write_text(const std::string& path, const std::string& text) {
-  atomic_write(path, [&](const std::string& tmp) {
-    std::ofstream out(tmp, std::ios::trunc);
-    out << text;
-    if (!out.flush()) throw std::runtime_error("cannot write '" + tmp + "'");
-  });
+  const std::string tmp = path + ".tmp";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) fail("write", path, errno);
+  const bool ok = write_all(fd, text) && ::fsync(fd) == 0;
+  const int err = errno;
+  if (::close(fd) != 0 || !ok) {
+    ::unlink(tmp.c_str());
+    fail("write", path, ok ? errno : err);
+  }
+  atomic_write(path, [](const std::string&) {});  // the checks and the rename
+}
+
+void append_text(const std::string& path, const std::string& text) {
+  if (injected_failure(path)) fail("write", path, ENOSPC);
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+  if (fd < 0) fail("write", path, errno);
+  const bool ok = write_all(fd, text);
+  const int err = errno;
+  if (::close(fd) != 0 || !ok) fail("write", path, ok ? errno : err);
+}
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) fail("read", path, errno ? errno : ENOENT);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (in.bad()) fail("read", path, errno);
+  return bytes;
 }
 
 }  // namespace galopp

@@ -278,9 +278,8 @@ void Executor::land_all(bool emergency) {
     for (int attempt = 0; attempt < kLandAttempts && !down && !silent(i); ++attempt) {
       if (attempt > 0) note(fmt::format("drone {} not down yet at z = {:.3f}: land again", i, accepted_[i].z()));
       for (int r = 0; r < repeats; ++r) drones_[i]->land(opt_.arena.origin_m.z(), lim.land_duration_s);
-      down = wait(lim.land_duration_s + lim.arrival_timeout_s, [&] {
-        return silent(i) || accepted_[i].z() - opt_.arena.origin_m.z() < lim.landed_height_m;
-      });
+      down = wait(lim.land_duration_s + lim.arrival_timeout_s,
+                  [&] { return silent(i) || accepted_[i].z() - opt_.arena.origin_m.z() < lim.landed_height_m; });
     }
     if (silent(i)) {
       result_.silent_drones.push_back(i);
@@ -302,15 +301,23 @@ void Executor::land_all(bool emergency) {
 // ---- logs ------------------------------------------------------------------------------------
 void Executor::log_leg(const LegRecord& r) {
   result_.legs.push_back(r);
-  if (!csv_) return;
+  if (flight_log_.empty()) return;
+  std::string rows;
   for (size_t i = 0; i < r.predicted.size(); ++i) {
-    *csv_ << fmt::format("{:.3f},{},{},{},{},{},{},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{},{},{:.3f},{:.3f}\n",
-                         r.t_s, r.leg, r.grid_step, i,
-                         static_cast<int>(i) < env_cfg_.num_anchors ? "anchor" : "auxiliary", r.predicted[i].r,
-                         r.predicted[i].c, r.target[i].x(), r.target[i].y(), r.target[i].z(), r.measured[i].x(),
-                         r.measured[i].y(), r.measured[i].z(), r.flown[i].r, r.flown[i].c, r.vbat[i], r.duration_s);
+    rows += fmt::format("{:.3f},{},{},{},{},{},{},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{:.4f},{},{},{:.3f},{:.3f}\n",
+                        r.t_s, r.leg, r.grid_step, i,
+                        static_cast<int>(i) < env_cfg_.num_anchors ? "anchor" : "auxiliary", r.predicted[i].r,
+                        r.predicted[i].c, r.target[i].x(), r.target[i].y(), r.target[i].z(), r.measured[i].x(),
+                        r.measured[i].y(), r.measured[i].z(), r.flown[i].r, r.flown[i].c, r.vbat[i], r.duration_s);
   }
-  csv_->flush();
+  // A log that cannot be written does not stop a team in the air: it is said once, and the
+  // flight goes on without it.
+  try {
+    append_text(flight_log_, rows);
+  } catch (const std::exception& e) {
+    std::cerr << "galopp-fly: " << e.what() << ": the flight goes on without its log\n";
+    flight_log_.clear();
+  }
 }
 
 void Executor::write_summary() {
@@ -348,7 +355,7 @@ void Executor::write_summary() {
                             {"seed", opt_.seed},
                             {"legs", legs}};
   if (!parent_directory(opt_.summary).empty()) make_directories(parent_directory(opt_.summary));
-  std::ofstream(opt_.summary) << j.dump(1) << "\n";
+  atomic_write_text(opt_.summary, j.dump(1) + "\n");
 }
 
 // ---- the flight --------------------------------------------------------------------------------
@@ -396,9 +403,10 @@ FlightResult Executor::run() {
   if (opt_.dry_run) return dry_run();
   if (!opt_.flight_log.empty()) {
     if (!parent_directory(opt_.flight_log).empty()) make_directories(parent_directory(opt_.flight_log));
-    csv_ = std::make_unique<std::ofstream>(opt_.flight_log);
-    *csv_ << "t_s,leg,grid_step,drone,role,predicted_r,predicted_c,target_x,target_y,target_z,measured_x,measured_y,"
-             "measured_z,flown_r,flown_c,vbat_v,leg_duration_s\n";
+    atomic_write_text(opt_.flight_log,
+                      "t_s,leg,grid_step,drone,role,predicted_r,predicted_c,target_x,target_y,target_z,measured_x,"
+                      "measured_y,measured_z,flown_r,flown_c,vbat_v,leg_duration_s\n");
+    flight_log_ = opt_.flight_log;
   }
   const int n = env_cfg_.num_agents;
   const auto& lim = opt_.limits;

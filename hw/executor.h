@@ -146,7 +146,7 @@ class Executor {
   FlightResult result_;
   double t0_ = 0;
   bool aborting_ = false;
-  std::unique_ptr<std::ofstream> csv_;
+  std::string flight_log_;  // the flight log's path while it is written (empty: none)
 };
 
 }  // namespace galopp::hw

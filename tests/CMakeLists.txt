@@ -15,9 +15,9 @@ endif()
 gtest_discover_tests(test_vecenv DISCOVERY_TIMEOUT 120)
 
 # Trainer, one file per component (network, GAE / loss / optimizers, the trainer, checkpoints,
-# keep_best, CUDA graphs).
+# keep_best, CUDA graphs, checked writes and verified reads).
 add_executable(test_train test_train_network.cpp test_train_loss.cpp test_train_trainer.cpp test_train_checkpoint.cpp
-                          test_train_keep_best.cpp test_train_graphs.cpp)
+                          test_train_keep_best.cpp test_train_graphs.cpp test_train_files.cpp)
 target_link_libraries(test_train PRIVATE galopp_train GTest::gtest_main)
 gtest_discover_tests(test_train DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
 # Properties of single discovered tests (after the discovery's include file, which defines them):
@@ -46,6 +46,32 @@ foreach(cmd eval bench soak)
            COMMAND ${GALOPP_CLI_EXPECT} 2 "'lr'.*galopp ${cmd}"
                    $<TARGET_FILE:galopp> ${cmd} --set lr=0.1 --set map=small_room ${GALOPP_SHORT_${cmd}})
 endforeach()
+# Out-of-range options, a config that is no readable file, an unknown command or policy: exit 2
+# with a message that names the value (docs/RELIABILITY.md).
+foreach(bad "eval;--threads;100000" "eval;--threads;-1" "eval;--seed;-1" "eval;--max-envs;0" "eval;--episodes;0"
+        "train;--stop-after;-1" "train;--nproc-per-node;0" "bench;--envs;0" "soak;--check-every;0")
+  list(GET bad 0 cmd)
+  list(GET bad 1 opt)
+  list(GET bad 2 value)
+  string(REGEX REPLACE "^--" "" name "${opt}")
+  add_test(NAME Cli.${cmd}Refuses_${name}_${value}
+           COMMAND ${GALOPP_CLI_EXPECT} 2 "${opt}"
+                   $<TARGET_FILE:galopp> ${cmd} ${GALOPP_SHORT_${cmd}} ${opt} ${value} --set map=small_room)
+endforeach()
+add_test(NAME Cli.ConfigMustBeAReadableFile
+         COMMAND ${GALOPP_CLI_EXPECT} 2 "--config"
+                 $<TARGET_FILE:galopp> eval --config ${CMAKE_CURRENT_SOURCE_DIR} ${GALOPP_SHORT_eval})
+# A result file that cannot be written (here: a file in /proc, which refuses new files even to
+# root): the error names the path and the command exits 2, instead of "wrote" and exit 0.
+add_test(NAME Cli.EvalJsonThatCannotBeWrittenExitsTwo
+         COMMAND ${GALOPP_CLI_EXPECT} 2 "cannot write /proc/galopp_eval.json"
+                 $<TARGET_FILE:galopp> eval ${GALOPP_SHORT_eval} --set map=small_room --json /proc/galopp_eval.json)
+add_test(NAME Cli.UnknownCommandListsTheCommands
+         COMMAND ${GALOPP_CLI_EXPECT} 2 "unknown command 'trian'.*eval, train, bench, soak"
+                 $<TARGET_FILE:galopp> trian)
+add_test(NAME Cli.UnknownPolicyListsEveryPolicy
+         COMMAND ${GALOPP_CLI_EXPECT} 2 "policy 'foo'.*rs, rsec, gs, galopp, galopp-sampled"
+                 $<TARGET_FILE:galopp> eval --policy foo --set map=small_room --episodes 1 --quiet)
 # galopp soak on the CPU: a short clean run exits 0; a corrupted invariant check exits 1.
 add_test(NAME Cli.SoakShortRunExitsZero
          COMMAND ${GALOPP_CLI_EXPECT} 0 "\"invariant_violations\": 0"

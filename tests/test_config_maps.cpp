@@ -7,9 +7,9 @@
 #include <fstream>
 #include <string>
 
+#include "common/errors.h"
 #include "tests/test_errors.h"
 #include "vecenv/config.h"
-#include "common/errors.h"
 #include "vecenv/maps.h"
 
 #ifdef GALOPP_HAVE_OPENCV
@@ -108,6 +108,20 @@ TEST(Config, MalformedYamlIsAnError) {
             std::string::npos);
   EnvConfig c;
   EXPECT_NE(error_of([&] { c.apply_overrides({"novalue"}, "--set"); }).find("key=value"), std::string::npos);
+}
+
+// YAML keeps the last of a duplicated key silently; galopp refuses it, naming the key and both
+// lines, at the top level and inside a section.
+TEST(Config, ADuplicatedKeyIsRefusedNamingBothLines) {
+  const std::string top =
+      error_of([] { EnvConfig::from_yaml_string("num_agents: 3\nmap: open_room\nnum_agents: 4\n", "dup.yaml"); });
+  for (const char* part : {"dup.yaml", "'num_agents'", "lines 1 and 3"})
+    EXPECT_NE(top.find(part), std::string::npos) << top;
+  const std::string section =
+      error_of([] { EnvConfig::from_yaml_string("env:\n  map: two_room\n  map: four_room\n", "sec.yaml"); });
+  for (const char* part : {"sec.yaml", "'map'", "lines 2 and 3"})
+    EXPECT_NE(section.find(part), std::string::npos) << section;
+  EXPECT_EQ(error_of([] { EnvConfig::from_yaml_string("env:\n  map: two_room\ntrain:\n  lr: 0.1\n", "ok.yaml"); }), "");
 }
 
 // Regression tests for inputs found by tests/fuzz (fuzz_config): a non-scalar key used to
@@ -226,8 +240,9 @@ TEST(Maps, PngParsingAndErrors) {
   bgra.at<cv::Vec4b>(0, 2) = {40, 40, 40, 0};
   EXPECT_EQ(parse_png_map(png_of(bgra), "bgra").obstacles, (std::vector<uint8_t>{1, 0, 1}));
   // A well-formed PNG wider than 4096 cells is refused on its header, as a PGM is.
-  EXPECT_NE(error_of([] { parse_png_map(png_of(cv::Mat(1, 5000, CV_8U, cv::Scalar(255))), "long"); })
-                .find("'long': PNG width 5000 not in [1, 4096]"),
+  EXPECT_NE(error_of([] {
+              parse_png_map(png_of(cv::Mat(1, 5000, CV_8U, cv::Scalar(255))), "long");
+            }).find("'long': PNG width 5000 not in [1, 4096]"),
             std::string::npos);
   // A file cut in its image data is refused as unreadable.
   std::string cut = png.substr(0, png.size() - 20);

@@ -7,6 +7,7 @@
 #include "common/config_keys.h"
 #include "common/errors.h"
 #include "common/files.h"
+#include "train/archive_io.h"
 
 namespace galopp {
 
@@ -63,7 +64,7 @@ void save_checkpoint(Trainer& t, const std::string& path) {
   archive.write("env_config", c10::IValue(t.env_config().to_yaml()));
   archive.write("train_config", c10::IValue(t.config().to_yaml()));
   archive.write("shape", shape_tensor(t.net()->shape()));
-  atomic_write(path, [&](const std::string& tmp) { archive.save_to(tmp); });
+  save_archive(archive, path);
 }
 
 namespace {
@@ -85,60 +86,64 @@ std::map<std::string, std::string> yaml_map(const std::string& text) {
 void load_checkpoint(Trainer& t, const std::string& path) {
   const c10::DeviceGuard guard(t.device());
   torch::serialize::InputArchive archive, model, optim;
-  archive.load_from(path, t.device());
-  // The run must be the checkpoint's: the same env config, team shape and env count.
-  {
-    c10::IValue env_yaml, train_yaml;
-    archive.read("env_config", env_yaml);
-    archive.read("train_config", train_yaml);
-    const auto saved_env = yaml_map(env_yaml.toStringRef()), run_env = yaml_map(t.env_config().to_yaml());
-    for (const auto& [key, value] : run_env) {
-      const auto it = saved_env.find(key);
-      if (it != saved_env.end() && it->second != value)
-        refuse_checkpoint(path, "env config key " + key, it->second, value);
-    }
-    torch::Tensor shape;
-    archive.read("shape", shape);
-    const NetShape saved = shape_of(shape), &s = t.net()->shape();
-    const int64_t saved_shape[] = {saved.num_agents, saved.window,         saved.height,
-                                   saved.width,      saved.episode_length, int(saved.shared_actor),
-                                   saved.hidden1,    saved.hidden2};
-    const int64_t run_shape[] = {s.num_agents,        s.window,  s.height, s.width, s.episode_length,
-                                 int(s.shared_actor), s.hidden1, s.hidden2};
-    const char* names[] = {"num_agents",     "window",       "height",  "width",
-                           "episode_length", "shared_actor", "hidden1", "hidden2"};
-    for (int i = 0; i < 8; ++i) {
-      if (saved_shape[i] != run_shape[i]) {
-        refuse_checkpoint(path, std::string("network ") + names[i], std::to_string(saved_shape[i]),
-                          std::to_string(run_shape[i]));
+  load_archive(archive, path, t.device(), "checkpoint");
+  try {
+    // The run must be the checkpoint's: the same env config, team shape and env count.
+    {
+      c10::IValue env_yaml, train_yaml;
+      archive.read("env_config", env_yaml);
+      archive.read("train_config", train_yaml);
+      const auto saved_env = yaml_map(env_yaml.toStringRef()), run_env = yaml_map(t.env_config().to_yaml());
+      for (const auto& [key, value] : run_env) {
+        const auto it = saved_env.find(key);
+        if (it != saved_env.end() && it->second != value)
+          refuse_checkpoint(path, "env config key " + key, it->second, value);
+      }
+      torch::Tensor shape;
+      archive.read("shape", shape);
+      const NetShape saved = shape_of(shape), &s = t.net()->shape();
+      const int64_t saved_shape[] = {saved.num_agents, saved.window,         saved.height,
+                                     saved.width,      saved.episode_length, int(saved.shared_actor),
+                                     saved.hidden1,    saved.hidden2};
+      const int64_t run_shape[] = {s.num_agents,        s.window,  s.height, s.width, s.episode_length,
+                                   int(s.shared_actor), s.hidden1, s.hidden2};
+      const char* names[] = {"num_agents",     "window",       "height",  "width",
+                             "episode_length", "shared_actor", "hidden1", "hidden2"};
+      for (int i = 0; i < 8; ++i) {
+        if (saved_shape[i] != run_shape[i]) {
+          refuse_checkpoint(path, std::string("network ") + names[i], std::to_string(saved_shape[i]),
+                            std::to_string(run_shape[i]));
+        }
+      }
+      const auto saved_envs = yaml_map(train_yaml.toStringRef())["num_envs"];
+      if (saved_envs != std::to_string(t.config().num_envs)) {
+        refuse_checkpoint(path, "num_envs", saved_envs, std::to_string(t.config().num_envs));
       }
     }
-    const auto saved_envs = yaml_map(train_yaml.toStringRef())["num_envs"];
-    if (saved_envs != std::to_string(t.config().num_envs)) {
-      refuse_checkpoint(path, "num_envs", saved_envs, std::to_string(t.config().num_envs));
-    }
+    archive.read("model", model);
+    t.net()->load(model);
+    archive.read("optimizer", optim);
+    t.optimizer().load(optim);
+    torch::Tensor mean, var, count;
+    archive.read("value_mean", mean);
+    archive.read("value_var", var);
+    archive.read("value_count", count);
+    t.value_norm().mean.copy_(mean);
+    t.value_norm().var.copy_(var);
+    t.value_norm().count.copy_(count);
+    torch::Tensor counters, rng, episode, episodes_done;
+    archive.read("counters", counters);
+    archive.read("rng_state", rng);
+    archive.read("env_episode", episode);
+    archive.read("env_episodes_done", episodes_done);
+    counters = counters.cpu();
+    t.generator().set_state(rng.cpu());
+    t.env().buffer(Buffer::kEpisode).fill_(episode.item<int64_t>());
+    t.env().buffer(Buffer::kEpisodesDone).fill_(episodes_done.item<int64_t>());
+    t.resume_at(counters[0].item<int64_t>(), counters[1].item<int64_t>());
+  } catch (const c10::Error& e) {  // a sound archive that is not a galopp checkpoint
+    throw ValueError("checkpoint file '" + path + "' is not a galopp checkpoint: " + first_line(e.what_without_backtrace()));
   }
-  archive.read("model", model);
-  t.net()->load(model);
-  archive.read("optimizer", optim);
-  t.optimizer().load(optim);
-  torch::Tensor mean, var, count;
-  archive.read("value_mean", mean);
-  archive.read("value_var", var);
-  archive.read("value_count", count);
-  t.value_norm().mean.copy_(mean);
-  t.value_norm().var.copy_(var);
-  t.value_norm().count.copy_(count);
-  torch::Tensor counters, rng, episode, episodes_done;
-  archive.read("counters", counters);
-  archive.read("rng_state", rng);
-  archive.read("env_episode", episode);
-  archive.read("env_episodes_done", episodes_done);
-  counters = counters.cpu();
-  t.generator().set_state(rng.cpu());
-  t.env().buffer(Buffer::kEpisode).fill_(episode.item<int64_t>());
-  t.env().buffer(Buffer::kEpisodesDone).fill_(episodes_done.item<int64_t>());
-  t.resume_at(counters[0].item<int64_t>(), counters[1].item<int64_t>());
 }
 
 void export_policy(Trainer& t, const std::string& path) {
@@ -148,21 +153,24 @@ void export_policy(Trainer& t, const std::string& path) {
   archive.write("model", model);
   archive.write("shape", shape_tensor(t.net()->shape()));
   archive.write("env_config", c10::IValue(t.env_config().to_yaml()));
-  atomic_write(path, [&](const std::string& tmp) { archive.save_to(tmp); });
+  save_archive(archive, path);
 }
 
 GaloppNet load_policy(const std::string& path, const torch::Device& device) {
-  if (!file_exists(path)) throw ValueError("policy file '" + path + "' does not exist");
   torch::serialize::InputArchive archive, model;
-  archive.load_from(path, device);
-  torch::Tensor shape;
-  archive.read("shape", shape);
-  GaloppNet net(shape_of(shape));
-  archive.read("model", model);
-  net->load(model);
-  net->to(device);
-  net->eval();
-  return net;
+  load_archive(archive, path, device, "policy");
+  try {
+    torch::Tensor shape;
+    archive.read("shape", shape);
+    GaloppNet net(shape_of(shape));
+    archive.read("model", model);
+    net->load(model);
+    net->to(device);
+    net->eval();
+    return net;
+  } catch (const c10::Error& e) {  // a sound archive that is not a galopp policy
+    throw ValueError("policy file '" + path + "' is not a galopp policy: " + first_line(e.what_without_backtrace()));
+  }
 }
 
 }  // namespace galopp

@@ -164,15 +164,15 @@ bool KeepBest::offer(const Mark& m) {
 }
 
 void EvalMarks::append_validation(const Validation& v, int64_t env_steps, const char* policy) const {
-  std::ofstream(validation_path_, std::ios::app)
-      << fmt::format("{},{},{},{:.6g},{:.6g},{:.6g},{:.6g},{}\n", env_steps, policy, validation_opt_.episodes, v.r,
-                     v.se, v.worst_return, v.worst_staleness, v.passed ? 1 : 0);
+  append_text(validation_path_,
+              fmt::format("{},{},{},{:.6g},{:.6g},{:.6g},{:.6g},{}\n", env_steps, policy, validation_opt_.episodes, v.r,
+                          v.se, v.worst_return, v.worst_staleness, v.passed ? 1 : 0));
 }
 
 void EvalMarks::append(const EvalMetrics& m, int64_t env_steps, double train_seconds) {
-  std::ofstream(path_, std::ios::app) << fmt::format(
-      "{},{:.3f},{},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.3f}\n", env_steps, train_seconds, m.policy, m.episodes,
-      m.episode_return.mean, m.episode_return.std, m.worst_staleness_max, m.disconnection_pct.mean, m.seconds);
+  append_text(path_, fmt::format("{},{:.3f},{},{},{:.6g},{:.6g},{:.6g},{:.6g},{:.3f}\n", env_steps, train_seconds,
+                                 m.policy, m.episodes, m.episode_return.mean, m.episode_return.std,
+                                 m.worst_staleness_max, m.disconnection_pct.mean, m.seconds));
 }
 
 namespace {

@@ -7,7 +7,10 @@
 #include <fstream>
 #include <map>
 #include <set>
+#include <sstream>
 #include <vector>
+
+#include "common/files.h"
 
 namespace galopp {
 
@@ -64,13 +67,14 @@ UpdateLog traced_update(const std::function<UpdateLog()>& update, const std::str
     ++t.count;
     if (on_gpu) gpu_ns += static_cast<double>(e.durationNs());
   }
-  std::ofstream out(run_dir + "/kernels_update_" + std::to_string(log.update) + ".txt");
+  std::ostringstream out;
   out << fmt::format(
       "update {} traced: wall {:.3f} s (env {:.3f}, inference {:.3f}, learn {:.3f}); CUDA kernel time {:.3f} s "
       "in {} distinct kernels\n\n",
       log.update, wall, log.env_s, log.inference_s, log.learn_s, gpu_ns / 1e9, gpu.size());
   if (!gpu.empty()) out << time_table(gpu, "## CUDA kernels (device time)", gpu_ns) << "\n";
   out << time_table(cpu, "## CPU ops (inclusive time, nested ops counted in their parents)", wall * 1e9);
+  atomic_write_text(run_dir + "/kernels_update_" + std::to_string(log.update) + ".txt", out.str());
   return log;
 }
 

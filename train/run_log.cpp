@@ -2,6 +2,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include <fstream>
+#include <sstream>
+
 #include "common/files.h"
 
 namespace galopp {
@@ -36,26 +39,30 @@ void trim_log(const std::string& path, bool csv_file, int64_t updates) {
 
 RunLog::RunLog(const EnvConfig& env_cfg, const TrainConfig& cfg, bool write, bool resume, int64_t updates) {
   const std::string& dir = cfg.run_dir;
-  if (write)
-    std::ofstream(dir + "/config.yaml") << "env:\n" << env_cfg.to_yaml("  ") << "train:\n" << cfg.to_yaml("  ");
+  if (write) atomic_write_text(dir + "/config.yaml", "env:\n" + env_cfg.to_yaml("  ") + "train:\n" + cfg.to_yaml("  "));
   const bool fresh = !(resume && file_exists(dir + "/progress.csv"));
   if (!fresh && write) {
     trim_log(dir + "/progress.csv", true, updates);
     trim_log(dir + "/metrics.jsonl", false, updates);
   }
-  const auto mode = fresh ? std::ios::trunc : std::ios::app;
-  csv_.open(write ? dir + "/progress.csv" : "/dev/null", mode);
-  jsonl_.open(write ? dir + "/metrics.jsonl" : "/dev/null", mode);
-  if (fresh) csv_ << kProgressHeader;
+  if (!write) return;
+  csv_ = dir + "/progress.csv";
+  jsonl_ = dir + "/metrics.jsonl";
+  if (fresh) {
+    atomic_write_text(csv_, kProgressHeader);
+    atomic_write_text(jsonl_, "");
+  }
 }
 
 void RunLog::append(const UpdateLog& l) {
-  csv_ << l.update << "," << l.env_steps << "," << l.sps << "," << l.episodes << ","
-       << (l.episodes ? std::to_string(l.episode_return) : "") << ","
-       << (l.episodes ? std::to_string(l.disconnection_pct) : "") << "," << l.policy_loss << "," << l.value_loss << ","
-       << l.entropy << "," << l.approx_kl << "," << l.clipfrac << "," << l.explained_variance << "," << l.grad_norm
-       << "," << l.lr << "," << l.env_s << "," << l.inference_s << "," << l.learn_s << "\n";
-  csv_.flush();
+  if (csv_.empty()) return;  // not the writing rank
+  std::ostringstream csv;
+  csv << l.update << "," << l.env_steps << "," << l.sps << "," << l.episodes << ","
+      << (l.episodes ? std::to_string(l.episode_return) : "") << ","
+      << (l.episodes ? std::to_string(l.disconnection_pct) : "") << "," << l.policy_loss << "," << l.value_loss << ","
+      << l.entropy << "," << l.approx_kl << "," << l.clipfrac << "," << l.explained_variance << "," << l.grad_norm
+      << "," << l.lr << "," << l.env_s << "," << l.inference_s << "," << l.learn_s << "\n";
+  append_text(csv_, csv.str());
   nlohmann::json j = {{"update", l.update},
                       {"env_steps", l.env_steps},
                       {"sps", l.sps},
@@ -74,8 +81,7 @@ void RunLog::append(const UpdateLog& l) {
     j["episode_return"] = l.episode_return;
     j["disconnection_pct"] = l.disconnection_pct;
   }
-  jsonl_ << j.dump() << "\n";
-  jsonl_.flush();
+  append_text(jsonl_, j.dump() + "\n");
 }
 
 }  // namespace galopp

@@ -4,7 +4,6 @@
 #pragma once
 
 #include <cstdint>
-#include <fstream>
 #include <string>
 
 #include "train/train_config.h"
@@ -32,7 +31,7 @@ class RunLog {
   void append(const UpdateLog& l);
 
  private:
-  std::ofstream csv_, jsonl_;
+  std::string csv_, jsonl_;  // the logs' paths (empty: this rank writes none)
 };
 
 }  // namespace galopp

@@ -10,6 +10,7 @@
 #include <optional>
 
 #include "common/files.h"
+#include "common/lock.h"
 #include "common/progress.h"
 #include "train/checkpoint.h"
 #include "train/eval_marks.h"
@@ -55,6 +56,9 @@ bool run_training(Trainer& t, const RunOptions& opt) {
   const auto started = std::chrono::steady_clock::now();
   const TrainConfig& cfg = t.config();
   make_directories(cfg.run_dir);
+  // Rank 0 owns the run directory while it trains (the other ranks write nothing there).
+  std::optional<DirectoryLock> lock;
+  if (t.is_main_process()) lock.emplace(cfg.run_dir);
   const std::string ckpt = cfg.run_dir + "/checkpoint.pt";
   if (opt.resume && file_exists(ckpt)) {
     load_checkpoint(t, ckpt);
