@@ -19,7 +19,6 @@ PettingZoo front end.
 """
 from __future__ import annotations
 
-import operator
 
 import gymnasium as gym
 import numpy as np
@@ -28,24 +27,9 @@ from gymnasium import spaces
 from gymnasium.error import ClosedEnvironmentError
 
 from . import _galopp
+from .seeds import SEED_MAX, check_seed  # noqa: F401  (check_seed: shared with pettingzoo_env)
 
 NUM_ACTIONS = 5  # 0 stay, 1 up, 2 down, 3 left, 4 right (galopp.ACTIONS)
-SEED_MAX = 2**64 - 1  # the C++ VecEnv's seed is a uint64
-
-
-def check_seed(seed, where):
-    """seed as a Python int in 0..SEED_MAX; TypeError (not an integer) or ValueError (out of
-    range) naming it and `where` (e.g. "GaloppVectorEnv.reset")."""
-    expected = f"an integer in 0..{SEED_MAX} (the C++ VecEnv's uint64 seed)"
-    try:
-        if isinstance(seed, (bool, np.bool_)):
-            raise TypeError
-        value = operator.index(seed)  # int, numpy integer, one-element integer tensor; not 2.5
-    except TypeError:
-        raise TypeError(f"{where}: seed {seed!r} is not {expected}") from None
-    if not 0 <= value <= SEED_MAX:
-        raise ValueError(f"{where}: seed {value} is not {expected}")
-    return value
 
 
 def _shown(v):

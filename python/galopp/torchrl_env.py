@@ -71,7 +71,6 @@ so that episodes are in lock-step again.
 """
 from __future__ import annotations
 
-import operator
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -79,9 +78,9 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from . import _galopp
+from .seeds import check_seed
 
 # Not imported from gym_env, which would make gymnasium a dependency of the TorchRL front end.
-SEED_MAX = 2**64 - 1  # the C++ VecEnv's seed is a uint64
 NUM_ACTIONS = 5
 _INT32_MIN, _INT32_MAX = -(2**31), 2**31 - 1
 
@@ -96,19 +95,6 @@ def _config(config, overrides):
     return config
 
 
-def _check_seed(seed, where):
-    expected = f"an integer in 0..{SEED_MAX} (the C++ VecEnv's uint64 seed)"
-    try:
-        if isinstance(seed, bool):
-            raise TypeError
-        value = operator.index(seed)  # int, numpy integer, one-element integer tensor; not 2.5
-    except TypeError:
-        raise TypeError(f"{where}: seed {seed!r} is not {expected}") from None
-    if not 0 <= value <= SEED_MAX:
-        raise ValueError(f"{where}: seed {value} is not {expected}")
-    return value
-
-
 class GaloppEnv(EnvBase):
     """E galopp environments as one TorchRL env (see the module docstring)."""
 
@@ -116,7 +102,7 @@ class GaloppEnv(EnvBase):
         self._galopp_config = _config(config, overrides)
         self._galopp_threads = num_threads
         self._zero_copy = bool(zero_copy)
-        self._galopp_seed = _check_seed(seed, "GaloppEnv")
+        self._galopp_seed = check_seed(seed, "GaloppEnv")
         self._galopp_num_envs = int(num_envs)
         self._make_vecenv(device)
         super().__init__(device=self.vecenv.device, batch_size=torch.Size([self.vecenv.num_envs]))
@@ -285,7 +271,7 @@ class GaloppEnv(EnvBase):
     def _set_seed(self, seed: int | None) -> None:
         if seed is None:
             return
-        self._galopp_seed = _check_seed(seed, "GaloppEnv.set_seed")
+        self._galopp_seed = check_seed(seed, "GaloppEnv.set_seed")
         self._make_vecenv(self.device)
 
     # ---- galopp ----------------------------------------------------------------------------
