@@ -13,6 +13,8 @@
 #include <iterator>
 #include <stdexcept>
 
+#include "common/errors.h"
+
 namespace galopp {
 
 bool file_exists(const std::string& path) {
@@ -77,9 +79,6 @@ bool write_all(int fd, const std::string& text) {
   }
   return true;
 }
-
-// The first line of an exception's message (torch's carry C++ frames after it).
-std::string first_line(const std::string& s) { return s.substr(0, s.find('\n')); }
 
 }  // namespace
 

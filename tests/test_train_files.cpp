@@ -6,16 +6,14 @@
 
 #include <cstdlib>
 
-#include "tests/train_helpers.h"
 #include "common/lock.h"
+#include "tests/train_helpers.h"
 #include "train/archive_io.h"
 
 namespace galopp {
 namespace {
 
 using namespace train_test;
-
-std::string read_bytes(const std::string& path) { return read_file(path); }
 
 void write_bytes(const std::string& path, const std::string& bytes) {
   std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
@@ -33,9 +31,9 @@ TEST(Files, ACorruptedPolicyIsRefusedNamingThePathAndTheMember) {
   Trainer t(tiny_env(), tiny_train(dir));
   const std::string path = dir + "/policy.pt";
   export_policy(t, path);
-  ASSERT_EQ(archive_problem(read_bytes(path)), "");
+  ASSERT_EQ(archive_problem(read_file(path)), "");
   load_policy(path, torch::kCPU);  // the intact file loads
-  std::string bytes = read_bytes(path);
+  std::string bytes = read_file(path);
   for (size_t i = bytes.size() / 3; i < bytes.size() / 3 + 400; ++i) bytes[i] = static_cast<char>(~bytes[i]);
   write_bytes(path, bytes);
   const std::string err = error_of([&] { load_policy(path, torch::kCPU); });
@@ -48,7 +46,7 @@ TEST(Files, TruncatedRandomAndForeignFilesAreRefused) {
   const std::string dir = temp_dir("files_truncated");
   Trainer t(tiny_env(), tiny_train(dir));
   export_policy(t, dir + "/policy.pt");
-  const std::string good = read_bytes(dir + "/policy.pt");
+  const std::string good = read_file(dir + "/policy.pt");
   write_bytes(dir + "/half.pt", good.substr(0, good.size() / 2));
   expect_all_in(error_of([&] { load_policy(dir + "/half.pt", torch::kCPU); }), {dir + "/half.pt", "truncated"});
   write_bytes(dir + "/random.pt", std::string(5000, '\x5a'));
@@ -69,7 +67,7 @@ TEST(Files, ACorruptedCheckpointIsRefusedOnResume) {
   t.update();
   t.update();  // 2 x 10 steps: an episode boundary
   save_checkpoint(t, dir + "/checkpoint.pt");
-  std::string bytes = read_bytes(dir + "/checkpoint.pt");
+  std::string bytes = read_file(dir + "/checkpoint.pt");
   bytes[bytes.size() / 2] = static_cast<char>(bytes[bytes.size() / 2] ^ 0x40);
   write_bytes(dir + "/checkpoint.pt", bytes);
   Trainer resumed(tiny_env(), tiny_train(dir));
@@ -83,7 +81,7 @@ TEST(Files, AFailedWriteKeepsTheLastGoodFileAndLeavesNoTemporary) {
   Trainer t(tiny_env(), tiny_train(dir));
   const std::string path = dir + "/policy.pt";
   export_policy(t, path);
-  const std::string before = read_bytes(path);
+  const std::string before = read_file(path);
   t.update();  // other weights
   {
     FailWrites fail("policy.pt");
@@ -94,7 +92,7 @@ TEST(Files, AFailedWriteKeepsTheLastGoodFileAndLeavesNoTemporary) {
       expect_all_in(e.what(), {path, "No space left on device"});
     }
   }
-  EXPECT_EQ(read_bytes(path), before);
+  EXPECT_EQ(read_file(path), before);
   EXPECT_FALSE(file_exists(path + ".tmp"));
 }
 

@@ -38,8 +38,6 @@ struct Bytes {
 
 }  // namespace
 
-std::string first_line(const std::string& text) { return text.substr(0, text.find('\n')); }
-
 std::string archive_problem(const std::string& bytes) {
   const Bytes z{bytes};
   // The end of central directory record: in the last 22 + 65535 bytes.

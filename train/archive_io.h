@@ -20,9 +20,6 @@ void save_archive(torch::serialize::OutputArchive& archive, const std::string& p
 void load_archive(torch::serialize::InputArchive& archive, const std::string& path, const torch::Device& device,
                   const std::string& what);
 
-// The first line of an error's text (LibTorch's carry their C++ frames after it).
-std::string first_line(const std::string& text);
-
 // The zip checks of load_archive on bytes already read (empty: sound), for the tests.
 std::string archive_problem(const std::string& bytes);
 

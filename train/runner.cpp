@@ -56,15 +56,15 @@ bool run_training(Trainer& t, const RunOptions& opt) {
   const auto started = std::chrono::steady_clock::now();
   const TrainConfig& cfg = t.config();
   make_directories(cfg.run_dir);
+  const bool main = t.is_main_process();  // rank 0 writes logs, checkpoints and the policy
   // Rank 0 owns the run directory while it trains (the other ranks write nothing there).
   std::optional<DirectoryLock> lock;
-  if (t.is_main_process()) lock.emplace(cfg.run_dir);
+  if (main) lock.emplace(cfg.run_dir);
   const std::string ckpt = cfg.run_dir + "/checkpoint.pt";
   if (opt.resume && file_exists(ckpt)) {
     load_checkpoint(t, ckpt);
     fmt::print(stderr, "resumed from {} at {} env-steps (update {})\n", ckpt, t.env_steps(), t.updates());
   }
-  const bool main = t.is_main_process();  // rank 0 writes logs, checkpoints and the policy
   RunLog run_log(t.env_config(), cfg, main, opt.resume, t.updates());
   Progress bar("train", cfg.total_env_steps, "env-steps", opt.progress && main);
   const int64_t steps_per_episode = static_cast<int64_t>(cfg.num_envs) * t.env_config().episode_length;
