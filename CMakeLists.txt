@@ -77,7 +77,7 @@ target_include_directories(galopp_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(galopp_common PUBLIC ${GALOPP_YAML} Threads::Threads)
 
 # core: config, maps, CPU backend. No torch here (fast to build, fuzzable).
-add_library(galopp_core STATIC vecenv/config.cpp vecenv/maps.cpp vecenv/cpu_backend.cpp)
+add_library(galopp_core STATIC vecenv/config.cpp vecenv/maps.cpp vecenv/floor_plan.cpp vecenv/cpu_backend.cpp)
 target_link_libraries(galopp_core PUBLIC galopp_common galopp_kernels ${GALOPP_YAML})
 target_compile_definitions(galopp_core PRIVATE GALOPP_SOURCE_MAPS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/maps")
 if(OpenCV_FOUND)
@@ -176,6 +176,13 @@ endif()
 target_compile_definitions(galopp_cli PRIVATE GALOPP_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 add_executable(galopp apps/main.cpp)
 target_link_libraries(galopp PRIVATE galopp_cli)
+
+# galopp-maps: a map pool as ASCII map files and a summary (no torch).
+add_executable(galopp-maps apps/galopp_maps.cpp)
+target_link_libraries(galopp-maps PRIVATE galopp_core)
+if(CLI11_FOUND)
+  target_link_libraries(galopp-maps PRIVATE CLI11::CLI11)
+endif()
 
 if(TARGET galopp_hw)
   # galopp-cfsim: simulated Crazyflies over UDP CRTP; galopp-fly: the executor.

@@ -26,14 +26,15 @@ constexpr int kStateDim = 6;    // SPEC 8: mu_r, mu_c, S00, S01, S10, S11.
 // (env, episode, step, agent, purpose). No state: the same address gives the same bits.
 // ---------------------------------------------------------------------------------------
 enum Purpose : uint32_t {
-  kPurposeSpawn = 1,    // step = draw number
-  kPurposeMapPick = 2,  // agent 0, step 0
-  kPurposeKalman = 3,   // x, y: process noise; z, w: measurement noise
-  kPurposeRS = 4,       // baseline RS
-  kPurposeRSEC = 5,     // baseline RSEC (step = t, one draw per agent and try)
-  kPurposeGS = 6,       // baseline GS tie break
-  kPurposeMapGen = 7,   // host map generator: env = pool index, episode = attempt
-  kPurposePolicy = 8,   // learned policy sampling
+  kPurposeSpawn = 1,      // step = draw number
+  kPurposeMapPick = 2,    // agent 0, step 0
+  kPurposeKalman = 3,     // x, y: process noise; z, w: measurement noise
+  kPurposeRS = 4,         // baseline RS
+  kPurposeRSEC = 5,       // baseline RSEC (step = t, one draw per agent and try)
+  kPurposeGS = 6,         // baseline GS tie break
+  kPurposeMapGen = 7,     // host map generator: env = pool index, episode = attempt
+  kPurposePolicy = 8,     // learned policy sampling
+  kPurposeFloorPlan = 9,  // host floor plans (map: rooms): env = pool index, step = draw number
 };
 
 struct U4 {

@@ -81,6 +81,15 @@ add_test(NAME Cli.SoakCorruptedCheckExitsOne
                  env GALOPP_SOAK_CORRUPT_CHECK=3
                  $<TARGET_FILE:galopp> soak --set map=small_room --envs 4 --env-steps 2000 --check-every 50)
 
+# galopp-maps (no torch): a pool of floor plans as ASCII maps (read back by the tool), a summary
+# line per plan; a refused key exits 2 naming it.
+add_test(NAME Cli.MapsWritesAPoolOfFloorPlans
+         COMMAND ${GALOPP_CLI_EXPECT} 0 "^rooms#2 +30 x 30 +free 0\\.[0-9]+ \\([0-9]+ cells\\) +rooms [0-9]+ +corridors 1"
+                 $<TARGET_FILE:galopp-maps> --set map=rooms --count 3 --out ${GALOPP_CLI_TMP}/maps)
+add_test(NAME Cli.MapsRefusesARoomSideMaxBelowTwiceTheMin
+         COMMAND ${GALOPP_CLI_EXPECT} 2 "room_side_max' = '5'.*--set.*= 9"
+                 $<TARGET_FILE:galopp-maps> --set map=rooms --set room_side_max=5)
+
 if(TARGET galopp_hw)
   # Crazyflie side: CRTP codec, arena, transports (no torch), and the executor end to end
   # against galopp-cfsim.

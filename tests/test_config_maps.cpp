@@ -1,4 +1,4 @@
-// EnvConfig loading and validation; map files, the shipped maps, random maps, the pool.
+// EnvConfig loading and validation; map files, the shipped maps, random maps, floor plans, the pool.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -10,6 +10,7 @@
 #include "common/errors.h"
 #include "tests/test_errors.h"
 #include "vecenv/config.h"
+#include "vecenv/floor_plan.h"
 #include "vecenv/maps.h"
 
 #ifdef GALOPP_HAVE_OPENCV
@@ -368,6 +369,196 @@ TEST(Maps, PoolFromConfigAndSeed) {
       if (k > 0) ASSERT_GT(cell, a.free_cells[p * 900 + k - 1]);
     }
   }
+}
+
+// ---- floor plans (map: rooms) --------------------------------------------------------------
+
+EnvConfig rooms_config(int height, int width) {
+  EnvConfig cfg;
+  cfg.map = "rooms";
+  cfg.random_height = height;
+  cfg.random_width = width;
+  return cfg;
+}
+
+// The floor cells of one side of a room just beyond it (the wall it faces) as runs of
+// consecutive floor cells; a side on the grid's edge has none.
+std::vector<int> door_runs(const GridMap& m, const CellRect& g, int side) {
+  std::vector<int> runs;
+  const bool across = side < 2;  // top or bottom: the cells of a row
+  const int line = side == 0 ? g.row - 1 : side == 1 ? g.row + g.height : side == 2 ? g.col - 1 : g.col + g.width;
+  if (line < 0 || line >= (across ? m.height : m.width)) return runs;
+  int run = 0;
+  const int n = across ? g.width : g.height;
+  for (int k = 0; k <= n; ++k) {
+    const bool floor =
+        k < n && !(across ? m.obstacles[line * m.width + g.col + k] : m.obstacles[(g.row + k) * m.width + line]);
+    if (floor) {
+      ++run;
+    } else if (run > 0) {
+      runs.push_back(run);
+      run = 0;
+    }
+  }
+  return runs;
+}
+
+// What a plan must be (issue 55): 4-connected; every room a rectangle of floor with sides in
+// [room_side_min, room_side_max], closed by walls but for doors of door_width (at most one per
+// side), at least one door; corridors of corridor_width; rooms, corridors and door cells make
+// up the floor; walls one cell thick (no 2 x 2 block of wall). The free fraction and room
+// count in the ranges docs/results/floor_plans/README.md states for the pools of seed 1 at the
+// defaults (these are plans 0..199 of those pools; a change of the generator changes the pools:
+// redraw them and restate the ranges).
+TEST(FloorPlans, EveryPlanIsAConnectedBuildingInTheStatedRanges) {
+  struct Size {
+    int height, width;
+    double free_lo, free_hi;
+    int rooms_lo, rooms_hi;
+  };
+  for (const Size& z :
+       {Size{30, 30, 0.813, 0.865, 9, 18}, Size{60, 60, 0.801, 0.835, 37, 59}, Size{20, 40, 0.830, 0.860, 8, 12}}) {
+    const EnvConfig cfg = rooms_config(z.height, z.width);
+    const int H = z.height, W = z.width;
+    for (int i = 0; i < 200; ++i) {
+      const FloorPlan plan = floor_plan(cfg, 1, i);
+      const GridMap& m = plan.map;
+      const std::string what = std::to_string(H) + " x " + std::to_string(W) + " plan " + std::to_string(i);
+      ASSERT_EQ(m.name, "rooms#" + std::to_string(i));
+      ASSERT_EQ(m.height, H);
+      ASSERT_EQ(m.width, W);
+      ASSERT_TRUE(m.free_space_connected()) << what;
+      const double free = m.free_cells() / static_cast<double>(H * W);
+      EXPECT_GE(free, z.free_lo) << what;
+      EXPECT_LE(free, z.free_hi) << what;
+      const int rooms = static_cast<int>(plan.rooms.size());
+      EXPECT_GE(rooms, z.rooms_lo) << what;
+      EXPECT_LE(rooms, z.rooms_hi) << what;
+      ASSERT_GE(plan.corridors.size(), 1u) << what;
+      std::vector<int> owner(H * W, 0);  // rooms and corridors covering each cell
+      for (const CellRect& g : plan.rooms) {
+        ASSERT_TRUE(g.height >= cfg.room_side_min && g.height <= cfg.room_side_max && g.width >= cfg.room_side_min &&
+                    g.width <= cfg.room_side_max)
+            << what << ": a " << g.height << " x " << g.width << " room";
+        int doors = 0;
+        for (int side = 0; side < 4; ++side) {
+          const std::vector<int> runs = door_runs(m, g, side);
+          ASSERT_LE(runs.size(), 1u) << what << ": room at (" << g.row << ", " << g.col << ") side " << side;
+          for (int run : runs) ASSERT_EQ(run, cfg.door_width) << what << ": room at (" << g.row << ", " << g.col << ")";
+          doors += static_cast<int>(runs.size());
+        }
+        ASSERT_GE(doors, 1) << what << ": room at (" << g.row << ", " << g.col << ") has no door";
+      }
+      for (const CellRect& g : plan.corridors) {
+        ASSERT_EQ(std::min(g.height, g.width), cfg.corridor_width) << what;
+      }
+      for (const auto* rects : {&plan.rooms, &plan.corridors}) {
+        for (const CellRect& g : *rects) {
+          for (int r = g.row; r < g.row + g.height; ++r) {
+            for (int c = g.col; c < g.col + g.width; ++c) {
+              ASSERT_EQ(m.obstacles[r * W + c], 0)
+                  << what << ": wall inside a room or corridor at (" << r << ", " << c << ")";
+              ++owner[r * W + c];
+            }
+          }
+        }
+      }
+      // Floor outside every room and corridor: the doors and the joints between corridors.
+      int openings = 0;
+      for (int k = 0; k < H * W; ++k) {
+        ASSERT_LE(owner[k], 1) << what << ": rooms or corridors overlap at cell " << k;
+        openings += !m.obstacles[k] && owner[k] == 0;
+      }
+      EXPECT_GE(openings, plan.doors * cfg.door_width) << what;
+      EXPECT_LE(openings,
+                plan.doors * cfg.door_width + static_cast<int>(plan.corridors.size()) * 2 * cfg.corridor_width)
+          << what;
+      for (int r = 0; r + 1 < H; ++r) {
+        for (int c = 0; c + 1 < W; ++c) {
+          ASSERT_FALSE(m.obstacles[r * W + c] && m.obstacles[r * W + c + 1] && m.obstacles[(r + 1) * W + c] &&
+                       m.obstacles[(r + 1) * W + c + 1])
+              << what << ": a wall thicker than one cell at (" << r << ", " << c << ")";
+        }
+      }
+    }
+  }
+}
+
+// Larger maps get corridors off the main one; their ends open onto it (connectivity above).
+TEST(FloorPlans, LargeMapsGetCorridorsOffTheMainOne) {
+  int most = 0;
+  for (int i = 0; i < 20; ++i)
+    most = std::max(most, static_cast<int>(floor_plan(rooms_config(60, 60), 1, i).corridors.size()));
+  EXPECT_GE(most, 3);
+  for (int i = 0; i < 20; ++i) EXPECT_EQ(floor_plan(rooms_config(30, 30), 1, i).corridors.size(), 1u);
+}
+
+TEST(FloorPlans, SameSeedAndIndexGiveThePlanOtherSeedsOrIndicesOthers) {
+  const EnvConfig cfg = rooms_config(30, 30);
+  EXPECT_EQ(floor_plan(cfg, 42, 3).map.obstacles, floor_plan(cfg, 42, 3).map.obstacles);
+  int same_seed = 0, same_index = 0;
+  for (int i = 0; i < 50; ++i) {
+    same_seed += floor_plan(cfg, 42, i).map.obstacles == floor_plan(cfg, 43, i).map.obstacles;
+    same_index += floor_plan(cfg, 42, i).map.obstacles == floor_plan(cfg, 42, i + 50).map.obstacles;
+  }
+  EXPECT_EQ(same_seed, 0);
+  EXPECT_EQ(same_index, 0);
+  // The plan depends on (seed, index) and the rooms keys only, not on the other keys.
+  EnvConfig other = cfg;
+  other.num_agents = 7;
+  other.obstacle_density = 0.35;
+  other.sensing_range = 3;
+  EXPECT_EQ(floor_plan(other, 42, 3).map.obstacles, floor_plan(cfg, 42, 3).map.obstacles);
+  other.door_width = 1;
+  EXPECT_NE(floor_plan(other, 42, 3).map.obstacles, floor_plan(cfg, 42, 3).map.obstacles);
+}
+
+TEST(FloorPlans, PoolIsThePlansOfTheSeed) {
+  EnvConfig cfg = rooms_config(30, 30);
+  EXPECT_TRUE(cfg.generated_maps());
+  EXPECT_EQ(cfg.effective_pool_size(), 1024);
+  cfg.pool_size = 8;
+  const MapPool a = build_map_pool(cfg, 5), b = build_map_pool(cfg, 5), c = build_map_pool(cfg, 6);
+  ASSERT_EQ(a.size, 8);
+  EXPECT_EQ(a.obstacles, b.obstacles);
+  EXPECT_NE(a.obstacles, c.obstacles);
+  for (int i = 0; i < a.size; ++i) {
+    const FloorPlan plan = floor_plan(cfg, 5, i);
+    EXPECT_EQ(a.names[i], plan.map.name);
+    EXPECT_EQ(std::vector<uint8_t>(a.obstacles.begin() + i * 900, a.obstacles.begin() + (i + 1) * 900),
+              plan.map.obstacles);
+    EXPECT_EQ(a.free_count[i], plan.map.free_cells());
+  }
+}
+
+TEST(FloorPlans, KeysOutOfRangeNameTheKeyTheValueAndTheRange) {
+  struct Case {
+    std::string yaml, key, value, expected;
+  };
+  for (const auto& k : std::vector<Case>{
+           {"room_side_min: 1", "room_side_min", "1", "[2, 64]"},
+           {"room_side_min: 65", "room_side_min", "65", "[2, 64]"},
+           {"room_side_max: 8", "room_side_max", "8", "2 room_side_min + 1 = 9"},
+           {"room_side_min: 5\nroom_side_max: 10", "room_side_max", "10", "= 11"},
+           {"room_side_max: 257", "room_side_max", "257", "256"},
+           {"door_width: 0", "door_width", "0", "[1, room_side_min = 4]"},
+           {"door_width: 5", "door_width", "5", "[1, room_side_min = 4]"},
+           {"corridor_width: 0", "corridor_width", "0", "[1, 16]"},
+           {"corridor_width: 17", "corridor_width", "17", "[1, 16]"},
+           {"map: rooms\nrandom_height: 11", "random_height", "11",
+            "at least 2 room_side_min + corridor_width + 2 = 12"},
+           {"map: rooms\nrandom_width: 13\ncorridor_width: 4", "random_width", "13", "= 14 for map: rooms"},
+           {"door_width: two", "door_width", "two", "integer"}}) {
+    const std::string msg = error_of([&] { EnvConfig::from_yaml_string(k.yaml, "plan.yaml"); });
+    for (const std::string& part : {k.key, k.value, k.expected, std::string("plan.yaml")})
+      EXPECT_NE(msg.find(part), std::string::npos) << k.yaml << " -> '" << msg << "'";
+  }
+  // The size rule is the floor plans': random maps of that size are fine.
+  EXPECT_EQ(error_of([] { EnvConfig::from_yaml_string("map: random\nrandom_height: 11\n", "ok.yaml"); }), "");
+  // floor_plan checks the keys itself (a caller that skipped validate gets the error, not a plan).
+  EnvConfig cfg = rooms_config(30, 30);
+  cfg.room_side_max = 5;
+  EXPECT_NE(error_of([&] { floor_plan(cfg, 1, 0); }).find("room_side_max"), std::string::npos);
 }
 
 }  // namespace

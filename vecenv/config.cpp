@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
+#include <utility>
 
 #include "common/config_keys.h"
 #include "common/errors.h"
@@ -21,6 +22,10 @@ const std::vector<config::Key<EnvConfig>>& key_specs() {
       GALOPP_KEY_INT(EnvConfig, random_height),
       GALOPP_KEY_INT(EnvConfig, random_width),
       GALOPP_KEY_DOUBLE(EnvConfig, obstacle_density),
+      GALOPP_KEY_INT(EnvConfig, room_side_min),
+      GALOPP_KEY_INT(EnvConfig, room_side_max),
+      GALOPP_KEY_INT(EnvConfig, door_width),
+      GALOPP_KEY_INT(EnvConfig, corridor_width),
       GALOPP_KEY_INT(EnvConfig, pool_size),
       GALOPP_KEY_INT(EnvConfig, num_agents),
       GALOPP_KEY_INT(EnvConfig, num_anchors),
@@ -58,10 +63,37 @@ int EnvConfig::comm_range_sq() const {
 }
 
 void EnvConfig::validate(const std::string& source) const {
-  if (map.empty()) bad_value("map", map, "a map name, a map file or 'random'", source);
+  if (map.empty()) bad_value("map", map, "a map name, a map file, 'random' or 'rooms'", source);
   check_range("random_height", random_height, 3, 1024, source);
   check_range("random_width", random_width, 3, 1024, source);
   check_range("obstacle_density", obstacle_density, 0.05, 0.40, source);
+  // Floor plans: a side longer than room_side_max is split by a wall into two rooms of at
+  // least room_side_min, and a door fits the shortest side.
+  check_range("room_side_min", room_side_min, 2, 64, source);
+  if (room_side_max < 2 * room_side_min + 1 || room_side_max > 256) {
+    bad_value("room_side_max", std::to_string(room_side_max),
+              "a value in [2 room_side_min + 1 = " + std::to_string(2 * room_side_min + 1) +
+                  ", 256] (a longer side is split by a wall into two rooms of at least room_side_min)",
+              source);
+  }
+  if (door_width < 1 || door_width > room_side_min) {
+    bad_value("door_width", std::to_string(door_width),
+              "a value in [1, room_side_min = " + std::to_string(room_side_min) + "]", source);
+  }
+  check_range("corridor_width", corridor_width, 1, 16, source);
+  if (floor_plans()) {
+    // The first corridor crosses the shorter side with a row of rooms on either side.
+    const int need = 2 * room_side_min + corridor_width + 2;
+    for (const auto& [key, side] :
+         {std::pair<const char*, int>{"random_height", random_height}, {"random_width", random_width}}) {
+      if (side < need) {
+        bad_value(key, std::to_string(side),
+                  "at least 2 room_side_min + corridor_width + 2 = " + std::to_string(need) +
+                      " for map: rooms (a corridor with a row of rooms on either side)",
+                  source);
+      }
+    }
+  }
   check_range("pool_size", pool_size, 0, 1 << 20, source);
   check_range("num_agents", num_agents, 2, 32, source);
   check_range("num_anchors", num_anchors, 1, num_agents, source);

@@ -11,11 +11,16 @@ namespace galopp {
 
 struct EnvConfig {
   // World and maps (SPEC 1, 9).
-  std::string map = "open_room";  // shipped map name, a map file (.txt/.pgm/.png), or "random"
-  int random_height = 30;         // size of random maps
+  std::string map = "open_room";  // shipped map name, a map file (.txt/.pgm/.png), "random" or "rooms"
+  int random_height = 30;         // size of generated maps (random, rooms)
   int random_width = 30;
   double obstacle_density = 0.2;  // target obstacle fraction of random maps, [0.05, 0.40]
-  int pool_size = 0;              // maps in the pool; 0: 1 for a fixed map, 1024 for random
+  // Floor plans (map: rooms, vecenv/floor_plan.h), in cells, walls excluded.
+  int room_side_min = 4;   // shortest side of a room, [2, 64]
+  int room_side_max = 12;  // longest side of a room, [2 room_side_min + 1, 256]
+  int door_width = 2;      // [1, room_side_min]
+  int corridor_width = 2;  // [1, 16]
+  int pool_size = 0;       // maps in the pool; 0: 1 for a fixed map, 1024 for generated maps
   // Team (SPEC 2).
   int num_agents = 4;   // N, 2..32
   int num_anchors = 2;  // K, 1..N: agents 0..K-1 are anchors
@@ -44,8 +49,11 @@ struct EnvConfig {
 
   int window() const { return 2 * sensing_range + 1; }
   int comm_range_sq() const;
-  bool random_maps() const { return map == "random"; }
-  int effective_pool_size() const { return pool_size > 0 ? pool_size : (random_maps() ? 1024 : 1); }
+  bool random_maps() const { return map == "random"; }  // the rectangles of SPEC 9
+  bool floor_plans() const { return map == "rooms"; }   // vecenv/floor_plan.h
+  // Maps made from the seed into a pool of random_height x random_width maps, not read from a file.
+  bool generated_maps() const { return random_maps() || floor_plans(); }
+  int effective_pool_size() const { return pool_size > 0 ? pool_size : (generated_maps() ? 1024 : 1); }
   // "key: value" lines, each prefixed by indent.
   std::string to_yaml(const std::string& indent = "") const;
   static std::vector<std::string> keys();

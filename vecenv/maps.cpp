@@ -7,8 +7,9 @@
 #include <fstream>
 #include <sstream>
 
-#include "kernels/rules.h"
 #include "common/errors.h"
+#include "kernels/rules.h"
+#include "vecenv/floor_plan.h"
 
 #ifdef GALOPP_HAVE_OPENCV
 #include <opencv2/imgcodecs.hpp>
@@ -248,8 +249,8 @@ GridMap resolve_map(const std::string& spec) {
     if (!probe) {
       std::string shipped;
       for (const auto& name : shipped_maps()) shipped += (shipped.empty() ? "" : ", ") + name;
-      throw ValueError("map '" + spec + "': no shipped map of that name in " + maps_dir() +
-                       " (shipped: " + (shipped.empty() ? "none" : shipped) + "; or give a file path, or 'random')");
+      throw ValueError("map '" + spec + "': no shipped map of that name in " + maps_dir() + " (shipped: " +
+                       (shipped.empty() ? "none" : shipped) + "; or give a file path, 'random' or 'rooms')");
     }
     GridMap m = load_map_file(path);
     m.name = spec;
@@ -314,6 +315,8 @@ MapPool build_map_pool(const EnvConfig& cfg, uint64_t seed) {
     for (int i = 0; i < pool.size; ++i) {
       maps.push_back(random_map(cfg.random_height, cfg.random_width, cfg.obstacle_density, seed, i));
     }
+  } else if (cfg.floor_plans()) {
+    for (int i = 0; i < pool.size; ++i) maps.push_back(floor_plan(cfg, seed, i).map);
   } else {
     maps.assign(pool.size, resolve_map(cfg.map));
   }
