@@ -403,13 +403,13 @@ std::vector<int> door_runs(const GridMap& m, const CellRect& g, int side) {
   return runs;
 }
 
-// What a plan must be (issue 55): 4-connected; every room a rectangle of floor with sides in
+// What a plan must be: 4-connected; every room a rectangle of floor with sides in
 // [room_side_min, room_side_max], closed by walls but for doors of door_width (at most one per
 // side), at least one door; corridors of corridor_width; rooms, corridors and door cells make
 // up the floor; walls one cell thick (no 2 x 2 block of wall). The free fraction and room
-// count in the ranges docs/results/floor_plans/README.md states for the pools of seed 1 at the
-// defaults (these are plans 0..199 of those pools; a change of the generator changes the pools:
-// redraw them and restate the ranges).
+// count in the ranges docs/results/floor_plans/README.md states for these pools (seed 1, the
+// defaults, 1024 plans each; a change of the generator changes the pools: redraw them and
+// restate the ranges).
 TEST(FloorPlans, EveryPlanIsAConnectedBuildingInTheStatedRanges) {
   struct Size {
     int height, width;
@@ -420,7 +420,7 @@ TEST(FloorPlans, EveryPlanIsAConnectedBuildingInTheStatedRanges) {
        {Size{30, 30, 0.813, 0.865, 9, 18}, Size{60, 60, 0.801, 0.835, 37, 59}, Size{20, 40, 0.830, 0.860, 8, 12}}) {
     const EnvConfig cfg = rooms_config(z.height, z.width);
     const int H = z.height, W = z.width;
-    for (int i = 0; i < 200; ++i) {
+    for (int i = 0; i < 1024; ++i) {
       const FloorPlan plan = floor_plan(cfg, 1, i);
       const GridMap& m = plan.map;
       const std::string what = std::to_string(H) + " x " + std::to_string(W) + " plan " + std::to_string(i);
