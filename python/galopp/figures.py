@@ -19,7 +19,8 @@ per seed, the argmax policy's worst staleness at each mark on the validation epi
 (validation.csv, which choose the policy) and on the marks' episodes (evals.csv, env seed 0),
 GS's on each dashed, the kept mark (best.json) circled.
 
-PNG, and SVG beside it with --svg.
+PNG, and SVG beside it with --svg, each written atomically (galopp.files); a figure that cannot
+be written ends the command with one line naming it, exit status 2.
 """
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from . import studies  # noqa: E402
+from . import files, studies  # noqa: E402
 from .sweep import read_evals, run_dirs  # noqa: E402
 
 POLICY_STYLE = {  # label, colour, marker
@@ -72,11 +73,14 @@ def save(fig, path: Path, legend_from=None, ncol: int = 6, dpi: int = 130) -> li
     if legend_from is not None:
         handles, labels = legend_from.get_legend_handles_labels()
         fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    files.make_directories(path.parent)
     written = [path.with_suffix(".png")] + ([path.with_suffix(".svg")] if SVG else [])
-    for f in written:
-        fig.savefig(f, dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        for f in written:
+            with files.atomic_path(f) as tmp:
+                fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+    finally:
+        plt.close(fig)
     return written
 
 
@@ -378,6 +382,7 @@ def studies_figures(out: Path, names: list[str], seeds: dict | None) -> list[Pat
     return written
 
 
+@files.exit_on_write_error("figures")
 def main(argv: list[str] | None = None) -> int:
     global SVG
     ap = argparse.ArgumentParser(prog="python -m galopp.figures", description=__doc__.split("\n")[0],

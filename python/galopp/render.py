@@ -19,6 +19,9 @@ fading trail of each agent's last 30 steps. Written to DIR:
   steps of --frames, trajectory.png/.svg (every agent's path, then each agent's occupancy),
   episode.json (policy, map, steps, return, each agent's share of steps per region).
 
+Each file is written atomically (galopp.files); one that cannot be written ends the command
+with one line naming it, exit status 2.
+
 The VecEnv exports no obstacle buffer, so the obstacles are read once from the C++ render
 (`VecEnv.render`, whose obstacle cells alone are black). An episode auto-resets on its
 last step (SPEC 7), so at most T - 1 steps are drawn.
@@ -52,6 +55,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
 import galopp  # noqa: E402
+from galopp import files  # noqa: E402
 
 BASELINES = ("rs", "rsec", "gs")
 ANCHOR_COLOR = (0.86, 0.0, 0.0)        # red stars
@@ -295,7 +299,8 @@ class FrameDrawer:
 
     def save(self, t: int, path: Path) -> None:
         self.draw(t)
-        self.fig.savefig(path, dpi=self.fig.dpi)
+        with files.atomic_path(path) as tmp:
+            self.fig.savefig(tmp, dpi=self.fig.dpi)
 
     def pixels(self, t: int) -> np.ndarray:
         """RGB uint8 [height, width, 3] of frame t, as saved."""
@@ -319,11 +324,12 @@ def write_animation(ep: Episode, path: Path, every: int = 1, fps: int = 10, trai
     if steps[-1] != ep.steps:
         steps.append(ep.steps)
     anim = animation.FuncAnimation(drawer.fig, drawer.draw, frames=steps, blit=False)
-    if path.suffix == ".mp4":
-        anim.save(path, writer=animation.FFMpegWriter(fps=fps))
-    else:
-        anim.save(path, writer=animation.PillowWriter(fps=fps))
-    plt.close(drawer.fig)
+    writer = animation.FFMpegWriter(fps=fps) if path.suffix == ".mp4" else animation.PillowWriter(fps=fps)
+    try:
+        with files.atomic_path(path) as tmp:
+            anim.save(tmp, writer=writer)
+    finally:
+        plt.close(drawer.fig)
     return path
 
 
@@ -398,9 +404,13 @@ def trajectory_figure(ep: Episode, path: Path, regions=None) -> None:
     cb.ax.yaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
     cb.ax.yaxis.set_minor_formatter(ticker.NullFormatter())
     cb.set_label(f"{unit} in the cell (log scale)", fontsize=8)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    fig.savefig(path.with_suffix(".svg"), bbox_inches="tight")
-    plt.close(fig)
+    try:
+        with files.atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        with files.atomic_path(path.with_suffix(".svg")) as tmp:
+            fig.savefig(tmp, bbox_inches="tight")
+    finally:
+        plt.close(fig)
 
 
 def two_room_regions():
@@ -419,6 +429,7 @@ def regions_for(map_name: str, H: int, W: int):
     return two_room_regions() if map_name == "two_room" else quadrant_regions(H, W)
 
 
+@files.exit_on_write_error("render")
 def main(argv: list[str] | None = None) -> Episode:
     ap = argparse.ArgumentParser(prog="python3 -m galopp.render", description=__doc__.split("\n")[0])
     ap.add_argument("--run-dir", help="a training run: its policy.pt and config.yaml")
@@ -463,7 +474,7 @@ def main(argv: list[str] | None = None) -> Episode:
     else:
         ep = record_episode(cfg, policy, a.steps, a.seed, a.episode, sampled=name == "galopp-sampled", name=name)
     out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
+    files.make_directories(out)
     fmt = a.format
     if fmt == "mp4" and not shutil.which("ffmpeg"):
         print("render: ffmpeg not found, writing a GIF", file=sys.stderr)
@@ -496,7 +507,7 @@ def main(argv: list[str] | None = None) -> Episode:
                            "localized_share": float(ep.localized[1:, i].mean()) if ep.steps else 1.0,
                            "regions": shares[i]} for i in range(len(ep.is_anchor))],
                "files": [anim.name] + [f"frame_{t:04d}.png" for t in frames] + ["trajectory.png", "trajectory.svg"]}
-    (out / "episode.json").write_text(json.dumps(summary, indent=1) + "\n")
+    files.atomic_write_text(out / "episode.json", json.dumps(summary, indent=1) + "\n")
     if not a.quiet:
         unit = "steps" if ep.grid_steps is None else "legs"
         print(f"render: {ep.policy} on {ep.map_name}, {ep.steps} {unit}, return {ep.episode_return:,.0f}: "

@@ -9,6 +9,8 @@ docs/results/studies as on a suite's own folder.
                              [--only NAME[,NAME]] [--seeds 1[,2]] [--seeds NAME=1 ...]   # or: galopp report ...
 
 --readmes also writes each study's section as OUT/<study>/README.md (its links relative to it).
+Each file is written atomically (galopp.files); one that cannot be written ends the command with
+one line naming it, exit status 2.
 
 --seeds reports only those training seeds of every study that trains (a suite half-way
 through its seeds: the complete seeds alone); --seeds NAME=S (repeatable) sets study NAME's
@@ -30,7 +32,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import studies
+from . import files, studies
 
 SIGNIFICANT = 2.0
 NAMES = {"galopp": "GALOPP argmax", "galopp-sampled": "GALOPP sampled", "gs": "GS", "rsec": "RSEC", "rs": "RS"}
@@ -378,6 +380,7 @@ def build_all(out: Path, report: Path, only: list[str] | None = None,
     return "\n".join(lines), readmes
 
 
+@files.exit_on_write_error("report")
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m galopp.report", description=__doc__.split("\n")[0],
                                  epilog="\n".join(__doc__.split("\n")[1:]),
@@ -398,20 +401,11 @@ def main(argv: list[str] | None = None) -> int:
         print("report: missing results, nothing written:\n" + "\n".join(f"  {m}" for m in str(e).splitlines()),
               file=sys.stderr)
         return 1
-    report.parent.mkdir(parents=True, exist_ok=True)
+    files.make_directories(report.parent)
     for path, body in [(report, text + "\n")] + (sorted(readmes.items()) if a.readmes else []):
-        write_atomic(path, body)
+        files.atomic_write_text(path, body)
         print(f"report: wrote {path}")
     return 0
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """text into path through a temporary file beside it, read back before the rename."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    if tmp.read_text() != text:
-        raise SystemExit(f"report: {tmp} does not read back as written")
-    os.replace(tmp, path)
 
 
 if __name__ == "__main__":

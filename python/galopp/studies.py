@@ -23,12 +23,13 @@ runs left (so do --max-runs and an interrupted run: every finished run has its r
 
 --smoke replaces the budgets by tiny CPU ones (a few hundred env-steps, 50-step episodes,
 4 evaluation episodes): the numbers mean nothing, the files have every field.
+
+Every file goes through galopp.files (tables atomic, results.jsonl and log.jsonl a whole line
+per append); a write that fails ends the command with one line naming the file, exit status 2.
 """
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
-import csv
 import json
 import math
 import os
@@ -42,7 +43,7 @@ from pathlib import Path
 
 import yaml
 
-from . import sweep
+from . import files, sweep
 
 # The configs are read relative to the repository root: the package's own when it runs from
 # the source tree, else the working directory (a build's copy of the package, a wheel).
@@ -337,9 +338,9 @@ def plan(studies: list[Study], seeds: list[int], sets: list[str], out: Path):
 
 
 def append_row(st: Study, row: dict, out: Path) -> None:
-    (out / st.name).mkdir(parents=True, exist_ok=True)
-    with sweep._WRITE_LOCK, open(out / st.name / "results.jsonl", "a") as f:
-        f.write(json.dumps(row) + "\n")
+    files.make_directories(out / st.name)
+    with sweep._WRITE_LOCK:
+        files.append_line(out / st.name / "results.jsonl", json.dumps(row))
 
 
 def copy_row(st: Study, c: Configuration, donor_study: str, row: dict, out: Path) -> None:
@@ -376,7 +377,8 @@ def import_runs(studies: list[Study], seeds: list[int], sets: list[str], out: Pa
                 if dest.exists():
                     shutil.rmtree(dest)
                 keep = {"policy.pt"} if st.name == TRAJECTORY_SOURCE else set()
-                shutil.copytree(run, dest, ignore=lambda _, names, keep=keep: [
+                files.make_directories(dest.parent)
+                files.copy_tree(run, dest, ignore=lambda _, names, keep=keep: [
                     x for x in names if x.endswith(".pt") and x not in keep])
                 append_row(st, dict(r, variant=c.label, overrides=" ".join(c.overrides), run_dir=str(dest),
                                     config_key=key, config=c.config, study=st.name,
@@ -447,8 +449,7 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
         return row
 
     t0 = time.time()
-    with cf.ThreadPoolExecutor(max_workers=max(1, parallel)) as pool:
-        results = list(pool.map(run, jobs))
+    results = sweep.run_jobs(run, jobs, parallel)
     wall = time.time() - t0
     rows = [r for r in results if r is not None]
     skipped = len(results) - len(rows)
@@ -495,8 +496,7 @@ def log_run(out: Path, info: dict) -> None:
     long, on what card, at what commit (a results README's card, date and commit)."""
     info = {"date": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()), "card": card_name(),
             "commit": os.environ.get("GALOPP_COMMIT") or git_commit(), "smoke": SMOKE, **info}
-    with open(out / "log.jsonl", "a") as f:
-        f.write(json.dumps(info) + "\n")
+    files.append_line(out / "log.jsonl", json.dumps(info))
 
 
 # ---- per-study tables -----------------------------------------------------------------------
@@ -551,18 +551,15 @@ def write_table(st: Study, seeds: list[int], out: Path, command: str, sets: list
     table, missing = table_rows(st, seeds, out)
     params = list(dict.fromkeys(k for c in st.configurations for k in c.params))
     fields = TABLE_FIELDS[:4] + params + TABLE_FIELDS[4:]
-    (out / st.name).mkdir(parents=True, exist_ok=True)
-    with open(out / st.name / "table.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
-        w.writeheader()
-        w.writerows(table)
+    files.make_directories(out / st.name)
+    files.atomic_write_text(out / st.name / "table.csv", sweep.csv_text(fields, table, extrasaction="ignore"))
     doc = {"study": st.name, "title": st.title, "setting": st.setting, "paper_finding": st.finding,
            "x": st.x, "x_label": st.x_label, "params": params, "command": command, "sets": sets, "seeds": seeds,
            "smoke": SMOKE, "policies": list(POLICIES),
            "configurations": [{"label": c.label, "config": c.config, "overrides": c.overrides, "params": c.params}
                               for c in st.configurations],
            "rows": table, "missing": missing}
-    (out / st.name / "table.json").write_text(json.dumps(doc, indent=1) + "\n")
+    files.atomic_write_text(out / st.name / "table.json", json.dumps(doc, indent=1) + "\n")
     return missing
 
 
@@ -719,22 +716,20 @@ def run_trajectories(seeds: list[int], out: Path, steps: int | None, every: int,
                          "episode_return": ep.episode_return, "render": f"{c.label}/episode.gif",
                          "trajectory": f"{c.label}/trajectory.png"})
         maps.append({"map": c.label, "regions": [n for n, _ in regions], "run": run_path(r)})
-    (out / st.name).mkdir(parents=True, exist_ok=True)
+    files.make_directories(out / st.name)
     doc = {"study": st.name, "title": st.title, "setting": st.setting, "paper_finding": st.finding,
            "seeds": [seed], "smoke": SMOKE, "maps": maps, "rows": rows, "missing": missing,
            "command": command, "x": st.x, "x_label": st.x_label, "params": ["map"], "configurations": []}
-    (out / st.name / "table.json").write_text(json.dumps(doc, indent=1) + "\n")
-    with open(out / st.name / "table.csv", "w", newline="") as f:
-        keys = list(dict.fromkeys(k for r in rows for k in r))
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
+    files.atomic_write_text(out / st.name / "table.json", json.dumps(doc, indent=1) + "\n")
+    files.atomic_write_text(out / st.name / "table.csv",
+                            sweep.csv_text(list(dict.fromkeys(k for r in rows for k in r)), rows))
     return missing
 
 
 SMOKE = False
 
 
+@files.exit_on_write_error("studies")
 def main(argv: list[str] | None = None) -> int:
     global SMOKE
     ap = argparse.ArgumentParser(prog="python -m galopp.studies", description=__doc__.split("\n")[0],

@@ -15,7 +15,11 @@ that fails (an invalid config, a crash) gets a row with its error and the others
 
 --variant NAME="k=v k=v" adds a named variant; --grid key=v1,v2 crosses every variant with each
 value (with no --variant, the grid alone). --set applies to every run. A run dir that holds a
-checkpoint.pt (a run cut short by --time-limit or a crash) continues from it with --resume.
+checkpoint.pt (a run cut short by --time-limit or a crash) continues from it with --resume; one
+that holds only another attempt's files (progress.csv, policy.pt, metrics.jsonl: a run without
+checkpoints) starts over with --overwrite. Every file goes through galopp.files (atomic tables,
+results.jsonl a whole line per append); a write that fails ends the sweep with one line naming
+the file, exit status 2.
 The galopp binary: --galopp PATH, else $GALOPP_BIN, else build/galopp of the repository or of
 the working directory, else `galopp` on PATH (find_binary).
 """
@@ -24,6 +28,7 @@ from __future__ import annotations
 import argparse
 import csv
 import concurrent.futures as cf
+import io
 import itertools
 import json
 import math
@@ -34,6 +39,8 @@ import sys
 import threading
 import time
 from pathlib import Path
+
+from . import files
 
 # The repository root when the package runs from its source tree (python/galopp/); the build
 # tree when it runs from a build's copy (BUILD/python/galopp/).
@@ -201,12 +208,18 @@ def fmt(v, spec=".0f") -> str:
     return str(v)
 
 
+def csv_text(fields: list[str], rows: list[dict], extrasaction: str = "raise") -> str:
+    """rows as csv.DictWriter writes them to a file opened with newline="" (\r\n line ends)."""
+    f = io.StringIO(newline="")
+    w = csv.DictWriter(f, fieldnames=fields, extrasaction=extrasaction)
+    w.writeheader()
+    w.writerows(rows)
+    return f.getvalue()
+
+
 def write_tables(out: Path, rows: list[dict], aggregate: str) -> str:
-    with open(out / "results.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=CSV_FIELDS, extrasaction="ignore")
-        w.writeheader()
-        for r in sorted(rows, key=lambda r: (r["variant"], r["seed"])):
-            w.writerow(r)
+    by_run = sorted(rows, key=lambda r: (r["variant"], r["seed"]))
+    files.atomic_write_text(out / "results.csv", csv_text(CSV_FIELDS, by_run, extrasaction="ignore"))
     lines = ["| variant | seed | argmax R_avg | sampled R_avg | GS R_avg | argmax z | sampled z | "
              "argmax passes GS at (env-steps, s) | sampled passes GS at | train s |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -238,7 +251,7 @@ def write_tables(out: Path, rows: list[dict], aggregate: str) -> str:
                    f"{fmt(mean('galopp-sampled_gain_vs_gs_pct'), '+.1f')} | {wins('galopp')}/{len(ok)} | "
                    f"{wins('galopp-sampled')}/{len(ok)} | {fmt(mean('train_seconds'), '.0f')} |")
     text = "# Sweep summary\n\n" + aggregate + "\n\n## Per variant\n\n" + "\n".join(agg) + "\n\n## Per run\n\n" + "\n".join(lines) + "\n"
-    (out / "summary.md").write_text(text)
+    files.atomic_write_text(out / "summary.md", text)
     return text
 
 
@@ -275,7 +288,7 @@ class Sweep:
         self.threads = threads  # CPU threads per run (OMP_NUM_THREADS, num_threads); 0: left as they are
         self.sets, self.binary, self.time_limit, self.quiet = sets, binary, time_limit, quiet
         self.row_extra = row_extra if row_extra is not None else {}  # variant -> fields added to its rows
-        (self.out / "runs").mkdir(parents=True, exist_ok=True)
+        files.make_directories(self.out / "runs")
         self.results_path = self.out / "results.jsonl"
         self.done = {(r["variant"], r["seed"]) for r in load_rows(self.results_path) if r["status"] == "ok"}
         self.todo = [(n, s, seed) for n, s in variants for seed in seeds if (n, seed) not in self.done]
@@ -290,15 +303,13 @@ class Sweep:
             cmd += ["--set", kv]
         if self.time_limit > 0:
             cmd += ["--time-limit", str(self.time_limit)]
-        # A run cut short (--time-limit, a crash) continues from its last checkpoint.
-        if (run_dir / "checkpoint.pt").exists():
-            cmd += ["--resume"]
+        cmd += resume_flags(run_dir)
         return cmd
 
     def run(self, job) -> dict:
         name, sets, seed = job
         run_dir = self.out / "runs" / f"{name}__s{seed}"
-        run_dir.mkdir(parents=True, exist_ok=True)
+        files.make_directories(run_dir)
         cmd = self.command(sets, seed, run_dir)
         # Each run's torch (OpenMP) pool sized to its share of the cores: oversubscribed
         # OpenMP pools spin against each other (seen: a 2-core CPU sweep ~100x slower).
@@ -306,15 +317,14 @@ class Sweep:
         if self.threads > 0:
             env.update(OMP_NUM_THREADS=str(self.threads), MKL_NUM_THREADS=str(self.threads))
         t0 = time.time()
-        with open(run_dir / "stdout.txt", "w") as so, open(run_dir / "stderr.txt", "w") as se:
+        with files.log_file(run_dir / "stdout.txt") as so, files.log_file(run_dir / "stderr.txt") as se:
             rc = subprocess.call(cmd, stdout=so, stderr=se, env=env)
         wall = time.time() - t0
         err = (run_dir / "stderr.txt").read_text()
         row = result_row(name, sets, seed, run_dir, rc, err, wall)
         row.update(self.row_extra.get(name, {}))
         with _WRITE_LOCK:
-            with open(self.results_path, "a") as f:
-                f.write(json.dumps(row) + "\n")
+            files.append_line(self.results_path, json.dumps(row))
             self.new_steps += row.get("env_steps", 0) or 0
             if not self.quiet:
                 status = row["status"] if row["status"] != "ok" else (
@@ -333,6 +343,45 @@ class Sweep:
         return write_tables(self.out, rows, aggregate), all(r["status"] == "ok" for r in rows)
 
 
+# What `galopp train` counts as a run already in run_dir, checkpoint.pt aside (train/runner.cpp,
+# run_evidence): without --resume or --overwrite it refuses such a run_dir.
+PREVIOUS_RUN_FILES = ("policy.pt", "progress.csv", "metrics.jsonl")
+
+
+def resume_flags(run_dir: Path) -> list[str]:
+    """The `galopp train` flag for run_dir: --resume where a checkpoint.pt is (a run cut short
+    by --time-limit or a crash continues from it), else --overwrite where a previous attempt
+    left its files (a run without checkpoints, a finished run without a row), else none."""
+    if (run_dir / "checkpoint.pt").exists():
+        return ["--resume"]
+    if any((run_dir / name).exists() for name in PREVIOUS_RUN_FILES):
+        return ["--overwrite"]
+    return []
+
+
+def run_jobs(fn, jobs: list, parallel: int) -> list:
+    """[fn(job) for job in jobs], `parallel` at a time in threads. Once a job raises (a row
+    that cannot be written), no job starts any more; the exception is raised when the running
+    ones have ended."""
+    stop = threading.Event()
+
+    def guarded(job):
+        if stop.is_set():
+            return None
+        try:
+            return fn(job)
+        except BaseException:
+            stop.set()
+            raise
+
+    with cf.ThreadPoolExecutor(max_workers=max(1, parallel)) as pool:
+        futures = [pool.submit(guarded, job) for job in jobs]
+    for f in futures:
+        if f.exception() is not None:
+            raise f.exception()
+    return [f.result() for f in futures]
+
+
 def parse_seeds(text: str) -> list[int]:
     """'1,2,3' (or '1 2 3') -> [1, 2, 3]; anything else is refused with the form it takes."""
     parts = text.replace(",", " ").split()
@@ -345,6 +394,7 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+@files.exit_on_write_error("sweep")
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m galopp.sweep", description=__doc__.split("\n")[0],
                                  epilog="\n".join(__doc__.split("\n")[1:]),
@@ -371,8 +421,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sweep: {len(sweep.variants)} variants x {len(sweep.seeds)} seeds; {len(sweep.done)} done, "
               f"{len(sweep.todo)} to run, {a.parallel} at a time", flush=True)
     t0 = time.time()
-    with cf.ThreadPoolExecutor(max_workers=max(1, a.parallel)) as pool:
-        list(pool.map(sweep.run, sweep.todo))
+    run_jobs(sweep.run, sweep.todo, a.parallel)
     text, ok = sweep.finish(time.time() - t0, a.parallel)
     if not a.quiet:
         print(text)

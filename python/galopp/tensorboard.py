@@ -26,6 +26,10 @@ pipe too, so no follower outlives its run. Started by hand, it runs until Ctrl-C
 or SIGTERM, then does the same. When the trainer rewrites a log on --resume (it
 trims the rows after the checkpoint and replaces the file), the follower deletes its own
 event files and writes the run again from the new file, so every update has one point.
+
+The event files are tensorboard's own stream, written by its writer thread; an error there (a
+full disk) surfaces at the next flush and ends the follower with one line naming the file,
+exit status 2 (galopp.files; GALOPP_FAIL_WRITES selects the event files as the other writes).
 """
 from __future__ import annotations
 
@@ -39,6 +43,8 @@ import select
 import signal
 import sys
 import time
+
+from . import files
 
 NO_TENSORBOARD = 3  # exit status when torch.utils.tensorboard cannot be imported
 EVENT_SUFFIX = ".galopp"  # our event files: events.out.tfevents.*.galopp
@@ -111,12 +117,31 @@ class Follower:
             os.remove(path)
         from torch.utils.tensorboard import SummaryWriter  # noqa: PLC0415 (main checked it imports)
 
-        self.writer = SummaryWriter(log_dir=self.run_dir, filename_suffix=EVENT_SUFFIX, flush_secs=5)
+        pattern = os.path.join(self.run_dir, "events.out.tfevents.*" + EVENT_SUFFIX)
+        try:
+            self.writer = SummaryWriter(log_dir=self.run_dir, filename_suffix=EVENT_SUFFIX, flush_secs=5)
+        except OSError as e:
+            raise files.WriteError.of(pattern, e) from e
+        # The file the writer thread appends to (tensorboard's EventFileWriter names it).
+        event_writer = getattr(self.writer.file_writer, "event_writer", None)
+        self.event_file = getattr(event_writer, "_file_name", pattern)
         self.gs = None
+
+    def _flush(self, close: bool = False):
+        """The writer's flush (or close), which raises what its thread met writing the event
+        file, as a files.WriteError naming the file."""
+        files.fail_if_injected(self.event_file)
+        try:
+            if close:
+                self.writer.close()
+            else:
+                self.writer.flush()
+        except OSError as e:
+            raise files.WriteError.of(self.event_file, e) from e
 
     def _restart(self):
         """A log was replaced (a resume): write the run again from both files."""
-        self.writer.close()
+        self._flush(close=True)
         self._open()
         self.metrics.__init__(self.metrics.path)
         self.evals.__init__(self.evals.path)
@@ -134,7 +159,7 @@ class Follower:
         for line in lines_e:
             self._eval(line)
         if lines_m or lines_e:
-            self.writer.flush()
+            self._flush()
         return len(lines_m) + len(lines_e)
 
     def _update(self, line):
@@ -176,7 +201,7 @@ class Follower:
 
     def close(self):
         self.poll()
-        self.writer.close()
+        self._flush(close=True)
 
 
 def _stdin_closed(timeout_s):
@@ -185,6 +210,7 @@ def _stdin_closed(timeout_s):
     return bool(ready) and not os.read(sys.stdin.fileno(), 4096)
 
 
+@files.exit_on_write_error("galopp.tensorboard")
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m galopp.tensorboard", description=__doc__.split("\n")[0])
     ap.add_argument("run_dir")
@@ -198,7 +224,7 @@ def main(argv=None):
     except ImportError as e:
         print(f"galopp.tensorboard: cannot import torch.utils.tensorboard: {e}", file=sys.stderr)
         return NO_TENSORBOARD
-    os.makedirs(args.run_dir, exist_ok=True)
+    files.make_directories(args.run_dir)
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(True))
     signal.signal(signal.SIGINT, lambda *_: stop.append(True))
