@@ -7,6 +7,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cstdlib>
@@ -82,8 +83,13 @@ PolicyFn make_policy(const std::string& name, const std::string& checkpoint, con
 }
 
 int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policies, const EvalOptions& opt,
-             const std::string& json_path, const std::string& checkpoint) {
+             const std::string& json_path, const std::string& checkpoint, bool allow_config_mismatch) {
   const EnvConfig cfg = cfg_args.load();
+  const bool learned = std::any_of(policies.begin(), policies.end(),
+                                   [](const std::string& p) { return p == "galopp" || p == "galopp-sampled"; });
+  if (learned && !checkpoint.empty() && !allow_config_mismatch) {
+    check_policy_env_config("policy " + checkpoint, recorded_env_config(checkpoint), cfg, "--allow-config-mismatch");
+  }
   std::vector<EvalMetrics> rows;
   nlohmann::json out = {{"config", cfg.to_yaml()},    {"seed", opt.seed}, {"episodes", opt.episodes},
                         {"device", opt.device.str()}, {"date", today()},  {"commit", git_commit()}};
@@ -99,8 +105,8 @@ int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policie
   return 0;
 }
 
-int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_after, int64_t stop_after,
-              double time_limit, std::shared_ptr<Collective> given) {
+int cmd_train(const ConfigArgs& cfg_args, RunOptions run, bool quiet, bool eval_after,
+              std::shared_ptr<Collective> given) {
   const EnvConfig env_cfg = cfg_args.load();
   const TrainConfig cfg = cfg_args.load_train();
   auto dist = given ? given : collective_from_environment(cfg.device);
@@ -112,7 +118,8 @@ int cmd_train(const ConfigArgs& cfg_args, bool resume, bool quiet, bool eval_aft
   // Rank 0 only: its logs are the run's. Stopped after training (a last read of the logs).
   TensorBoardFollower tensorboard(trainer.is_main_process() ? cfg.tensorboard : "off", cfg.run_dir, quiet);
   const auto start = std::chrono::steady_clock::now();
-  const bool timed_out = run_training(trainer, {resume, !quiet, stop_after, time_limit});
+  run.progress = !quiet;
+  const bool timed_out = run_training(trainer, run);
   tensorboard.stop();
   if (!timed_out && trainer.env_steps() < cfg.total_env_steps) return 0;  // stopped early (--stop-after)
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -174,22 +181,24 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
 
   eval->add_option("--checkpoint", eval_checkpoint,
                    "Policy for 'galopp' / 'galopp-sampled' (policy.pt or checkpoint.pt)");
+  bool allow_config_mismatch = false;
+  eval->add_flag("--allow-config-mismatch", allow_config_mismatch,
+                 "Evaluate the policy on an env config other than the one it was trained for (map, team, window, ...)");
 
   // train
   auto* train = app.add_subcommand("train", "Train GALOPP with MAPPO");
   ConfigArgs train_cfg;
   train_cfg.add(train);
-  bool resume = false, train_quiet = false, no_eval = false;
+  bool train_quiet = false, no_eval = false;
   int nproc = 0;
-  int64_t stop_after = 0;
-  double time_limit = 0;
+  RunOptions run;
   train
-      ->add_option("--time-limit", time_limit,
+      ->add_option("--time-limit", run.time_limit_s,
                    "Seconds of training: stop at the first episode boundary after it, export the policy and "
                    "evaluate it (the learning-rate schedule still spans total_env_steps)")
       ->check(CLI::NonNegativeNumber);
   train
-      ->add_option("--stop-after", stop_after,
+      ->add_option("--stop-after", run.stop_at_env_steps,
                    "Stop (with a checkpoint at the next episode boundary) once this many env-steps are done; "
                    "the schedule still spans total_env_steps")
       ->check(CLI::PositiveNumber);
@@ -199,7 +208,17 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
                    "NCCL between "
                    "CUDA ranks, Gloo (python3 -m galopp.distributed) between CPU ranks")
       ->check(CLI::Range(1, 1024));
-  train->add_flag("--resume", resume, "Continue from run_dir/checkpoint.pt");
+  auto* resume_flag = train->add_flag("--resume", run.resume, "Continue from run_dir/checkpoint.pt (an error when there is none)");
+  bool resume_or_start = false;
+  auto* resume_or_start_flag = train->add_flag(
+      "--resume-or-start", resume_or_start,
+      "Continue from run_dir/checkpoint.pt when there is one, else start a fresh run there (restart loops)");
+  train
+      ->add_flag("--overwrite", run.overwrite,
+                 "Replace the run in run_dir (its checkpoint, policies and logs are deleted first); without it, "
+                 "and without --resume, a run_dir that holds a run is refused")
+      ->excludes(resume_flag)
+      ->excludes(resume_or_start_flag);
   train->add_flag("--quiet", train_quiet, "No progress line");
   train->add_flag("--no-eval", no_eval, "Skip the evaluation against the baselines after training");
 
@@ -302,7 +321,7 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
     if (*eval) {
       eval_opt.device = parse_device(eval_device);
       eval_opt.progress = !quiet;
-      return cmd_eval(eval_cfg, policies, eval_opt, eval_json, eval_checkpoint);
+      return cmd_eval(eval_cfg, policies, eval_opt, eval_json, eval_checkpoint, allow_config_mismatch);
     }
     if (*train && nproc > 0) {
       if (group) throw ValueError("--nproc-per-node: this process is already a rank of a process group");
@@ -310,7 +329,11 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
       const bool cpu_ranks = device == "cpu" || (device == "auto" && !torch::cuda::is_available());
       return launch_local(nproc, cpu_ranks, argc, argv);
     }
-    if (*train) return cmd_train(train_cfg, resume, train_quiet, !no_eval, stop_after, time_limit, group);
+    if (*train) {
+      run.resume = run.resume || resume_or_start;
+      run.resume_or_start = resume_or_start;
+      return cmd_train(train_cfg, run, train_quiet, !no_eval, group);
+    }
     if (*soak) return cmd_soak(soak_cfg, parse_device(soak_device), soak_envs, soak_steps, soak_check, soak_json);
     if (*bench && list_kernels) {
       for (const auto& name : cuda_step_variants()) std::cout << name << "\n";

@@ -62,6 +62,9 @@ int main(int argc, char** argv) {
   app.add_option("--steps-per-waypoint", opt.steps_per_waypoint, "Grid steps per go_to (the paper: 10)");
   app.add_option("--seed", opt.seed, "Simulator seed (spawn cells, baseline draws)");
   app.add_flag("--dry-run", opt.dry_run, "Print the targets as CSV; connect to nothing");
+  bool allow_config_mismatch = false;
+  app.add_flag("--allow-config-mismatch", allow_config_mismatch,
+               "Fly the policy on an env config other than the one it was trained for (map, team, window, ...)");
   app.add_option("--flight-log", opt.flight_log, "CSV flight log, one row per drone per leg");
   app.add_option("--summary", opt.summary, "JSON summary: legs, predicted and flown cells, abort reason");
   app.add_flag("--quiet", quiet, "No progress lines");
@@ -94,6 +97,9 @@ int main(int argc, char** argv) {
     PolicyFn policy;
     if (policy_name == "galopp" || policy_name == "galopp-sampled") {
       if (checkpoint.empty()) throw ValueError("--policy " + policy_name + " needs --checkpoint (a policy.pt)");
+      if (!allow_config_mismatch) {
+        check_policy_env_config("policy " + checkpoint, recorded_env_config(checkpoint), cfg, "--allow-config-mismatch");
+      }
       policy = learned_policy(load_policy(checkpoint, torch::kCPU), policy_name == "galopp-sampled");
     } else {
       policy = baseline_policy(parse_baseline(policy_name));

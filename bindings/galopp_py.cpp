@@ -106,6 +106,8 @@ py::dict log_dict(const UpdateLog& l) {
 struct Policy {
   GaloppNet net{nullptr};
   torch::Device device = torch::kCPU;
+  std::string path;        // the file it was loaded from ("" for a trainer's policy)
+  std::string env_config;  // the env config it was trained for (EnvConfig::to_yaml; "" when unknown)
 };
 
 }  // namespace
@@ -268,6 +270,8 @@ PYBIND11_MODULE(_galopp, m) {
         Policy p;
         p.device = parse_device(device);
         p.net = load_policy(path, p.device);
+        p.path = path;
+        p.env_config = recorded_env_config(path);
         return p;
       },
       py::arg("path"), py::arg("device") = "cpu");
@@ -275,7 +279,7 @@ PYBIND11_MODULE(_galopp, m) {
   m.def(
       "evaluate",
       [](const EnvConfig& cfg, const py::object& policy, int episodes, uint64_t seed, const std::string& device,
-         int num_threads, bool sampled) {
+         int num_threads, bool sampled, bool allow_config_mismatch) {
         EvalOptions opt;
         opt.episodes = episodes;
         opt.seed = seed;
@@ -289,7 +293,12 @@ PYBIND11_MODULE(_galopp, m) {
           fn = baseline_policy(parse_baseline(name));
         } else {
           name = sampled ? "galopp-sampled" : "galopp";
-          fn = learned_policy(policy.cast<Policy&>().net, sampled);
+          const Policy& p = policy.cast<Policy&>();
+          if (!allow_config_mismatch) {
+            check_policy_env_config("policy " + (p.path.empty() ? std::string("of the trainer") : p.path), p.env_config,
+                                    cfg, "allow_config_mismatch=True");
+          }
+          fn = learned_policy(p.net, sampled);
         }
         py::gil_scoped_release release;
         const auto metrics = evaluate(cfg, name, fn, opt);
@@ -297,8 +306,9 @@ PYBIND11_MODULE(_galopp, m) {
         return metrics_dict(metrics);
       },
       py::arg("config"), py::arg("policy"), py::arg("episodes") = 100, py::arg("seed") = 0, py::arg("device") = "cpu",
-      py::arg("num_threads") = 0, py::arg("sampled") = false,
-      "The paper's protocol for a baseline name (rs, rsec, gs) or a Policy");
+      py::arg("num_threads") = 0, py::arg("sampled") = false, py::arg("allow_config_mismatch") = false,
+      "The paper's protocol for a baseline name (rs, rsec, gs) or a Policy; a Policy is refused on an env config "
+      "other than the one it was trained for unless allow_config_mismatch");
 
   m.def(
       "cli",
@@ -335,11 +345,17 @@ PYBIND11_MODULE(_galopp, m) {
           "One rollout and learning phase; returns the logged diagnostics")
       .def(
           "train",
-          [](Trainer& t, bool resume, bool progress) {
+          [](Trainer& t, bool resume, bool progress, bool overwrite) {
             py::gil_scoped_release release;
-            run_training(t, {resume, progress});
+            RunOptions run;
+            run.resume = resume;
+            run.progress = progress;
+            run.overwrite = overwrite;
+            run_training(t, run);
           },
-          py::arg("resume") = false, py::arg("progress") = false)
+          py::arg("resume") = false, py::arg("progress") = false, py::arg("overwrite") = false,
+          "Trains to total_env_steps in run_dir (see `galopp train`: a run_dir that holds a run needs resume or "
+          "overwrite; resume needs a checkpoint)")
       .def(
           "save", [](Trainer& t, const std::string& path) { save_checkpoint(t, path); }, py::arg("path"))
       .def(
@@ -351,6 +367,7 @@ PYBIND11_MODULE(_galopp, m) {
              Policy p;
              p.net = t.net();
              p.device = t.device();
+             p.env_config = t.env_config().to_yaml();
              return p;
            })
       .def_property_readonly(

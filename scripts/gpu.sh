@@ -15,6 +15,9 @@
 #                       runs (where it exists), and pytest with device = cuda
 #   bench               env-steps/s per E and per step kernel, training throughput at each precision,
 #                       the update's ops alone, the Python step overhead, the TorchRL collector
+#   trainer             galopp train against a plain PyTorch trainer (bench/trainer_vs_torch.py), one
+#                       traced update's kernels against the roofline (bench/update_kernels.py), a solo
+#                       open_room training with the card's power and utilization (bench/gpu_power.py)
 #   train CONFIG [--set key=value ...]
 #                       one training (galopp train, device cuda) into DIR/train/<config name>; a run
 #                       dir with a checkpoint resumes from it
@@ -53,7 +56,7 @@ while [ $# -gt 0 ]; do
   esac
 done
 STAGE=${1:-}; [ $# -gt 0 ] && shift
-case "$STAGE" in build|test|bench|train|sweep|studies|main|all) ;; *) usage ;; esac
+case "$STAGE" in build|test|bench|trainer|train|sweep|studies|main|all) ;; *) usage ;; esac
 command -v nvidia-smi > /dev/null || { echo "gpu.sh: no nvidia-smi: this script is for a machine with an NVIDIA GPU" >&2; exit 1; }
 mkdir -p "$OUT/logs" || exit 1
 OUT=$(cd "$OUT" && pwd)
@@ -163,7 +166,7 @@ stage_bench() {
     step "train throughput $prec" "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda \
       --set num_envs=4096 --set keep_best=false --set total_env_steps=2457600 --set minibatches=8 \
       --set precision=$prec --set profile=true --set tensorboard=off --set run_dir="$OUT/bench/train_$prec" \
-      --no-eval --quiet
+      --no-eval --quiet --overwrite
     note "$prec: last update $(tail -1 "$OUT/bench/train_$prec/progress.csv" 2> /dev/null | cut -d, -f1-3)"
   done
   step "bench train ops" python3 bench/train_ops.py --device cuda --tf32 --out "$OUT/bench"
@@ -180,7 +183,8 @@ stage_train() {
   ensure_build
   local run="$OUT/train/$(basename "${config%.yaml}")" resume=()
   mkdir -p "$run"
-  [ -f "$run/checkpoint.pt" ] && resume=(--resume)
+  # A run cut short continues from its checkpoint; one that left no checkpoint starts over.
+  if [ -f "$run/checkpoint.pt" ]; then resume=(--resume); else resume=(--overwrite); fi
   step "train $config" "$BUILD/galopp" train --config "$config" --set device=cuda --set run_dir="$run" \
     "${resume[@]}" "$@"
   note "$(grep -E '^\|' "$OUT/logs/train $config.log" | tail -6 | tr -s ' ')"
@@ -206,6 +210,25 @@ stage_studies() {
   step "studies report" python3 -m galopp.report --out "$OUT/studies" --report "$OUT/studies/REPORT.md" --only "$only"
 }
 
+# Where the trainer's time goes: galopp train against the plain PyTorch trainer, one traced
+# update's kernels against the roofline, a solo training of the shipped open_room config with
+# the card's power and utilization.
+stage_trainer() {
+  ensure_build
+  mkdir -p "$OUT/trainer"
+  step "trainer vs plain PyTorch" python3 bench/trainer_vs_torch.py --device cuda --galopp "$BUILD/galopp" \
+    --envs 4096,16384 --compile --out "$OUT/trainer"
+  step "traced update" "$BUILD/galopp" train --config configs/open_room.yaml --set device=cuda \
+    --set run_dir="$OUT/trainer/trace" --set total_env_steps=2048000 --set eval_every=0 --set keep_best=false \
+    --set trace_update=20 --set tensorboard=off --no-eval --quiet --overwrite
+  step "update kernels" python3 bench/update_kernels.py "$OUT/trainer/trace/trace_update_20.json" \
+    --out "$OUT/trainer/kernels_update_20.md"
+  step "solo open_room with power" python3 bench/gpu_power.py --csv "$OUT/trainer/power_solo.csv" \
+    --json "$OUT/trainer/power_solo.json" -- "$BUILD/galopp" train --config configs/open_room.yaml \
+    --set device=cuda --set run_dir="$OUT/trainer/solo" --set tensorboard=off --no-eval --quiet --overwrite
+  note "$(grep gpu_power: "$OUT/logs/solo open_room with power.log" | tail -1)"
+}
+
 stage_main() {
   ensure_build
   step "main job" env GALOPP_SKIP_BUILD=1 BUILD="$BUILD" REPORT_DIR="$OUT/main_job" bash scripts/main_job.sh
@@ -219,6 +242,7 @@ case "$STAGE" in
   train) stage_train "$@" ;;
   sweep) stage_sweep "$@" ;;
   studies) stage_studies "$@" ;;
+  trainer) stage_trainer ;;
   main) stage_main ;;
   all) ensure_build; stage_test; stage_bench; stage_main ;;
 esac

@@ -42,7 +42,7 @@ if [ "${1:-}" != --baselines-only ]; then
   extra=()
   for kv in ${GALOPP_TRAIN_SET:-}; do extra+=(--set "$kv"); done
   [ ${#extra[@]} -gt 0 ] && echo "main_job: with ${GALOPP_TRAIN_SET}"
-  "$BUILD/galopp" train --config "$config" --set device=$device --set run_dir=$run_dir ${extra[@]+"${extra[@]}"} \
+  "$BUILD/galopp" train --config "$config" --set device=$device --set run_dir=$run_dir --overwrite ${extra[@]+"${extra[@]}"} \
     > "$out/.train_table.txt"
   {
     echo "## GALOPP trained with $config"

@@ -4,6 +4,7 @@
 // is refused naming its path and what is wrong). docs/RELIABILITY.md lists these rows.
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdlib>
 
 #include "common/lock.h"
@@ -138,6 +139,87 @@ TEST(Files, AppendsToAFullDiskNameThePathAndTheReason) {
   } catch (const std::runtime_error& e) {
     expect_all_in(e.what(), {"/dev/full", "No space left on device"});
   }
+}
+
+// A run_dir is owned by its run: training into one that holds a run is refused unless resume
+// or overwrite (it used to replace the checkpoint and logs without a word); overwrite deletes
+// the old run's files and nothing else.
+TEST(Files, ATrainingIntoARunDirThatHoldsARunIsRefusedUnlessResumeOrOverwrite) {
+  torch::set_num_threads(1);
+  const std::string dir = temp_dir("files_owned");
+  const TrainConfig cfg = tiny_train(dir);
+  {
+    Trainer t(tiny_env(), cfg);
+    run_training(t, {false, false});
+  }
+  const std::string policy = read_file(dir + "/policy.pt"), progress = read_file(dir + "/progress.csv");
+  atomic_write_text(dir + "/notes.txt", "the user's own file\n");
+  {
+    Trainer t(tiny_env(), cfg);
+    expect_all_in(error_of([&] { run_training(t, {false, false}); }),
+                  {"run_dir " + dir, "holds a run", "--resume", "--overwrite"});
+  }
+  EXPECT_EQ(read_file(dir + "/policy.pt"), policy);  // untouched
+  EXPECT_EQ(read_file(dir + "/progress.csv"), progress);
+  RunOptions overwrite;
+  overwrite.progress = false;
+  overwrite.overwrite = true;
+  TrainConfig shorter = cfg;
+  shorter.total_env_steps = 4 * 10 * 2;  // 2 updates: a different run
+  {
+    Trainer t(tiny_env(), shorter);
+    run_training(t, overwrite);
+    EXPECT_EQ(t.env_steps(), shorter.total_env_steps);
+  }
+  EXPECT_EQ(read_file(dir + "/notes.txt"), "the user's own file\n");  // not a run file
+  const std::string rows = read_file(dir + "/progress.csv");
+  EXPECT_EQ(std::count(rows.begin(), rows.end(), '\n'), 1 + 2) << rows;  // header + the new run's 2 updates
+  EXPECT_TRUE(is_run_file("checkpoint.pt") && is_run_file("events.out.tfevents.1.galopp") &&
+              is_run_file("trace_update_3.json") && !is_run_file("notes.txt") && !is_run_file(".lock"));
+}
+
+// --resume needs a checkpoint (it used to start fresh silently); resume_or_start (the CLI's
+// --resume-or-start) starts fresh when there is none.
+TEST(Files, ResumeWithoutACheckpointIsAnErrorUnlessAskedToStartFresh) {
+  torch::set_num_threads(1);
+  const std::string dir = temp_dir("files_resume_none");
+  const TrainConfig cfg = tiny_train(dir);
+  {
+    Trainer t(tiny_env(), cfg);
+    expect_all_in(error_of([&] { run_training(t, {true, false}); }),
+                  {"--resume", "run_dir " + dir, "no checkpoint.pt", "--resume-or-start"});
+  }
+  EXPECT_FALSE(file_exists(dir + "/progress.csv"));
+  RunOptions or_start;
+  or_start.resume = or_start.resume_or_start = true;
+  or_start.progress = false;
+  Trainer t(tiny_env(), cfg);
+  run_training(t, or_start);
+  EXPECT_EQ(t.env_steps(), cfg.total_env_steps);
+  RunOptions both = or_start;
+  both.overwrite = true;
+  Trainer u(tiny_env(), cfg);
+  expect_all_in(error_of([&] { run_training(u, both); }), {"--resume and --overwrite"});
+}
+
+// A policy records the env config it was trained for; another map, team or window is refused
+// naming every key that differs (it used to evaluate, or fail inside torch on another team).
+TEST(Files, APolicyIsRefusedOnAnotherEnvConfigNamingEveryKeyThatDiffers) {
+  torch::set_num_threads(1);
+  const std::string dir = temp_dir("files_policy_config");
+  Trainer t(tiny_env(), tiny_train(dir));
+  export_policy(t, dir + "/policy.pt");
+  const std::string recorded = recorded_env_config(dir + "/policy.pt");
+  EXPECT_EQ(recorded, tiny_env().to_yaml());
+  check_policy_env_config("policy p", recorded, tiny_env(), "--allow");  // its own config passes
+  EnvConfig other = tiny_env();
+  other.map = "open_room";
+  other.num_agents = 3;
+  other.sensing_range = 6;
+  expect_all_in(error_of([&] { check_policy_env_config("policy " + dir + "/policy.pt", recorded, other, "--allow-x"); }),
+                {dir + "/policy.pt", "trained for another env config", "map: small_room (trained) vs open_room (here)",
+                 "num_agents: 2 (trained) vs 3 (here)", "sensing_range: 5 (trained) vs 6 (here)", "--allow-x"});
+  EXPECT_EQ(env_config_differences("", other).size(), 0U);  // a file that records no config
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <set>
 
 #include "tests/test_util.h"
+#include "vecenv/env_memory.h"
 #include "vecenv/evaluate.h"
 
 namespace galopp {
@@ -789,4 +790,39 @@ TEST(BadInput, ConstructionErrorsNameTheValue) {
 }
 
 }  // namespace
+// What an env allocates is known before it allocates: the estimate matches the env's own
+// count of its buffers and pool (the small tap tables and the policy noise aside).
+TEST(VecEnvMemory, TheEstimateMatchesWhatAnEnvAllocates) {
+  for (const auto& [map, envs] : {std::pair<std::string, int>{"open_room", 16}, {"random", 3}}) {
+    SCOPED_TRACE(map);
+    EnvConfig cfg;
+    cfg.map = map;
+    if (map == "random") cfg.pool_size = 5;
+    VecEnv env(cfg, envs, 1);
+    const GridMap m = map == "random" ? random_map(cfg.random_height, cfg.random_width, cfg.obstacle_density, 1, 0)
+                                      : resolve_map(map);
+    const EnvMemory e = estimate_env_memory(cfg, envs, m.height, m.width);
+    EXPECT_GT(e.pool, 0);
+    EXPECT_NEAR(static_cast<double>(e.total()), static_cast<double>(env.memory_bytes()), 0.02 * env.memory_bytes());
+  }
+}
+
+// A map too large for memory is refused before anything is allocated, with the estimate (it
+// used to fail inside an allocation, or be killed by the kernel).
+TEST(VecEnvMemory, AnEnvTooLargeForMemoryIsRefusedWithTheEstimate) {
+  EnvConfig cfg;
+  cfg.map = "random";
+  cfg.random_height = cfg.random_width = 1024;
+  cfg.pool_size = 1;
+  const int envs = 1 << 20;  // 1M envs of 1024 x 1024 penalty maps: terabytes
+  const EnvMemory e = estimate_env_memory(cfg, envs, 1024, 1024);
+  ASSERT_GT(e.total(), int64_t{1} << 42);
+  const int64_t free = free_memory_bytes(false, 0);
+  ASSERT_GT(free, 0) << "no MemAvailable in /proc/meminfo";
+  const std::string msg = testing::error_of([&] { VecEnv env(cfg, envs, 1); });
+  for (const char* part : {"VecEnv", "1024 x 1024 map", "1048576 envs", "needs about", "GB", "the host has", "num_envs"}) {
+    EXPECT_NE(msg.find(part), std::string::npos) << part << " not in: " << msg;
+  }
+}
+
 }  // namespace galopp

@@ -75,6 +75,12 @@ std::map<std::string, std::string> yaml_map(const std::string& text) {
   return {lines.begin(), lines.end()};
 }
 
+std::string join(const std::vector<std::string>& parts, const std::string& sep) {
+  std::string out;
+  for (const auto& p : parts) out += (out.empty() ? "" : sep) + p;
+  return out;
+}
+
 [[noreturn]] void refuse_checkpoint(const std::string& path, const std::string& what, const std::string& saved,
                                     const std::string& run) {
   throw ValueError("checkpoint " + path + " is of another run: " + what + " = " + saved + " in the checkpoint, " + run +
@@ -93,11 +99,10 @@ void load_checkpoint(Trainer& t, const std::string& path) {
       c10::IValue env_yaml, train_yaml;
       archive.read("env_config", env_yaml);
       archive.read("train_config", train_yaml);
-      const auto saved_env = yaml_map(env_yaml.toStringRef()), run_env = yaml_map(t.env_config().to_yaml());
-      for (const auto& [key, value] : run_env) {
-        const auto it = saved_env.find(key);
-        if (it != saved_env.end() && it->second != value)
-          refuse_checkpoint(path, "env config key " + key, it->second, value);
+      const auto differ = env_config_differences(env_yaml.toStringRef(), t.env_config());
+      if (!differ.empty()) {
+        throw ValueError("checkpoint " + path + " is of another run: its env config differs (" + join(differ, "; ") +
+                         ")");
       }
       torch::Tensor shape;
       archive.read("shape", shape);
@@ -171,6 +176,32 @@ GaloppNet load_policy(const std::string& path, const torch::Device& device) {
   } catch (const c10::Error& e) {  // a sound archive that is not a galopp policy
     throw ValueError("policy file '" + path + "' is not a galopp policy: " + first_line(e.what_without_backtrace()));
   }
+}
+
+std::string recorded_env_config(const std::string& path) {
+  torch::serialize::InputArchive archive;
+  load_archive(archive, path, torch::kCPU, "policy");
+  c10::IValue yaml;
+  if (!archive.try_read("env_config", yaml) || !yaml.isString()) return "";
+  return yaml.toStringRef();
+}
+
+std::vector<std::string> env_config_differences(const std::string& recorded_yaml, const EnvConfig& cfg) {
+  const auto recorded = yaml_map(recorded_yaml);
+  std::vector<std::string> out;
+  for (const auto& [key, value] : yaml_map(cfg.to_yaml())) {
+    const auto it = recorded.find(key);
+    if (it != recorded.end() && it->second != value) out.push_back(key + ": " + it->second + " (trained) vs " + value + " (here)");
+  }
+  return out;
+}
+
+void check_policy_env_config(const std::string& what, const std::string& recorded_yaml, const EnvConfig& cfg,
+                             const std::string& allow) {
+  const auto differ = env_config_differences(recorded_yaml, cfg);
+  if (differ.empty()) return;
+  throw ValueError(what + " was trained for another env config: " + join(differ, "; ") + " (" + allow +
+                   " evaluates it anyway)");
 }
 
 }  // namespace galopp

@@ -11,6 +11,9 @@
 #include <torch/torch.h>
 
 #include <string>
+#include <vector>
+
+#include "vecenv/config.h"
 
 #include "train/mappo.h"
 #include "train/networks.h"
@@ -26,5 +29,16 @@ void load_checkpoint(Trainer& trainer, const std::string& path);
 void export_policy(Trainer& trainer, const std::string& path);
 // Loads an exported policy (or a checkpoint) and returns it with its shape, in eval mode.
 GaloppNet load_policy(const std::string& path, const torch::Device& device);
+
+// The env config a policy or checkpoint file records (EnvConfig::to_yaml's text; "" for a file
+// that records none).
+std::string recorded_env_config(const std::string& path);
+// The keys on which a recorded env config and cfg differ, each "key: X (trained) vs Y (here)";
+// keys the record lacks are not compared.
+std::vector<std::string> env_config_differences(const std::string& recorded_yaml, const EnvConfig& cfg);
+// A policy is evaluated or flown only on the env config it was trained for: a ValueError
+// naming `what` (its file), every key that differs and `allow` (the option that permits it).
+void check_policy_env_config(const std::string& what, const std::string& recorded_yaml, const EnvConfig& cfg,
+                             const std::string& allow);
 
 }  // namespace galopp

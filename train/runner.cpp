@@ -1,6 +1,7 @@
 #include "train/runner.h"
 
 #include <c10/core/DeviceGuard.h>
+#include <dirent.h>
 
 #include <fmt/format.h>
 
@@ -8,7 +9,9 @@
 #include <chrono>
 #include <cmath>
 #include <optional>
+#include <vector>
 
+#include "common/errors.h"
 #include "common/files.h"
 #include "common/lock.h"
 #include "common/progress.h"
@@ -49,7 +52,60 @@ void hand_over_kept_mark(Trainer& t, const KeepBest& keep, const std::string& be
                                  : "; no mark passed the guard (validation.csv), so it was chosen among all marks");
 }
 
+// What run_dir holds of a finished or interrupted run, for the refusal's message ("" when
+// nothing): the first of these that exists.
+std::string run_evidence(const std::string& dir) {
+  for (const char* name : {"checkpoint.pt", "policy.pt", "progress.csv", "metrics.jsonl"}) {
+    if (file_exists(dir + "/" + name)) return name;
+  }
+  return "";
+}
+
+// Decides how the run starts in cfg.run_dir (with its lock held) and says so: refuses what the
+// options do not allow, deletes the old run's files on overwrite. True: load the checkpoint.
+bool prepare_run_dir(const std::string& dir, const RunOptions& opt) {
+  const std::string ckpt = dir + "/checkpoint.pt";
+  if (opt.resume && opt.overwrite) throw ValueError("train: --resume and --overwrite exclude each other");
+  if (opt.resume) {
+    if (file_exists(ckpt)) return true;
+    if (!opt.resume_or_start) {
+      throw ValueError("train --resume: run_dir " + dir +
+                       " has no checkpoint.pt to continue from (without --resume a fresh run starts; "
+                       "--resume-or-start does either)");
+    }
+    fmt::print(stderr, "train: no checkpoint in {}: starting a fresh run\n", dir);
+    return false;
+  }
+  const std::string evidence = run_evidence(dir);
+  if (evidence.empty()) return false;
+  if (!opt.overwrite) {
+    throw ValueError("train: run_dir " + dir + " holds a run (" + evidence +
+                     "); pass --resume to continue it or --overwrite to replace it, or choose another run_dir");
+  }
+  if (DIR* d = opendir(dir.c_str())) {
+    std::vector<std::string> names;
+    while (const dirent* e = readdir(d)) names.emplace_back(e->d_name);
+    closedir(d);
+    for (const std::string& name : names) {
+      if (is_run_file(name)) remove_tree(dir + "/" + name);
+    }
+  }
+  fmt::print(stderr, "train: --overwrite: removed the run in {}\n", dir);
+  return false;
+}
+
 }  // namespace
+
+bool is_run_file(const std::string& name) {
+  static const char* const exact[] = {"checkpoint.pt", "policy.pt",     "policy_best.pt", "best.json",
+                                      "config.yaml",   "progress.csv",  "metrics.jsonl",  "evals.csv",
+                                      "validation.csv", "eval.json"};
+  for (const char* e : exact) {
+    if (name == e) return true;
+  }
+  const auto starts = [&](const char* p) { return name.rfind(p, 0) == 0; };
+  return starts("trace_update_") || starts("kernels_update_") || starts("events.out.tfevents.");
+}
 
 bool run_training(Trainer& t, const RunOptions& opt) {
   const c10::DeviceGuard guard(t.device());  // a rank on cuda:LOCAL_RANK, a run on cuda:1
@@ -61,11 +117,12 @@ bool run_training(Trainer& t, const RunOptions& opt) {
   std::optional<DirectoryLock> lock;
   if (main) lock.emplace(cfg.run_dir);
   const std::string ckpt = cfg.run_dir + "/checkpoint.pt";
-  if (opt.resume && file_exists(ckpt)) {
+  const bool resumed = main ? prepare_run_dir(cfg.run_dir, opt) : opt.resume && file_exists(ckpt);
+  if (resumed) {
     load_checkpoint(t, ckpt);
     fmt::print(stderr, "resumed from {} at {} env-steps (update {})\n", ckpt, t.env_steps(), t.updates());
   }
-  RunLog run_log(t.env_config(), cfg, main, opt.resume, t.updates());
+  RunLog run_log(t.env_config(), cfg, main, resumed, t.updates());
   Progress bar("train", cfg.total_env_steps, "env-steps", opt.progress && main);
   const int64_t steps_per_episode = static_cast<int64_t>(cfg.num_envs) * t.env_config().episode_length;
   double last_return = std::nan("");
@@ -74,12 +131,12 @@ bool run_training(Trainer& t, const RunOptions& opt) {
   bool timed_out = false;
   // Evaluations at marks (eval_every): GS once, then the policy; their time is not training time.
   std::optional<EvalMarks> marks;
-  if (main && cfg.eval_every > 0) marks.emplace(t.env_config(), cfg, t.device(), opt.resume ? t.env_steps() : -1);
+  if (main && cfg.eval_every > 0) marks.emplace(t.env_config(), cfg, t.device(), resumed ? t.env_steps() : -1);
   double marks_s = 0;
   // keep_best: the best validated mark so far (kept across a resume in best.json).
   const std::string best_policy = cfg.run_dir + "/policy_best.pt", best_json = cfg.run_dir + "/best.json";
   KeepBest keep;
-  if (main && cfg.keep_best && opt.resume && file_exists(best_json) && file_exists(best_policy)) {
+  if (main && cfg.keep_best && resumed && file_exists(best_json) && file_exists(best_policy)) {
     keep = KeepBest::load(best_json);
   }
   const auto train_started = std::chrono::steady_clock::now();

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 
 #include "train/mappo.h"
 
@@ -17,10 +18,21 @@ struct RunOptions {
   double time_limit_s = 0;        // > 0: end at the first episode boundary after that many seconds,
                                   // with a checkpoint and the exported policy (the learning-rate
                                   // schedule is not shortened)
+  bool overwrite = false;         // a run_dir that holds a run: delete that run's files and start
+                                  // fresh (without it, and without resume, such a run_dir is refused)
+  bool resume_or_start = false;   // with resume: no checkpoint starts a fresh run (said on stderr)
+                                  // instead of being an error (restart loops)
 };
 
+// The files a training writes into its run_dir (checkpoints, policies, logs, marks, the
+// evaluation, profiles, TensorBoard events); --overwrite deletes these and nothing else.
+bool is_run_file(const std::string& name);
+
 // Trains to cfg.total_env_steps with progress, logs in run_dir and checkpoints. Returns true
-// when the run ended on the time limit.
+// when the run ended on the time limit. The run_dir is locked while it trains (a second
+// training is refused naming the holder); one that holds a run (checkpoint.pt, policy.pt or a
+// log) is refused unless options.resume or options.overwrite; resume needs a checkpoint unless
+// options.resume_or_start. Refusals are ValueErrors naming the run_dir and what to pass.
 bool run_training(Trainer& trainer, const RunOptions& options = {});
 
 }  // namespace galopp

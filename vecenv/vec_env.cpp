@@ -2,9 +2,14 @@
 
 #include <c10/core/DeviceGuard.h>
 
+#include <cstdio>
+#include <fstream>
+#include <sstream>
 #include <thread>
 
 #include "common/errors.h"
+#include "kernels/rules.h"
+#include "vecenv/env_memory.h"
 
 namespace galopp {
 
@@ -13,7 +18,8 @@ std::vector<std::string> cuda_step_variants() { return {}; }  // no CUDA backend
 #endif
 
 #ifdef GALOPP_WITH_CUDA
-void* current_cuda_stream(int device_index);  // vecenv/cuda_stream.cpp
+void* current_cuda_stream(int device_index);   // vecenv/cuda_stream.cpp
+int64_t cuda_free_bytes(int device_index);     // vecenv/cuda_stream.cpp
 #endif
 
 namespace {
@@ -93,7 +99,84 @@ torch::Tensor upload(const std::vector<T>& host, torch::ScalarType dtype, torch:
   return cpu.to(device);
 }
 
+std::string gigabytes(int64_t bytes) {
+  char text[32];
+  std::snprintf(text, sizeof(text), "%.2f GB", static_cast<double>(bytes) / 1e9);
+  return text;
+}
+
+// The map's sides before the pool is built: the generator's size, or the map file's.
+std::pair<int, int> map_sides(const EnvConfig& cfg) {
+  if (cfg.generated_maps()) return {cfg.random_height, cfg.random_width};
+  const GridMap m = resolve_map(cfg.map);
+  return {m.height, m.width};
+}
+
+// Refuses (ValueError with the estimate) an env that cannot fit where it would live: its
+// buffers and uploaded pool on the device, and the pool built on the host first.
+void check_env_fits(const EnvConfig& cfg, int num_envs, const torch::Device& device) {
+  const auto [height, width] = map_sides(cfg);
+  const EnvMemory need = estimate_env_memory(cfg, num_envs, height, width);
+  const int64_t host_free = free_memory_bytes(false, 0);
+  // On the CPU the pool is held twice (the host arrays and the env's tensors).
+  const int64_t host_need = device.is_cuda() ? need.pool : need.total() + need.pool;
+  const std::string what = "a " + std::to_string(height) + " x " + std::to_string(width) + " map, " +
+                           std::to_string(cfg.effective_pool_size()) + " map(s) in the pool, " +
+                           std::to_string(num_envs) + " envs of " + std::to_string(cfg.num_agents) + " agents";
+  auto refuse = [&](int64_t bytes, const std::string& where, int64_t free) {
+    throw ValueError("VecEnv: " + what + " needs about " + gigabytes(bytes) + " (env buffers " +
+                     gigabytes(need.buffers) + ", map pool " + gigabytes(need.pool) + ") but " + where + " has " +
+                     gigabytes(free) + " free; use fewer envs (num_envs), a smaller map or a smaller pool_size");
+  };
+  if (host_free >= 0 && host_need > host_free) refuse(host_need, "the host", host_free);
+  if (device.is_cuda()) {
+    const int64_t device_free = free_memory_bytes(true, device.index());
+    if (device_free >= 0 && need.total() > device_free) refuse(need.total(), device.str(), device_free);
+  }
+}
+
 }  // namespace
+
+EnvMemory estimate_env_memory(const EnvConfig& cfg, int num_envs, int height, int width) {
+  EnvDims d;
+  d.num_envs = num_envs;
+  d.num_agents = cfg.num_agents;
+  d.height = height;
+  d.width = width;
+  d.window = cfg.window();
+  EnvMemory m;
+  for (const auto& spec : kSpecs) {
+    int64_t n = 1;
+    for (int64_t s : buffer_shape(spec.id, d)) n *= s;
+    m.buffers += n * static_cast<int64_t>(c10::elementSize(spec.dtype));
+  }
+  m.buffers += int64_t{num_envs} * cfg.num_agents * kNumActions * 4;  // the policy noise
+  // Per map: obstacles (1 byte a cell), decay, free-cell list (4 each), FOV masks; its free count.
+  const int64_t cells = int64_t{height} * width;
+  m.pool = int64_t{cfg.effective_pool_size()} * (cells * (1 + 4 + 4 + 4 * int64_t{fov_words(cfg.window())}) + 4);
+  return m;
+}
+
+int64_t free_memory_bytes(bool cuda, int device_index) {
+  if (cuda) {
+#ifdef GALOPP_WITH_CUDA
+    return cuda_free_bytes(device_index);
+#else
+    return -1;
+#endif
+  }
+  std::ifstream meminfo("/proc/meminfo");
+  std::string line;
+  while (std::getline(meminfo, line)) {
+    if (line.rfind("MemAvailable:", 0) == 0) {
+      std::istringstream in(line.substr(13));
+      int64_t kb = -1;
+      in >> kb;
+      return kb < 0 ? -1 : kb * 1024;
+    }
+  }
+  return -1;
+}
 
 const char* buffer_name(Buffer b) { return kSpecs[static_cast<int>(b)].name; }
 
@@ -126,6 +209,7 @@ VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Devi
   if (num_envs < 1 || num_envs > (1 << 24)) {
     throw ValueError("num_envs = " + std::to_string(num_envs) + ": expected 1..16777216");
   }
+  check_env_fits(config_, num_envs, device_);
   pool_ = build_map_pool(config_, seed);
   dims_.num_envs = num_envs;
   dims_.num_agents = config_.num_agents;

@@ -30,7 +30,7 @@ ARGS = ["--set", "map=small_room", "--set", "num_agents=2", "--set", "num_anchor
 
 
 def train(run_dir, resume, timeout=None):
-    cmd = [CLI, "train", "--set", f"run_dir={run_dir}"] + ARGS + (["--resume"] if resume else [])
+    cmd = [CLI, "train", "--set", f"run_dir={run_dir}"] + ARGS + (["--resume-or-start"] if resume else [])
     env = dict(os.environ, OMP_NUM_THREADS="1")
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
 

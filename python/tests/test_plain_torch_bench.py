@@ -4,7 +4,7 @@ names, shapes and count; with galopp's parameters loaded, the same argmax action
 
 Run from the build tree: PYTHONPATH=build/python python3 -m pytest python/tests/test_plain_torch_bench.py
 """
-import importlib.util
+import importlib
 import json
 import math
 import os
@@ -36,10 +36,12 @@ def one_torch_thread():
 
 
 def plain_module():
-    spec = importlib.util.spec_from_file_location("plain_torch_mappo", PLAIN)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    """bench/plain_torch_mappo.py as a module (bench/ on the import path, as a script run from there
+    would have it)."""
+    bench = os.path.dirname(PLAIN)
+    if bench not in sys.path:
+        sys.path.insert(0, bench)
+    return importlib.import_module("plain_torch_mappo")
 
 
 def test_plain_trainer_trains_on_the_cpu_and_reports_a_finite_rate(tmp_path):

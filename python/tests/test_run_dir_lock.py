@@ -35,6 +35,7 @@ def test_a_second_training_on_a_run_dir_is_refused_naming_the_holder(tmp_path):
         first.send_signal(signal.SIGKILL)
         first.communicate(timeout=60)
     # The kernel dropped the killed holder's lock: the directory is free again.
-    again = subprocess.run([CLI, "train", "--set", f"run_dir={run_dir}", "--set", "total_env_steps=80"] + ARGS,
+    again = subprocess.run([CLI, "train", "--set", f"run_dir={run_dir}", "--set", "total_env_steps=80", "--overwrite"]
+                           + ARGS,
                            capture_output=True, text=True, env=env, timeout=120)
     assert again.returncode == 0, again.stderr
