@@ -8,6 +8,7 @@
 // The run loop that calls update() is train/runner.cpp; the machinery is named in mappo.h.
 #include "train/mappo.h"
 
+#include <ATen/record_function.h>
 #include <c10/core/DeviceGuard.h>
 
 #include <algorithm>
@@ -379,9 +380,16 @@ UpdateLog Trainer::update() {
   const c10::DeviceGuard guard(device_);  // a rank on cuda:LOCAL_RANK, a run on cuda:1
   const auto start = std::chrono::steady_clock::now();
   UpdateLog log;
-  collect_rollout(log);
+  {
+    // Named scopes: a traced update (train key trace_update) shows the two phases.
+    RECORD_FUNCTION("galopp::rollout", std::vector<c10::IValue>());
+    collect_rollout(log);
+  }
   const auto learn_start = std::chrono::steady_clock::now();
-  learn(log);
+  {
+    RECORD_FUNCTION("galopp::learn", std::vector<c10::IValue>());
+    learn(log);
+  }
   if (device_.is_cuda()) torch::cuda::synchronize();
   log.learn_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - learn_start).count();
   env_->check_errors();

@@ -40,7 +40,11 @@ std::string time_table(const std::map<std::string, Total>& m, const char* title,
 UpdateLog traced_update(const std::function<UpdateLog()>& update, const std::string& run_dir, bool cuda, bool write) {
   namespace prof = torch::autograd::profiler;
   using torch::profiler::impl::ActivityType;
-  const torch::profiler::impl::ProfilerConfig config(torch::profiler::impl::ProfilerState::KINETO);
+  // Input shapes and FLOP counts travel in the trace, so that each kernel can be tied to the op
+  // that launched it and its shapes (bench/update_kernels.py builds the roofline table from it).
+  const torch::profiler::impl::ProfilerConfig config(torch::profiler::impl::ProfilerState::KINETO,
+                                                     /*report_input_shapes=*/true, /*profile_memory=*/false,
+                                                     /*with_stack=*/false, /*with_flops=*/true);
   std::set<ActivityType> activities = {ActivityType::CPU};
   if (cuda) activities.insert(ActivityType::CUDA);
   prof::prepareProfiler(config, activities);
