@@ -22,6 +22,8 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.append(os.path.join(str(ROOT), "python"))  # galopp.files (the checked writes) where galopp is not installed
+from galopp.files import atomic_write_text  # noqa: E402
 
 
 def galopp_binary(given):
@@ -130,9 +132,7 @@ def main(argv=None):
             show(r)
         rows += new
         # Rewritten after every configuration, so that a cut run keeps what it measured.
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(dict(header, points=rows), indent=1) + "\n")
-        tmp.replace(path)
+        atomic_write_text(path, json.dumps(dict(header, points=rows), indent=1) + "\n")
     if header and gpu and header["copy_bandwidth_bytes_per_s"]:
         print(f"D2D copy bandwidth {header['copy_bandwidth_bytes_per_s'] / 1e9:.0f} GB/s (read + write)")
     print(f"wrote {path}", file=sys.stderr)

@@ -16,7 +16,7 @@ import sys
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(ROOT, "python"))  # galopp.files: the checked writes
+sys.path.append(os.path.join(ROOT, "python"))  # galopp.files (the checked writes) where galopp is not installed
 from galopp.files import atomic_write_text  # noqa: E402
 
 FIELDS = "timestamp,power.draw,utilization.gpu,clocks.sm,memory.used"

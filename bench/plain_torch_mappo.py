@@ -45,6 +45,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 import galopp
+from galopp.files import atomic_write_text
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -510,12 +511,7 @@ def main(argv=None):
                "config": args.config, "sets": args.set, "train": hp, "env": env_cfg.to_dict(),
                "parameters": params, "warmup": args.warmup, "updates": args.updates, "env_steps_per_s": sps,
                "rollout_s": rollout_s, "learn_s": learn_s, "rows": rows, "torch": torch.__version__}
-        tmp = args.json + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(out, f, indent=1)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, args.json)
+        atomic_write_text(args.json, json.dumps(out, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ import time
 import torch
 
 import galopp
+from galopp.files import atomic_write_text
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -69,8 +70,7 @@ def main():
     print(f"| Python step_inplace() | {1e6 * t_inplace:.1f} | {res['overhead_inplace_pct']:+.1f}% |")
     os.makedirs(os.path.join(ROOT, "bench", "results"), exist_ok=True)
     path = os.path.join(ROOT, "bench", "results", f"python_overhead_{args.device}_{res['date']}.json")
-    with open(path, "w") as f:
-        json.dump(res, f, indent=2)
+    atomic_write_text(path, json.dumps(res, indent=2))
     print("wrote", path)
 
 

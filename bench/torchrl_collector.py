@@ -29,6 +29,7 @@ from torchrl.collectors import Collector  # SyncDataCollector before torchrl 0.1
 from torchrl.collectors import RandomPolicy
 
 import galopp
+from galopp.files import atomic_write_text
 from galopp.torchrl_env import GaloppEnv
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -114,8 +115,7 @@ def main():
     os.makedirs(os.path.join(ROOT, "bench", "results"), exist_ok=True)
     tag = "paper" if args.paper else "quick"
     path = os.path.join(ROOT, "bench", "results", f"torchrl_collector_{args.device}_{tag}_{res['date']}.json")
-    with open(path, "w") as f:
-        json.dump(res, f, indent=2)
+    atomic_write_text(path, json.dumps(res, indent=2))
     print("wrote", path)
 
 

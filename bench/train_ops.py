@@ -17,11 +17,14 @@ import json
 import os
 import platform
 import subprocess
+import sys
 import time
 
 import torch
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.append(os.path.join(str(ROOT), "python"))  # galopp.files (the checked writes) where galopp is not installed
+from galopp.files import atomic_write_text  # noqa: E402
 
 
 def sync(device):
@@ -109,9 +112,8 @@ def main():
     date = datetime.date.today().isoformat()
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, f"train_ops_{args.device}_{date}.json")
-    with open(path, "w") as f:
-        json.dump({"card": card, "date": date, "commit": commit, "batch": args.batch, "agents": args.agents,
-                   "tf32": args.tf32, "results": results}, f, indent=2)
+    atomic_write_text(path, json.dumps({"card": card, "date": date, "commit": commit, "batch": args.batch,
+                                        "agents": args.agents, "tf32": args.tf32, "results": results}, indent=2))
     print(f"wrote {path}")
 
 

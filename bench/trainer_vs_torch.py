@@ -38,6 +38,8 @@ from pathlib import Path
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.append(os.path.join(str(ROOT), "python"))  # galopp.files (the checked writes) where galopp is not installed
+from galopp.files import atomic_write_text  # noqa: E402
 PLAIN = ROOT / "bench" / "plain_torch_mappo.py"
 # Marks, validations, checkpoints and the follower are the runner's, not the update's.
 RUNNER_OFF_SETS = ["eval_every=0", "keep_best=false", "checkpoint_every_episodes=0", "tensorboard=off"]
@@ -161,13 +163,7 @@ def main(argv=None):
         for r in new[1:]:
             r["galopp_over_plain"] = new[0]["env_steps_per_s"] / r["env_steps_per_s"]
         rows += new
-        tmp = path.with_suffix(".json.tmp")
-        with open(tmp, "w") as f:
-            json.dump(dict(header, rows=rows), f, indent=1)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        tmp.replace(path)
+        atomic_write_text(path, json.dumps(dict(header, rows=rows), indent=1) + "\n")
 
     print(f"\ncard: {header['card']} | commit {header['commit']} | {header['date']} | {header['config']} "
           f"{' '.join(args.set)} | K = {K}, {epochs} epochs x {minibatches} minibatches | "

@@ -22,7 +22,7 @@ import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-sys.path.insert(0, os.path.join(ROOT, "python"))  # galopp.files: the checked writes
+sys.path.append(os.path.join(ROOT, "python"))  # galopp.files (the checked writes) where galopp is not installed
 from galopp.files import atomic_write_text  # noqa: E402
 
 # Dense TF32 tensor-core TFLOP/s and HBM GB/s by card name fragment (NVIDIA's data sheets, SXM).

@@ -61,7 +61,7 @@ UpdateLog traced_update(const std::function<UpdateLog()>& update, const std::str
   auto result = prof::disableProfiler();
   if (!write) return log;
   const std::string stem = run_dir + "/trace_update_" + std::to_string(log.update);
-  result->save(stem + ".json");
+  atomic_write(stem + ".json", [&](const std::string& tmp) { result->save(tmp); });
   std::map<std::string, Total> gpu, cpu;
   double gpu_ns = 0;
   for (const auto& e : result->events()) {
