@@ -48,7 +48,10 @@ TEST(Trainer, ResumeAfterAnEmptyLogWritesTheHeader) {
   std::ofstream(dir + "/progress.csv", std::ios::trunc);
   std::ofstream(dir + "/metrics.jsonl", std::ios::trunc);
   Trainer t(tiny_env(), tiny_train(dir));
-  run_training(t, {/*resume=*/true, false});
+  RunOptions restart;  // a restart loop's --resume-or-start: killed before the first checkpoint
+  restart.resume = restart.resume_or_start = true;
+  restart.progress = false;
+  run_training(t, restart);
   std::ifstream in(dir + "/progress.csv");
   std::string line;
   ASSERT_TRUE(std::getline(in, line));
