@@ -18,6 +18,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.append(os.path.join(ROOT, "python"))  # galopp.files (the checked writes) where galopp is not installed
 from galopp.files import atomic_write_text  # noqa: E402
+from galopp.machine import source_commit  # noqa: E402
 
 FIELDS = "timestamp,power.draw,utilization.gpu,clocks.sm,memory.used"
 
@@ -26,14 +27,6 @@ def query(gpu, fields):
     out = subprocess.run(["nvidia-smi", f"--id={gpu}", f"--query-gpu={fields}", "--format=csv,noheader,nounits"],
                          capture_output=True, text=True, check=True).stdout.strip()
     return [v.strip() for v in out.split(",")]
-
-
-def commit():
-    try:
-        return subprocess.run(["bash", os.path.join(ROOT, "scripts", "source_commit.sh")], capture_output=True,
-                              text=True, cwd=ROOT).stdout.strip() or "unknown"
-    except OSError:
-        return "unknown"
 
 
 def number(text):
@@ -80,7 +73,7 @@ def main(argv=None):
     summary = {"card": name, "power_limit_w": limit_w, "command": cmd, "exit_code": rc, "wall_s": round(wall, 2),
                "samples": len(samples), "power_mean_w": round(mean(power), 1), "power_max_w": max(power, default=None),
                "util_mean_pct": round(mean(util), 1), "sm_clock_mean_mhz": round(mean(clock)),
-               "date": datetime.date.today().isoformat(), "commit": commit()}
+               "date": datetime.date.today().isoformat(), "commit": source_commit()}
     share = (f" ({100 * summary['power_mean_w'] / limit_w:.0f}% of the {limit_w:.0f} W limit)" if limit_w else "")
     print(f"gpu_power: {name}: rc {rc} in {wall:.1f} s | power mean {summary['power_mean_w']:.0f} W{share}, "
           f"max {summary['power_max_w']} W | util mean {summary['util_mean_pct']:.0f}% | SM clock "

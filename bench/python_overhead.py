@@ -10,7 +10,6 @@ import argparse
 import datetime
 import json
 import os
-import platform
 import subprocess
 import time
 
@@ -18,6 +17,7 @@ import torch
 
 import galopp
 from galopp.files import atomic_write_text
+from galopp.machine import card_name, source_commit
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -56,10 +56,8 @@ def main():
                           "--seconds", str(args.seconds), "--out", "/tmp"], capture_output=True, text=True, check=True)
     row = [l for l in out.stdout.splitlines() if l.startswith("|") and l.split("|")[1].strip() == str(args.envs)][0]
     t_cpp = float(row.split("|")[5]) * 1e-6
-    card = torch.cuda.get_device_name() if args.device == "cuda" else platform.processor() or "cpu"
-    # GALOPP_COMMIT wins: the device machine's copy of the tree carries a stale .git.
-    commit = os.environ.get("GALOPP_COMMIT") or subprocess.run(
-        ["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    card = card_name(args.device)
+    commit = source_commit()
     res = {"card": card, "date": datetime.date.today().isoformat(), "commit": commit, "device": args.device,
            "num_envs": args.envs, "cpp_step_s": t_cpp, "python_step_dict_s": t_dict, "python_step_inplace_s": t_inplace,
            "overhead_dict_pct": 100 * (t_dict / t_cpp - 1), "overhead_inplace_pct": 100 * (t_inplace / t_cpp - 1)}

@@ -19,8 +19,6 @@ import argparse
 import datetime
 import json
 import os
-import platform
-import subprocess
 import time
 
 import torch
@@ -30,6 +28,7 @@ from torchrl.collectors import RandomPolicy
 
 import galopp
 from galopp.files import atomic_write_text
+from galopp.machine import card_name, source_commit
 from galopp.torchrl_env import GaloppEnv
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -52,19 +51,6 @@ def rate(fn, device, seconds, steps_per_call):
         n += 1
     sync(device)
     return n * steps_per_call / (time.perf_counter() - start)
-
-
-def card_name(device):
-    if device == "cuda":
-        return torch.cuda.get_device_name()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "cpu"
 
 
 def bench_one(cfg, E, device, seconds, threads):
@@ -97,8 +83,7 @@ def main():
     args = p.parse_args()
     cfg = galopp.EnvConfig() if args.paper else galopp.EnvConfig(**QUICK)
     rows = [bench_one(cfg, int(e), args.device, args.seconds, args.threads) for e in args.envs.split(",")]
-    commit = os.environ.get("GALOPP_COMMIT") or subprocess.run(
-        ["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    commit = source_commit()
     res = {"card": card_name(args.device), "date": datetime.date.today().isoformat(), "commit": commit,
            "device": args.device, "cpu_cores": os.cpu_count(), "setting": "open_room (paper)" if args.paper else
            "configs/quick.yaml env", "torch": torch.__version__, "torchrl": __import__("torchrl").__version__,

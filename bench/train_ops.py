@@ -15,8 +15,6 @@ import argparse
 import datetime
 import json
 import os
-import platform
-import subprocess
 import sys
 import time
 
@@ -25,19 +23,12 @@ import torch
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.append(os.path.join(str(ROOT), "python"))  # galopp.files (the checked writes) where galopp is not installed
 from galopp.files import atomic_write_text  # noqa: E402
+from galopp.machine import card_name, source_commit  # noqa: E402
 
 
 def sync(device):
     if device == "cuda":
         torch.cuda.synchronize()
-
-
-def cpu_name():
-    try:
-        with open("/proc/cpuinfo") as f:
-            return next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        return platform.processor() or "cpu"
 
 
 def candidates(batch, agents, device):
@@ -95,7 +86,7 @@ def main():
     if args.device == "cuda" and not torch.cuda.is_available():
         raise SystemExit("train_ops: --device cuda, but torch sees no CUDA device")
     torch.backends.cuda.matmul.allow_tf32 = args.tf32
-    card = torch.cuda.get_device_name() if args.device == "cuda" else cpu_name()
+    card = card_name(args.device)
     print(f"card: {card} | batch {args.batch} | agents {args.agents} | tf32 {args.tf32}")
     print(f"| {'op (forward + backward)':<40} | {'us':>10} | top kernel (device us) |")
     print(f"|{'-' * 42}|{'-' * 12}|------------------------|")
@@ -106,9 +97,7 @@ def main():
         top = f"{ks[0][0][:60]} ({ks[0][1]:.0f})" if ks else "-"
         print(f"| {name:<40} | {us:>10.1f} | {top} |")
         results.append({"op": name, "us_forward_backward": us, "kernels": [{"name": k, "device_us": t} for k, t in ks]})
-    # GALOPP_COMMIT wins: the device machine's copy of the tree carries a stale .git.
-    commit = os.environ.get("GALOPP_COMMIT") or subprocess.run(
-        ["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    commit = source_commit()
     date = datetime.date.today().isoformat()
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, f"train_ops_{args.device}_{date}.json")

@@ -28,7 +28,6 @@ import csv
 import datetime
 import json
 import os
-import platform
 import shutil
 import subprocess
 import sys
@@ -40,28 +39,10 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.append(os.path.join(str(ROOT), "python"))  # galopp.files (the checked writes) where galopp is not installed
 from galopp.files import atomic_write_text  # noqa: E402
+from galopp.machine import card_name, source_commit  # noqa: E402
 PLAIN = ROOT / "bench" / "plain_torch_mappo.py"
 # Marks, validations, checkpoints and the follower are the runner's, not the update's.
 RUNNER_OFF_SETS = ["eval_every=0", "keep_best=false", "checkpoint_every_episodes=0", "tensorboard=off"]
-
-
-def card_name(device):
-    if device == "cuda":
-        return torch.cuda.get_device_name()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "cpu"
-
-
-def source_commit():
-    """scripts/source_commit.sh's answer ($GALOPP_COMMIT, git's HEAD with -dirty, .galopp_commit)."""
-    run = subprocess.run(["bash", str(ROOT / "scripts" / "source_commit.sh")], capture_output=True, text=True)
-    return run.stdout.strip() or "unknown"
 
 
 def train_cadence(config, sets):

@@ -35,7 +35,6 @@ import math
 import os
 import shlex
 import shutil
-import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
@@ -44,6 +43,7 @@ from pathlib import Path
 import yaml
 
 from . import files, sweep
+from .machine import card_name, source_commit
 
 # The configs are read relative to the repository root: the package's own when it runs from
 # the source tree, else the working directory (a build's copy of the package, a wheel).
@@ -469,33 +469,11 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
     return all(r["status"] == "ok" for r in rows)
 
 
-def card_name() -> str:
-    try:
-        name = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"], capture_output=True,
-                              text=True, timeout=20).stdout.strip().splitlines()
-        if name:
-            return name[0]
-    except (OSError, subprocess.SubprocessError):
-        pass
-    for line in Path("/proc/cpuinfo").read_text().splitlines() if Path("/proc/cpuinfo").exists() else []:
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return "unknown"
-
-
-def git_commit() -> str:
-    try:
-        return subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, timeout=20).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
-
-
 def log_run(out: Path, info: dict) -> None:
     """One line per run of the suite that trained something, OUT/log.jsonl: what ran, for how
     long, on what card, at what commit (a results README's card, date and commit)."""
     info = {"date": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()), "card": card_name(),
-            "commit": os.environ.get("GALOPP_COMMIT") or git_commit(), "smoke": SMOKE, **info}
+            "commit": source_commit(), "smoke": SMOKE, **info}
     files.append_line(out / "log.jsonl", json.dumps(info))
 
 
