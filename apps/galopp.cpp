@@ -277,6 +277,7 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
            {"studies", "The paper's studies: train, evaluate, tables (python -m galopp.studies)"},
            {"report", "The studies' report with figures (python -m galopp.report)"},
            {"render", "An episode of a policy as GIF, frames and trajectories (python -m galopp.render)"},
+           {"generalist", "A policy trained on floor plans, evaluated zero-shot (python -m galopp.generalist)"},
            {"figures", "Figures of studies, learning curves and guards (python -m galopp.figures)"}}) {
     auto* sub = app.add_subcommand(verb, what);
     sub->allow_extras();
