@@ -262,7 +262,12 @@ PYBIND11_MODULE(_galopp, m) {
           },
           "The network's parameters by name (tensors shared with the policy)")
       .def_property_readonly("num_agents", [](const Policy& p) { return p.net->shape().num_agents; })
-      .def_property_readonly("window", [](const Policy& p) { return p.net->shape().window; });
+      .def_property_readonly("window", [](const Policy& p) { return p.net->shape().window; })
+      .def_property_readonly("height", [](const Policy& p) { return p.net->shape().height; })
+      .def_property_readonly("width", [](const Policy& p) { return p.net->shape().width; })
+      .def_property_readonly(
+          "env_config", [](const Policy& p) { return p.env_config; },
+          "The env config the policy was trained for (EnvConfig.to_yaml's text; '' when its file records none)");
 
   m.def(
       "load_policy",

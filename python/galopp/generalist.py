@@ -46,17 +46,16 @@ import datetime
 import json
 import math
 import os
-import platform
 import subprocess
 import sys
 import tempfile
-import warnings
 from pathlib import Path
 
 import yaml
 
 import galopp
 from galopp import files, sweep
+from galopp.machine import card_name, cpu_name, source_commit
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED_MAPS = "open_room,two_room,four_room"
@@ -107,22 +106,18 @@ def parse_sets(sets: list[str]) -> dict[str, str]:
 
 
 def recorded_env(path: Path) -> tuple[dict[str, str], dict[str, int] | None]:
-    """(env config, network size) a policy file records: its env_config (EnvConfig::to_yaml)
-    and its shape tensor, read through torch.jit (the C++ archive is a TorchScript module);
-    else the env section of RUN/config.yaml beside it and no size. Refused when neither has one."""
-    import torch
+    """(env config, network size) a policy file records (galopp.load_policy: its env_config and
+    shape); else the env section of RUN/config.yaml beside it and no size. Refused when neither
+    has one."""
+    import galopp
     env, size = {}, None
     try:
-        with warnings.catch_warnings():  # torch.jit.load's deprecation; the fallback below stays
-            warnings.simplefilter("ignore", DeprecationWarning)
-            module = torch.jit.load(str(path), map_location="cpu")
-        env = key_values(getattr(module, "env_config", "") or "")
-        shape = getattr(module, "shape", None)
-        if shape is not None and shape.numel() >= 4:
-            size = {"num_agents": int(shape[0]), "window": int(shape[1]), "height": int(shape[2]),
-                    "width": int(shape[3])}
-    except (RuntimeError, AttributeError):
-        pass
+        policy = galopp.load_policy(str(path))
+        env = key_values(policy.env_config)
+        size = {"num_agents": policy.num_agents, "window": policy.window, "height": policy.height,
+                "width": policy.width}
+    except ValueError as e:
+        raise Refused(str(e)) from None
     if not env:
         env = dict(train_config_of(path).get("env") or {})
     if not env:
@@ -373,41 +368,6 @@ def summary_text(header: dict, rows: list[dict]) -> str:
                     f"{r['target']} (z {num(r['argmax_z_vs_gs'], '.1f')} / {num(r['sampled_z_vs_gs'], '.1f')})"
                     for r in failing[:10]) + (f", and {len(failing) - 10} more" if len(failing) > 10 else "") + ".", ""]
     return "\n".join(lines)
-
-
-def source_commit() -> str:
-    """scripts/source_commit.sh's answer, from the source tree (the build's CMakeCache names it
-    when the package runs from a build), else $GALOPP_COMMIT, else "unknown"."""
-    trees = [ROOT]
-    cache = ROOT / "CMakeCache.txt"
-    if cache.is_file():
-        for line in cache.read_text(errors="replace").splitlines():
-            if line.startswith("CMAKE_HOME_DIRECTORY:"):
-                trees.insert(0, Path(line.split("=", 1)[1]))
-    for tree in trees:
-        script = tree / "scripts" / "source_commit.sh"
-        if script.is_file():
-            run = subprocess.run(["bash", str(script)], capture_output=True, text=True)
-            if run.stdout.strip():
-                return run.stdout.strip()
-    return os.environ.get("GALOPP_COMMIT") or "unknown"
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def card_name(device: str) -> str:
-    if device.startswith("cuda"):
-        import torch
-        return torch.cuda.get_device_name(torch.device(device))
-    return "none (cpu)"
 
 
 # ---- main -----------------------------------------------------------------------------------
