@@ -86,8 +86,8 @@ if(OpenCV_FOUND)
   target_include_directories(galopp_core PUBLIC ${OpenCV_INCLUDE_DIRS})
 endif()
 
-# vecenv: the batched environment over torch tensors, evaluation.
-add_library(galopp_vecenv STATIC vecenv/vec_env.cpp vecenv/evaluate.cpp vecenv/render.cpp)
+# vecenv: the batched environment over torch tensors, evaluation, the reference planner.
+add_library(galopp_vecenv STATIC vecenv/vec_env.cpp vecenv/evaluate.cpp vecenv/planner.cpp vecenv/render.cpp)
 target_link_libraries(galopp_vecenv PUBLIC galopp_core ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
 # LibTorch ships its own {fmt} headers (v12) ahead of the system's on the include path; use
 # them header-only so that no other {fmt} library is linked beside torch. Text is formatted

@@ -25,6 +25,7 @@
 #include "train/tensorboard_follower.h"
 #include "vecenv/backend.h"
 #include "vecenv/evaluate.h"
+#include "vecenv/planner.h"
 
 namespace galopp {
 namespace {
@@ -70,11 +71,22 @@ int run_python_module(const std::string& verb, const std::vector<std::string>& r
   return 2;
 }
 
-// Baseline names and the learned policy: galopp (most probable action) and galopp-sampled.
-PolicyFn make_policy(const std::string& name, const std::string& checkpoint, const torch::Device& device) {
-  if (name != "galopp" && name != "galopp-sampled" && name != "rs" && name != "rsec" && name != "gs") {
-    throw ValueError("policy '" + name + "': expected one of rs, rsec, gs, galopp, galopp-sampled");
+// Every policy `galopp eval --policy` takes: the baselines, the reference planner
+// (vecenv/planner.h) and the learned policy, galopp (most probable action) and galopp-sampled.
+const std::vector<std::string> kPolicies = {"rs", "rsec", "gs", "plan", "galopp", "galopp-sampled"};
+
+std::string policy_list() {
+  std::string list;
+  for (const auto& p : kPolicies) list += (list.empty() ? "" : ", ") + p;
+  return list;
+}
+
+PolicyFn make_policy(const std::string& name, const std::string& checkpoint, const torch::Device& device,
+                     const PlannerOptions& plan = {}) {
+  if (std::find(kPolicies.begin(), kPolicies.end(), name) == kPolicies.end()) {
+    throw ValueError("policy '" + name + "': expected one of " + policy_list());
   }
+  if (name == "plan") return planner_policy(plan, "--plan-candidates, --plan-depth");
   if (name == "galopp" || name == "galopp-sampled") {
     if (checkpoint.empty()) throw ValueError("policy '" + name + "' needs --checkpoint (a policy.pt or checkpoint.pt)");
     return learned_policy(load_policy(checkpoint, device), name == "galopp-sampled");
@@ -83,7 +95,8 @@ PolicyFn make_policy(const std::string& name, const std::string& checkpoint, con
 }
 
 int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policies, const EvalOptions& opt,
-             const std::string& json_path, const std::string& checkpoint, bool allow_config_mismatch) {
+             const PlannerOptions& plan, const std::string& json_path, const std::string& checkpoint,
+             bool allow_config_mismatch) {
   const EnvConfig cfg = cfg_args.load();
   const bool learned = std::any_of(policies.begin(), policies.end(),
                                    [](const std::string& p) { return p == "galopp" || p == "galopp-sampled"; });
@@ -94,8 +107,14 @@ int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policie
   nlohmann::json out = {{"config", cfg.to_yaml()},    {"seed", opt.seed}, {"episodes", opt.episodes},
                         {"device", opt.device.str()}, {"date", today()},  {"commit", git_commit()}};
   for (const auto& name : policies) {
-    rows.push_back(evaluate(cfg, name, make_policy(name, checkpoint, opt.device), opt));
+    rows.push_back(evaluate(cfg, name, make_policy(name, checkpoint, opt.device, plan), opt));
     out["results"].push_back(to_json(rows.back()));
+    if (name == "plan") {  // its budget, and what an env-step costs under it
+      const PlannerSearch search = planner_search(plan, cfg.num_agents, "--plan-candidates, --plan-depth");
+      out["results"].back()["plan"] = to_json(search);
+      std::cerr << fmt::format("plan: {}; {:.3f} ms per env-step on {}\n", search.describe(),
+                               1e3 / rows.back().env_steps_per_s, opt.device.str());
+    }
   }
   std::cout << fmt::format("map {} | N = {}, K = {} | l = {}, rho = {} | T = {} | {} episodes, seed {}\n", cfg.map,
                            cfg.num_agents, cfg.num_anchors, cfg.sensing_range, cfg.comm_range, cfg.episode_length,
@@ -158,7 +177,14 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
   std::vector<std::string> policies = {"rs", "rsec", "gs"};
   EvalOptions eval_opt;
   std::string eval_device = "cpu", eval_json, eval_checkpoint;
-  eval->add_option("--policy", policies, "Policies: rs, rsec, gs, galopp, galopp-sampled (repeatable)")
+  eval->add_option("--policy", policies, "Policies: " + policy_list() + " (repeatable)")->capture_default_str();
+  PlannerOptions plan_opt;
+  eval->add_option("--plan-candidates", plan_opt.candidates,
+                   "plan: candidates simulated per env and step, C (docs/PLANNER.md)")
+      ->check(CLI::Range(1, 1 << 20))
+      ->capture_default_str();
+  eval->add_option("--plan-depth", plan_opt.depth, "plan: steps each candidate is simulated, d")
+      ->check(CLI::Range(1, 1 << 20))
       ->capture_default_str();
   eval->add_option("--episodes", eval_opt.episodes, "Evaluation episodes n")
       ->check(CLI::Range(1, 1 << 20))
@@ -322,7 +348,7 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
     if (*eval) {
       eval_opt.device = parse_device(eval_device);
       eval_opt.progress = !quiet;
-      return cmd_eval(eval_cfg, policies, eval_opt, eval_json, eval_checkpoint, allow_config_mismatch);
+      return cmd_eval(eval_cfg, policies, eval_opt, plan_opt, eval_json, eval_checkpoint, allow_config_mismatch);
     }
     if (*train && nproc > 0) {
       if (group) throw ValueError("--nproc-per-node: this process is already a rank of a process group");

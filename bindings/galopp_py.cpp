@@ -16,6 +16,7 @@
 #include "train/mappo.h"
 #include "train/runner.h"
 #include "vecenv/evaluate.h"
+#include "vecenv/planner.h"
 #include "vecenv/render.h"
 
 namespace py = pybind11;
@@ -284,7 +285,7 @@ PYBIND11_MODULE(_galopp, m) {
   m.def(
       "evaluate",
       [](const EnvConfig& cfg, const py::object& policy, int episodes, uint64_t seed, const std::string& device,
-         int num_threads, bool sampled, bool allow_config_mismatch) {
+         int num_threads, bool sampled, bool allow_config_mismatch, int plan_candidates, int plan_depth) {
         EvalOptions opt;
         opt.episodes = episodes;
         opt.seed = seed;
@@ -295,7 +296,11 @@ PYBIND11_MODULE(_galopp, m) {
         std::string name;
         if (py::isinstance<py::str>(policy)) {
           name = policy.cast<std::string>();
-          fn = baseline_policy(parse_baseline(name));
+          if (name != "plan" && name != "rs" && name != "rsec" && name != "gs") {
+            throw ValueError("policy '" + name + "': expected rs, rsec, gs, plan or a galopp.Policy");
+          }
+          fn = name == "plan" ? planner_policy({plan_candidates, plan_depth}, "galopp.evaluate")
+                              : baseline_policy(parse_baseline(name));
         } else {
           name = sampled ? "galopp-sampled" : "galopp";
           const Policy& p = policy.cast<Policy&>();
@@ -312,8 +317,10 @@ PYBIND11_MODULE(_galopp, m) {
       },
       py::arg("config"), py::arg("policy"), py::arg("episodes") = 100, py::arg("seed") = 0, py::arg("device") = "cpu",
       py::arg("num_threads") = 0, py::arg("sampled") = false, py::arg("allow_config_mismatch") = false,
-      "The paper's protocol for a baseline name (rs, rsec, gs) or a Policy; a Policy is refused on an env config "
-      "other than the one it was trained for unless allow_config_mismatch");
+      py::arg("plan_candidates") = PlannerOptions{}.candidates, py::arg("plan_depth") = PlannerOptions{}.depth,
+      "The paper's protocol for a baseline name (rs, rsec, gs), the reference planner 'plan' (its budget: "
+      "plan_candidates x plan_depth env-steps per env-step, docs/PLANNER.md) or a Policy; a Policy is refused on an "
+      "env config other than the one it was trained for unless allow_config_mismatch");
 
   m.def(
       "cli",

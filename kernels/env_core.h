@@ -41,6 +41,9 @@ struct EnvDims {
   int32_t line_of_sight = 1;
   int32_t env_offset = 0;  // global index of env 0 (data-parallel shards): random streams
                            // are addressed by the global index
+  // > 0: env e draws the random stream of env e % stream_envs (the planner's copies of each
+  // env, vecenv/planner.h); 0: its own.
+  int32_t stream_envs = 0;
   float rmax = 400.0f;
   uint64_t seed = 0;
 
@@ -158,8 +161,9 @@ struct EnvView {
   GALOPP_HD int elapsed() const { return p.done[e] ? 0 : p.t[e]; }
   // This env's random stream at (its episode, step, agent, purpose) (SPEC 11).
   GALOPP_HD U4 bits(uint32_t step, uint32_t agent, uint32_t purpose) const {
-    return random_bits(d.seed, static_cast<uint32_t>(e + d.env_offset), static_cast<uint32_t>(p.episode[e]), step,
-                       agent, purpose);
+    const int stream_env = d.stream_envs > 0 ? e % d.stream_envs : e;
+    return random_bits(d.seed, static_cast<uint32_t>(stream_env + d.env_offset), static_cast<uint32_t>(p.episode[e]),
+                       step, agent, purpose);
   }
 };
 

@@ -6,8 +6,8 @@ add_executable(test_core test_rules.cpp test_config_maps.cpp)
 target_link_libraries(test_core PRIVATE galopp_core GTest::gtest_main)
 gtest_discover_tests(test_core DISCOVERY_TIMEOUT 60)
 
-# The batched environment, baselines and evaluation over torch tensors.
-add_executable(test_vecenv test_vecenv.cpp test_baselines.cpp test_cuda.cpp)
+# The batched environment, baselines, the reference planner and evaluation over torch tensors.
+add_executable(test_vecenv test_vecenv.cpp test_baselines.cpp test_planner.cpp test_cuda.cpp)
 target_link_libraries(test_vecenv PRIVATE galopp_vecenv GTest::gtest_main)
 if(OpenCV_FOUND)
   target_sources(test_vecenv PRIVATE test_inter_area.cpp)
@@ -70,8 +70,16 @@ add_test(NAME Cli.UnknownCommandListsTheCommands
          COMMAND ${GALOPP_CLI_EXPECT} 2 "unknown command 'trian'.*eval, train, bench, soak"
                  $<TARGET_FILE:galopp> trian)
 add_test(NAME Cli.UnknownPolicyListsEveryPolicy
-         COMMAND ${GALOPP_CLI_EXPECT} 2 "policy 'foo'.*rs, rsec, gs, galopp, galopp-sampled"
+         COMMAND ${GALOPP_CLI_EXPECT} 2 "policy 'foo'.*rs, rsec, gs, plan, galopp, galopp-sampled"
                  $<TARGET_FILE:galopp> eval --policy foo --set map=small_room --episodes 1 --quiet)
+add_test(NAME Cli.EvalHelpListsEveryPolicy
+         COMMAND ${GALOPP_CLI_EXPECT} 0 "Policies: rs, rsec, gs, plan, galopp, galopp-sampled"
+                 $<TARGET_FILE:galopp> eval --help)
+# The reference planner evaluates beside GS and prints its budget and what an env-step costs.
+add_test(NAME Cli.EvalPlanPrintsItsBudgetAndCost
+         COMMAND ${GALOPP_CLI_EXPECT} 0 "^plan: 8 candidates .* x depth 3 = 24 env-steps per env-step; [0-9.]+ ms per env-step"
+                 $<TARGET_FILE:galopp> eval --policy gs --policy plan --plan-candidates 8 --plan-depth 3
+                 --set map=small_room --set episode_length=10 --episodes 2 --quiet)
 # galopp soak on the CPU: a short clean run exits 0; a corrupted invariant check exits 1.
 add_test(NAME Cli.SoakShortRunExitsZero
          COMMAND ${GALOPP_CLI_EXPECT} 0 "\"invariant_violations\": 0"

@@ -181,9 +181,13 @@ int64_t free_memory_bytes(bool cuda, int device_index) {
 const char* buffer_name(Buffer b) { return kSpecs[static_cast<int>(b)].name; }
 
 VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Device device, int num_threads,
-               int env_offset)
+               int env_offset, int stream_envs)
     : config_(config), device_(device) {
   if (env_offset < 0) throw ValueError("env_offset = " + std::to_string(env_offset) + ": expected >= 0");
+  if (stream_envs < 0 || stream_envs > num_envs) {
+    throw ValueError("stream_envs = " + std::to_string(stream_envs) + ": expected 0..num_envs (" +
+                     std::to_string(num_envs) + ")");
+  }
   // The device first: nothing is allocated on a device that cannot be used.
   if (device_.is_cuda()) {
 #ifdef GALOPP_WITH_CUDA
@@ -227,6 +231,7 @@ VecEnv::VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Devi
   dims_.rmax = static_cast<float>(config_.rmax);
   dims_.seed = seed;
   dims_.env_offset = env_offset;
+  dims_.stream_envs = stream_envs;
   std::vector<AreaTap> tr, tc;
   dims_.max_taps_r = area_tap_table(dims_.height, dims_.window, &tr);
   dims_.max_taps_c = area_tap_table(dims_.width, dims_.window, &tc);

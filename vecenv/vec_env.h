@@ -50,8 +50,11 @@ class VecEnv {
   // num_threads: CPU worker threads (0: all cores); ignored on CUDA.
   // env_offset: global index of env 0 when the batch is one shard of a larger one (the
   // random streams are addressed by global index, so shards reproduce the whole).
+  // stream_envs > 0: env e draws the random stream of env e % stream_envs, so that copies of
+  // stream_envs envs laid out one block after another (vecenv/planner.h) step exactly as their
+  // originals; 0: every env its own.
   VecEnv(const EnvConfig& config, int num_envs, uint64_t seed, torch::Device device = torch::kCPU, int num_threads = 0,
-         int env_offset = 0);
+         int env_offset = 0, int stream_envs = 0);
   ~VecEnv();
 
   // Resets every environment to a new episode (episode counters advance after the first).
