@@ -112,7 +112,8 @@ endif()
 add_library(galopp_train STATIC train/train_config.cpp train/networks.cpp train/mappo.cpp train/value_norm.cpp
                                 train/runner.cpp train/cuda_graphs.cpp train/optimizers.cpp train/device.cpp
                                 train/profiling.cpp train/checkpoint.cpp train/archive_io.cpp train/run_log.cpp train/learned_policy.cpp
-                                train/eval_marks.cpp train/distributed.cpp train/tensorboard_follower.cpp)
+                                train/eval_marks.cpp train/distributed.cpp train/tensorboard_follower.cpp
+                               train/multi_run.cpp)
 target_link_libraries(galopp_train PUBLIC galopp_vecenv)
 # CPU ranks started by `--nproc-per-node` run `python3 -m galopp.distributed` from this build.
 set_source_files_properties(train/distributed.cpp PROPERTIES COMPILE_DEFINITIONS

@@ -13,6 +13,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <iostream>
+#include <sstream>
 
 #include "apps/cli.h"
 #include "apps/commands.h"
@@ -21,6 +22,7 @@
 #include "train/checkpoint.h"
 #include "train/learned_policy.h"
 #include "train/mappo.h"
+#include "train/multi_run.h"
 #include "train/runner.h"
 #include "train/tensorboard_follower.h"
 #include "vecenv/backend.h"
@@ -124,6 +126,27 @@ int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policie
   return 0;
 }
 
+// After a training: the policy against the baselines on eval_episodes episodes, eval.json.
+void evaluate_trained(const EnvConfig& env_cfg, const TrainConfig& cfg, const torch::Device& device, double seconds,
+                      int64_t env_steps, bool quiet) {
+  EvalOptions opt;
+  opt.episodes = cfg.eval_episodes;
+  opt.device = device;
+  opt.num_threads = cfg.num_threads;
+  opt.progress = !quiet;
+  const std::string policy_path = cfg.run_dir + "/policy.pt";
+  std::vector<EvalMetrics> rows;
+  nlohmann::json out = {
+      {"env_config", env_cfg.to_yaml()}, {"train_config", cfg.to_yaml()}, {"date", today()},
+      {"commit", git_commit()},          {"train_seconds", seconds},      {"env_steps", env_steps}};
+  for (const std::string name : {"galopp", "galopp-sampled", "rs", "rsec", "gs"}) {
+    rows.push_back(evaluate(env_cfg, name, make_policy(name, policy_path, opt.device), opt));
+    out["results"].push_back(to_json(rows.back()));
+  }
+  std::cout << metrics_table(rows);
+  write_json(cfg.run_dir + "/eval.json", out);
+}
+
 int cmd_train(const ConfigArgs& cfg_args, RunOptions run, bool quiet, bool eval_after,
               std::shared_ptr<Collective> given) {
   const EnvConfig env_cfg = cfg_args.load();
@@ -145,22 +168,83 @@ int cmd_train(const ConfigArgs& cfg_args, RunOptions run, bool quiet, bool eval_
   if (!trainer.is_main_process()) return 0;
   std::cerr << fmt::format("train: done in {:.1f} s; policy {}/policy.pt\n", seconds, cfg.run_dir);
   if (!eval_after || cfg.eval_episodes == 0) return 0;
-  EvalOptions opt;
-  opt.episodes = cfg.eval_episodes;
-  opt.device = trainer.device();
-  opt.num_threads = cfg.num_threads;
-  opt.progress = !quiet;
-  const std::string policy_path = cfg.run_dir + "/policy.pt";
-  std::vector<EvalMetrics> rows;
-  nlohmann::json out = {
-      {"env_config", env_cfg.to_yaml()}, {"train_config", cfg.to_yaml()}, {"date", today()},
-      {"commit", git_commit()},          {"train_seconds", seconds},      {"env_steps", trainer.env_steps()}};
-  for (const std::string name : {"galopp", "galopp-sampled", "rs", "rsec", "gs"}) {
-    rows.push_back(evaluate(env_cfg, name, make_policy(name, policy_path, opt.device), opt));
-    out["results"].push_back(to_json(rows.back()));
+  evaluate_trained(env_cfg, cfg, trainer.device(), seconds, trainer.env_steps(), quiet);
+  return 0;
+}
+
+// The runs of `galopp train --run ... --seeds ...`: each --run's overrides (after --set; a word
+// config=PATH: that run's config file instead of --config's), each repeated for every seed of
+// --seeds (seed=S and run_dir=<its run_dir>/seedS added).
+std::vector<ConfigArgs> stacked_runs(const ConfigArgs& base, const std::vector<std::string>& runs,
+                                     const std::vector<uint64_t>& seeds) {
+  std::vector<ConfigArgs> out;
+  const std::vector<std::string> given = runs.empty() ? std::vector<std::string>{""} : runs;
+  for (const std::string& r : given) {
+    ConfigArgs a = base;
+    std::istringstream words(r);
+    for (std::string kv; words >> kv;) {
+      if (kv.rfind("config=", 0) == 0) {
+        a.path = kv.substr(7);
+        if (!file_exists(a.path)) throw ValueError("train --run: config " + a.path + " is not a readable file");
+      } else {
+        a.overrides.push_back(kv);
+      }
+    }
+    if (seeds.empty()) {
+      out.push_back(a);
+      continue;
+    }
+    const std::string dir = a.load_train().run_dir;
+    for (const uint64_t seed : seeds) {
+      ConfigArgs b = a;
+      b.overrides.push_back("seed=" + std::to_string(seed));
+      b.overrides.push_back("run_dir=" + dir + "/seed" + std::to_string(seed));
+      out.push_back(b);
+    }
   }
-  std::cout << metrics_table(rows);
-  write_json(cfg.run_dir + "/eval.json", out);
+  return out;
+}
+
+// R runs in one process (train/multi_run.h), each then evaluated as a single run is.
+int cmd_train_stacked(const std::vector<ConfigArgs>& runs, RunOptions run, bool quiet, bool eval_after) {
+  std::vector<EnvConfig> envs;
+  std::vector<TrainConfig> cfgs;
+  for (size_t r = 0; r < runs.size(); ++r) {
+    envs.push_back(runs[r].load());
+    cfgs.push_back(runs[r].load_train());
+    for (size_t q = 0; q < r; ++q) {
+      if (cfgs[q].run_dir == cfgs[r].run_dir) {
+        throw ValueError(fmt::format("train: runs {} and {} share run_dir {} (give each --run its own run_dir=, or "
+                                     "use --seeds)",
+                                     q, r, cfgs[r].run_dir));
+      }
+    }
+  }
+  std::vector<std::unique_ptr<Trainer>> trainers;
+  for (size_t r = 0; r < runs.size(); ++r) trainers.push_back(std::make_unique<Trainer>(envs[r], cfgs[r]));
+  MultiTrainer multi(std::move(trainers));
+  if (!quiet) {
+    std::cerr << fmt::format("train: {} runs stacked, each {} envs x {} steps per update on {}, {} env-steps:\n",
+                             runs.size(), cfgs[0].num_envs, cfgs[0].rollout_steps, multi.run(0).device().str(),
+                             cfgs[0].total_env_steps);
+    for (size_t r = 0; r < runs.size(); ++r) {
+      std::cerr << fmt::format("  run {}: {} (map {}, seed {})\n", r, cfgs[r].run_dir, envs[r].map, cfgs[r].seed);
+    }
+  }
+  std::vector<std::unique_ptr<TensorBoardFollower>> tensorboards;
+  for (const TrainConfig& c : cfgs) tensorboards.push_back(std::make_unique<TensorBoardFollower>(c.tensorboard, c.run_dir, true));
+  const auto start = std::chrono::steady_clock::now();
+  run.progress = !quiet;
+  const bool timed_out = run_trainings(multi, run);
+  for (auto& tb : tensorboards) tb->stop();
+  if (!timed_out && multi.run(0).env_steps() < cfgs[0].total_env_steps) return 0;  // --stop-after
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::cerr << fmt::format("train: {} runs done in {:.1f} s\n", runs.size(), seconds);
+  for (size_t r = 0; r < runs.size(); ++r) {
+    if (!eval_after || cfgs[r].eval_episodes == 0) continue;
+    std::cout << fmt::format("run {}: {}\n", r, cfgs[r].run_dir);
+    evaluate_trained(envs[r], cfgs[r], multi.run(r).device(), seconds, multi.run(r).env_steps(), quiet);
+  }
   return 0;
 }
 
@@ -245,6 +329,15 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
                  "and without --resume, a run_dir that holds a run is refused")
       ->excludes(resume_flag)
       ->excludes(resume_or_start_flag);
+  std::vector<std::string> train_runs;
+  std::vector<uint64_t> train_seeds;
+  train->add_option("--run", train_runs,
+                    "Train several runs in one process, their learning batched (docs/TRAINING.md): one run per "
+                    "--run, its overrides as 'key=value key=value' after --set, config=PATH its own config file (each "
+                    "its own run_dir; seeds, rho, Delta, map, ...: keys that keep the network's shape and the cadence)");
+  train->add_option("--seeds", train_seeds,
+                    "Train one run per seed in one process (with --run: every run per seed), run_dir <run_dir>/seed<S>")
+      ->delimiter(',');
   train->add_flag("--quiet", train_quiet, "No progress line");
   train->add_flag("--no-eval", no_eval, "Skip the evaluation against the baselines after training");
 
@@ -359,6 +452,10 @@ int cli_main(int argc, char** argv, std::shared_ptr<Collective> group) {
     if (*train) {
       run.resume = run.resume || resume_or_start;
       run.resume_or_start = resume_or_start;
+      if (!train_runs.empty() || !train_seeds.empty()) {
+        if (nproc > 0) throw ValueError("train: --run / --seeds and --nproc-per-node exclude each other");
+        return cmd_train_stacked(stacked_runs(train_cfg, train_runs, train_seeds), run, train_quiet, !no_eval);
+      }
       return cmd_train(train_cfg, run, train_quiet, !no_eval, group);
     }
     if (*soak) return cmd_soak(soak_cfg, parse_device(soak_device), soak_envs, soak_steps, soak_check, soak_json);

@@ -17,7 +17,8 @@ gtest_discover_tests(test_vecenv DISCOVERY_TIMEOUT 120)
 # Trainer, one file per component (network, GAE / loss / optimizers, the trainer, checkpoints,
 # keep_best, CUDA graphs, checked writes and verified reads).
 add_executable(test_train test_train_network.cpp test_train_loss.cpp test_train_trainer.cpp test_train_checkpoint.cpp
-                          test_train_keep_best.cpp test_train_graphs.cpp test_train_files.cpp)
+                          test_train_keep_best.cpp test_train_graphs.cpp test_train_files.cpp
+                          test_train_multi_run.cpp)
 target_link_libraries(test_train PRIVATE galopp_train GTest::gtest_main)
 gtest_discover_tests(test_train DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 900)
 # Properties of single discovered tests (after the discovery's include file, which defines them):
@@ -80,6 +81,23 @@ add_test(NAME Cli.EvalPlanPrintsItsBudgetAndCost
          COMMAND ${GALOPP_CLI_EXPECT} 0 "^plan: 8 candidates .* x depth 3 = 24 env-steps per env-step; [0-9.]+ ms per env-step"
                  $<TARGET_FILE:galopp> eval --policy gs --policy plan --plan-candidates 8 --plan-depth 3
                  --set map=small_room --set episode_length=10 --episodes 2 --quiet)
+# Runs stacked in one process (--seeds, --run): each run in its own run_dir; runs that share a
+# run_dir, or cannot share a learning phase, are refused naming what differs.
+set(GALOPP_TINY_TRAIN --set map=small_room --set num_agents=2 --set num_anchors=1 --set sensing_range=5
+    --set episode_length=20 --set num_envs=4 --set rollout_steps=10 --set total_env_steps=80 --set device=cpu
+    --set tensorboard=off --no-eval --quiet)
+add_test(NAME Cli.TrainSeedsStacksOneRunPerSeed
+         COMMAND ${GALOPP_CLI_EXPECT} 0 "train: 2 runs done"
+                 $<TARGET_FILE:galopp> train ${GALOPP_TINY_TRAIN} --set run_dir=${GALOPP_CLI_TMP}/stacked
+                 --seeds 3,4 --overwrite)
+add_test(NAME Cli.TrainStackedRunsSharingARunDirAreRefused
+         COMMAND ${GALOPP_CLI_EXPECT} 2 "runs 0 and 1 share run_dir"
+                 $<TARGET_FILE:galopp> train ${GALOPP_TINY_TRAIN} --set run_dir=${GALOPP_CLI_TMP}/shared
+                 --run "seed=1" --run "seed=2")
+add_test(NAME Cli.TrainStackedRunsOfOtherCadenceAreRefused
+         COMMAND ${GALOPP_CLI_EXPECT} 2 "cannot be stacked with run 0.*num_envs: 4 vs 8"
+                 $<TARGET_FILE:galopp> train ${GALOPP_TINY_TRAIN} --set run_dir=${GALOPP_CLI_TMP}/cadence
+                 --run "run_dir=${GALOPP_CLI_TMP}/cadence/a" --run "num_envs=8 run_dir=${GALOPP_CLI_TMP}/cadence/b")
 # galopp soak on the CPU: a short clean run exits 0; a corrupted invariant check exits 1.
 add_test(NAME Cli.SoakShortRunExitsZero
          COMMAND ${GALOPP_CLI_EXPECT} 0 "\"invariant_violations\": 0"

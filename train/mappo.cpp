@@ -51,7 +51,10 @@ Trainer::Trainer(const EnvConfig& env_cfg, const TrainConfig& cfg, std::shared_p
   }
   optimizer_ = std::make_unique<torch::optim::Adam>(net_->parameters(), torch::optim::AdamOptions(cfg_.lr).eps(1e-5));
   adam_ = std::make_unique<GuardedAdam>(*optimizer_, cfg_.adam == "fused", cfg_.max_grad_norm, device_);
-  gen_ = at::globalContext().defaultGenerator(device_);
+  // The run's own stream of minibatch permutations, continuing the default generator after
+  // the initialization (so a run is what it was with the default one), so that runs trained
+  // side by side in one process (train/multi_run.h) draw independently.
+  gen_ = at::globalContext().defaultGenerator(device_).clone();
   value_norm_.init(device_);
   const auto& free_cells = env_->pool().free_count;
   reward_scale_ = learner_reward_scale(cfg_, free_cells, env_cfg_.map);
@@ -264,28 +267,43 @@ PpoLoss ppo_loss(const torch::Tensor& logp, const torch::Tensor& old_logp, const
 // reads has a fixed address (the rollout buffers, ro_.targets, mb_idx_ when graphed), so it can
 // be captured as one graph.
 void Trainer::learn_minibatch(const torch::Tensor& idx, double weight) {
-  const int64_t n = static_cast<int64_t>(cfg_.rollout_steps) * local_envs_, N = env_->dims().num_agents;
-  const auto adv = minibatch_advantages(idx);
+  const auto adv = minibatch_advantages(idx);  // every rank: its moments are a collective
   optimizer_->zero_grad();
   // A rank with none of this minibatch's samples contributes zero gradients and losses.
   PpoLoss loss;
   const bool any = idx.numel() > 0;
   if (any) {
-    const auto obs_mb = ro_.obs.flatten(0, 1).index_select(0, idx);  // [mb, N, 2, g, g]
-    const auto state = ro_.state.view({n, N, kStateDim}), adj = ro_.adj.view({n, N, N});
-    const auto act = ro_.actions.view({n, N}), old_logp = ro_.logp.view({n, N});
-    const auto old_values = ro_.raw_values.view({n}), targets = ro_.targets.view({n});
-    const auto last = cfg_.actor_last_action ? ro_.last.view({n, N}).index_select(0, idx) : torch::Tensor();
-    const auto out = policy_forward(obs_mb, state.index_select(0, idx), adj.index_select(0, idx), last);
-    const auto logp_all = torch::log_softmax(out.logits, -1);
-    const auto logp = logp_all.gather(-1, act.index_select(0, idx).unsqueeze(-1)).squeeze(-1);
-    const auto entropy = -(logp_all.exp() * logp_all).sum(-1);
-    loss = ppo_loss(logp, old_logp.index_select(0, idx), adv, out.value, old_values.index_select(0, idx),
-                    targets.index_select(0, idx), entropy, cfg_, entropy_coef_t_);
+    const MinibatchInputs in = minibatch_inputs(idx);
+    loss = minibatch_loss(idx, adv, policy_forward(in.obs, in.state, in.adj, in.last));
     // With ranks each rank's mean loss is weighted by its share, so that the sum over
     // ranks of the gradients is the gradient of the global minibatch's mean loss.
     (dist_ ? loss.total * weight : loss.total).backward();
   }
+  minibatch_step(loss, any, weight);
+}
+
+Trainer::MinibatchInputs Trainer::minibatch_inputs(const torch::Tensor& idx) {
+  const int64_t n = static_cast<int64_t>(cfg_.rollout_steps) * local_envs_, N = env_->dims().num_agents;
+  MinibatchInputs in;
+  in.obs = ro_.obs.flatten(0, 1).index_select(0, idx);  // [mb, N, 2, g, g]
+  in.state = ro_.state.view({n, N, kStateDim}).index_select(0, idx);
+  in.adj = ro_.adj.view({n, N, N}).index_select(0, idx);
+  if (cfg_.actor_last_action) in.last = ro_.last.view({n, N}).index_select(0, idx);
+  return in;
+}
+
+PpoLoss Trainer::minibatch_loss(const torch::Tensor& idx, const torch::Tensor& advantages, const PolicyOutput& out) {
+  const int64_t n = static_cast<int64_t>(cfg_.rollout_steps) * local_envs_, N = env_->dims().num_agents;
+  const auto act = ro_.actions.view({n, N}), old_logp = ro_.logp.view({n, N});
+  const auto old_values = ro_.raw_values.view({n}), targets = ro_.targets.view({n});
+  const auto logp_all = torch::log_softmax(out.logits, -1);
+  const auto logp = logp_all.gather(-1, act.index_select(0, idx).unsqueeze(-1)).squeeze(-1);
+  const auto entropy = -(logp_all.exp() * logp_all).sum(-1);
+  return ppo_loss(logp, old_logp.index_select(0, idx), advantages, out.value, old_values.index_select(0, idx),
+                  targets.index_select(0, idx), entropy, cfg_, entropy_coef_t_);
+}
+
+void Trainer::minibatch_step(const PpoLoss& loss, bool any, double weight) {
   // The gradients, in place (with ranks, every parameter has one: all ranks reduce the
   // same list), clipped, and Adam's step, with the sums of the logged losses.
   std::vector<torch::Tensor> grads;
@@ -320,7 +338,7 @@ torch::Tensor Trainer::minibatch_advantages(const torch::Tensor& idx) {
   return ((a - mean) / (var.clamp_min(0.0).sqrt() + 1e-8)).to(torch::kFloat32);
 }
 
-void Trainer::learn(UpdateLog& log) {
+void Trainer::begin_learning(UpdateLog& log) {
   net_->train();
   const double lr = current_lr();
   adam_->begin_phase(lr);
@@ -343,13 +361,23 @@ void Trainer::learn(UpdateLog& log) {
     log.explained_variance =
         var_ret.item<double>() > 0 ? 1.0 - ((ro_.returns - ro_.values).var() / var_ret).item<double>() : 0.0;
   }
-  // Graphed (cuda_graph: all, one process): this process's first update runs eagerly (Adam's
-  // state, warm-up), the first minibatch of its second is captured, every one after replays it.
-  const bool graphed = use_graphs() && cfg_.cuda_graph == "all" && !dist_ && process_updates_ > 0;
-  const int count = cfg_.epochs * cfg_.minibatches;
+}
+
+Minibatches Trainer::next_epoch() {
+  return epoch_minibatches(gen_, cfg_.rollout_steps, cfg_.num_envs, cfg_.minibatches, device_, dist_.get());
+}
+
+bool Trainer::learns_graphed() const {
+  // cuda_graph: all, one process: this process's first update runs eagerly (Adam's state,
+  // warm-up), the first minibatch of its second is captured, every one after replays it.
+  return use_graphs() && cfg_.cuda_graph == "all" && !dist_ && process_updates_ > 0;
+}
+
+void Trainer::learn(UpdateLog& log) {
+  begin_learning(log);
+  const bool graphed = learns_graphed();
   for (int epoch = 0; epoch < cfg_.epochs; ++epoch) {
-    const Minibatches mbs =
-        epoch_minibatches(gen_, cfg_.rollout_steps, cfg_.num_envs, cfg_.minibatches, device_, dist_.get());
+    const Minibatches mbs = next_epoch();
     for (int m = 0; m < cfg_.minibatches; ++m) {
       // Graphed: the indices into the graph's input. Its backward allocates the gradients in
       // its own pool (zero_grad sets them to none first), and every replay overwrites them.
@@ -359,6 +387,10 @@ void Trainer::learn(UpdateLog& log) {
       adam_->after_step();
     }
   }
+  end_learning(log, cfg_.epochs * cfg_.minibatches);
+}
+
+void Trainer::end_learning(UpdateLog& log, int count) {
   // One read-back per update: the loss sums (it throws where a minibatch was not finite).
   const auto h = adam_->end_phase(count, cfg_.minibatches);
   // Logged diagnostics: with ranks the loss sums are weighted by each rank's share, and the
@@ -380,16 +412,24 @@ UpdateLog Trainer::update() {
   const c10::DeviceGuard guard(device_);  // a rank on cuda:LOCAL_RANK, a run on cuda:1
   const auto start = std::chrono::steady_clock::now();
   UpdateLog log;
-  {
-    // Named scopes: a traced update (train key trace_update) shows the two phases.
-    RECORD_FUNCTION("galopp::rollout", std::vector<c10::IValue>());
-    collect_rollout(log);
-  }
+  collect(log);
   const auto learn_start = std::chrono::steady_clock::now();
   {
     RECORD_FUNCTION("galopp::learn", std::vector<c10::IValue>());
     learn(log);
   }
+  end_update(log, start, learn_start);
+  return log;
+}
+
+void Trainer::collect(UpdateLog& log) {
+  // Named scopes: a traced update (train key trace_update) shows the two phases.
+  RECORD_FUNCTION("galopp::rollout", std::vector<c10::IValue>());
+  collect_rollout(log);
+}
+
+void Trainer::end_update(UpdateLog& log, std::chrono::steady_clock::time_point start,
+                         std::chrono::steady_clock::time_point learn_start) {
   if (device_.is_cuda()) torch::cuda::synchronize();
   log.learn_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - learn_start).count();
   env_->check_errors();
@@ -400,7 +440,6 @@ UpdateLog Trainer::update() {
   log.env_steps = env_steps_;
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   log.sps = static_cast<double>(cfg_.num_envs) * cfg_.rollout_steps / s;
-  return log;
 }
 
 }  // namespace galopp

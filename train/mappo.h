@@ -14,6 +14,7 @@
 
 #include <torch/torch.h>
 
+#include <chrono>
 #include <memory>
 #include <string>
 #include <vector>
@@ -78,6 +79,37 @@ class Trainer {
   // an episode boundary and every captured graph dropped.
   void resume_at(int64_t env_steps, int64_t updates);
 
+  // The pieces of update() that train/multi_run.h interleaves across runs (update() is
+  // begin_update, collect, begin_learning, per epoch next_epoch, per minibatch
+  // minibatch_inputs / minibatch_loss / backward / minibatch_step, end_learning, end_update).
+  struct MinibatchInputs {
+    torch::Tensor obs, state, adj, last;  // [mb, N, 2, g, g], [mb, N, 6], [mb, N, N], [mb, N] (or none)
+  };
+  void collect(UpdateLog& log);
+  void begin_learning(UpdateLog& log);
+  Minibatches next_epoch();
+  MinibatchInputs minibatch_inputs(const torch::Tensor& idx);
+  // The minibatch's normalized advantages (with ranks, the moments of the global minibatch).
+  torch::Tensor minibatch_advantages(const torch::Tensor& idx);
+  // The PPO objective of minibatch idx from the network's outputs on minibatch_inputs(idx).
+  PpoLoss minibatch_loss(const torch::Tensor& idx, const torch::Tensor& advantages, const PolicyOutput& out);
+  // After the backward: the gradients (reduced over ranks), clipped, Adam's step, the logged sums.
+  void minibatch_step(const PpoLoss& loss, bool any, double weight);
+  // On the host after each minibatch step (replayed or not).
+  void after_minibatch() { adam_->after_step(); }
+  void end_learning(UpdateLog& log, int minibatch_steps);
+  // The update's counters and speed, started at `start`, learning from `learn_start`.
+  void end_update(UpdateLog& log, std::chrono::steady_clock::time_point start,
+                  std::chrono::steady_clock::time_point learn_start);
+  // The network under the precision setting (bf16 autocast on CUDA), outputs in float32.
+  PolicyOutput policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj,
+                              const torch::Tensor& last_action = {});
+  bool bf16() const { return bf16_; }
+  // Whether this update's learning phase replays a graph (cuda_graph: all, one process, after
+  // this process's first update), and the minibatch indices such a graph reads.
+  bool learns_graphed() const;
+  torch::Tensor& graph_indices() { return mb_idx_; }
+
   // The last rollout's learner rewards [K, E]: the env's, times reward_scale, plus the tail term.
   const torch::Tensor& rollout_rewards() const { return ro_.rewards; }
   const EnvConfig& env_config() const { return env_cfg_; }
@@ -100,9 +132,6 @@ class Trainer {
   // finished episodes' statistics.
   void finish_staggered_rollout(UpdateLog& log);
   torch::Tensor sample_actions(const torch::Tensor& logits);
-  // The network under the precision setting (bf16 autocast on CUDA), outputs in float32.
-  PolicyOutput policy_forward(const torch::Tensor& obs, const torch::Tensor& state, const torch::Tensor& adj,
-                              const torch::Tensor& last_action = {});
   // The critic's prediction in return units (denormalized when value_norm).
   torch::Tensor value(const torch::Tensor& obs, const torch::Tensor& state);
   double current_lr() const;
@@ -117,8 +146,6 @@ class Trainer {
   // weight: this rank's share of the global minibatch (its samples / the minibatch's), 1
   // in one process; a rank may hold none of a minibatch's samples (weight 0).
   void learn_minibatch(const torch::Tensor& idx, double weight = 1.0);
-  // The minibatch's normalized advantages (with ranks, the moments of the global minibatch).
-  torch::Tensor minibatch_advantages(const torch::Tensor& idx);
 
   EnvConfig env_cfg_;
   TrainConfig cfg_;

@@ -4,6 +4,8 @@
 #include <string>
 #include <variant>
 
+#include <fmt/format.h>
+
 #include "common/errors.h"
 
 namespace galopp {
@@ -66,6 +68,14 @@ torch::Tensor DenseConv::matrix(const torch::Tensor& weight) const {
   const int64_t co = weight.size(0), ci = weight.size(1), out_pixels = out_h * out_w;
   const auto m = weight.reshape({co * ci, -1}).matmul(placement);  // [co*ci, out_pixels*in_pixels]
   return m.view({co, ci, out_pixels, in_pixels}).permute({0, 2, 1, 3}).reshape({co * out_pixels, ci * in_pixels});
+}
+
+torch::Tensor DenseConv::matrices(const torch::Tensor& weights) const {
+  const int64_t R = weights.size(0), co = weights.size(1), ci = weights.size(2), out_pixels = out_h * out_w;
+  const auto m = weights.reshape({R, co * ci, -1}).matmul(placement);  // [R, co*ci, out_pixels*in_pixels]
+  return m.view({R, co, ci, out_pixels, in_pixels})
+      .permute({0, 1, 3, 2, 4})
+      .reshape({R, co * out_pixels, ci * in_pixels});
 }
 
 torch::Tensor DenseConv::forward(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) const {
@@ -207,6 +217,137 @@ torch::Tensor GaloppNetImpl::blocked_moves(const torch::Tensor& obs) {
 torch::Tensor GaloppNetImpl::mask_logits(const torch::Tensor& logits, const torch::Tensor& obs) const {
   if (!shape_.mask_blocked) return logits;
   return logits.masked_fill(blocked_moves(obs), kMaskedLogit);
+}
+
+std::string GaloppNetImpl::stack_mismatch(const GaloppNetImpl& net) const {
+  const NetShape &a = shape_, &b = net.shape_;
+  std::string out;
+  const auto differ = [&](const char* what, auto x, auto y) {
+    if (x != y) out += fmt::format("{}{}: {} vs {}", out.empty() ? "" : "; ", what, x, y);
+  };
+  differ("num_agents", a.num_agents, b.num_agents);
+  differ("window", a.window, b.window);
+  differ("shared_actor", a.shared_actor, b.shared_actor);
+  differ("dense_conv", a.dense_conv, b.dense_conv);
+  differ("broadcast_mix", a.broadcast_mix, b.broadcast_mix);
+  differ("actor_concat", a.actor_concat, b.actor_concat);
+  differ("mask_blocked", a.mask_blocked, b.mask_blocked);
+  differ("last_action", a.last_action, b.last_action);
+  differ("hidden1", a.hidden1, b.hidden1);
+  differ("hidden2", a.hidden2, b.hidden2);
+  return out;
+}
+
+namespace {
+
+// R linear layers at once: x [R, M, in], weights [R, out, in] (nn::Linear's layout), biases
+// [R, out] -> [R, M, out], the bias in the GEMM's epilogue.
+torch::Tensor stacked_linear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
+  return torch::baddbmm(bias.unsqueeze(1), x, weight.transpose(1, 2));
+}
+
+// One parameter of every run, stacked along a new first dimension.
+template <typename Get>
+torch::Tensor stacked(const std::vector<GaloppNetImpl*>& runs, Get get) {
+  std::vector<torch::Tensor> v;
+  v.reserve(runs.size());
+  for (GaloppNetImpl* n : runs) v.push_back(get(*n));
+  return torch::stack(v);
+}
+
+}  // namespace
+
+PolicyOutput GaloppNetImpl::forward_stacked(const std::vector<GaloppNetImpl*>& runs, const torch::Tensor& obs,
+                                            const torch::Tensor& state, const torch::Tensor& adjacency,
+                                            const torch::Tensor& last_action) {
+  if (runs.empty()) throw std::invalid_argument("forward_stacked: no runs");
+  GaloppNetImpl& first = *runs.front();
+  for (GaloppNetImpl* n : runs) {
+    const std::string diff = first.stack_mismatch(*n);
+    if (!diff.empty()) throw ValueError("runs of different network shapes cannot be stacked: " + diff);
+  }
+  const NetShape& s = first.shape_;
+  const int64_t R = static_cast<int64_t>(runs.size()), B = obs.size(1), N = obs.size(2);
+  if (obs.size(0) != R) throw std::invalid_argument("forward_stacked: obs holds " + std::to_string(obs.size(0)) +
+                                                    " runs, the networks " + std::to_string(R));
+  // 1. The ConvNet of every run: x [R, B*N, features].
+  torch::Tensor x;
+  const std::vector<nn::Conv2d GaloppNetImpl::*> convs = {&GaloppNetImpl::conv1, &GaloppNetImpl::conv2,
+                                                           &GaloppNetImpl::conv3};
+  if (s.dense_conv) {
+    const std::vector<DenseConv GaloppNetImpl::*> dense = {&GaloppNetImpl::dense1, &GaloppNetImpl::dense2,
+                                                            &GaloppNetImpl::dense3};
+    x = obs.reshape({R, B * N, -1});  // NCHW flatten order, as the matrices expect
+    for (size_t i = 0; i < convs.size(); ++i) {
+      DenseConv& dc = first.*dense[i];  // one placement for all runs (the same shape)
+      const auto w = stacked(runs, [&](GaloppNetImpl& n) { return (n.*convs[i])->weight; });
+      if (dc.placement.device() != w.device()) dc.placement = dc.placement.to(w.device());
+      auto b = stacked(runs, [&](GaloppNetImpl& n) { return (n.*convs[i])->bias; });
+      if (dc.out_h * dc.out_w != 1) b = b.repeat_interleave(dc.out_h * dc.out_w, 1);
+      x = torch::relu(torch::baddbmm(b.unsqueeze(1), x, dc.matrices(w).transpose(1, 2)));
+    }
+  } else {  // grouped convolutions, one group per run: [B*N, R*C, H, W]
+    x = obs.reshape({R, B * N, 2, obs.size(4), obs.size(5)}).transpose(0, 1).reshape({B * N, R * 2, obs.size(4), obs.size(5)});
+    for (const auto conv : convs) {
+      const auto& o = (first.*conv)->options;
+      const auto w = stacked(runs, [&](GaloppNetImpl& n) { return (n.*conv)->weight; }).flatten(0, 1);
+      const auto b = stacked(runs, [&](GaloppNetImpl& n) { return (n.*conv)->bias; }).flatten();
+      const int64_t pad = std::get<torch::ExpandingArray<2>>(o.padding())->at(0);
+      const std::vector<int64_t> padding = {pad, pad}, dilation = {1, 1};
+      x = torch::relu(torch::conv2d(x, w, b, o.stride(), padding, dilation, R));
+    }
+    x = x.reshape({B * N, R, -1}).transpose(0, 1);
+  }
+  std::vector<torch::Tensor> states;
+  for (int64_t r = 0; r < R; ++r) states.push_back(runs[r]->normalize_state(state[r]));
+  const auto emb = torch::cat({x.reshape({R, B, N, -1}), torch::stack(states)}, -1);  // [R, B, N, d]
+  const int64_t d = emb.size(-1);
+  // 2. The graph convolution and the actors.
+  const auto a = normalized_adjacency(adjacency.flatten(0, 1));  // [R*B, N, N]
+  const auto e = emb.flatten(0, 1);
+  const auto mix = s.broadcast_mix ? (a.unsqueeze(-1) * e.unsqueeze(-3)).sum(-2) : torch::bmm(a, e);
+  auto h = stacked_linear(mix.reshape({R, B * N, d}), stacked(runs, [](GaloppNetImpl& n) { return n.gcn->weight; }),
+                          stacked(runs, [](GaloppNetImpl& n) { return n.gcn->bias; }))
+               .view({R, B, N, d});
+  if (s.actor_concat) h = torch::cat({emb, h}, -1);
+  if (s.last_action) {
+    if (!last_action.defined()) throw std::invalid_argument("forward_stacked: this network reads the last actions");
+    h = torch::cat({h, torch::one_hot(last_action.to(torch::kLong), 5).to(h.scalar_type())}, -1);
+  }
+  torch::Tensor logits;
+  if (s.shared_actor) {
+    const std::vector<nn::Linear GaloppNetImpl::*> layers = {&GaloppNetImpl::actor1, &GaloppNetImpl::actor2,
+                                                              &GaloppNetImpl::actor3};
+    auto y = h.reshape({R, B * N, -1});
+    for (size_t i = 0; i < layers.size(); ++i) {
+      y = stacked_linear(y, stacked(runs, [&](GaloppNetImpl& n) { return (n.*layers[i])->weight; }),
+                         stacked(runs, [&](GaloppNetImpl& n) { return (n.*layers[i])->bias; }));
+      if (i + 1 < layers.size()) y = torch::relu(y);
+    }
+    logits = y.view({R, B, N, 5});
+  } else {  // the R x N per-agent actors as one batch of R N GEMMs: [R*N, B, in]
+    const std::vector<AgentLinear GaloppNetImpl::*> layers = {&GaloppNetImpl::agent1, &GaloppNetImpl::agent2,
+                                                               &GaloppNetImpl::agent3};
+    auto y = h.permute({0, 2, 1, 3}).reshape({R * N, B, -1});
+    for (size_t i = 0; i < layers.size(); ++i) {
+      const auto w = stacked(runs, [&](GaloppNetImpl& n) { return (n.*layers[i])->weight; });  // [R, N, in, out]
+      const auto b = stacked(runs, [&](GaloppNetImpl& n) { return (n.*layers[i])->bias; });    // [R, N, out]
+      y = torch::baddbmm(b.flatten(0, 1).unsqueeze(1), y, w.flatten(0, 1));
+      if (i + 1 < layers.size()) y = torch::relu(y);
+    }
+    logits = y.view({R, N, B, 5}).permute({0, 2, 1, 3});
+  }
+  if (s.mask_blocked) logits = logits.masked_fill(blocked_moves(obs.flatten(0, 1)).view({R, B, N, 5}), kMaskedLogit);
+  // 3. The critics, on the mean over agents of the embeddings.
+  const std::vector<nn::Linear GaloppNetImpl::*> critic = {&GaloppNetImpl::critic1, &GaloppNetImpl::critic2,
+                                                            &GaloppNetImpl::critic3};
+  auto v = emb.mean(2);  // [R, B, d]
+  for (size_t i = 0; i < critic.size(); ++i) {
+    v = stacked_linear(v, stacked(runs, [&](GaloppNetImpl& n) { return (n.*critic[i])->weight; }),
+                       stacked(runs, [&](GaloppNetImpl& n) { return (n.*critic[i])->bias; }));
+    if (i + 1 < critic.size()) v = torch::relu(v);
+  }
+  return {logits, v.squeeze(-1)};
 }
 
 void load_parameters(GaloppNet& to, const GaloppNet& from) {

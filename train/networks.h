@@ -11,6 +11,9 @@
 
 #include <torch/torch.h>
 
+#include <string>
+#include <vector>
+
 #include "kernels/env_core.h"
 #include "train/train_config.h"
 
@@ -62,6 +65,8 @@ struct DenseConv {
   // For conv (its kernel, stride and padding) on an in_h x in_w input.
   DenseConv(const torch::nn::Conv2d& conv, int64_t in_h, int64_t in_w);
   torch::Tensor matrix(const torch::Tensor& weight) const;
+  // The matrices of R kernels at once: weights [R, C_out, C_in, k, k] -> [R, C_out*Ho*Wo, C_in*H*W].
+  torch::Tensor matrices(const torch::Tensor& weights) const;
   // x [M, C_in*H*W] -> [M, C_out*Ho*Wo]
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) const;
   int64_t out_h = 0, out_w = 0, in_pixels = 0;
@@ -118,6 +123,19 @@ class GaloppNetImpl : public torch::nn::Module {
 
   const NetShape& shape() const { return shape_; }
   int embedding_size() const { return embedding_size_; }
+
+  // R networks of one shape (train/multi_run.h) in one batched pass: their parameters stacked
+  // along a run dimension (torch::stack, so each run's gradients reach its own parameters), the
+  // convolutions, linear layers and per-agent actors as batched GEMMs over the runs. Inputs are
+  // the single pass's with a leading R: obs [R, B, N, 2, g, g], state [R, B, N, 6], adjacency
+  // [R, B, N, N], last_action [R, B, N]; out: logits [R, B, N, 5] (masked as forward masks them)
+  // and value [R, B]. The same function as each run's forward, up to float rounding. The shapes
+  // must agree but for the map's size and the episode length (each run normalizes its own state).
+  static PolicyOutput forward_stacked(const std::vector<GaloppNetImpl*>& runs, const torch::Tensor& obs,
+                                      const torch::Tensor& state, const torch::Tensor& adjacency,
+                                      const torch::Tensor& last_action = {});
+  // "" when net can be stacked with this one (forward_stacked), else what differs.
+  std::string stack_mismatch(const GaloppNetImpl& net) const;
 
  private:
   NetShape shape_;

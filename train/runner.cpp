@@ -107,74 +107,112 @@ bool is_run_file(const std::string& name) {
   return starts("trace_update_") || starts("kernels_update_") || starts("events.out.tfevents.");
 }
 
-bool run_training(Trainer& t, const RunOptions& opt) {
-  const c10::DeviceGuard guard(t.device());  // a rank on cuda:LOCAL_RANK, a run on cuda:1
-  const auto started = std::chrono::steady_clock::now();
+// The run loop of one trainer, in three parts so that several trainers stepped together
+// (train/multi_run.h) each keep their own: the start (the run_dir's lock and check, a resume,
+// the logs, the marks), what follows each update, and the end (checkpoint, kept mark, policy).
+struct RunLoop::State {
+  Trainer& t;
+  RunOptions opt;
+  std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now(), train_started;
+  std::optional<DirectoryLock> lock;
+  std::optional<RunLog> run_log;
+  std::optional<Progress> bar;
+  std::optional<EvalMarks> marks;
+  KeepBest keep;
+  std::string ckpt, best_policy, best_json;
+  int64_t steps_per_episode = 0, stop = 0;
+  double last_return = std::nan(""), marks_s = 0;
+  bool main = true, timed_out = false;
+  State(Trainer& trainer, const RunOptions& options) : t(trainer), opt(options) {}
+};
+
+RunLoop::RunLoop(Trainer& t, const RunOptions& opt) : s_(std::make_unique<State>(t, opt)) {
+  State& s = *s_;
   const TrainConfig& cfg = t.config();
   make_directories(cfg.run_dir);
-  const bool main = t.is_main_process();  // rank 0 writes logs, checkpoints and the policy
+  s.main = t.is_main_process();  // rank 0 writes logs, checkpoints and the policy
   // Rank 0 owns the run directory while it trains (the other ranks write nothing there).
-  std::optional<DirectoryLock> lock;
-  if (main) lock.emplace(cfg.run_dir);
-  const std::string ckpt = cfg.run_dir + "/checkpoint.pt";
-  const bool resumed = main ? prepare_run_dir(cfg.run_dir, opt) : opt.resume && file_exists(ckpt);
+  if (s.main) s.lock.emplace(cfg.run_dir);
+  s.ckpt = cfg.run_dir + "/checkpoint.pt";
+  const bool resumed = s.main ? prepare_run_dir(cfg.run_dir, opt) : opt.resume && file_exists(s.ckpt);
   if (resumed) {
-    load_checkpoint(t, ckpt);
-    fmt::print(stderr, "resumed from {} at {} env-steps (update {})\n", ckpt, t.env_steps(), t.updates());
+    load_checkpoint(t, s.ckpt);
+    fmt::print(stderr, "resumed from {} at {} env-steps (update {})\n", s.ckpt, t.env_steps(), t.updates());
   }
-  RunLog run_log(t.env_config(), cfg, main, resumed, t.updates());
-  Progress bar("train", cfg.total_env_steps, "env-steps", opt.progress && main);
-  const int64_t steps_per_episode = static_cast<int64_t>(cfg.num_envs) * t.env_config().episode_length;
-  double last_return = std::nan("");
-  const int64_t stop =
-      opt.stop_at_env_steps > 0 ? std::min(opt.stop_at_env_steps, cfg.total_env_steps) : cfg.total_env_steps;
-  bool timed_out = false;
+  s.run_log.emplace(t.env_config(), cfg, s.main, resumed, t.updates());
+  s.bar.emplace("train", cfg.total_env_steps, "env-steps", opt.progress && s.main);
+  s.steps_per_episode = static_cast<int64_t>(cfg.num_envs) * t.env_config().episode_length;
+  s.stop = opt.stop_at_env_steps > 0 ? std::min(opt.stop_at_env_steps, cfg.total_env_steps) : cfg.total_env_steps;
   // Evaluations at marks (eval_every): GS once, then the policy; their time is not training time.
-  std::optional<EvalMarks> marks;
-  if (main && cfg.eval_every > 0) marks.emplace(t.env_config(), cfg, t.device(), resumed ? t.env_steps() : -1);
-  double marks_s = 0;
+  if (s.main && cfg.eval_every > 0) s.marks.emplace(t.env_config(), cfg, t.device(), resumed ? t.env_steps() : -1);
   // keep_best: the best validated mark so far (kept across a resume in best.json).
-  const std::string best_policy = cfg.run_dir + "/policy_best.pt", best_json = cfg.run_dir + "/best.json";
-  KeepBest keep;
-  if (main && cfg.keep_best && resumed && file_exists(best_json) && file_exists(best_policy)) {
-    keep = KeepBest::load(best_json);
+  s.best_policy = cfg.run_dir + "/policy_best.pt";
+  s.best_json = cfg.run_dir + "/best.json";
+  if (s.main && cfg.keep_best && resumed && file_exists(s.best_json) && file_exists(s.best_policy)) {
+    s.keep = KeepBest::load(s.best_json);
   }
-  const auto train_started = std::chrono::steady_clock::now();
-  while (t.env_steps() < stop) {
-    const UpdateLog l = cfg.trace_update == t.updates() + 1
-                            ? traced_update([&] { return t.update(); }, cfg.run_dir, t.device().is_cuda(), main)
-                            : t.update();
-    if (l.episodes > 0) last_return = l.episode_return;
-    run_log.append(l);
-    bar.update(t.env_steps(), fmt::format("| upd {} | sps {:.0f} | return {:.4g} | ent {:.3f} | kl {:.4f}", l.update,
-                                          l.sps, last_return, l.entropy, l.approx_kl));
-    const bool boundary = t.episode_step() == 0;
-    const int64_t episodes = t.env_steps() / steps_per_episode;
-    if (main && boundary && cfg.checkpoint_every_episodes > 0 && episodes % cfg.checkpoint_every_episodes == 0) {
-      save_checkpoint(t, ckpt);
-    }
-    if (marks && marks->due(t.env_steps())) {
-      const auto t0 = std::chrono::steady_clock::now();
-      marks->evaluate(t.net(), t.env_steps(), marks->resumed_train_seconds() + seconds_since(train_started) - marks_s);
-      if (cfg.keep_best) keep_best_mark(t, *marks, keep, best_policy, best_json);
-      marks_s += seconds_since(t0);
-    }
-    if (boundary && opt.time_limit_s > 0 && seconds_since(started) >= opt.time_limit_s) {
-      timed_out = true;
-      break;
-    }
+  s.train_started = std::chrono::steady_clock::now();
+}
+
+RunLoop::~RunLoop() = default;
+
+bool RunLoop::wants_update() const { return !s_->timed_out && s_->t.env_steps() < s_->stop; }
+
+void RunLoop::stop_on_time_limit() { s_->timed_out = true; }
+
+bool RunLoop::timed_out() const { return s_->timed_out; }
+
+void RunLoop::after_update(const UpdateLog& l) {
+  State& s = *s_;
+  Trainer& t = s.t;
+  const TrainConfig& cfg = t.config();
+  if (l.episodes > 0) s.last_return = l.episode_return;
+  s.run_log->append(l);
+  s.bar->update(t.env_steps(), fmt::format("| upd {} | sps {:.0f} | return {:.4g} | ent {:.3f} | kl {:.4f}", l.update,
+                                           l.sps, s.last_return, l.entropy, l.approx_kl));
+  const bool boundary = t.episode_step() == 0;
+  const int64_t episodes = t.env_steps() / s.steps_per_episode;
+  if (s.main && boundary && cfg.checkpoint_every_episodes > 0 && episodes % cfg.checkpoint_every_episodes == 0) {
+    save_checkpoint(t, s.ckpt);
   }
-  bar.finish();
-  if (timed_out && main) {
-    fmt::print(stderr, "train: time limit of {:.0f} s reached at {} of {} env-steps\n", opt.time_limit_s, t.env_steps(),
-               cfg.total_env_steps);
+  if (s.marks && s.marks->due(t.env_steps())) {
+    const auto t0 = std::chrono::steady_clock::now();
+    s.marks->evaluate(t.net(), t.env_steps(),
+                      s.marks->resumed_train_seconds() + seconds_since(s.train_started) - s.marks_s);
+    if (cfg.keep_best) keep_best_mark(t, *s.marks, s.keep, s.best_policy, s.best_json);
+    s.marks_s += seconds_since(t0);
   }
-  if (main && t.episode_step() == 0) save_checkpoint(t, ckpt);
-  if (main && (timed_out || t.env_steps() >= cfg.total_env_steps)) {
-    if (cfg.keep_best && keep.kept().env_steps >= 0) hand_over_kept_mark(t, keep, best_policy);
+  if (boundary && s.opt.time_limit_s > 0 && seconds_since(s.started) >= s.opt.time_limit_s) s.timed_out = true;
+}
+
+bool RunLoop::finish() {
+  State& s = *s_;
+  Trainer& t = s.t;
+  const TrainConfig& cfg = t.config();
+  s.bar->finish();
+  if (s.timed_out && s.main) {
+    fmt::print(stderr, "train: time limit of {:.0f} s reached at {} of {} env-steps ({})\n", s.opt.time_limit_s,
+               t.env_steps(), cfg.total_env_steps, cfg.run_dir);
+  }
+  if (s.main && t.episode_step() == 0) save_checkpoint(t, s.ckpt);
+  if (s.main && (s.timed_out || t.env_steps() >= cfg.total_env_steps)) {
+    if (cfg.keep_best && s.keep.kept().env_steps >= 0) hand_over_kept_mark(t, s.keep, s.best_policy);
     export_policy(t, cfg.run_dir + "/policy.pt");
   }
-  return timed_out;
+  return s.timed_out;
+}
+
+bool run_training(Trainer& t, const RunOptions& opt) {
+  const c10::DeviceGuard guard(t.device());  // a rank on cuda:LOCAL_RANK, a run on cuda:1
+  RunLoop loop(t, opt);
+  const TrainConfig& cfg = t.config();
+  while (loop.wants_update()) {
+    loop.after_update(cfg.trace_update == t.updates() + 1
+                          ? traced_update([&] { return t.update(); }, cfg.run_dir, t.device().is_cuda(),
+                                          t.is_main_process())
+                          : t.update());
+  }
+  return loop.finish();
 }
 
 }  // namespace galopp

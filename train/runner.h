@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 
 #include "train/mappo.h"
@@ -34,5 +35,25 @@ bool is_run_file(const std::string& name);
 // log) is refused unless options.resume or options.overwrite; resume needs a checkpoint unless
 // options.resume_or_start. Refusals are ValueErrors naming the run_dir and what to pass.
 bool run_training(Trainer& trainer, const RunOptions& options = {});
+
+// run_training's loop in parts, for trainers stepped together (train/multi_run.h): the
+// constructor starts the run (lock, run_dir check, resume, logs, marks), after_update() does
+// what follows one update (logs, progress, checkpoint, marks, keep_best, the time limit) and
+// finish() ends it (checkpoint, kept mark, policy.pt); it returns true on the time limit.
+class RunLoop {
+ public:
+  RunLoop(Trainer& trainer, const RunOptions& options);
+  ~RunLoop();
+  bool wants_update() const;
+  void after_update(const UpdateLog& log);
+  // Ends the run at this update as the time limit does (a run stepped with others that reached it).
+  void stop_on_time_limit();
+  bool timed_out() const;
+  bool finish();
+
+ private:
+  struct State;
+  std::unique_ptr<State> s_;
+};
 
 }  // namespace galopp
