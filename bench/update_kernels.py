@@ -32,6 +32,9 @@ DTYPE_BYTES = {"float": 4, "c10::Half": 2, "c10::BFloat16": 2, "double": 8, "lon
 
 
 def numel(dims):
+    """Elements of a tensor's shape; a list of shapes (a TensorList input) counts all of them."""
+    if dims and any(isinstance(d, list) for d in dims):
+        return sum(numel(d) for d in dims if isinstance(d, list))
     return math.prod(dims) if dims else 1
 
 

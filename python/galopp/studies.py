@@ -390,7 +390,7 @@ def import_runs(studies: list[Study], seeds: list[int], sets: list[str], out: Pa
 
 
 def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, time_limit: float, quiet: bool,
-                max_runs: int = 0, deadline: float = 0) -> bool:
+                max_runs: int = 0, deadline: float = 0, stack_seeds: bool = False) -> bool:
     """Trains the cells not done yet (at most max_runs runs). deadline > 0 (seconds from the
     start of the training): a run starts only if it is expected to end before it, so that a
     suite bounded from outside (a job's time limit) still ends with its tables; the same
@@ -398,7 +398,8 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
     (env-steps per wall second) of the runs finished so far, and never less than the wave
     estimate (wave_seconds: these runs weighted by their teams, at the rate of the card they
     run on). A rate, not a wall time: the first run to end is the shortest (fewer agents, a
-    resumed run), not a typical one."""
+    resumed run), not a typical one. stack_seeds: a configuration's seeds train as stacked runs
+    in one process (galopp train --run), one job."""
     owners, followers, copies = plan(studies, seeds, sets, out)
     if max_runs > 0:  # the first max_runs runs now; the same command again resumes with the rest
         owners = dict(list(owners.items())[:max_runs])
@@ -407,6 +408,7 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
     # One Sweep per (study, config file), each with the configurations it owns.
     sweeps: dict[tuple[str, str], sweep.Sweep] = {}
     jobs, works = [], []
+    stacked: dict[tuple, int] = {}  # stack_seeds: (sweep, configuration) -> its job
     for (key, seed), (st, c) in owners.items():
         k = (st.name, c.config)
         if k not in sweeps:
@@ -414,7 +416,14 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
                                     row_extra={}, threads=max(1, (os.cpu_count() or 1) // max(1, parallel)))
         sw = sweeps[k]
         sw.row_extra[c.label] = {"config_key": key, "config": c.config, "study": st.name}
-        jobs.append((sw, (c.label, c.overrides + (c.smoke if SMOKE else []), seed), budget_of(c, sets)))
+        overrides = c.overrides + (c.smoke if SMOKE else [])
+        if stack_seeds and (k, c.label) in stacked:  # one more stacked run of this configuration
+            i = stacked[(k, c.label)]
+            jobs[i][1][2].append(seed)
+            jobs[i] = (sw, jobs[i][1], jobs[i][2] + budget_of(c, sets))
+        else:
+            stacked[(k, c.label)] = len(jobs)
+            jobs.append((sw, (c.label, overrides, [seed] if stack_seeds else seed), budget_of(c, sets)))
         works.append(work_of(c, sets))
     print(f"studies: {len(jobs)} runs to train, {len(followers)} shared with another study, "
           f"{len(copies)} copied from earlier runs; {parallel} at a time", flush=True)
@@ -438,21 +447,25 @@ def run_studies(studies, seeds, sets, out: Path, parallel: int, binary: str, tim
                       f"{deadline - (time.time() - t0):.0f} s left before the deadline", flush=True)
                 return None
         started = time.time()
-        row = sw.run(j)
+        got = sw.run(j)
         elapsed = time.time() - started
-        if row["status"] == "ok" and row.get("env_steps") and elapsed > 0:
-            rates.append(row["env_steps"] / elapsed)
-        if row["status"] == "ok":
+        rows = got if isinstance(got, list) else [got]  # stacked seeds: a row each
+        steps = sum(r.get("env_steps") or 0 for r in rows if r["status"] == "ok")
+        if steps and elapsed > 0:
+            rates.append(steps / elapsed)
+        for row in rows:
+            if row["status"] != "ok":
+                continue
             for fst, fc, fseed, (ost, oc) in followers:
-                if (ost.name, oc.label, fseed) == (sw.out.name, j[0], j[2]):
+                if (ost.name, oc.label, fseed) == (sw.out.name, j[0], row["seed"]):
                     copy_row(fst, fc, ost.name, row, out)
-        return row
+        return rows
 
     t0 = time.time()
     results = sweep.run_jobs(run, jobs, parallel)
     wall = time.time() - t0
-    rows = [r for r in results if r is not None]
-    skipped = len(results) - len(rows)
+    rows = [r for got in results if got is not None for r in got]
+    skipped = sum(len(j[1][2]) if isinstance(j[1][2], list) else 1 for j, got in zip(jobs, results) if got is None)
     if skipped:
         print(f"studies: {skipped} runs not started before the deadline of {deadline:.0f} s: "
               f"the same command again trains them", flush=True)
@@ -718,6 +731,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated training seeds (default 1,2,3; --smoke: 1,2)")
     ap.add_argument("--set", action="append", default=[], help="key=value for every run (after --smoke's)")
     ap.add_argument("--parallel", type=int, default=FULL_WIDTH, help="runs at a time (default %(default)s)")
+    ap.add_argument("--stack-seeds", action="store_true",
+                    help="train each configuration's seeds as stacked runs in one process (galopp train --run; "
+                         "--parallel then counts processes)")
     ap.add_argument("--out", default="runs/studies", help="results folder (default %(default)s)")
     ap.add_argument("--galopp", default=None, metavar="PATH",
                     help="the galopp binary (default: $GALOPP_BIN, else build/galopp, else galopp on PATH)")
@@ -776,7 +792,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     binary = sweep.find_binary(a.galopp) if trained and owners else ""
     ok = run_studies(trained, seeds, sets, out, a.parallel, binary, a.time_limit, a.quiet,
-                     a.max_runs, a.deadline) if trained else True
+                     a.max_runs, a.deadline, a.stack_seeds) if trained else True
     missing = []
     for st in trained:
         missing += write_table(st, seeds, out, command, sets)

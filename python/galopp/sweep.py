@@ -306,21 +306,60 @@ class Sweep:
         cmd += resume_flags(run_dir)
         return cmd
 
-    def run(self, job) -> dict:
-        name, sets, seed = job
-        run_dir = self.out / "runs" / f"{name}__s{seed}"
-        files.make_directories(run_dir)
-        cmd = self.command(sets, seed, run_dir)
+    def run_dir(self, name: str, seed: int) -> Path:
+        return self.out / "runs" / f"{name}__s{seed}"
+
+    def jobs(self, stack_seeds: bool = False) -> list:
+        """The runs to train: (variant, sets, seed) each, or with stack_seeds one job per variant,
+        (variant, sets, [seeds]), trained as stacked runs in one process (`galopp train --run`)."""
+        if not stack_seeds:
+            return list(self.todo)
+        groups: dict[str, tuple[str, list[str], list[int]]] = {}
+        for name, sets, seed in self.todo:
+            groups.setdefault(name, (name, sets, []))[2].append(seed)
+        return list(groups.values())
+
+    def _train(self, cmd: list[str], log_dir: Path) -> tuple[int, str, float]:
+        """Runs one `galopp train` with its logs in log_dir: (exit code, stderr, wall seconds)."""
         # Each run's torch (OpenMP) pool sized to its share of the cores: oversubscribed
         # OpenMP pools spin against each other (seen: a 2-core CPU sweep ~100x slower).
         env = dict(os.environ)
         if self.threads > 0:
             env.update(OMP_NUM_THREADS=str(self.threads), MKL_NUM_THREADS=str(self.threads))
         t0 = time.time()
-        with files.log_file(run_dir / "stdout.txt") as so, files.log_file(run_dir / "stderr.txt") as se:
+        with files.log_file(log_dir / "stdout.txt") as so, files.log_file(log_dir / "stderr.txt") as se:
             rc = subprocess.call(cmd, stdout=so, stderr=se, env=env)
-        wall = time.time() - t0
-        err = (run_dir / "stderr.txt").read_text()
+        return rc, (log_dir / "stderr.txt").read_text(), time.time() - t0
+
+    def run(self, job):
+        """Trains a job of jobs(): its row, or for stacked seeds the list of their rows."""
+        name, sets, seed = job
+        if isinstance(seed, list):
+            return self.run_stacked(name, sets, seed)
+        run_dir = self.run_dir(name, seed)
+        files.make_directories(run_dir)
+        rc, err, wall = self._train(self.command(sets, seed, run_dir), run_dir)
+        return self.record(name, sets, seed, run_dir, rc, err, wall)
+
+    def run_stacked(self, name: str, sets: list[str], seeds: list[int]) -> list[dict]:
+        dirs = [self.run_dir(name, seed) for seed in seeds]
+        for d in dirs:
+            files.make_directories(d)
+        flags = [resume_flags(d) for d in dirs]
+        flag = ["--resume"] if all(f == ["--resume"] for f in flags) else (["--overwrite"] if any(flags) else [])
+        cmd = [self.binary, "train", "--config", self.config, "--quiet"]
+        threads = [f"num_threads={self.threads}"] if self.threads > 0 else []
+        for kv in ["tensorboard=off"] + threads + self.sets + sets:
+            cmd += ["--set", kv]
+        for seed, d in zip(seeds, dirs):
+            cmd += ["--run", f"seed={seed} run_dir={d}"]
+        if self.time_limit > 0:
+            cmd += ["--time-limit", str(self.time_limit)]
+        rc, err, wall = self._train(cmd + flag, dirs[0])  # the process's logs in the first run's dir
+        return [self.record(name, sets, seed, d, rc, err, wall) for seed, d in zip(seeds, dirs)]
+
+    def record(self, name: str, sets: list[str], seed: int, run_dir: Path, rc: int, err: str, wall: float) -> dict:
+        """The run's row, appended to results.jsonl and said."""
         row = result_row(name, sets, seed, run_dir, rc, err, wall)
         row.update(self.row_extra.get(name, {}))
         with _WRITE_LOCK:
@@ -405,7 +444,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--grid", action="append", default=[], help="key=v1,v2,... crossed with every variant")
     ap.add_argument("--set", action="append", default=[], help="key=value for every run")
     ap.add_argument("--seeds", default="1", type=parse_seeds, help="comma-separated training seeds, e.g. 1,2,3")
-    ap.add_argument("--parallel", type=int, default=1, help="runs at a time")
+    ap.add_argument("--parallel", type=int, default=1, help="runs (processes) at a time")
+    ap.add_argument("--stack-seeds", action="store_true",
+                    help="train each variant's seeds as stacked runs in one process (galopp train --run: one "
+                         "batched learning phase; docs/TRAINING.md)")
     ap.add_argument("--galopp", default=None, metavar="PATH",
                     help="the galopp binary (default: $GALOPP_BIN, else build/galopp, else galopp on PATH)")
     ap.add_argument("--time-limit", type=float, default=0, help="per-run --time-limit seconds (0: none)")
@@ -421,7 +463,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sweep: {len(sweep.variants)} variants x {len(sweep.seeds)} seeds; {len(sweep.done)} done, "
               f"{len(sweep.todo)} to run, {a.parallel} at a time", flush=True)
     t0 = time.time()
-    run_jobs(sweep.run, sweep.todo, a.parallel)
+    run_jobs(sweep.run, sweep.jobs(a.stack_seeds), a.parallel)
     text, ok = sweep.finish(time.time() - t0, a.parallel)
     if not a.quiet:
         print(text)

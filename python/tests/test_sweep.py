@@ -143,3 +143,23 @@ def test_the_binary_is_the_option_else_galopp_bin_else_the_build_and_a_missing_o
     (tmp_path / "build").mkdir()
     fake.rename(tmp_path / "build" / "galopp")
     assert sweep_mod.find_binary() == str(tmp_path / "build" / "galopp")  # the working directory's build
+
+
+@needs_binary
+def test_stack_seeds_trains_a_variants_seeds_in_one_process_with_a_row_each(tmp_path):
+    out = tmp_path / "st"
+    r = sweep(out, "--variant", "base=", "--variant", "e1=epochs=1", "--seeds", "1,2", "--stack-seeds")
+    assert r.returncode == 0, r.stderr
+    got = rows(out)
+    assert sorted((x["variant"], x["seed"]) for x in got) == [("base", 1), ("base", 2), ("e1", 1), ("e1", 2)]
+    for x in got:
+        assert x["status"] == "ok", x
+        assert x["env_steps"] == 3200
+        assert f"seed: {x['seed']}" in (Path(x["run_dir"]) / "config.yaml").read_text()
+    # One process per variant: its stderr, in the first seed's run dir, names both runs.
+    err = (out / "runs" / "base__s1" / "stderr.txt").read_text()
+    assert "train: 2 runs done" in err, err
+    assert not (out / "runs" / "base__s2" / "stderr.txt").exists()
+    # The seeds learn apart: their policies differ.
+    a = (out / "runs" / "base__s1" / "policy.pt").read_bytes()
+    assert a != (out / "runs" / "base__s2" / "policy.pt").read_bytes()
