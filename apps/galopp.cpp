@@ -83,15 +83,16 @@ std::string policy_list() {
   return list;
 }
 
+// learned: the policy already loaded from checkpoint (else it is loaded here).
 PolicyFn make_policy(const std::string& name, const std::string& checkpoint, const torch::Device& device,
-                     const PlannerOptions& plan = {}) {
+                     const PlannerOptions& plan = {}, const GaloppNet* learned = nullptr) {
   if (std::find(kPolicies.begin(), kPolicies.end(), name) == kPolicies.end()) {
     throw ValueError("policy '" + name + "': expected one of " + policy_list());
   }
   if (name == "plan") return planner_policy(plan, "--plan-candidates, --plan-depth");
   if (name == "galopp" || name == "galopp-sampled") {
     if (checkpoint.empty()) throw ValueError("policy '" + name + "' needs --checkpoint (a policy.pt or checkpoint.pt)");
-    return learned_policy(load_policy(checkpoint, device), name == "galopp-sampled");
+    return learned_policy(learned ? *learned : load_policy(checkpoint, device), name == "galopp-sampled");
   }
   return baseline_policy(parse_baseline(name));
 }
@@ -105,11 +106,14 @@ int cmd_eval(const ConfigArgs& cfg_args, const std::vector<std::string>& policie
   if (learned && !checkpoint.empty() && !allow_config_mismatch) {
     check_policy_env_config("policy " + checkpoint, recorded_env_config(checkpoint), cfg, "--allow-config-mismatch");
   }
+  // The policy file read once for galopp and galopp-sampled.
+  GaloppNet net{nullptr};
+  if (learned && !checkpoint.empty()) net = load_policy(checkpoint, opt.device);
   std::vector<EvalMetrics> rows;
   nlohmann::json out = {{"config", cfg.to_yaml()},    {"seed", opt.seed}, {"episodes", opt.episodes},
                         {"device", opt.device.str()}, {"date", today()},  {"commit", git_commit()}};
   for (const auto& name : policies) {
-    rows.push_back(evaluate(cfg, name, make_policy(name, checkpoint, opt.device, plan), opt));
+    rows.push_back(evaluate(cfg, name, make_policy(name, checkpoint, opt.device, plan, net ? &net : nullptr), opt));
     out["results"].push_back(to_json(rows.back()));
     if (name == "plan") {  // its budget, and what an env-step costs under it
       const PlannerSearch search = planner_search(plan, cfg.num_agents, "--plan-candidates, --plan-depth");

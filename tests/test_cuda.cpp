@@ -18,14 +18,6 @@ namespace {
 
 using namespace galopp::testing;
 
-bool have_cuda() {
-#ifdef GALOPP_WITH_CUDA
-  return torch::cuda::is_available();
-#else
-  return false;
-#endif
-}
-
 #define SKIP_WITHOUT_CUDA() \
   if (!have_cuda()) GTEST_SKIP() << "no CUDA device: differential tests run on the GPU machine"
 

@@ -29,14 +29,6 @@ std::string first_copy_difference(VecEnv& plan, const VecEnv& env) {
   return "";
 }
 
-bool have_cuda() {
-#ifdef GALOPP_WITH_CUDA
-  return torch::cuda::is_available();
-#else
-  return false;
-#endif
-}
-
 std::vector<torch::Device> devices() {
   if (have_cuda()) return {torch::kCPU, torch::kCUDA};
   return {torch::kCPU};

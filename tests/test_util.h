@@ -18,6 +18,15 @@
 
 namespace galopp::testing {
 
+// Whether this build has the CUDA backend and the machine a CUDA device (GPU tests skip without).
+inline bool have_cuda() {
+#ifdef GALOPP_WITH_CUDA
+  return torch::cuda::is_available();
+#else
+  return false;
+#endif
+}
+
 // An empty directory galopp_<name> under the test temp dir (removed first if present).
 inline std::string temp_dir(const std::string& name) {
   const std::string d = std::string(::testing::TempDir()) + "/galopp_" + name;
