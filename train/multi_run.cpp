@@ -13,9 +13,7 @@ namespace galopp {
 
 std::string stack_mismatch(const EnvConfig& env0, const TrainConfig& a, const EnvConfig& env, const TrainConfig& b) {
   std::string out;
-  const auto differ = [&](const char* key, const auto& x, const auto& y) {
-    if (x != y) out += fmt::format("{}{}: {} vs {}", out.empty() ? "" : "; ", key, x, y);
-  };
+  const auto differ = [&](const char* key, const auto& x, const auto& y) { note_difference(out, key, x, y); };
   differ("device", a.device, b.device);
   differ("num_envs", a.num_envs, b.num_envs);
   differ("rollout_steps", a.rollout_steps, b.rollout_steps);

@@ -4,8 +4,6 @@
 #include <string>
 #include <variant>
 
-#include <fmt/format.h>
-
 #include "common/errors.h"
 
 namespace galopp {
@@ -222,9 +220,7 @@ torch::Tensor GaloppNetImpl::mask_logits(const torch::Tensor& logits, const torc
 std::string GaloppNetImpl::stack_mismatch(const GaloppNetImpl& net) const {
   const NetShape &a = shape_, &b = net.shape_;
   std::string out;
-  const auto differ = [&](const char* what, auto x, auto y) {
-    if (x != y) out += fmt::format("{}{}: {} vs {}", out.empty() ? "" : "; ", what, x, y);
-  };
+  const auto differ = [&](const char* key, auto x, auto y) { note_difference(out, key, x, y); };
   differ("num_agents", a.num_agents, b.num_agents);
   differ("window", a.window, b.window);
   differ("shared_actor", a.shared_actor, b.shared_actor);

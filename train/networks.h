@@ -11,6 +11,7 @@
 
 #include <torch/torch.h>
 
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -18,6 +19,16 @@
 #include "train/train_config.h"
 
 namespace galopp {
+
+// Appends "key: x vs y" to out (after "; " when out is not empty) where x != y: the messages
+// that name every key in which two runs differ.
+template <typename T>
+void note_difference(std::string& out, const char* key, const T& x, const T& y) {
+  if (x == y) return;
+  std::ostringstream s;
+  s << std::boolalpha << (out.empty() ? "" : "; ") << key << ": " << x << " vs " << y;
+  out += s.str();
+}
 
 struct NetShape {
   int num_agents = 4;
