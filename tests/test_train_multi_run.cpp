@@ -72,6 +72,11 @@ TEST(MultiRun, StackedForwardIsEachRunsForward) {
   expect_stacked_forward_matches(s, "dense conv, per-agent actors");
   s.dense_conv = false;
   expect_stacked_forward_matches(s, "direct conv (grouped)");
+  s.dense_conv = true;
+  s.pad_gemms = true;
+  expect_stacked_forward_matches(s, "padded GEMMs");
+  s.dense_conv = false;
+  s.pad_gemms = false;
   s.shared_actor = true;
   s.broadcast_mix = true;
   s.last_action = false;

@@ -74,6 +74,29 @@ TEST(Network, BroadcastGraphMixEqualsBmm) {
   }
 }
 
+// gemm_padding: the zero-padded GEMMs compute the same logits, values and gradients (l = 5
+// and 7: actor inputs 81 and 61 wide with concat and the last action, 2 g^2 = 242 and 450).
+TEST(Network, PaddedGemmsComputeTheSameFunction) {
+  for (int l : {5, 7}) {
+    NetShape s{3, 2 * l + 1, 30, 30, 1000, false};
+    s.dense_conv = s.actor_concat = s.last_action = s.mask_blocked = true;
+    s.hidden1 = 24;
+    s.hidden2 = 18;
+    NetShape padded = s;
+    padded.pad_gemms = true;
+    auto [plain, pad] = twin_nets(s, padded);
+    torch::manual_seed(l);
+    const int g = 2 * l + 1;
+    const auto obs = torch::rand({6, 3, 2, g, g}) * 2 - 1, state = torch::rand({6, 3, 6}) * 5;
+    const auto adj = (torch::rand({6, 3, 3}) < 0.5).to(torch::kUInt8);
+    const auto last = torch::randint(0, 5, {6, 3}, torch::kInt64);
+    const auto a = plain->forward(obs, state, adj, last), b = pad->forward(obs, state, adj, last);
+    ASSERT_EQ(a.logits.sizes(), b.logits.sizes());
+    const auto pack = [](const PolicyOutput& o) { return torch::cat({o.logits.clamp(-1e3, 1e3).flatten(), o.value}); };
+    expect_same_function(plain, pack(a), pad, pack(b), "", "l=" + std::to_string(l));
+  }
+}
+
 TEST(Network, EveryParameterReceivesGradientAndActorsAreIndividual) {
   for (bool shared : {false, true}) {
     GaloppNet net(NetShape{3, 15, 30, 30, 1000, shared});

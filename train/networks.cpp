@@ -20,11 +20,50 @@ NetShape net_shape(const TrainConfig& cfg, const EnvDims& d, bool on_cuda) {
                   cfg.actor_input == "concat",
                   cfg.action_mask == "blocked",
                   cfg.actor_last_action,
+                  cfg.gemm_padding,
                   cfg.hidden1,
                   cfg.hidden2};
 }
 
 namespace nn = torch::nn;
+
+namespace {
+
+// Zeros that take n (the size of dim) up to a multiple of 4 (cuBLAS's 16-byte alignment).
+int64_t padding_of(int64_t n) { return (4 - n % 4) % 4; }
+
+// t with its last dimension zero-padded to a multiple of 4 (unchanged when it is one).
+torch::Tensor pad_last(const torch::Tensor& t) {
+  const int64_t p = padding_of(t.size(-1));
+  return p == 0 ? t : torch::constant_pad_nd(t, {0, p});
+}
+
+// t with its next-to-last dimension zero-padded to a multiple of 4.
+torch::Tensor pad_rows(const torch::Tensor& t) {
+  const int64_t p = padding_of(t.size(-2));
+  return p == 0 ? t : torch::constant_pad_nd(t, {0, 0, 0, p});
+}
+
+// Per-agent layers x [A, B, in] x w [A, in, out] + b [A, out] (A = agents, or runs x agents),
+// with pad: the input side and a 5-wide output padded to multiples of 4, the output cut back.
+torch::Tensor agent_layers(torch::Tensor x, const std::vector<std::pair<torch::Tensor, torch::Tensor>>& layers,
+                           bool pad) {
+  for (size_t i = 0; i < layers.size(); ++i) {
+    torch::Tensor w = layers[i].first, b = layers[i].second;
+    const int64_t out = w.size(-1);
+    if (pad) {
+      x = pad_last(x);
+      w = pad_last(pad_rows(w));
+      b = pad_last(b);
+    }
+    x = torch::baddbmm(b.unsqueeze(1), x, w);
+    if (pad && x.size(-1) != out) x = x.narrow(-1, 0, out);
+    if (i + 1 < layers.size()) x = torch::relu(x);
+  }
+  return x;
+}
+
+}  // namespace
 
 AgentLinearImpl::AgentLinearImpl(int num_agents, int in, int out) {
   // Same initialization as nn::Linear: U(-1/sqrt(in), 1/sqrt(in)) for weight and bias.
@@ -139,7 +178,14 @@ torch::Tensor GaloppNetImpl::embed(const torch::Tensor& obs, const torch::Tensor
       if (dc->placement.device() != conv1->weight.device()) dc->placement = dc->placement.to(conv1->weight.device());
     }
     x = obs.reshape({B * N, -1});  // NCHW flatten order, as the matrices expect
-    x = torch::relu(dense1.forward(x, conv1->weight, conv1->bias));
+    if (shape_.pad_gemms) {  // the input 2 g^2 wide, the matrix's columns with it
+      x = torch::relu(torch::linear(pad_last(x), pad_last(dense1.matrix(conv1->weight)),
+                                    dense1.out_h * dense1.out_w == 1
+                                        ? conv1->bias
+                                        : conv1->bias.repeat_interleave(dense1.out_h * dense1.out_w)));
+    } else {
+      x = torch::relu(dense1.forward(x, conv1->weight, conv1->bias));
+    }
     x = torch::relu(dense2.forward(x, conv2->weight, conv2->bias));
     x = torch::relu(dense3.forward(x, conv3->weight, conv3->bias));
   } else {
@@ -172,13 +218,20 @@ torch::Tensor GaloppNetImpl::actor_logits(const torch::Tensor& emb, const torch:
     h = torch::relu(actor2(h));
     return actor3(h);
   }
+  if (shape_.pad_gemms) {  // [B, N, in] -> [N, B, in], the layers, back
+    return agent_layers(h.transpose(0, 1),
+                        {{agent1->weight, agent1->bias}, {agent2->weight, agent2->bias}, {agent3->weight, agent3->bias}},
+                        true)
+        .transpose(0, 1);
+  }
   h = torch::relu(agent1(h));
   h = torch::relu(agent2(h));
   return agent3(h);
 }
 
 torch::Tensor GaloppNetImpl::critic_value(const torch::Tensor& emb) {
-  auto h = torch::relu(critic1(emb.mean(1)));
+  auto h = shape_.pad_gemms ? torch::relu(torch::linear(pad_last(emb.mean(1)), pad_last(critic1->weight), critic1->bias))
+                            : torch::relu(critic1(emb.mean(1)));
   h = torch::relu(critic2(h));
   return critic3(h).squeeze(-1);
 }
@@ -229,6 +282,7 @@ std::string GaloppNetImpl::stack_mismatch(const GaloppNetImpl& net) const {
   differ("actor_concat", a.actor_concat, b.actor_concat);
   differ("mask_blocked", a.mask_blocked, b.mask_blocked);
   differ("last_action", a.last_action, b.last_action);
+  differ("pad_gemms", a.pad_gemms, b.pad_gemms);
   differ("hidden1", a.hidden1, b.hidden1);
   differ("hidden2", a.hidden2, b.hidden2);
   return out;
@@ -280,7 +334,12 @@ PolicyOutput GaloppNetImpl::forward_stacked(const std::vector<GaloppNetImpl*>& r
       if (dc.placement.device() != w.device()) dc.placement = dc.placement.to(w.device());
       auto b = stacked(runs, [&](GaloppNetImpl& n) { return (n.*convs[i])->bias; });
       if (dc.out_h * dc.out_w != 1) b = b.repeat_interleave(dc.out_h * dc.out_w, 1);
-      x = torch::relu(torch::baddbmm(b.unsqueeze(1), x, dc.matrices(w).transpose(1, 2)));
+      auto m = dc.matrices(w);
+      if (s.pad_gemms && i == 0) {
+        x = pad_last(x);
+        m = pad_last(m);
+      }
+      x = torch::relu(torch::baddbmm(b.unsqueeze(1), x, m.transpose(1, 2)));
     }
   } else {  // grouped convolutions, one group per run: [B*N, R*C, H, W]
     x = obs.reshape({R, B * N, 2, obs.size(4), obs.size(5)}).transpose(0, 1).reshape({B * N, R * 2, obs.size(4), obs.size(5)});
@@ -324,14 +383,13 @@ PolicyOutput GaloppNetImpl::forward_stacked(const std::vector<GaloppNetImpl*>& r
   } else {  // the R x N per-agent actors as one batch of R N GEMMs: [R*N, B, in]
     const std::vector<AgentLinear GaloppNetImpl::*> layers = {&GaloppNetImpl::agent1, &GaloppNetImpl::agent2,
                                                                &GaloppNetImpl::agent3};
-    auto y = h.permute({0, 2, 1, 3}).reshape({R * N, B, -1});
-    for (size_t i = 0; i < layers.size(); ++i) {
-      const auto w = stacked(runs, [&](GaloppNetImpl& n) { return (n.*layers[i])->weight; });  // [R, N, in, out]
-      const auto b = stacked(runs, [&](GaloppNetImpl& n) { return (n.*layers[i])->bias; });    // [R, N, out]
-      y = torch::baddbmm(b.flatten(0, 1).unsqueeze(1), y, w.flatten(0, 1));
-      if (i + 1 < layers.size()) y = torch::relu(y);
+    std::vector<std::pair<torch::Tensor, torch::Tensor>> wb;
+    for (const auto layer : layers) {
+      wb.emplace_back(stacked(runs, [&](GaloppNetImpl& n) { return (n.*layer)->weight; }).flatten(0, 1),  // [R*N, in, out]
+                      stacked(runs, [&](GaloppNetImpl& n) { return (n.*layer)->bias; }).flatten(0, 1));   // [R*N, out]
     }
-    logits = y.view({R, N, B, 5}).permute({0, 2, 1, 3});
+    const auto y = agent_layers(h.permute({0, 2, 1, 3}).reshape({R * N, B, -1}), wb, s.pad_gemms);
+    logits = y.reshape({R, N, B, 5}).permute({0, 2, 1, 3});
   }
   if (s.mask_blocked) logits = logits.masked_fill(blocked_moves(obs.flatten(0, 1)).view({R, B, N, 5}), kMaskedLogit);
   // 3. The critics, on the mean over agents of the embeddings.
@@ -339,8 +397,12 @@ PolicyOutput GaloppNetImpl::forward_stacked(const std::vector<GaloppNetImpl*>& r
                                                             &GaloppNetImpl::critic3};
   auto v = emb.mean(2);  // [R, B, d]
   for (size_t i = 0; i < critic.size(); ++i) {
-    v = stacked_linear(v, stacked(runs, [&](GaloppNetImpl& n) { return (n.*critic[i])->weight; }),
-                       stacked(runs, [&](GaloppNetImpl& n) { return (n.*critic[i])->bias; }));
+    auto w = stacked(runs, [&](GaloppNetImpl& n) { return (n.*critic[i])->weight; });
+    if (s.pad_gemms && i == 0) {
+      v = pad_last(v);
+      w = pad_last(w);
+    }
+    v = stacked_linear(v, w, stacked(runs, [&](GaloppNetImpl& n) { return (n.*critic[i])->bias; }));
     if (i + 1 < critic.size()) v = torch::relu(v);
   }
   return {logits, v.squeeze(-1)};

@@ -55,6 +55,12 @@ struct NetShape {
   // episode's first step): a memory of one step, so that a policy can tell a move that
   // undoes the last from one that goes on. See the train key actor_last_action.
   bool last_action = false;
+  // Zero-pad the GEMM sides that are not a multiple of 4 floats (16 bytes: cuBLAS's aligned
+  // kernels): the per-agent actors' input (81 at l = 7) and their 5 outputs, the dense first
+  // convolution's input (2 g^2) and the critic's input. The same function and parameters (the
+  // padded rows and columns are zeros built in each pass; the gradients reach only the
+  // parameters). See the train key gemm_padding.
+  bool pad_gemms = false;
   // The widths of the two hidden layers of every actor and of the critic (the paper's table:
   // 500 and 256). See the train keys hidden1 and hidden2.
   int hidden1 = 500, hidden2 = 256;

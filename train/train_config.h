@@ -66,7 +66,12 @@ struct TrainConfig {
   std::string gcn_mix = "auto";         // the graph convolution's A_hat x H: bmm (B tiny N x N GEMMs),
                                         // broadcast (a broadcast product summed over neighbours; the
                                         // same function) or auto: broadcast on the CPU (the op alone measured
-                                        // 1.15-4x faster; end to end within noise), bmm on CUDA (not measured)
+                                        // 1.15-4x faster; end to end within noise), bmm on CUDA (broadcast
+                                        // measured slower there: docs/results/trainer_on_the_card)
+  bool gemm_padding = false;            // pad the GEMM sides that are not a multiple of 4 floats (the actors'
+                                        // input and 5 outputs, the first convolution's input, the critic's
+                                        // input) with zeros: the same function and parameters, aligned
+                                        // operands for cuBLAS; not yet measured on a GPU (docs/PERF.md)
   bool cudnn_benchmark = true;          // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
