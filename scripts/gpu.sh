@@ -17,7 +17,9 @@
 #                       the update's ops alone, the Python step overhead, the TorchRL collector
 #   trainer             galopp train against a plain PyTorch trainer (bench/trainer_vs_torch.py), one
 #                       traced update's kernels against the roofline (bench/update_kernels.py), a solo
-#                       open_room training with the card's power and utilization (bench/gpu_power.py)
+#                       open_room training with the card's power and utilization (bench/gpu_power.py),
+#                       and same-function variants in alternation (cuda_graph all, gemm_padding,
+#                       three stacked seeds)
 #   train CONFIG [--set key=value ...]
 #                       one training (galopp train, device cuda) into DIR/train/<config name>; a run
 #                       dir with a checkpoint resumes from it
@@ -227,6 +229,34 @@ stage_trainer() {
     --json "$OUT/trainer/power_solo.json" -- "$BUILD/galopp" train --config configs/open_room.yaml \
     --set device=cuda --set run_dir="$OUT/trainer/solo" --set tensorboard=off --no-eval --quiet --overwrite
   note "$(grep gpu_power: "$OUT/logs/solo open_room with power.log" | tail -1)"
+  # Same-function variants in alternation (40 updates each, marks off): the defaults, the
+  # graphed learning phase, it with gemm_padding, and three stacked seeds (aggregate).
+  local base=(--config configs/open_room.yaml --set device=cuda --set total_env_steps=4096000 --set eval_every=0
+              --set keep_best=false --set tensorboard=off --no-eval --quiet --overwrite)
+  local fast=(--set cuda_graph=all --set adam=fused) i=0 name
+  for round in 1 2; do
+    for v in defaults graph_all graph_all_padded stacked3; do
+      i=$((i + 1)); name="variant $i $v"
+      case $v in
+        defaults) step "$name" "$BUILD/galopp" train "${base[@]}" --set run_dir="$OUT/trainer/v$i" ;;
+        graph_all) step "$name" "$BUILD/galopp" train "${base[@]}" "${fast[@]}" --set run_dir="$OUT/trainer/v$i" ;;
+        graph_all_padded) step "$name" "$BUILD/galopp" train "${base[@]}" "${fast[@]}" --set gemm_padding=true \
+                            --set run_dir="$OUT/trainer/v$i" ;;
+        stacked3) step "$name" "$BUILD/galopp" train "${base[@]}" "${fast[@]}" --set run_dir="$OUT/trainer/v$i" \
+                    --seeds 1,2,3 ;;
+      esac
+      note "$v: $(python3 - "$OUT/trainer/v$i" <<'PY'
+import csv, glob, sys
+logs = sorted(glob.glob(sys.argv[1] + "/progress.csv") + glob.glob(sys.argv[1] + "/seed*/progress.csv"))
+rates = []
+for f in logs:
+    rows = [r for r in csv.DictReader(open(f)) if int(r["update"]) > 5]
+    rates.append(sum(float(r["sps"]) for r in rows) / max(1, len(rows)))
+print(f"{len(logs)} run(s), {sum(rates):,.0f} env-steps/s aggregate (mean over updates 6-40)")
+PY
+)"
+    done
+  done
 }
 
 stage_main() {
