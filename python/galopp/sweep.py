@@ -13,6 +13,9 @@ that fails (an invalid config, a crash) gets a row with its error and the others
       --variant base="" --variant k25="rollout_steps=25" --grid epochs=4,8 --seeds 1,2,3 \\
       --set eval_every=2500000 --parallel 4          # or: galopp sweep ...
 
+--stack-seeds trains each variant's seeds as stacked runs in one `galopp train` process (one
+batched learning phase, a run_dir and a row per seed; docs/TRAINING.md), its logs in the first
+seed's run dir; --parallel then counts processes.
 --variant NAME="k=v k=v" adds a named variant; --grid key=v1,v2 crosses every variant with each
 value (with no --variant, the grid alone). --set applies to every run. A run dir that holds a
 checkpoint.pt (a run cut short by --time-limit or a crash) continues from it with --resume; one
@@ -294,13 +297,18 @@ class Sweep:
         self.todo = [(n, s, seed) for n, s in variants for seed in seeds if (n, seed) not in self.done]
         self.new_steps = 0
 
-    def command(self, sets: list[str], seed: int, run_dir: Path) -> list[str]:
+    def base_command(self, sets: list[str]) -> list[str]:
+        """`galopp train` with the sweep's config and --set's, then sets."""
         cmd = [self.binary, "train", "--config", self.config, "--quiet"]
         threads = [f"num_threads={self.threads}"] if self.threads > 0 else []
         # No TensorBoard follower per run unless asked for (a Python process each; the sweep's
         # own tables are its record).
-        for kv in ["tensorboard=off"] + threads + self.sets + sets + [f"seed={seed}", f"run_dir={run_dir}"]:
+        for kv in ["tensorboard=off"] + threads + self.sets + sets:
             cmd += ["--set", kv]
+        return cmd
+
+    def command(self, sets: list[str], seed: int, run_dir: Path) -> list[str]:
+        cmd = self.base_command(sets + [f"seed={seed}", f"run_dir={run_dir}"])
         if self.time_limit > 0:
             cmd += ["--time-limit", str(self.time_limit)]
         cmd += resume_flags(run_dir)
@@ -347,10 +355,7 @@ class Sweep:
             files.make_directories(d)
         flags = [resume_flags(d) for d in dirs]
         flag = ["--resume"] if all(f == ["--resume"] for f in flags) else (["--overwrite"] if any(flags) else [])
-        cmd = [self.binary, "train", "--config", self.config, "--quiet"]
-        threads = [f"num_threads={self.threads}"] if self.threads > 0 else []
-        for kv in ["tensorboard=off"] + threads + self.sets + sets:
-            cmd += ["--set", kv]
+        cmd = self.base_command(sets)
         for seed, d in zip(seeds, dirs):
             cmd += ["--run", f"seed={seed} run_dir={d}"]
         if self.time_limit > 0:
