@@ -139,12 +139,13 @@ void evaluate_trained(const EnvConfig& env_cfg, const TrainConfig& cfg, const to
   opt.num_threads = cfg.num_threads;
   opt.progress = !quiet;
   const std::string policy_path = cfg.run_dir + "/policy.pt";
+  const GaloppNet net = load_policy(policy_path, opt.device);  // read once for galopp and galopp-sampled
   std::vector<EvalMetrics> rows;
   nlohmann::json out = {
       {"env_config", env_cfg.to_yaml()}, {"train_config", cfg.to_yaml()}, {"date", today()},
       {"commit", git_commit()},          {"train_seconds", seconds},      {"env_steps", env_steps}};
   for (const std::string name : {"galopp", "galopp-sampled", "rs", "rsec", "gs"}) {
-    rows.push_back(evaluate(env_cfg, name, make_policy(name, policy_path, opt.device), opt));
+    rows.push_back(evaluate(env_cfg, name, make_policy(name, policy_path, opt.device, {}, &net), opt));
     out["results"].push_back(to_json(rows.back()));
   }
   std::cout << metrics_table(rows);

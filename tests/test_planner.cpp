@@ -40,6 +40,17 @@ torch::Tensor episode_returns(const VecEnv& env) {
 }
 
 // Runs one episode of T steps from a fresh env (seed) under policy; returns each env's return.
+// small_room with 3 agents, one of them an anchor, the default sensing range.
+EnvConfig three_on_small_room(double comm_range, int episode_length) {
+  EnvConfig c;
+  c.map = "small_room";
+  c.num_agents = 3;
+  c.num_anchors = 1;
+  c.comm_range = comm_range;
+  c.episode_length = episode_length;
+  return c;
+}
+
 torch::Tensor run_episode(const EnvConfig& cfg, int envs, uint64_t seed, const PolicyFn& policy,
                           torch::Device device = torch::kCPU) {
   VecEnv env(cfg, envs, seed, device, 1);
@@ -53,12 +64,7 @@ torch::Tensor run_episode(const EnvConfig& cfg, int envs, uint64_t seed, const P
 TEST(Planner, CopiesStepBitForBitAsTheirEnvs) {
   // Auxiliaries that lose and regain the anchors (rho = 5 on small_room) make the belief
   // noisy; 2 T steps cross an episode end, so the copies' auto-reset spawns are checked too.
-  EnvConfig c;
-  c.map = "small_room";
-  c.num_agents = 3;
-  c.num_anchors = 1;
-  c.comm_range = 5.0;
-  c.episode_length = 20;
+  const EnvConfig c = three_on_small_room(5.0, 20);
   for (const torch::Device device : devices()) {
     VecEnv env(c, 3, 11, device, 1);
     for (int t = 0; t < 7; ++t) {
@@ -129,12 +135,7 @@ TEST(Planner, FullDepthNeverLosesAnEpisodeToGS) {
   // With depth >= T the trajectory GS would take is among the candidates and is simulated
   // exactly (the same random streams), so the planner's return is at least GS's in every
   // episode; with one candidate (GS's action) it is GS.
-  EnvConfig c;
-  c.map = "small_room";
-  c.num_agents = 3;
-  c.num_anchors = 1;
-  c.comm_range = 6.0;
-  c.episode_length = 16;
+  const EnvConfig c = three_on_small_room(6.0, 16);
   constexpr int kEnvs = 6;
   const torch::Tensor gs = run_episode(c, kEnvs, 5, baseline_policy(kBaselineGS));
   EXPECT_TRUE(torch::equal(run_episode(c, kEnvs, 5, planner_policy({1, 16})), gs));
@@ -153,12 +154,7 @@ TEST(Planner, CudaPlansExactlyAsTheCpu) {
   if (!have_cuda()) GTEST_SKIP() << "no CUDA device: differential tests run on the GPU machine";
   // Without random candidates the plan is a function of the env alone, which both backends
   // step bit for bit (SPEC 11).
-  EnvConfig c;
-  c.map = "small_room";
-  c.num_agents = 3;
-  c.num_anchors = 1;
-  c.comm_range = 6.0;
-  c.episode_length = 30;
+  const EnvConfig c = three_on_small_room(6.0, 30);
   for (int candidates : {8, 125}) {  // GS and deviations; every joint action
     const PolicyFn cpu = planner_policy({candidates, 5}), cuda = planner_policy({candidates, 5});
     EXPECT_TRUE(torch::equal(run_episode(c, 4, 2, cpu), run_episode(c, 4, 2, cuda, torch::kCUDA))) << candidates;
