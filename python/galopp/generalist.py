@@ -4,6 +4,7 @@
         --specialist open_room=runs/open_room/policy.pt --out runs/generalist_eval
         [--maps open_room,two_room,four_room] [--plans 100] [--plan-seed 1000] [--episodes 100]
         [--plan-episodes 20] [--seed 0] [--device cpu|cuda] [--threads N] [--set key=value ...]
+        [--planner] [--planner-plans 10]
                                                                     # or: galopp generalist ...
 
 The targets: each map of --maps (shipped maps, or map files) and --plans floor plans of seed
@@ -14,11 +15,14 @@ it records (its team, sensing and communication ranges, T, ...) with the map rep
 target's and --set applied, as galopp.evaluate(..., allow_config_mismatch=True) does: GS, the
 policy's argmax and its sampled actions on the same episodes (env seed --seed, the paper's
 protocol), --episodes on a map, --plan-episodes on a plan; and a map's specialist (--specialist
-MAP=POLICY: a policy trained on that map with the same team) on the map's episodes.
+MAP=POLICY: a policy trained on that map with the same team) on the map's episodes. With
+--planner, the reference planner (`plan`, docs/PLANNER.md, its default budget) on the same
+episodes of every map and of the first --planner-plans plans (it costs ~100x a policy per
+env-step: docs/results/planner).
 
 A row per (policy, target) in OUT/generalist.csv and OUT/generalist.json: R_avg and its
 standard error (std / sqrt(episodes), the std over episodes as evaluate gives it) of GS,
-argmax, sampled and the specialist; z = (R_policy - R_gs) / sqrt(se_policy^2 + se_gs^2) of
+argmax, sampled, the specialist and the planner; z = (R_policy - R_gs) / sqrt(se_policy^2 + se_gs^2) of
 argmax and sampled; the gain over GS (100 (1 - R_policy / R_gs), %); each one's worst staleness
 (max over episodes). The flags: beats GS where z >= 3; within the specialist where
 |R_policy - R_spec| <= 0.10 |R_spec|; a target passes where argmax and sampled both beat GS and,
@@ -72,7 +76,8 @@ CSV_FIELDS = ["policy", "target", "kind", "height", "width", "free_cells", "room
               "argmax_z_vs_gs", "sampled_z_vs_gs", "argmax_gain_vs_gs_pct", "sampled_gain_vs_gs_pct",
               "argmax_beats_gs", "sampled_beats_gs", "argmax_within_specialist", "sampled_within_specialist",
               "passes", "gs_worst_staleness", "argmax_worst_staleness", "sampled_worst_staleness",
-              "specialist_worst_staleness", "specialist"]
+              "specialist_worst_staleness", "specialist", "plan_r_avg", "plan_r_se", "plan_worst_staleness",
+              "plan_gain_vs_gs_pct"]
 
 
 class Refused(Exception):
@@ -241,6 +246,11 @@ def z_vs(p: dict, gs: dict) -> float:
     return diff / se if se > 0 else (math.inf if diff > 0 else -math.inf if diff < 0 else 0.0)
 
 
+def gain_pct(p: dict, gs: dict) -> float | None:
+    """100 (1 - R_p / R_gs): the share of GS's (negative) return that p saves."""
+    return 100 * (1 - p["r_avg"] / gs["r_avg"]) if gs["r_avg"] else None
+
+
 def within(p: dict, spec: dict) -> bool:
     return abs(p["r_avg"] - spec["r_avg"]) <= SPECIALIST_TOLERANCE * abs(spec["r_avg"])
 
@@ -268,21 +278,27 @@ class Evaluator:
         return out
 
 
-def evaluate_target(ev: Evaluator, kind: str, policy, cfg, episodes: int, specialist=None) -> dict:
+def evaluate_target(ev: Evaluator, kind: str, policy, cfg, episodes: int, specialist=None,
+                    planner: bool = False) -> dict:
     """The row of one (policy, target of kind map or plan): GS, argmax, sampled (and the
-    specialist: (path, policy)) on the same episodes, the z values, the gains and the flags."""
+    specialist: (path, policy), and the planner) on the same episodes, the z values, the gains
+    and the flags."""
     res = {"gs": ev(cfg, "gs", episodes, key="gs"),
            "argmax": ev(cfg, policy, episodes),
            "sampled": ev(cfg, policy, episodes, sampled=True)}
     if specialist is not None:
         res["specialist"] = ev(cfg, specialist[1], episodes, key=f"specialist {specialist[0]}")
+    if planner:
+        res["plan"] = ev(cfg, "plan", episodes, key="plan")
     row: dict = {"episodes": episodes}
     for p, r in res.items():
         row[f"{p}_r_avg"], row[f"{p}_r_se"] = r["r_avg"], r["r_se"]
         row[f"{p}_worst_staleness"] = r["worst_staleness"]
+    if planner:
+        row["plan_gain_vs_gs_pct"] = gain_pct(res["plan"], res["gs"])
     for p in ("argmax", "sampled"):
         row[f"{p}_z_vs_gs"] = z_vs(res[p], res["gs"])
-        row[f"{p}_gain_vs_gs_pct"] = 100 * (1 - res[p]["r_avg"] / res["gs"]["r_avg"]) if res["gs"]["r_avg"] else None
+        row[f"{p}_gain_vs_gs_pct"] = gain_pct(res[p], res["gs"])
         row[f"{p}_beats_gs"] = row[f"{p}_z_vs_gs"] >= Z_PASS
         row[f"{p}_within_specialist"] = within(res[p], res["specialist"]) if "specialist" in res else None
     beats = row["argmax_beats_gs"] and row["sampled_beats_gs"]
@@ -328,9 +344,11 @@ def summary_text(header: dict, rows: list[dict]) -> str:
                   + (f"; plans also in its training pool: {pol['plans_in_training_pool']}"
                      if pol["plans_in_training_pool"] is not None else "") + ".", ""]
         if maps:
+            with_plan = any(r.get("plan_r_avg") is not None for r in maps)
             lines += ["| map | GS R_avg (se) | argmax R_avg (se) | z | sampled R_avg (se) | z | "
-                      "specialist R_avg (se) | argmax R / R_spec | sampled R / R_spec | passes |",
-                      "|---|---|---|---|---|---|---|---|---|---|"]
+                      "specialist R_avg (se) | argmax R / R_spec | sampled R / R_spec | passes |"
+                      + (" planner R_avg (se) | planner vs GS % |" if with_plan else ""),
+                      "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if with_plan else "")]
             for r in maps:
                 def ratio(p):
                     s = r.get("specialist_r_avg")
@@ -341,7 +359,9 @@ def summary_text(header: dict, rows: list[dict]) -> str:
                              f"{num(r['argmax_r_avg'])} ({num(r['argmax_r_se'])}) | {num(r['argmax_z_vs_gs'], '.1f')} | "
                              f"{num(r['sampled_r_avg'])} ({num(r['sampled_r_se'])}) | {num(r['sampled_z_vs_gs'], '.1f')} | "
                              f"{spec} | {ratio('argmax')} | {ratio('sampled')} | "
-                             f"{'not judged (no specialist)' if r['passes'] is None else flag(r['passes'])} |")
+                             f"{'not judged (no specialist)' if r['passes'] is None else flag(r['passes'])} |"
+                             + (f" {num(r['plan_r_avg'])} ({num(r['plan_r_se'])}) | {num(r['plan_gain_vs_gs_pct'], '+.1f')} |"
+                                if with_plan else ""))
             lines.append("")
         if plans:
             n = len(plans)
@@ -361,6 +381,14 @@ def summary_text(header: dict, rows: list[dict]) -> str:
                       f"{num(mean('sampled_gain_vs_gs_pct'), '+.1f')} | "
                       f"{num(max(r['argmax_worst_staleness'] for r in plans), '.0f')} / "
                       f"{num(max(r['gs_worst_staleness'] for r in plans), '.0f')} |", ""]
+            planned = [r for r in plans if r.get("plan_r_avg") is not None]
+            if planned:
+                def avg(key):
+                    return sum(r[key] for r in planned) / len(planned)
+                lines += [f"The planner on the first {len(planned)} plans: mean gain over GS "
+                          f"{avg('plan_gain_vs_gs_pct'):+.1f}% (argmax {avg('argmax_gain_vs_gs_pct'):+.1f}%, sampled "
+                          f"{avg('sampled_gain_vs_gs_pct'):+.1f}% on the same plans); worst staleness "
+                          f"{max(r['plan_worst_staleness'] for r in planned):.0f}.", ""]
             failing = sorted((r for r in plans if not r["passes"]),
                              key=lambda r: min(r["argmax_z_vs_gs"], r["sampled_z_vs_gs"]))
             if failing:
@@ -375,7 +403,8 @@ def summary_text(header: dict, rows: list[dict]) -> str:
 def run(a) -> int:
     for name, v, least in (("--plans", a.plans, 0), ("--episodes", a.episodes, 1),
                            ("--plan-episodes", a.plan_episodes, 1), ("--plan-seed", a.plan_seed, 0),
-                           ("--seed", a.seed, 0), ("--threads", a.threads, 0)):
+                           ("--seed", a.seed, 0), ("--threads", a.threads, 0),
+                           ("--planner-plans", a.planner_plans, 0)):
         if v < least:
             raise Refused(f"{name} {v}: expected >= {least}")
     maps = [m for m in a.maps.split(",") if m]
@@ -467,7 +496,8 @@ def run(a) -> int:
             row.update(policy=str(path), target=t["target"], kind=t["kind"], free_cells=t.get("free_cells"),
                        rooms=t.get("rooms"))
             row["height"], row["width"] = t.get("size") or map_sizes[(str(path), t["map"])]
-            row.update(evaluate_target(ev, t["kind"], policy, cfg, episodes, spec[:2] if spec else None))
+            planner = a.planner and (t["kind"] == "map" or j - len(maps) < a.planner_plans)
+            row.update(evaluate_target(ev, t["kind"], policy, cfg, episodes, spec[:2] if spec else None, planner))
             if size and (row["height"], row["width"]) != (size["height"], size["width"]):
                 progress(f"warning: {t['target']} is {row['height']} x {row['width']}, the network of {path} was "
                          f"built for {size['height']} x {size['width']} (its critic; the actors read local maps)")
@@ -476,11 +506,12 @@ def run(a) -> int:
                      f"argmax {num(row['argmax_r_avg'])} (z {num(row['argmax_z_vs_gs'], '.1f')}), sampled "
                      f"{num(row['sampled_r_avg'])} (z {num(row['sampled_z_vs_gs'], '.1f')})"
                      + (f", specialist {num(row['specialist_r_avg'])}" if row.get("specialist_r_avg") is not None
-                        else ""))
+                        else "") + (f", planner {num(row['plan_r_avg'])}" if row.get("plan_r_avg") is not None else ""))
 
     header = {"card": card_name(a.device), "cpu": cpu_name(), "device": a.device,
               "date": datetime.date.today().isoformat(), "commit": source_commit(), "torch": torch.__version__,
-              "seed": a.seed, "episodes": a.episodes, "plan_episodes": a.plan_episodes, "plan_seed": a.plan_seed,
+              "seed": a.seed, "episodes": a.episodes, "planner": a.planner,
+              "planner_plans": min(a.planner_plans, len(plan_rows)) if a.planner else 0, "plan_episodes": a.plan_episodes, "plan_seed": a.plan_seed,
               "plans": len(plan_rows), "plans_dir": str(plans_dir) if plan_rows else None, "maps": maps,
               "sets": sets, "z_pass": Z_PASS, "specialist_tolerance": SPECIALIST_TOLERANCE, "policies": records,
               "specialists": {n: {"path": str(s[0]), "env": s[2]} for n, s in specialists.items()}}
@@ -520,6 +551,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--device", default="cpu", help="cpu or cuda[:index]")
     ap.add_argument("--threads", type=int, default=0, help="CPU threads of the env and of torch (0: all cores)")
     ap.add_argument("--set", action="append", default=[], help="env key=value for every target (repeatable)")
+    ap.add_argument("--planner", action="store_true",
+                    help="also the reference planner (plan) on every map and the first --planner-plans plans")
+    ap.add_argument("--planner-plans", type=int, default=10, help="plans the planner plays with --planner")
     ap.add_argument("--quiet", action="store_true", help="no summary on stdout")
     a = ap.parse_args(argv)
     try:

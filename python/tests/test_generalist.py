@@ -153,6 +153,27 @@ def test_rows_per_target_match_evaluate_and_their_flags_their_numbers(policies):
 
 
 @needs_binary
+def test_the_planner_plays_the_maps_and_the_first_plans_on_the_same_episodes(policies):
+    root, gen, _ = policies
+    out = root / "eval_planner"
+    r = generalist("--policy", str(gen), "--out", str(out), "--maps", "small_room", "--plans", "3",
+                   "--episodes", "2", "--plan-episodes", "2", "--planner", "--planner-plans", "1")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "generalist.json").read_text())
+    assert doc["planner"] is True and doc["planner_plans"] == 1
+    planned = [x["target"] for x in doc["rows"] if x["plan_r_avg"] is not None]
+    assert planned == ["small_room", "rooms_0000"]
+    galopp = extension()
+    cfg = galopp.EnvConfig.from_dict(dict(kv.split("=") for kv in ["map=small_room", *TEAM]))
+    plan = galopp.evaluate(cfg, "plan", episodes=2, seed=0, num_threads=1)
+    small = doc["rows"][0]
+    assert plan["episode_return"][0] == small["plan_r_avg"]
+    assert small["plan_gain_vs_gs_pct"] == pytest.approx(100 * (1 - small["plan_r_avg"] / small["gs_r_avg"]))
+    summary = (out / "summary.md").read_text()
+    assert "planner R_avg (se)" in summary and "The planner on the first 1 plans" in summary
+
+
+@needs_binary
 def test_a_missing_policy_a_bad_set_and_the_training_seed_are_refused(policies, tmp_path, capsys, monkeypatch):
     root, gen, _ = policies
     missing = tmp_path / "no_run" / "policy.pt"
