@@ -3,6 +3,7 @@
     python3 -m galopp.figures studies --out runs/studies [--only NAME[,NAME]] [--seeds 1[,2]] [--seeds NAME=1 ...] [--svg]
     python3 -m galopp.figures curves SWEEP_DIR|RUN_DIR [...] --out PATH [--variant NAME] [--ymin Y] [--svg]
     python3 -m galopp.figures guard SWEEP_DIR --out PATH [--variant NAME] [--svg]
+    python3 -m galopp.figures generalist EVAL_DIR --out PATH [--svg]
 
 studies: per study OUT/<study>/figure.png like the paper's (lines over the swept parameter, or
 bars), with error bars of one standard deviation over seeds and episodes pooled, and
@@ -18,6 +19,12 @@ guard: the staleness guard's view of a sweep (train keys keep_best, keep_best_gu
 per seed, the argmax policy's worst staleness at each mark on the validation episodes
 (validation.csv, which choose the policy) and on the marks' episodes (evals.csv, env seed 0),
 GS's on each dashed, the kept mark (best.json) circled.
+
+generalist: a generalist's zero-shot evaluation (galopp.generalist's generalist.json files in
+EVAL_DIR and its subfolders): left, the gain over GS on each shipped map and on the held-out
+plans (their mean) of the planner, the map's specialist and the generalist's argmax and sampled
+policies (bars: the mean over the generalist's seeds, dots: each seed); right, each plan's gain
+of the argmax policy (mean over seeds, sorted) with the planner's on the plans it played.
 
 PNG, and SVG beside it with --svg, each written atomically (galopp.files); a figure that cannot
 be written ends the command with one line naming it, exit status 2.
@@ -383,6 +390,79 @@ def studies_figures(out: Path, names: list[str], seeds: dict | None) -> list[Pat
 
 
 @files.exit_on_write_error("figures")
+def generalist_figure(folder: Path, path: Path) -> list[Path]:
+    """The generalist's figure (see the module's docstring) from folder's generalist.json files."""
+    from . import generalist
+    header, rows = generalist.read_results(folder)
+    policies = [p["path"] for p in header["policies"]]
+    maps = [m for m in header["maps"] if any(r["target"] == m for r in rows)]
+    plans = sorted({r["target"] for r in rows if r["kind"] == "plan"})
+    groups = maps + ([f"{len(plans)} held-out plans"] if plans else [])
+
+    def gains(policy: str, key: str) -> list:
+        """Per group: key's gain over GS for policy (plans: the mean over the plans that have it)."""
+        out = []
+        for m in maps:
+            r = next((x for x in rows if x["policy"] == policy and x["target"] == m), None)
+            out.append(None if r is None or r.get(key) is None else r[key])
+        if plans:
+            vals = [x[key] for x in rows if x["policy"] == policy and x["kind"] == "plan" and x.get(key) is not None]
+            out.append(sum(vals) / len(vals) if vals else None)
+        return out
+
+    def spec_gain(m: str):
+        r = next((x for x in rows if x["target"] == m and x.get("specialist_r_avg") is not None), None)
+        return None if r is None else 100 * (1 - r["specialist_r_avg"] / r["gs_r_avg"])
+
+    series = [("planner (plan)", "C3", [gains(policies[0], "plan_gain_vs_gs_pct")]),
+              ("specialist", "C1", [[spec_gain(m) for m in maps] + ([None] if plans else [])]),
+              ("generalist argmax", "C0", [gains(p, "argmax_gain_vs_gs_pct") for p in policies]),
+              ("generalist sampled", "C9", [gains(p, "sampled_gain_vs_gs_pct") for p in policies])]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.6), layout="constrained", width_ratios=[1.3, 1])
+    width, labeled = 0.8 / len(series), set()
+    for j, (name, color, per_seed) in enumerate(series):
+        for g in range(len(groups)):
+            vals = [v[g] for v in per_seed if v[g] is not None]
+            if not vals:
+                continue
+            x = g + (j - (len(series) - 1) / 2) * width
+            ax1.bar(x, sum(vals) / len(vals), width * 0.95, color=color, label=None if name in labeled else name)
+            labeled.add(name)
+            if len(vals) > 1:
+                ax1.plot([x] * len(vals), vals, "o", color="k", ms=3)
+    ax1.axhline(0, color="k", lw=0.8)
+    ax1.set_xticks(range(len(groups)))
+    ax1.set_xticklabels(groups)
+    ax1.set_ylabel("gain over GS (% of GS's R_avg)")
+    ax1.grid(alpha=0.3, axis="y")
+    ax1.set_title(f"{len(policies)} generalist seed(s): bars their mean, dots each seed; "
+                  f"planner on {header.get('planner_plans') or 0} of the plans", fontsize=9)
+    if plans:
+        per_plan = []
+        for t in plans:
+            vals = [x["argmax_gain_vs_gs_pct"] for x in rows if x["target"] == t]
+            plan = next((x["plan_gain_vs_gs_pct"] for x in rows
+                         if x["target"] == t and x.get("plan_gain_vs_gs_pct") is not None), None)
+            per_plan.append((sum(vals) / len(vals), plan))
+        per_plan.sort(key=lambda v: v[0])
+        xs = range(len(per_plan))
+        ax2.plot(xs, [v[0] for v in per_plan], ".", color="C0", label="generalist argmax (mean over seeds)")
+        planned = [(i, v[1]) for i, v in enumerate(per_plan) if v[1] is not None]
+        if planned:
+            ax2.plot([i for i, _ in planned], [v for _, v in planned], "x", color="C3", label="planner")
+        ax2.axhline(0, color="k", lw=0.8)
+        ax2.set_xlabel("held-out plan (sorted by the generalist's gain)")
+        ax2.set_ylabel("gain over GS (%)")
+        ax2.grid(alpha=0.3)
+        ax2.legend(fontsize=8)
+    else:
+        ax2.set_axis_off()
+    fig.suptitle(f"Zero-shot evaluation of a generalist trained on floor plans (env seed {header['seed']}, "
+                 f"{header['episodes']} episodes per map, {header['plan_episodes']} per plan); "
+                 f"{header['card']}, commit {header['commit']}", fontsize=9)
+    return save(fig, path, legend_from=ax1, ncol=4)
+
+
 def main(argv: list[str] | None = None) -> int:
     global SVG
     ap = argparse.ArgumentParser(prog="python -m galopp.figures", description=__doc__.split("\n")[0],
@@ -404,7 +484,10 @@ def main(argv: list[str] | None = None) -> int:
     gu.add_argument("folder", type=Path, help="a sweep folder (with runs/)")
     gu.add_argument("--out", required=True, type=Path, help="output path without extension")
     gu.add_argument("--variant", default=None, help="only this variant's runs")
-    for p in (st, cu, gu):
+    ge = sub.add_parser("generalist", help="a generalist's zero-shot evaluation (galopp.generalist's output)")
+    ge.add_argument("folder", type=Path, help="a folder with generalist.json (or subfolders with one)")
+    ge.add_argument("--out", required=True, type=Path, help="output path without extension")
+    for p in (st, cu, gu, ge):
         p.add_argument("--svg", action="store_true", help="an SVG beside each PNG")
     a = ap.parse_args(argv)
     SVG = a.svg
@@ -413,6 +496,12 @@ def main(argv: list[str] | None = None) -> int:
         written = studies_figures(Path(a.out), names, studies.seed_choice(a.seeds))
     elif a.what == "curves":
         written = sweeps_curves(a.folders, a.out, a.variant, a.ymin)
+    elif a.what == "generalist":
+        try:
+            written = generalist_figure(a.folder, a.out)
+        except (FileNotFoundError, ValueError) as e:
+            print(f"figures: {e}", file=sys.stderr)
+            return 2
     else:
         written = guard_figure(a.folder, a.out, a.variant)
     for p in written:

@@ -398,6 +398,130 @@ def summary_text(header: dict, rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+# ---- reading results back -------------------------------------------------------------------
+
+def read_results(folder: Path) -> tuple[dict, list[dict]]:
+    """(header, rows) of every generalist.json in folder and its subfolders (e.g. one run on the
+    maps with the planner beside one on the plans): the rows keyed by (policy, target), a later
+    file filling the fields an earlier one left empty; the header the first file's, with the
+    plans and planner_plans the largest any file has. Raises FileNotFoundError when there is
+    none, ValueError when a file is not a generalist.json."""
+    paths = sorted(Path(folder).glob("generalist.json")) + sorted(Path(folder).glob("*/generalist.json"))
+    if not paths:
+        raise FileNotFoundError(f"no generalist.json in {folder} or its subfolders")
+    header, rows = None, {}
+    for path in paths:
+        try:
+            doc = json.loads(path.read_text())
+            file_rows = doc.pop("rows")
+        except (ValueError, KeyError, TypeError) as e:
+            raise ValueError(f"{path}: not a generalist.json ({e})") from None
+        if header is None:
+            header = doc
+        else:
+            for key in ("plans", "planner_plans"):
+                header[key] = max(header.get(key) or 0, doc.get(key) or 0)
+            header["planner"] = header.get("planner") or doc.get("planner")
+        for r in file_rows:
+            mine = rows.setdefault((r["policy"], r["target"]), dict(r))
+            for k, v in r.items():
+                if mine.get(k) is None and v is not None:
+                    mine[k] = v
+    return header, list(rows.values())
+
+
+def report_section(folder: Path, rel) -> tuple[str, list[str]]:
+    """(verdict, lines) of docs/REPORT.md's section on a generalist's evaluation (read_results
+    of folder, its figure.png and its render/ beside them; rel turns a path into the link from
+    the report). The verdict is issue 55's target: "met" where on every target argmax and
+    sampled beat GS by Z_PASS standard errors and on every shipped map with a specialist both
+    are within SPECIALIST_TOLERANCE of it, for every seed; "partly met" where some seed and
+    target pass; else "not met"."""
+    header, rows = read_results(folder)
+    policies = header["policies"]
+    seeds = [p.get("train_seed") for p in policies]
+    seed_of = {p["path"]: (p.get("train_seed") if p.get("train_seed") is not None else i + 1)
+               for i, p in enumerate(policies)}
+    maps = [m for m in header["maps"] if any(r["target"] == m for r in rows)]
+    plans = sorted({r["target"] for r in rows if r["kind"] == "plan"})
+    judged = [r for r in rows if r["passes"] is not None]
+    passing = [r for r in judged if r["passes"]]
+    verdict = "met" if judged and len(passing) == len(judged) else "partly met" if passing else "not met"
+    env = policies[0]["env"]
+
+    def pct(v) -> str:
+        return "-" if v is None else f"{v:+.1f}%"
+
+    lines = [f"- Setting: one policy with open_room's team (N = {env.get('num_agents')}, K = {env.get('num_anchors')}, "
+             f"l = {env.get('sensing_range')}, rho = {env.get('comm_range')}, T = {env.get('episode_length')}) trained "
+             f"on a pool of {env.get('random_height')} x {env.get('random_width')} floor plans (`map: rooms`, "
+             "configs/generalist_rooms.yaml, docs/GENERALIST.md) and evaluated zero-shot on the shipped maps and on "
+             f"{len(plans)} plans of seed {header['plan_seed']}, which it never trained on; beside GS, the map's "
+             "specialist (open_room's config trained on that map alone) and the reference planner (`plan`, "
+             "docs/PLANNER.md: it sees the whole state and simulates 16 x 8 env-steps per env-step).",
+             f"- Seeds: {', '.join(str(seed_of[p['path']]) for p in policies)}; env seed {header['seed']}: "
+             f"{header['episodes']} episodes per map, {header['plan_episodes']} per plan; the planner on every map "
+             f"and the first {header.get('planner_plans') or 0} plans; {header['card']}, commit {header['commit']}, "
+             f"{header['date']}; results: `{rel(folder)}/`.",
+             f"- The target (issue 55): argmax and sampled beat GS by at least {Z_PASS:g} standard errors on every "
+             f"target and are within {SPECIALIST_TOLERANCE:.0%} of each map's specialist.", "",
+             "The command (docs/GENERALIST.md trains the policies):", "", "```",
+             "python3 -m galopp.generalist --policy GEN_SEED1 --policy ... --specialist open_room=SPEC ... "
+             f"--planner --planner-plans {header.get('planner_plans') or 0} --out {rel(folder)}", "```", "",
+             "Gain over GS (100 (1 - R / R_GS)), z against GS in standard errors of the difference:", "",
+             "| map | GS R_avg | planner | specialist | "
+             + " | ".join(f"seed {seed_of[p['path']]} argmax (z) | sampled (z)" for p in policies) + " | passes |",
+             "|---|---|---|---|" + "---|---|" * len(policies) + "---|"]
+    for m in maps:
+        mine = {r["policy"]: r for r in rows if r["target"] == m}
+        first = next(iter(mine.values()))
+        spec = (100 * (1 - first["specialist_r_avg"] / first["gs_r_avg"])
+                if first.get("specialist_r_avg") is not None else None)
+        cells = []
+        for p in policies:
+            r = mine.get(p["path"])
+            cells += ["-", "-"] if r is None else [
+                f"{pct(r['argmax_gain_vs_gs_pct'])} ({r['argmax_z_vs_gs']:.1f})",
+                f"{pct(r['sampled_gain_vs_gs_pct'])} ({r['sampled_z_vs_gs']:.1f})"]
+        verdicts = [r["passes"] for r in mine.values()]
+        ok = ("not judged" if any(v is None for v in verdicts)
+              else f"{sum(1 for v in verdicts if v)}/{len(verdicts)} seeds")
+        lines.append(f"| {m} | {first['gs_r_avg']:,.0f} | {pct(first.get('plan_gain_vs_gs_pct'))} | {pct(spec)} | "
+                     + " | ".join(cells) + f" | {ok} |")
+    if plans:
+        lines += ["", f"On the {len(plans)} held-out plans (per seed: plans where the policy beats GS by "
+                  f"{Z_PASS:g} standard errors, the least z, the mean gain over GS):", "",
+                  "| seed | argmax beats GS | sampled beats GS | both | least z argmax / sampled | "
+                  "mean gain argmax / sampled |", "|---|---|---|---|---|---|"]
+        for p in policies:
+            mine = [r for r in rows if r["policy"] == p["path"] and r["kind"] == "plan"]
+            n = len(mine)
+            lines.append(f"| {seed_of[p['path']]} | {sum(r['argmax_beats_gs'] for r in mine)}/{n} | "
+                         f"{sum(r['sampled_beats_gs'] for r in mine)}/{n} | {sum(bool(r['passes']) for r in mine)}/{n} | "
+                         f"{min(r['argmax_z_vs_gs'] for r in mine):.1f} / {min(r['sampled_z_vs_gs'] for r in mine):.1f} | "
+                         f"{pct(sum(r['argmax_gain_vs_gs_pct'] for r in mine) / n)} / "
+                         f"{pct(sum(r['sampled_gain_vs_gs_pct'] for r in mine) / n)} |")
+        planned = sorted({r["target"] for r in rows if r["kind"] == "plan" and r.get("plan_r_avg") is not None})
+        if planned:
+            plan_gain = [next(r["plan_gain_vs_gs_pct"] for r in rows if r["target"] == t
+                              and r.get("plan_gain_vs_gs_pct") is not None) for t in planned]
+            gen_gain = [r["argmax_gain_vs_gs_pct"] for r in rows if r["target"] in planned]
+            lines += ["", f"The planner on {len(planned)} of the plans: mean gain over GS {pct(sum(plan_gain) / len(plan_gain))}; "
+                      f"the generalist's argmax on the same plans {pct(sum(gen_gain) / len(gen_gain))} "
+                      f"(mean over seeds)."]
+    lines += ["", f"![generalist]({rel(folder / 'figure.png')})", ""]
+    render = folder / "render"
+    if (render / "trajectory.png").exists():
+        lines += [f"The generalist on a plan it never saw: ![trajectories]({rel(render / 'trajectory.png')})"
+                  + (f" (render: [episode.gif]({rel(render / 'episode.gif')}))" if (render / "episode.gif").exists()
+                     else "") + ".", ""]
+    fails = [f"seed {seed_of[r['policy']]} on {r['target']}" for r in judged if not r["passes"]]
+    lines += [f"**Target {verdict}:** {len(passing)} of {len(judged)} (seed, target) pairs pass"
+              + (f"; not: {', '.join(fails[:12])}" + (f" and {len(fails) - 12} more" if len(fails) > 12 else "")
+                 if fails else "") + ".", ""]
+    return verdict, lines
+
+
 # ---- main -----------------------------------------------------------------------------------
 
 def run(a) -> int:

@@ -8,6 +8,10 @@ docs/results/studies as on a suite's own folder.
     python3 -m galopp.report [--out docs/results/studies] [--report docs/REPORT.md] [--readmes]
                              [--only NAME[,NAME]] [--seeds 1[,2]] [--seeds NAME=1 ...]   # or: galopp report ...
 
+A last section reports a generalist's zero-shot evaluation (galopp.generalist) where
+--generalist DIR (default docs/results/generalist) holds its generalist.json files and figure.png
+(python3 -m galopp.figures generalist DIR --out DIR/figure), with DIR/render/ shown if present.
+
 --readmes also writes each study's section as OUT/<study>/README.md (its links relative to it).
 Each file is written atomically (galopp.files); one that cannot be written ends the command with
 one line naming it, exit status 2.
@@ -322,15 +326,24 @@ def section(st, doc: dict, d: Path, rel) -> list[str]:
     return sec
 
 
-def build(out: Path, report: Path, only: list[str] | None = None, seeds: dict | None = None) -> str:
+def build(out: Path, report: Path, only: list[str] | None = None, seeds: dict | None = None,
+          generalist: Path | None = None) -> str:
     """The report's text (build_all without the READMEs)."""
-    return build_all(out, report, only, seeds)[0]
+    return build_all(out, report, only, seeds, generalist)[0]
+
+
+GENERALIST_TITLE = "Beyond the paper: one policy for unseen floor plans, and a planner"
+
+
+def has_generalist(folder: Path | None) -> bool:
+    return folder is not None and (any(folder.glob("generalist.json")) or any(folder.glob("*/generalist.json")))
 
 
 def build_all(out: Path, report: Path, only: list[str] | None = None,
-              seeds: dict | None = None) -> tuple[str, dict[Path, str]]:
+              seeds: dict | None = None, generalist: Path | None = None) -> tuple[str, dict[Path, str]]:
     """The report's text and {OUT/<study>/README.md: its text}; raises Missing naming every
-    missing result."""
+    missing result. With a generalist folder that holds galopp.generalist's results, a last
+    section on them (galopp.generalist.report_section; its figure.png is required)."""
     selection = selected(only)
     docs, missing = check(out, only, seeds)
     if missing:
@@ -376,6 +389,15 @@ def build_all(out: Path, report: Path, only: list[str] | None = None,
                   f"[{shown(report)}]({os.path.relpath(report, d)}), generated from this folder "
                   "by `python3 -m galopp.report --readmes`; do not edit by hand.", ""]
         readmes[d / "README.md"] = "\n".join(readme + section(st, doc, d, here)).rstrip("\n") + "\n"
+    if has_generalist(generalist) and not only:
+        from . import generalist as gen
+        if not (generalist / "figure.png").exists():
+            raise Missing(f"{generalist / 'figure.png'} (run python3 -m galopp.figures generalist {generalist} "
+                          f"--out {generalist / 'figure'})")
+        v, body = gen.report_section(generalist, to_report)
+        i = len(studies.STUDIES) + 1
+        summary.append(f"| {i}. {GENERALIST_TITLE} | target {v} |")
+        sections += [f"## {i}. {GENERALIST_TITLE}", ""] + body
     lines += summary + [""] + sections
     return "\n".join(lines), readmes
 
@@ -388,6 +410,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="docs/results/studies", help="the studies' results folder (default %(default)s)")
     ap.add_argument("--report", default="docs/REPORT.md", help="the report to write (default %(default)s)")
     ap.add_argument("--readmes", action="store_true", help="also write OUT/<study>/README.md")
+    ap.add_argument("--generalist", default="docs/results/generalist",
+                    help="galopp.generalist's results for the last section, where the folder holds them "
+                         "(default %(default)s; '' for none)")
     ap.add_argument("--only", default="", help="comma-separated studies: a partial report of these alone")
     ap.add_argument("--seeds", type=studies.parse_seed_choice, action="append", default=None,
                     help="only these training seeds, e.g. 1 or 1,2 (default: all); NAME=1 for study NAME "
@@ -396,7 +421,7 @@ def main(argv: list[str] | None = None) -> int:
     report = Path(a.report)
     try:
         text, readmes = build_all(Path(a.out), report, [n for n in a.only.split(",") if n] or None,
-                                  studies.seed_choice(a.seeds))
+                                  studies.seed_choice(a.seeds), Path(a.generalist) if a.generalist else None)
     except Missing as e:
         print("report: missing results, nothing written:\n" + "\n".join(f"  {m}" for m in str(e).splitlines()),
               file=sys.stderr)

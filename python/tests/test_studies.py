@@ -278,7 +278,8 @@ def test_the_curated_suite_holds_every_cell_at_three_seeds_and_the_report_and_re
         doc = assert_complete_table(CURATED / st.name / "table.json")
         assert st.name == "trajectories" or doc["seeds"] == [1, 2, 3], st.name
     monkeypatch.chdir(ROOT)  # the report's command line names --out relative to the root
-    text, readmes = report.build_all(Path("docs/results/studies"), Path("docs/REPORT.md"))
+    text, readmes = report.build_all(Path("docs/results/studies"), Path("docs/REPORT.md"),
+                                     generalist=Path("docs/results/generalist"))
     assert text + "\n" == (ROOT / "docs" / "REPORT.md").read_text()
     assert sorted(readmes) == sorted(Path("docs/results/studies") / st.name / "README.md" for st in studies.STUDIES)
     for path, body in readmes.items():
@@ -542,3 +543,72 @@ def test_the_render_cli_writes_gif_frames_trajectory_and_summary(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "galopp.render", "--config", str(ROOT / "configs" / "two_room.yaml"),
                           "--steps", "1000", "--out", str(tmp_path)], capture_output=True, text=True, env=env)
     assert bad.returncode != 0 and "0..999" in bad.stderr
+
+
+# ---- the generalist's section ---------------------------------------------------------------
+
+def fake_generalist(folder: Path) -> Path:
+    """Two galopp.generalist outputs of two policies (seeds 1, 2): maps/ (open_room with its
+    specialist and the planner, plan rooms_0000 with the planner) and plans/ (rooms_0000 and
+    rooms_0001 without it). Seed 1 passes everywhere; seed 2 loses to GS on rooms_0001."""
+    env = {"num_agents": "4", "num_anchors": "2", "sensing_range": "7", "comm_range": "20",
+           "episode_length": "1000", "map": "rooms", "random_height": "30", "random_width": "30"}
+    pols = [{"path": f"gen/seed{s}/policy.pt", "env": env, "train_seed": s} for s in (1, 2)]
+
+    def row(policy, target, kind, r_avg, planner=False, spec=False):
+        gs = -100.0
+        x = {"policy": policy, "target": target, "kind": kind, "episodes": 10, "gs_r_avg": gs, "gs_r_se": 1.0,
+             "specialist_r_avg": None, "specialist_r_se": None, "plan_r_avg": None, "plan_r_se": None,
+             "plan_gain_vs_gs_pct": None, "plan_worst_staleness": None}
+        for p in ("argmax", "sampled"):
+            x[f"{p}_r_avg"], x[f"{p}_r_se"] = r_avg, 1.0
+            x[f"{p}_z_vs_gs"] = (r_avg - gs) / 2 ** 0.5
+            x[f"{p}_gain_vs_gs_pct"] = 100 * (1 - r_avg / gs)
+            x[f"{p}_beats_gs"] = x[f"{p}_z_vs_gs"] >= 3
+        if spec:
+            x["specialist_r_avg"], x["specialist_r_se"] = -82.0, 1.0
+        if planner:
+            x["plan_r_avg"], x["plan_r_se"], x["plan_gain_vs_gs_pct"], x["plan_worst_staleness"] = -75.0, 1.0, 25.0, 50
+        beats = x["argmax_beats_gs"] and x["sampled_beats_gs"]
+        x["passes"] = beats and (abs(r_avg + 82.0) <= 8.2 if spec else True)
+        return x
+
+    head = {"card": "none (CPU)", "cpu": "test", "date": "2026-12-24", "commit": "abc", "seed": 0, "episodes": 10,
+            "plan_episodes": 10, "plan_seed": 1000, "maps": ["open_room"], "policies": pols}
+    maps = {**head, "plans": 1, "planner": True, "planner_plans": 1,
+            "rows": [row(p["path"], "open_room", "map", -80.0, True, True) for p in pols]
+            + [row(p["path"], "rooms_0000", "plan", -80.0, True) for p in pols]}
+    plans = {**head, "maps": [], "plans": 2, "planner": False, "planner_plans": 0,
+             "rows": [row(p["path"], "rooms_0000", "plan", -80.0) for p in pols]
+             + [row("gen/seed1/policy.pt", "rooms_0001", "plan", -80.0), row("gen/seed2/policy.pt", "rooms_0001", "plan", -99.0)]}
+    for name, doc in (("maps", maps), ("plans", plans)):
+        (folder / name).mkdir(parents=True)
+        (folder / name / "generalist.json").write_text(json.dumps(doc))
+    return folder
+
+
+def test_the_generalist_section_merges_its_results_and_names_what_fails(suite, tmp_path):
+    from galopp import generalist
+    folder = fake_generalist(tmp_path / "generalist")
+    header, rows = generalist.read_results(folder)
+    assert len(rows) == 6 and header["plans"] == 2 and header["planner_plans"] == 1
+    merged = next(r for r in rows if r["target"] == "rooms_0000" and r["policy"] == "gen/seed2/policy.pt")
+    assert merged["plan_r_avg"] == -75.0  # from maps/, the row otherwise plans/'
+    verdict, lines = generalist.report_section(folder, lambda p: os.path.relpath(p, tmp_path))
+    text = "\n".join(lines)
+    assert verdict == "partly met"
+    assert "5 of 6 (seed, target) pairs pass; not: seed 2 on rooms_0001." in text
+    assert "| open_room | -100 | +25.0% | +18.0% | +20.0% (14.1) | +20.0% (14.1) |" in text
+    assert "| 2 | 1/2 | 1/2 | 1/2 | 0.7 / 0.7 | +10.5% / +10.5% |" in text
+    assert "The planner on 1 of the plans: mean gain over GS +25.0%; the generalist's argmax on the same plans +20.0%" in text
+
+    # The report: a last section once the figure is there; without it, the report fails.
+    out = copy_suite(suite, tmp_path)
+    with pytest.raises(report.Missing, match="figure.png"):
+        report.build_all(out, tmp_path / "REPORT.md", generalist=folder)
+    assert figures.generalist_figure(folder, folder / "figure") == [folder / "figure.png"]
+    text = report.build(out, tmp_path / "REPORT.md", generalist=folder)
+    n = len(studies.STUDIES) + 1
+    assert f"| {n}. {report.GENERALIST_TITLE} | target partly met |" in text
+    assert f"## {n}. {report.GENERALIST_TITLE}" in text and "![generalist](generalist/figure.png)" in text
+    assert report.GENERALIST_TITLE not in report.build(out, tmp_path / "REPORT.md", generalist=tmp_path / "none")
