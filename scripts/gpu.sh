@@ -18,7 +18,7 @@
 #   trainer             galopp train against a plain PyTorch trainer (bench/trainer_vs_torch.py), one
 #                       traced update's kernels against the roofline (bench/update_kernels.py), a solo
 #                       open_room training with the card's power and utilization (bench/gpu_power.py),
-#                       and same-function variants in alternation (cuda_graph all, gemm_padding,
+#                       and same-function variants in alternation (cuda_graph all, gemm_padding, split_k_grads,
 #                       three stacked seeds)
 #   train CONFIG [--set key=value ...]
 #                       one training (galopp train, device cuda) into DIR/train/<config name>; a run
@@ -230,18 +230,20 @@ stage_trainer() {
     --set device=cuda --set run_dir="$OUT/trainer/solo" --set tensorboard=off --no-eval --quiet --overwrite
   note "$(grep gpu_power: "$OUT/logs/solo open_room with power.log" | tail -1)"
   # Same-function variants in alternation (40 updates each, marks off): the defaults, the
-  # graphed learning phase, it with gemm_padding, and three stacked seeds (aggregate).
+  # graphed learning phase, it with gemm_padding, with split_k_grads, and three stacked seeds (aggregate).
   local base=(--config configs/open_room.yaml --set device=cuda --set total_env_steps=4096000 --set eval_every=0
               --set keep_best=false --set tensorboard=off --no-eval --quiet --overwrite)
   local fast=(--set cuda_graph=all --set adam=fused) i=0 name
   for round in 1 2; do
-    for v in defaults graph_all graph_all_padded stacked3; do
+    for v in defaults graph_all graph_all_padded graph_all_split_k stacked3; do
       i=$((i + 1)); name="variant $i $v"
       case $v in
         defaults) step "$name" "$BUILD/galopp" train "${base[@]}" --set run_dir="$OUT/trainer/v$i" ;;
         graph_all) step "$name" "$BUILD/galopp" train "${base[@]}" "${fast[@]}" --set run_dir="$OUT/trainer/v$i" ;;
         graph_all_padded) step "$name" "$BUILD/galopp" train "${base[@]}" "${fast[@]}" --set gemm_padding=true \
                             --set run_dir="$OUT/trainer/v$i" ;;
+        graph_all_split_k) step "$name" "$BUILD/galopp" train "${base[@]}" "${fast[@]}" --set split_k_grads=true \
+                             --set run_dir="$OUT/trainer/v$i" ;;
         stacked3) step "$name" "$BUILD/galopp" train "${base[@]}" "${fast[@]}" --set run_dir="$OUT/trainer/v$i" \
                     --seeds 1,2,3 ;;
       esac

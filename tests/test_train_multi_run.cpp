@@ -18,9 +18,9 @@ std::vector<GaloppNet> nets_of(const NetShape& shape, int count) {
   return out;
 }
 
-void expect_stacked_forward_matches(const NetShape& shape, const std::string& label) {
+void expect_stacked_forward_matches(const NetShape& shape, const std::string& label, int B = 5) {
   torch::manual_seed(7);
-  const int R = 3, B = 5, N = shape.num_agents, g = shape.window;
+  const int R = 3, N = shape.num_agents, g = shape.window;
   auto nets = nets_of(shape, R);
   auto obs = torch::rand({R, B, N, 2, g, g}) * 2 - 1;
   obs.select(3, 0).narrow(-1, g / 2 + 1, 1).fill_(-1.0);  // a wall beside some agents: masked moves
@@ -75,8 +75,12 @@ TEST(MultiRun, StackedForwardIsEachRunsForward) {
   s.dense_conv = true;
   s.pad_gemms = true;
   expect_stacked_forward_matches(s, "padded GEMMs");
-  s.dense_conv = false;
   s.pad_gemms = false;
+  s.split_k = true;  // a batch of 512: the R N = 9 actors' weight gradients in 2 slices
+  ASSERT_EQ(split_k_slices(9, 512, 2 * 38 + 5, 24), 2);
+  expect_stacked_forward_matches(s, "split-K weight gradients", 512);
+  s.split_k = false;
+  s.dense_conv = false;
   s.shared_actor = true;
   s.broadcast_mix = true;
   s.last_action = false;

@@ -97,6 +97,43 @@ TEST(Network, PaddedGemmsComputeTheSameFunction) {
   }
 }
 
+// split_k_grads: the actors' weight gradients over slices of the batch, summed, are the same
+// gradients (the net's logits, values and every parameter's gradient), padded or not; the
+// slices are as documented, and the split backward is the one that runs.
+TEST(Network, SplitKWeightGradientsComputeTheSameFunction) {
+  EXPECT_EQ(split_k_slices(4, 25600, 81, 500), 16);  // 16 tiles of 128 x 128: 256 / 16
+  EXPECT_EQ(split_k_slices(4, 25600, 256, 5), 32);   // at most B / 256 = 100, 256 / 8 = 32
+  EXPECT_EQ(split_k_slices(4, 25600, 500, 256), 8);
+  EXPECT_EQ(split_k_slices(1, 1000, 100, 100), 2);   // at most 3 slices of 256; 3 does not divide 1000
+  EXPECT_EQ(split_k_slices(64, 25600, 500, 256), 1);
+  EXPECT_EQ(split_k_slices(4, 300, 81, 500), 1);
+
+  const auto x = torch::randn({3, 1024, 61}, torch::requires_grad()), w = torch::randn({3, 61, 7}, torch::requires_grad()),
+             b = torch::randn({3, 7}, torch::requires_grad());
+  const auto y = agent_gemm(x, w, b, true);
+  ASSERT_NE(y.grad_fn(), nullptr);
+  EXPECT_NE(y.grad_fn()->name().find("SplitKGemm"), std::string::npos) << y.grad_fn()->name();
+  EXPECT_EQ(agent_gemm(x, w, b, false).grad_fn()->name().find("SplitKGemm"), std::string::npos);
+
+  for (bool pad : {false, true}) {
+    NetShape s{3, 11, 30, 30, 1000, false};
+    s.dense_conv = s.actor_concat = s.last_action = true;
+    s.hidden1 = 24;
+    s.hidden2 = 18;
+    s.pad_gemms = pad;
+    NetShape split = s;
+    split.split_k = true;
+    auto [plain, sk] = twin_nets(s, split);
+    torch::manual_seed(5);
+    const auto obs = torch::rand({1024, 3, 2, 11, 11}) * 2 - 1, state = torch::rand({1024, 3, 6}) * 5;
+    const auto adj = (torch::rand({1024, 3, 3}) < 0.5).to(torch::kUInt8);
+    const auto last = torch::randint(0, 5, {1024, 3}, torch::kInt64);
+    const auto a = plain->forward(obs, state, adj, last), c = sk->forward(obs, state, adj, last);
+    const auto pack = [](const PolicyOutput& o) { return torch::cat({o.logits.flatten(), o.value}); };
+    expect_same_function(plain, pack(a), sk, pack(c), "", pad ? "padded" : "plain");
+  }
+}
+
 TEST(Network, EveryParameterReceivesGradientAndActorsAreIndividual) {
   for (bool shared : {false, true}) {
     GaloppNet net(NetShape{3, 15, 30, 30, 1000, shared});

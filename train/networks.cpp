@@ -21,6 +21,7 @@ NetShape net_shape(const TrainConfig& cfg, const EnvDims& d, bool on_cuda) {
                   cfg.action_mask == "blocked",
                   cfg.actor_last_action,
                   cfg.gemm_padding,
+                  cfg.split_k_grads,
                   cfg.hidden1,
                   cfg.hidden2};
 }
@@ -44,10 +45,39 @@ torch::Tensor pad_rows(const torch::Tensor& t) {
   return p == 0 ? t : torch::constant_pad_nd(t, {0, 0, 0, p});
 }
 
+// agent_gemm's autograd with the split-K weight gradient: dx = dy w^T, dw = the sum over S
+// slices of the batch of x_s^T dy_s (one bmm of A S GEMMs), db = the sum of dy over the batch.
+class SplitKGemm : public torch::autograd::Function<SplitKGemm> {
+ public:
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& x, const torch::Tensor& w,
+                               const torch::Tensor& b, int64_t slices) {
+    ctx->save_for_backward({x, w});
+    ctx->saved_data["slices"] = slices;
+    return torch::baddbmm(b.unsqueeze(1), x, w);
+  }
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const auto &x = saved[0], &w = saved[1], &dy = grads[0];
+    const int64_t S = ctx->saved_data["slices"].toInt(), A = x.size(0), B = x.size(1), in = x.size(2),
+                  out = w.size(2);
+    torch::Tensor dx, dw, db;
+    if (ctx->needs_input_grad(0)) dx = torch::bmm(dy, w.transpose(1, 2));
+    if (ctx->needs_input_grad(1)) {
+      dw = torch::bmm(x.reshape({A * S, B / S, in}).transpose(1, 2), dy.reshape({A * S, B / S, out}))
+               .view({A, S, in, out})
+               .sum(1);
+    }
+    if (ctx->needs_input_grad(2)) db = dy.sum(1);
+    return {dx, dw, db, torch::Tensor()};
+  }
+};
+
 // Per-agent layers x [A, B, in] x w [A, in, out] + b [A, out] (A = agents, or runs x agents),
-// with pad: the input side and a 5-wide output padded to multiples of 4, the output cut back.
+// with pad: the input side and a 5-wide output padded to multiples of 4, the output cut back;
+// split_k: agent_gemm's weight gradients.
 torch::Tensor agent_layers(torch::Tensor x, const std::vector<std::pair<torch::Tensor, torch::Tensor>>& layers,
-                           bool pad) {
+                           bool pad, bool split_k) {
   for (size_t i = 0; i < layers.size(); ++i) {
     torch::Tensor w = layers[i].first, b = layers[i].second;
     const int64_t out = w.size(-1);
@@ -56,7 +86,7 @@ torch::Tensor agent_layers(torch::Tensor x, const std::vector<std::pair<torch::T
       w = pad_last(pad_rows(w));
       b = pad_last(b);
     }
-    x = torch::baddbmm(b.unsqueeze(1), x, w);
+    x = agent_gemm(x, w, b, split_k);
     if (pad && x.size(-1) != out) x = x.narrow(-1, 0, out);
     if (i + 1 < layers.size()) x = torch::relu(x);
   }
@@ -65,7 +95,21 @@ torch::Tensor agent_layers(torch::Tensor x, const std::vector<std::pair<torch::T
 
 }  // namespace
 
-AgentLinearImpl::AgentLinearImpl(int num_agents, int in, int out) {
+int64_t split_k_slices(int64_t A, int64_t B, int64_t in, int64_t out) {
+  const int64_t tiles = A * ((in + 127) / 128) * ((out + 127) / 128);
+  int64_t s = std::min(std::max<int64_t>(1, 256 / tiles), std::max<int64_t>(1, B / 256));
+  while (s > 1 && B % s != 0) --s;
+  return s;
+}
+
+torch::Tensor agent_gemm(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b, bool split_k) {
+  const int64_t slices = split_k ? split_k_slices(x.size(0), x.size(1), x.size(2), w.size(2)) : 1;
+  const bool grad = torch::GradMode::is_enabled() && (x.requires_grad() || w.requires_grad() || b.requires_grad());
+  if (slices == 1 || !grad) return torch::baddbmm(b.unsqueeze(1), x, w);
+  return SplitKGemm::apply(x, w, b, slices);
+}
+
+AgentLinearImpl::AgentLinearImpl(int num_agents, int in, int out, bool split_k) : split_k(split_k) {
   // Same initialization as nn::Linear: U(-1/sqrt(in), 1/sqrt(in)) for weight and bias.
   const double bound = 1.0 / std::sqrt(static_cast<double>(in));
   weight = register_parameter("weight", torch::empty({num_agents, in, out}).uniform_(-bound, bound));
@@ -75,7 +119,7 @@ AgentLinearImpl::AgentLinearImpl(int num_agents, int in, int out) {
 torch::Tensor AgentLinearImpl::forward(const torch::Tensor& x) {
   // [B, N, in] -> [N, B, in] x [N, in, out] + bias -> [N, B, out] -> [B, N, out]; the bias
   // is added in the GEMM's epilogue (baddbmm), not by a separate pass over the output.
-  return torch::baddbmm(bias.unsqueeze(1), x.transpose(0, 1), weight).transpose(0, 1);
+  return agent_gemm(x.transpose(0, 1), weight, bias, split_k).transpose(0, 1);
 }
 
 DenseConv::DenseConv(const nn::Conv2d& conv, int64_t in_h, int64_t in_w) : in_pixels(in_h * in_w) {
@@ -152,9 +196,9 @@ GaloppNetImpl::GaloppNetImpl(const NetShape& shape) : shape_(shape) {
     actor2 = register_module("actor2", nn::Linear(h1, h2));
     actor3 = register_module("actor3", nn::Linear(h2, 5));
   } else {
-    agent1 = register_module("agent1", AgentLinear(shape.num_agents, actor_in, h1));
-    agent2 = register_module("agent2", AgentLinear(shape.num_agents, h1, h2));
-    agent3 = register_module("agent3", AgentLinear(shape.num_agents, h2, 5));
+    agent1 = register_module("agent1", AgentLinear(shape.num_agents, actor_in, h1, shape.split_k));
+    agent2 = register_module("agent2", AgentLinear(shape.num_agents, h1, h2, shape.split_k));
+    agent3 = register_module("agent3", AgentLinear(shape.num_agents, h2, 5, shape.split_k));
   }
   critic1 = register_module("critic1", nn::Linear(d, h1));
   critic2 = register_module("critic2", nn::Linear(h1, h2));
@@ -221,7 +265,7 @@ torch::Tensor GaloppNetImpl::actor_logits(const torch::Tensor& emb, const torch:
   if (shape_.pad_gemms) {  // [B, N, in] -> [N, B, in], the layers, back
     return agent_layers(h.transpose(0, 1),
                         {{agent1->weight, agent1->bias}, {agent2->weight, agent2->bias}, {agent3->weight, agent3->bias}},
-                        true)
+                        true, shape_.split_k)
         .transpose(0, 1);
   }
   h = torch::relu(agent1(h));
@@ -283,6 +327,7 @@ std::string GaloppNetImpl::stack_mismatch(const GaloppNetImpl& net) const {
   differ("mask_blocked", a.mask_blocked, b.mask_blocked);
   differ("last_action", a.last_action, b.last_action);
   differ("pad_gemms", a.pad_gemms, b.pad_gemms);
+  differ("split_k", a.split_k, b.split_k);
   differ("hidden1", a.hidden1, b.hidden1);
   differ("hidden2", a.hidden2, b.hidden2);
   return out;
@@ -388,7 +433,7 @@ PolicyOutput GaloppNetImpl::forward_stacked(const std::vector<GaloppNetImpl*>& r
       wb.emplace_back(stacked(runs, [&](GaloppNetImpl& n) { return (n.*layer)->weight; }).flatten(0, 1),  // [R*N, in, out]
                       stacked(runs, [&](GaloppNetImpl& n) { return (n.*layer)->bias; }).flatten(0, 1));   // [R*N, out]
     }
-    const auto y = agent_layers(h.permute({0, 2, 1, 3}).reshape({R * N, B, -1}), wb, s.pad_gemms);
+    const auto y = agent_layers(h.permute({0, 2, 1, 3}).reshape({R * N, B, -1}), wb, s.pad_gemms, s.split_k);
     logits = y.reshape({R, N, B, 5}).permute({0, 2, 1, 3});
   }
   if (s.mask_blocked) logits = logits.masked_fill(blocked_moves(obs.flatten(0, 1)).view({R, B, N, 5}), kMaskedLogit);

@@ -61,6 +61,12 @@ struct NetShape {
   // padded rows and columns are zeros built in each pass; the gradients reach only the
   // parameters). See the train key gemm_padding.
   bool pad_gemms = false;
+  // The per-agent actors' weight gradients (x^T dy over the batch: a long reduction into a
+  // small in x out matrix per agent) as a batched GEMM over slices of the batch, summed after:
+  // split-K by hand, so that the few output tiles of a small matrix are computed by many
+  // thread blocks. The same gradients up to float summation order. See the train key
+  // split_k_grads.
+  bool split_k = false;
   // The widths of the two hidden layers of every actor and of the critic (the paper's table:
   // 500 and 256). See the train keys hidden1 and hidden2.
   int hidden1 = 500, hidden2 = 256;
@@ -93,11 +99,22 @@ struct DenseConv {
 // N independent linear layers applied in one batched matmul: x [B, N, in] -> [B, N, out].
 class AgentLinearImpl : public torch::nn::Module {
  public:
-  AgentLinearImpl(int num_agents, int in, int out);
+  AgentLinearImpl(int num_agents, int in, int out, bool split_k = false);
   torch::Tensor forward(const torch::Tensor& x);
   torch::Tensor weight, bias;  // [N, in, out], [N, out]
+  bool split_k;                // the weight gradient as split-K (NetShape::split_k)
 };
 TORCH_MODULE(AgentLinear);
+
+// x [A, B, in] x w [A, in, out] + b [A, out] -> [A, B, out] (baddbmm); with split_k and a
+// gradient to compute, the backward pass computes w's gradient over split_k_slices(...) slices
+// of the batch, summed (NetShape::split_k).
+torch::Tensor agent_gemm(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b, bool split_k);
+
+// The slices of the batch for the weight gradient of A per-agent in x out matrices over a
+// batch of B: enough that the A x in x out output, in tiles of 128 x 128, makes ~256 blocks,
+// each slice at least 256 rows, and the slices dividing B (1: no split).
+int64_t split_k_slices(int64_t A, int64_t B, int64_t in, int64_t out);
 
 struct PolicyOutput {
   torch::Tensor logits;  // [B, N, 5]

@@ -46,6 +46,7 @@ const std::vector<config::Key<TrainConfig>>& key_specs() {
       GALOPP_KEY_CHOICE(C, conv, "auto", "direct", "dense"),
       GALOPP_KEY_CHOICE(C, gcn_mix, "auto", "bmm", "broadcast"),
       GALOPP_KEY_BOOL(C, gemm_padding),
+      GALOPP_KEY_BOOL(C, split_k_grads),
       GALOPP_KEY_CHOICE(C, cuda_graph, "off", "rollout", "all"),
       GALOPP_KEY_BOOL(C, eval_cuda_graph),
       GALOPP_KEY_CHOICE(C, adam, "foreach", "fused"),

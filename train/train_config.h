@@ -72,6 +72,9 @@ struct TrainConfig {
                                         // input and 5 outputs, the first convolution's input, the critic's
                                         // input) with zeros: the same function and parameters, aligned
                                         // operands for cuBLAS; not yet measured on a GPU (docs/PERF.md)
+  bool split_k_grads = false;           // the per-agent actors' weight gradients as split-K batched GEMMs
+                                        // (NetShape::split_k): the same gradients up to float rounding;
+                                        // not yet measured on a GPU (docs/PERF.md)
   bool cudnn_benchmark = true;          // CUDA: let cuDNN time its algorithms for each shape (process-wide)
   // Run.
   uint64_t seed = 1;
