@@ -15,7 +15,9 @@ it records (its team, sensing and communication ranges, T, ...) with the map rep
 target's and --set applied, as galopp.evaluate(..., allow_config_mismatch=True) does: GS, the
 policy's argmax and its sampled actions on the same episodes (env seed --seed, the paper's
 protocol), --episodes on a map, --plan-episodes on a plan; and a map's specialist (--specialist
-MAP=POLICY: a policy trained on that map with the same team) on the map's episodes. With
+MAP=POLICY: a policy trained on that map with the same team) on the map's episodes, or, with
+--specialist-runs MAP=CSV, the specialists of a run table evaluated already on these episodes
+(galopp.sweep's runs.csv: the mean argmax R_avg of its runs of that map). With
 --planner, the reference planner (`plan`, docs/PLANNER.md, its default budget) on the same
 episodes of every map and of the first --planner-plans plans (it costs ~100x a policy per
 env-step: docs/results/planner).
@@ -251,6 +253,34 @@ def gain_pct(p: dict, gs: dict) -> float | None:
     return 100 * (1 - p["r_avg"] / gs["r_avg"]) if gs["r_avg"] else None
 
 
+def specialist_of_runs(spec: str, maps: list[str], episodes: int) -> tuple[str, str, dict]:
+    """--specialist-runs MAP=CSV: (map, label, summary) of the specialists in a run table
+    (galopp.sweep's runs.csv or results.csv) whose map is MAP and status ok: R_avg the mean of
+    their argmax R_avg, its standard error that of the mean over their episodes (sqrt(sum of
+    std^2 / episodes) / runs), the worst staleness the largest."""
+    name, eq, path = spec.partition("=")
+    if not eq or not name or not path:
+        raise Refused(f"--specialist-runs '{spec}': expected MAP=CSV")
+    if name not in maps:
+        raise Refused(f"--specialist-runs '{spec}': {name} is not one of --maps ({','.join(maps)})")
+    try:
+        with open(path, newline="") as f:
+            rows = [r for r in csv.DictReader(f) if r.get("map") == name and r.get("status", "ok") == "ok"]
+    except OSError as e:
+        raise Refused(f"--specialist-runs {path}: {e.strerror}") from None
+    try:
+        means = [float(r["argmax_r_avg"]) for r in rows]
+        stds = [float(r["argmax_r_std"]) for r in rows]
+        worst = max(float(r.get("argmax_worst_staleness") or "nan") for r in rows) if rows else None
+    except (KeyError, ValueError) as e:
+        raise Refused(f"--specialist-runs {path}: no argmax R_avg and std in its rows of map {name} ({e})") from None
+    if not rows:
+        raise Refused(f"--specialist-runs {path}: no run of map {name} with status ok")
+    se = math.sqrt(sum(x * x for x in stds) / episodes) / len(rows)
+    return name, f"{path} ({len(rows)} runs of {name})", {"r_avg": sum(means) / len(means), "r_se": se,
+                                                          "worst_staleness": worst, "episodes": episodes}
+
+
 def within(p: dict, spec: dict) -> bool:
     return abs(p["r_avg"] - spec["r_avg"]) <= SPECIALIST_TOLERANCE * abs(spec["r_avg"])
 
@@ -287,7 +317,8 @@ def evaluate_target(ev: Evaluator, kind: str, policy, cfg, episodes: int, specia
            "argmax": ev(cfg, policy, episodes),
            "sampled": ev(cfg, policy, episodes, sampled=True)}
     if specialist is not None:
-        res["specialist"] = ev(cfg, specialist[1], episodes, key=f"specialist {specialist[0]}")
+        res["specialist"] = (specialist[1] if isinstance(specialist[1], dict)  # --specialist-runs: evaluated already
+                             else ev(cfg, specialist[1], episodes, key=f"specialist {specialist[0]}"))
     if planner:
         res["plan"] = ev(cfg, "plan", episodes, key="plan")
     row: dict = {"episodes": episodes}
@@ -552,9 +583,17 @@ def run(a) -> int:
         if name not in maps:
             raise Refused(f"--specialist '{spec}': {name} is not one of --maps ({','.join(maps)})")
         specialists[name] = load(path, a.device, f"specialist {name}")
+    for spec in a.specialist_runs:
+        name, label, summary = specialist_of_runs(spec, maps, a.episodes)
+        if name in specialists:
+            raise Refused(f"--specialist-runs '{spec}': map {name} has a --specialist already")
+        specialists[name] = (label, summary, None, None)
 
-    # A specialist is the generalist's team trained on one map.
+    # A specialist is the generalist's team trained on one map (a run table records no team:
+    # --specialist-runs vouches for it).
     for name, (path, _, env, _) in specialists.items():
+        if env is None:
+            continue
         if Path(env.get("map", "")).stem != Path(name).stem:
             raise Refused(f"specialist {name} {path} was trained on map {env.get('map')}, not {name}")
         for gpath, _, genv, _ in policies:
@@ -638,7 +677,8 @@ def run(a) -> int:
               "planner_plans": min(a.planner_plans, len(plan_rows)) if a.planner else 0, "plan_episodes": a.plan_episodes, "plan_seed": a.plan_seed,
               "plans": len(plan_rows), "plans_dir": str(plans_dir) if plan_rows else None, "maps": maps,
               "sets": sets, "z_pass": Z_PASS, "specialist_tolerance": SPECIALIST_TOLERANCE, "policies": records,
-              "specialists": {n: {"path": str(s[0]), "env": s[2]} for n, s in specialists.items()}}
+              "specialists": {n: {"path": str(s[0]), "env": s[2]} if s[2] is not None
+                              else {"runs": s[0], **s[1]} for n, s in specialists.items()}}
     files.atomic_write_text(out / "generalist.csv", sweep.csv_text(CSV_FIELDS, rows))
     files.atomic_write_text(out / "generalist.json", json.dumps({**header, "rows": rows}, indent=1) + "\n")
     text = summary_text(header, rows)
@@ -665,6 +705,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--policy", action="append", required=True, help="a policy.pt (repeatable)")
     ap.add_argument("--specialist", action="append", default=[], metavar="MAP=POLICY",
                     help="the policy trained on MAP (one of --maps) with the same team (repeatable)")
+    ap.add_argument("--specialist-runs", action="append", default=[], metavar="MAP=CSV",
+                    help="MAP's specialists as evaluated already: the runs of map MAP in a run table (galopp.sweep's "
+                         "runs.csv), their mean argmax R_avg (they must have the policies' team and been evaluated "
+                         "on the same episodes: env seed --seed, --episodes)")
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--maps", default=SHIPPED_MAPS, help=f"comma-separated maps (default {SHIPPED_MAPS}; '' for none)")
     ap.add_argument("--plans", type=int, default=100, help="floor plans of --plan-seed (0: none)")

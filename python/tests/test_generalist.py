@@ -174,6 +174,28 @@ def test_the_planner_plays_the_maps_and_the_first_plans_on_the_same_episodes(pol
 
 
 @needs_binary
+def test_specialists_of_a_run_table_are_their_mean_and_judge_the_map(policies):
+    root, gen, _ = policies
+    table = root / "runs.csv"
+    table.write_text("sweep,map,variant,seed,status,argmax_r_avg,argmax_r_std,argmax_worst_staleness\n"
+                     "s,small_room,def,1,ok,-1000,30,12\ns,small_room,def,2,ok,-1200,40,15\n"
+                     "s,small_room,def,3,failed,-1,1,1\ns,other,def,1,ok,-5,1,1\n")
+    out = root / "eval_runs"
+    r = generalist("--policy", str(gen), "--specialist-runs", f"small_room={table}", "--out", str(out),
+                   "--maps", "small_room", "--plans", "0", "--episodes", "2")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "generalist.json").read_text())
+    row = doc["rows"][0]
+    assert row["specialist_r_avg"] == -1100 and row["specialist_worst_staleness"] == 15
+    assert row["specialist_r_se"] == pytest.approx(math.sqrt((30 ** 2 + 40 ** 2) / 2) / 2)
+    for p in ("argmax", "sampled"):
+        assert row[f"{p}_within_specialist"] == (abs(row[f"{p}_r_avg"] + 1100) <= 110)
+    assert doc["specialists"]["small_room"]["r_avg"] == -1100
+    r = generalist("--policy", str(gen), "--specialist-runs", f"nosuch={table}", "--out", str(out), "--plans", "0")
+    assert r.returncode == 2 and "not one of --maps" in r.stderr
+
+
+@needs_binary
 def test_a_missing_policy_a_bad_set_and_the_training_seed_are_refused(policies, tmp_path, capsys, monkeypatch):
     root, gen, _ = policies
     missing = tmp_path / "no_run" / "policy.pt"
