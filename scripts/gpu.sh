@@ -27,6 +27,13 @@
 #   studies ARGS...     python3 -m galopp.studies --set device=cuda --out DIR/studies ARGS (under MPS),
 #                       then its figures and report (DIR/studies/REPORT.md); e.g. `studies --seeds 1
 #                       --deadline 3000` (docs/STUDIES.md); the same command again resumes
+#   generalist [SEEDS]  the generalist (docs/GENERALIST.md): configs/generalist_rooms.yaml at SEEDS (default
+#                       1,2,3) and a two_room specialist of its team (configs/open_room.yaml on two_room, seed
+#                       1) trained as stacked runs of one process (DIR/generalist/runs; a run with a checkpoint
+#                       resumes), then its zero-shot evaluation (galopp generalist: the shipped maps with the
+#                       planner and 10 plans in DIR/generalist/maps, 100 held-out plans in DIR/generalist/plans;
+#                       open_room's and four_room's specialists from docs/results/learning/runs.csv), the
+#                       figure (DIR/generalist/figure.png) and a render of the first seed on a held-out plan
 #   main                the README's main job (scripts/main_job.sh) with its report in DIR/main_job
 #   all                 build, test, bench and main
 #
@@ -58,7 +65,7 @@ while [ $# -gt 0 ]; do
   esac
 done
 STAGE=${1:-}; [ $# -gt 0 ] && shift
-case "$STAGE" in build|test|bench|trainer|train|sweep|studies|main|all) ;; *) usage ;; esac
+case "$STAGE" in build|test|bench|trainer|train|sweep|studies|generalist|main|all) ;; *) usage ;; esac
 command -v nvidia-smi > /dev/null || { echo "gpu.sh: no nvidia-smi: this script is for a machine with an NVIDIA GPU" >&2; exit 1; }
 mkdir -p "$OUT/logs" || exit 1
 OUT=$(cd "$OUT" && pwd)
@@ -261,6 +268,27 @@ PY
   done
 }
 
+stage_generalist() {
+  ensure_build
+  local seeds=${1:-1,2,3} g="$OUT/generalist" s runs=() pols=()
+  for s in ${seeds//,/ }; do
+    runs+=(--run "config=configs/generalist_rooms.yaml seed=$s run_dir=$g/runs/generalist_s$s")
+    pols+=(--policy "$g/runs/generalist_s$s/policy.pt")
+  done
+  runs+=(--run "config=configs/open_room.yaml map=two_room seed=1 run_dir=$g/runs/two_room_s1")
+  step "generalist training" "$BUILD/galopp" train --config configs/generalist_rooms.yaml --set device=cuda \
+    --set tensorboard=off --set checkpoint_every_episodes=1 --resume-or-start --quiet "${runs[@]}" || return
+  step "generalist on the maps" python3 -m galopp.generalist --device cuda --out "$g/maps" "${pols[@]}" \
+    --specialist two_room="$g/runs/two_room_s1/policy.pt" --specialist-runs open_room=docs/results/learning/runs.csv \
+    --specialist-runs four_room=docs/results/learning/runs.csv --plans 10 --planner --planner-plans 10 --quiet
+  step "generalist on the plans" python3 -m galopp.generalist --device cuda --out "$g/plans" "${pols[@]}" \
+    --maps '' --plans 100 --quiet
+  step "generalist figure" python3 -m galopp.figures generalist "$g" --out "$g/figure"
+  step "generalist render" python3 -m galopp.render --run-dir "$g/runs/generalist_s${seeds%%,*}" \
+    --set map="$g/plans/plans/rooms_0000.txt" --set pool_size=0 --out "$g/render"
+  note "$(sed -n '/^| plans/,/^$/p' "$g/plans/summary.md" 2> /dev/null | head -4)"
+}
+
 stage_main() {
   ensure_build
   step "main job" env GALOPP_SKIP_BUILD=1 BUILD="$BUILD" REPORT_DIR="$OUT/main_job" bash scripts/main_job.sh
@@ -275,6 +303,7 @@ case "$STAGE" in
   sweep) stage_sweep "$@" ;;
   studies) stage_studies "$@" ;;
   trainer) stage_trainer ;;
+  generalist) stage_generalist "$@" ;;
   main) stage_main ;;
   all) ensure_build; stage_test; stage_bench; stage_main ;;
 esac
