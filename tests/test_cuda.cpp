@@ -231,7 +231,8 @@ TEST(Cuda, EveryStepKernelVariantAgreesWithTheCpu) {
         Variant short_run = v;
         short_run.cfg.episode_length = 300;
         SCOPED_TRACE("step kernel " + kernel + ", " + v.name);
-        run_differential(short_run, 64, env_int("GALOPP_VARIANT_STEPS", 400));
+        // 61 envs on the first: a warp kernel's last block holds fewer envs than warps.
+        run_differential(short_run, pick == picks[0] ? 61 : 64, env_int("GALOPP_VARIANT_STEPS", 400));
       }
     }
   }

@@ -75,6 +75,45 @@ struct BlockPar {
   static constexpr bool kSerialReduce = false;
 };
 
+// Lanes of the warp owning one environment (the warp-per-env kernels): phases stride their
+// items over the 32 lanes; sync() is __syncwarp() (which also orders the warp's shared-memory
+// accesses); reduce() shuffles down the warp; the leader is lane 0.
+struct WarpPar {
+  float* staged = nullptr;  // shared [N, C] of this warp's env, or nullptr
+  int lane = 0;
+
+  template <class F>
+  GALOPP_HD void loop(int n, F&& f) const {
+    for (int i = lane; i < n; i += 32) f(i);
+  }
+  template <class F>
+  GALOPP_HD void loop2(int n_outer, int n_inner, F&& f) const {
+    for (int k = lane; k < n_outer * n_inner; k += 32) f(k / n_inner, k % n_inner);
+  }
+  GALOPP_HD void sync() const {
+#ifdef __CUDA_ARCH__
+    __syncwarp();
+#endif
+  }
+  GALOPP_HD bool leader() const { return lane == 0; }
+  GALOPP_HD void reduce(EnvScratch& s, double a, double b, float c) const {
+#ifdef __CUDA_ARCH__
+    for (int off = 16; off > 0; off >>= 1) {
+      a += __shfl_down_sync(0xffffffffu, a, off);
+      b += __shfl_down_sync(0xffffffffu, b, off);
+      c = fminf(c, __shfl_down_sync(0xffffffffu, c, off));
+    }
+    if (lane == 0) {
+      s.reward = a;
+      s.fresh_cells = b;
+      s.min_penalty = c;
+    }
+#endif
+  }
+  GALOPP_HD float* image() const { return staged; }
+  static constexpr bool kSerialReduce = false;
+};
+
 // Mapping: block per environment (grid = E), kThreads threads striding over agents, cells
 // and observation pixels; the env's scratch in shared memory.
 __global__ void __launch_bounds__(kThreads) reset_kernel(EnvDims d, EnvPtrs p, const uint8_t* mask) {
@@ -105,6 +144,30 @@ __global__ void __launch_bounds__(Threads, MinBlocks) step_kernel(EnvDims d, Env
   }
 }
 
+// Mapping: warp per environment, Warps environments per block (grid = ceil(E / Warps)); cells,
+// then observation pixels, strided over the warp's 32 lanes; serial phases on lane 0, so a
+// serial phase idles one warp, not a block, and no phase waits on a block barrier. Staged:
+// each warp's env has its own [N, C] images in the block's dynamic shared memory. A warp past
+// the last env leaves at once (it shares no barrier with the others).
+template <int Warps, int MinBlocks, bool Staged>
+__global__ void __launch_bounds__(32 * Warps, MinBlocks) warp_step_kernel(EnvDims d, EnvPtrs p, int32_t* error_word) {
+  __shared__ EnvScratch scratch[Warps];
+  extern __shared__ float staged_images[];
+  const int warp = static_cast<int>(threadIdx.x) / 32;
+  const int e = static_cast<int>(blockIdx.x) * Warps + warp;
+  if (e >= d.num_envs) return;
+  EnvScratch& s = scratch[warp];
+  WarpPar par;
+  par.lane = static_cast<int>(threadIdx.x) % 32;
+  par.staged = Staged ? staged_images + static_cast<int64_t>(warp) * d.num_agents * d.cells() : nullptr;
+  const bool ok = step_env(par, EnvView{d, p, e}, s);
+  if (!ok && par.lane == 0 && atomicCAS(error_word, 0, 1) == 0) {
+    error_word[1] = e;
+    error_word[2] = s.bad_action;
+    error_word[3] = p.actions[static_cast<int64_t>(e) * d.num_agents + s.bad_action];
+  }
+}
+
 using StepKernel = void (*)(EnvDims, EnvPtrs, int32_t*);
 
 // The step kernels to choose from (by name; the first is the default, the fastest measured:
@@ -116,10 +179,13 @@ struct StepVariant {
   int threads;
   bool staged;
   int min_blocks;
+  int envs_per_block = 1;  // 1: a block per env; > 1: a warp per env
 };
 const StepVariant kStepVariants[] = {
     {"staged128b10", step_kernel<128, 10, true>, 128, true, 10},
     {"global128b10", step_kernel<128, 10, false>, 128, false, 10},
+    {"warp4staged", warp_step_kernel<4, 8, true>, 128, true, 8, 4},
+    {"warp4global", warp_step_kernel<4, 8, false>, 128, false, 8, 4},
 };
 
 // Mapping: thread per (env, agent) for RS and GS.
@@ -158,6 +224,7 @@ int64_t image_bytes(const EnvDims& d) {
 
 // The static shared memory of a staged block beside its images (scratch, reduction storage).
 constexpr int kStaticSmem = 4096;
+static_assert(4 * sizeof(EnvScratch) <= kStaticSmem, "the warp kernels keep 4 envs' scratch beside their images");
 
 // The variant that steps envs of these dimensions: a staged one falls back to global memory
 // when the images do not fit in a block's shared memory, and also when fewer than
@@ -168,11 +235,13 @@ constexpr int kStaticSmem = 4096;
 // smallest bound that keeps no such point (docs/results/perf/env_scaling).
 const StepVariant& step_variant(const CudaStepKernel& k, const EnvDims& d) {
   const StepVariant& chosen = kStepVariants[k.index];
-  const int64_t staged_block = image_bytes(d) + kStaticSmem;
-  const bool fits = image_bytes(d) <= k.max_dynamic_smem && staged_block * k.stage_min_blocks <= k.smem_per_sm;
+  const int64_t images = image_bytes(d) * chosen.envs_per_block, staged_block = images + kStaticSmem;
+  const bool fits = images <= k.max_dynamic_smem && staged_block * k.stage_min_blocks <= k.smem_per_sm;
   if (!chosen.staged || fits) return chosen;
   for (const auto& v : kStepVariants) {
-    if (!v.staged && v.threads == chosen.threads && v.min_blocks == chosen.min_blocks) return v;
+    if (!v.staged && v.threads == chosen.threads && v.min_blocks == chosen.min_blocks &&
+        v.envs_per_block == chosen.envs_per_block)
+      return v;
   }
   for (const auto& v : kStepVariants) {
     if (!v.staged) return v;
@@ -224,8 +293,9 @@ void launch_reset(const EnvDims& d, const EnvPtrs& p, const uint8_t* mask, void*
 
 void launch_step(const CudaStepKernel& kernel, const EnvDims& d, const EnvPtrs& p, int32_t* error_word, void* stream) {
   const StepVariant& v = step_variant(kernel, d);
-  const size_t smem = v.staged ? static_cast<size_t>(image_bytes(d)) : 0;
-  v.kernel<<<d.num_envs, v.threads, smem, static_cast<cudaStream_t>(stream)>>>(d, p, error_word);
+  const size_t smem = v.staged ? static_cast<size_t>(image_bytes(d) * v.envs_per_block) : 0;
+  const unsigned blocks = static_cast<unsigned>((d.num_envs + v.envs_per_block - 1) / v.envs_per_block);
+  v.kernel<<<blocks, v.threads, smem, static_cast<cudaStream_t>(stream)>>>(d, p, error_word);
   check_launch("step_kernel");
 }
 
