@@ -389,7 +389,6 @@ def studies_figures(out: Path, names: list[str], seeds: dict | None) -> list[Pat
     return written
 
 
-@files.exit_on_write_error("figures")
 def generalist_figure(folder: Path, path: Path) -> list[Path]:
     """The generalist's figure (see the module's docstring) from folder's generalist.json files."""
     from . import generalist
@@ -463,6 +462,7 @@ def generalist_figure(folder: Path, path: Path) -> list[Path]:
     return save(fig, path, legend_from=ax1, ncol=4)
 
 
+@files.exit_on_write_error("figures")
 def main(argv: list[str] | None = None) -> int:
     global SVG
     ap = argparse.ArgumentParser(prog="python -m galopp.figures", description=__doc__.split("\n")[0],

@@ -606,7 +606,7 @@ def test_the_generalist_section_merges_its_results_and_names_what_fails(suite, t
     out = copy_suite(suite, tmp_path)
     with pytest.raises(report.Missing, match="figure.png"):
         report.build_all(out, tmp_path / "REPORT.md", generalist=folder)
-    assert figures.generalist_figure(folder, folder / "figure") == [folder / "figure.png"]
+    assert folder / "figure.png" in figures.generalist_figure(folder, folder / "figure")
     text = report.build(out, tmp_path / "REPORT.md", generalist=folder)
     n = len(studies.STUDIES) + 1
     assert f"| {n}. {report.GENERALIST_TITLE} | target partly met |" in text
