@@ -470,7 +470,6 @@ def report_section(folder: Path, rel) -> tuple[str, list[str]]:
     target pass; else "not met"."""
     header, rows = read_results(folder)
     policies = header["policies"]
-    seeds = [p.get("train_seed") for p in policies]
     seed_of = {p["path"]: (p.get("train_seed") if p.get("train_seed") is not None else i + 1)
                for i, p in enumerate(policies)}
     maps = [m for m in header["maps"] if any(r["target"] == m for r in rows)]
