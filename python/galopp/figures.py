@@ -411,7 +411,7 @@ def generalist_figure(folder: Path, path: Path) -> list[Path]:
 
     def spec_gain(m: str):
         r = next((x for x in rows if x["target"] == m and x.get("specialist_r_avg") is not None), None)
-        return None if r is None else 100 * (1 - r["specialist_r_avg"] / r["gs_r_avg"])
+        return None if r is None else generalist.gain_pct(r["specialist_r_avg"], r["gs_r_avg"])
 
     series = [("planner (plan)", "C3", [gains(policies[0], "plan_gain_vs_gs_pct")]),
               ("specialist", "C1", [[spec_gain(m) for m in maps] + ([None] if plans else [])]),

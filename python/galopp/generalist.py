@@ -248,9 +248,9 @@ def z_vs(p: dict, gs: dict) -> float:
     return diff / se if se > 0 else (math.inf if diff > 0 else -math.inf if diff < 0 else 0.0)
 
 
-def gain_pct(p: dict, gs: dict) -> float | None:
-    """100 (1 - R_p / R_gs): the share of GS's (negative) return that p saves."""
-    return 100 * (1 - p["r_avg"] / gs["r_avg"]) if gs["r_avg"] else None
+def gain_pct(r_avg: float, gs_r_avg: float) -> float | None:
+    """100 (1 - R / R_gs): the share of GS's (negative) return a policy saves."""
+    return 100 * (1 - r_avg / gs_r_avg) if gs_r_avg else None
 
 
 def specialist_of_runs(spec: str, maps: list[str], episodes: int) -> tuple[str, str, dict]:
@@ -268,14 +268,15 @@ def specialist_of_runs(spec: str, maps: list[str], episodes: int) -> tuple[str, 
             rows = [r for r in csv.DictReader(f) if r.get("map") == name and r.get("status", "ok") == "ok"]
     except OSError as e:
         raise Refused(f"--specialist-runs {path}: {e.strerror}") from None
+    if not rows:
+        raise Refused(f"--specialist-runs {path}: no run of map {name} with status ok")
     try:
         means = [float(r["argmax_r_avg"]) for r in rows]
         stds = [float(r["argmax_r_std"]) for r in rows]
-        worst = max(float(r.get("argmax_worst_staleness") or "nan") for r in rows) if rows else None
+        worsts = [float(r["argmax_worst_staleness"]) for r in rows if r.get("argmax_worst_staleness")]
     except (KeyError, ValueError) as e:
         raise Refused(f"--specialist-runs {path}: no argmax R_avg and std in its rows of map {name} ({e})") from None
-    if not rows:
-        raise Refused(f"--specialist-runs {path}: no run of map {name} with status ok")
+    worst = max(worsts) if worsts else None
     se = math.sqrt(sum(x * x for x in stds) / episodes) / len(rows)
     return name, f"{path} ({len(rows)} runs of {name})", {"r_avg": sum(means) / len(means), "r_se": se,
                                                           "worst_staleness": worst, "episodes": episodes}
@@ -326,10 +327,10 @@ def evaluate_target(ev: Evaluator, kind: str, policy, cfg, episodes: int, specia
         row[f"{p}_r_avg"], row[f"{p}_r_se"] = r["r_avg"], r["r_se"]
         row[f"{p}_worst_staleness"] = r["worst_staleness"]
     if planner:
-        row["plan_gain_vs_gs_pct"] = gain_pct(res["plan"], res["gs"])
+        row["plan_gain_vs_gs_pct"] = gain_pct(res["plan"]["r_avg"], res["gs"]["r_avg"])
     for p in ("argmax", "sampled"):
         row[f"{p}_z_vs_gs"] = z_vs(res[p], res["gs"])
-        row[f"{p}_gain_vs_gs_pct"] = gain_pct(res[p], res["gs"])
+        row[f"{p}_gain_vs_gs_pct"] = gain_pct(res[p]["r_avg"], res["gs"]["r_avg"])
         row[f"{p}_beats_gs"] = row[f"{p}_z_vs_gs"] >= Z_PASS
         row[f"{p}_within_specialist"] = within(res[p], res["specialist"]) if "specialist" in res else None
     beats = row["argmax_beats_gs"] and row["sampled_beats_gs"]
@@ -505,7 +506,7 @@ def report_section(folder: Path, rel) -> tuple[str, list[str]]:
     for m in maps:
         mine = {r["policy"]: r for r in rows if r["target"] == m}
         first = next(iter(mine.values()))
-        spec = (100 * (1 - first["specialist_r_avg"] / first["gs_r_avg"])
+        spec = (gain_pct(first["specialist_r_avg"], first["gs_r_avg"])
                 if first.get("specialist_r_avg") is not None else None)
         cells = []
         for p in policies:
